@@ -1,0 +1,33 @@
+"""Options shared by several commands, and the one place where errors become exit codes."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ident.errors import IdentError
+
+DEFAULT_DATA = Path("cfd_data") / "appendix_b.csv"
+DEFAULT_MODELS = Path("fitted_models")
+
+DataOption = Annotated[
+    Path,
+    typer.Option("--data", help="Harmonic CSV in the Appendix-B format (see cfd_data/README.md).", show_default=True),
+]
+ModelsOption = Annotated[
+    Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)
+]
+
+
+@contextmanager
+def exit_on_error() -> Iterator[None]:
+    """Turn an :class:`IdentError` into ``error: <message>`` on stderr and exit code 1."""
+    try:
+        yield
+    except IdentError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(code=1) from None

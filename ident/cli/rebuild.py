@@ -1,0 +1,20 @@
+"""``ident rebuild``: regenerate every output that ships with the project."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ident.cli.options import exit_on_error
+from ident.rebuild import rebuild as rebuild_outputs
+
+
+def rebuild(
+    root: Annotated[Path, typer.Option(help="Project root to write below.")] = Path("."),
+) -> None:
+    """Rebuild cfd_data/appendix_b.csv and fitted_models/ (paper and ours) from the paper's text."""
+    with exit_on_error():
+        for path in rebuild_outputs(root):
+            typer.echo(f"wrote {path}")

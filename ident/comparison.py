@@ -1,0 +1,93 @@
+"""Table 2 side by side: the paper's models and ours, scored on the same data."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from ident.errors import DataError
+from ident.models.document import ModelDocument, load_model
+from ident.models.transfer_function import format_transfer_function
+from ident.pipeline import DataSource, model_filename, paper_documents
+
+
+def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
+    """Our fitted model of one channel, checked to come from the same data as ``source``."""
+    path = Path(models_dir) / model_filename(tank, channel)
+    if not path.is_file():
+        raise DataError(f"{path}: no fitted model for {tank}/{channel}; run `ident fit --all` first")
+    document = load_model(path)
+    if document.provenance.data_sha256 != source.sha256:
+        raise DataError(
+            f"{path}: fitted on data with sha256 {document.provenance.data_sha256[:12]}…, "
+            f"but {source.path} has {source.sha256[:12]}…; refit with `ident fit --all --data {source.path}`"
+        )
+    return document
+
+
+def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """One record per paper channel: both transfer functions and their metrics.
+
+    The paper's printed R and r̄σ stand beside ours, computed on ``source`` (see
+    :mod:`ident.metrics` for which of them are reproduced).
+    """
+    records = []
+    for paper in paper_documents(source):
+        ours = load_fitted(models_dir, paper.tank, paper.channel, source)
+        reference = paper.reference
+        assert reference is not None
+        records.append(
+            {
+                "tank": paper.tank,
+                "channel": paper.channel,
+                "paper": {
+                    "transfer_function": format_transfer_function(paper.transfer_function),
+                    "num": paper.num,
+                    "den": paper.den,
+                    "delay_s": paper.delay_s,
+                    "printed_R_pct": reference.printed_R_pct,
+                    "printed_r_sigma_pct": reference.printed_r_sigma_pct,
+                    "metrics": paper.metrics.model_dump(),
+                },
+                "ours": {
+                    "transfer_function": format_transfer_function(ours.transfer_function),
+                    "num": ours.num,
+                    "den": ours.den,
+                    "delay_s": ours.delay_s,
+                    "metrics": ours.metrics.model_dump(),
+                },
+            }
+        )
+    return records
+
+
+def format_comparison(records: list[dict[str, Any]]) -> str:
+    """The comparison as a fixed-width text table, then each pair of transfer functions."""
+    header = (
+        f"{'tank':9} {'chan':4} | {'R printed':>9} {'R paper':>8} {'R ours':>7} | "
+        f"{'r̄σ printed':>10} {'r̄σ data':>8} | {'err paper':>9} {'err ours':>8} {'floor':>6} | "
+        f"{'dist paper':>10} {'dist ours':>9}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in records:
+        p, o = r["paper"]["metrics"], r["ours"]["metrics"]
+        lines.append(
+            f"{r['tank']:9} {r['channel']:4} | {r['paper']['printed_R_pct']:9.1f} {p['R_pct']:8.1f} {o['R_pct']:7.1f} | "
+            f"{r['paper']['printed_r_sigma_pct']:10.2f} {p['r_sigma_pct']:8.2f} | "
+            f"{p['rel_err']:9.4f} {o['rel_err']:8.4f} {p['nonlinearity_floor']:6.3f} | "
+            f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f}"
+        )
+    lines += [
+        "",
+        "R: Appendix C (root form) on per-frequency complex means; the printed R is reproduced on the",
+        "pitch channels only (roll: the paper probably used CFD time histories). r̄σ: Appendix C in the",
+        "convention that reproduces Tables A6/A7 (dB magnitudes, sample deviation). err: ‖G−Ĝ‖/‖G‖ over",
+        "all rows; floor: err of the per-frequency means themselves; dist: ‖Ḡ−Ĝ‖/‖Ḡ‖ over the means.",
+        "",
+    ]
+    for r in records:
+        lines.append(f"{r['tank']}/{r['channel']}")
+        lines.append(f"  paper: {r['paper']['transfer_function']}")
+        lines.append(f"  ours:  {r['ours']['transfer_function']}")
+    return "\n".join(lines)

@@ -1,0 +1,144 @@
+"""Load harmonic data and turn it into complex frequency responses.
+
+The complex response of one row is
+
+.. math:: G = \\frac{A_F}{A\\,\\pi/180}\\, e^{j\\varphi},
+
+the load per radian of attitude, with the phase convention of :mod:`ident.data.schema`.
+
+Per-frequency mean
+------------------
+Where several input amplitudes were run at one ω, :func:`frequency_means` averages them. The
+default is the *complex* mean :math:`\\bar G(\\omega) = \\frac1n\\sum_i G_i`. It is the point an
+unweighted least-squares fit actually targets, because
+:math:`\\sum_i |G_i - \\hat G|^2 = n|\\bar G - \\hat G|^2 + \\sum_i |G_i - \\bar G|^2`, so fitting all
+rows and fitting the complex means give the same model. The *polar* mean (mean magnitude, mean
+phase) keeps the magnitude where the phase drifts with amplitude, whereas the complex mean
+shrinks it by the phase scatter; it is kept for r̄σ-style magnitude statistics and comparison.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from pydantic import ValidationError
+
+from ident.data.schema import COLUMNS, HarmonicRow
+from ident.errors import DataError
+
+KEY = ("tank", "channel", "input_amplitude_deg", "omega_rad_s")
+
+
+def _first_error(exc: ValidationError) -> tuple[str, str]:
+    error = exc.errors()[0]
+    field = ".".join(str(part) for part in error["loc"]) or "(row)"
+    return field, error["msg"]
+
+
+def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
+    """Validate a table of raw cells against :class:`HarmonicRow` and return typed data.
+
+    Raises
+    ------
+    DataError
+        naming ``source``, the line (the header is line 1) and the field at fault.
+    """
+    missing = [c for c in COLUMNS if c not in frame.columns]
+    if missing:
+        raise DataError(f"{source}: missing column(s) {', '.join(missing)}; expected {', '.join(COLUMNS)}")
+    extra = [c for c in frame.columns if c not in COLUMNS]
+    if extra:
+        raise DataError(f"{source}: unknown column(s) {', '.join(map(str, extra))}; expected {', '.join(COLUMNS)}")
+    if frame.empty:
+        raise DataError(f"{source}: no data rows")
+    records = []
+    for index, raw in enumerate(frame[list(COLUMNS)].to_dict(orient="records")):
+        line = index + 2
+        for field, value in raw.items():
+            if value is None or (isinstance(value, float) and np.isnan(value)) or str(value).strip() == "":
+                raise DataError(f"{source}, line {line}, field {field}: empty cell")
+            if isinstance(value, str) and value.strip().lower() in {"nan", "inf", "-inf", "+inf"}:
+                raise DataError(f"{source}, line {line}, field {field}: {value.strip()!r} is not a finite number")
+        try:
+            records.append(HarmonicRow.model_validate(raw).model_dump())
+        except ValidationError as exc:
+            field, message = _first_error(exc)
+            value = raw.get(field, "")
+            raise DataError(f"{source}, line {line}, field {field}: {message} (got {value!r})") from None
+    data = pd.DataFrame.from_records(records, columns=list(COLUMNS))
+    duplicated = data.duplicated(list(KEY), keep="first")
+    if duplicated.any():
+        line = int(np.flatnonzero(duplicated.to_numpy())[0]) + 2
+        raise DataError(
+            f"{source}, line {line}: duplicate row for the same tank, channel, input_amplitude_deg and omega_rad_s"
+        )
+    for (tank, channel), group in data.groupby(["tank", "channel"], sort=False):
+        for field in ("output_unit", "motion"):
+            if group[field].nunique() > 1:
+                line = int(group.index[group[field] != group[field].iloc[0]][0]) + 2
+                raise DataError(f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(group[field]))}")
+    return data
+
+
+def load_harmonic_csv(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """Load and validate a harmonic CSV in the Appendix-B format.
+
+    Parameters
+    ----------
+    path
+        CSV file with exactly the columns of :data:`ident.data.schema.COLUMNS`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One validated row per (tank, channel, input amplitude, ω), in file order.
+    """
+    source = str(path)
+    if not Path(path).is_file():
+        raise DataError(f"{source}: no such file")
+    try:
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        reason = " ".join(str(exc).split())
+        raise DataError(f"{source}: not a readable CSV ({reason})") from None
+    return validate_frame(raw, source)
+
+
+def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<data>") -> pd.DataFrame:
+    """The rows of one tank and channel, sorted by input amplitude then ω."""
+    rows = data[(data["tank"] == tank) & (data["channel"] == channel)]
+    if rows.empty:
+        available = ", ".join(f"{t}/{c}" for t, c in data[["tank", "channel"]].drop_duplicates().itertuples(index=False))
+        raise DataError(f"{source}: no rows for tank {tank!r}, channel {channel!r}; the file holds {available}")
+    return rows.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
+
+
+def complex_response(rows: pd.DataFrame) -> NDArray[np.complex128]:
+    """Complex response G (output unit per rad) of each row, see the module docstring."""
+    gain = rows["output_amplitude"].to_numpy(float) / np.deg2rad(rows["input_amplitude_deg"].to_numpy(float))
+    return gain * np.exp(1j * np.deg2rad(rows["output_phase_deg"].to_numpy(float)))
+
+
+def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "complex") -> pd.DataFrame:
+    """Mean response over input amplitudes at each ω of one channel.
+
+    Returns a frame with columns ``omega_rad_s``, ``G`` (complex, output unit per rad) and
+    ``n`` (amplitudes averaged), sorted by ω.
+    """
+    if kind not in ("complex", "polar"):
+        raise ValueError(f"kind must be 'complex' or 'polar', got {kind!r}")
+    frame = pd.DataFrame({"omega_rad_s": rows["omega_rad_s"].to_numpy(float), "G": complex_response(rows)})
+    means = []
+    for omega, group in frame.groupby("omega_rad_s", sort=True):
+        g = group["G"].to_numpy()
+        if kind == "complex":
+            mean = g.mean()
+        else:
+            mean = np.abs(g).mean() * np.exp(1j * np.angle(np.exp(1j * np.angle(g)).mean()))
+        means.append({"omega_rad_s": float(omega), "G": complex(mean), "n": len(g)})
+    return pd.DataFrame.from_records(means, columns=["omega_rad_s", "G", "n"])

@@ -1,0 +1,54 @@
+"""The harmonic data format: one row per (tank, channel, input amplitude, frequency).
+
+Conventions
+-----------
+The tank is rocked as :math:`\\theta(t) = A\\sin\\omega t` (pitch) or :math:`\\phi(t) = A\\sin\\omega t`
+(roll), with ``A = input_amplitude_deg`` in degrees and ``ω = omega_rad_s`` in rad/s. The load is
+:math:`F(t) = A_F\\sin(\\omega t + \\varphi)` with ``A_F = output_amplitude`` in ``output_unit``
+and ``φ = output_phase_deg`` in degrees: the paper's Equation (5) convention, phase lead
+positive.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator
+
+COLUMNS: tuple[str, ...] = (
+    "tank",
+    "motion",
+    "input_amplitude_deg",
+    "omega_rad_s",
+    "channel",
+    "output_amplitude",
+    "output_phase_deg",
+    "output_unit",
+    "source_table",
+)
+
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+
+
+class HarmonicRow(BaseModel):
+    """One validated row of harmonic data (see the module docstring for conventions)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    tank: Name
+    motion: Literal["pitch", "roll", "yaw"]
+    input_amplitude_deg: float = Field(gt=0, le=90, description="input amplitude A, degrees")
+    omega_rad_s: float = Field(gt=0, description="excitation frequency ω, rad/s")
+    channel: Name
+    output_amplitude: float = Field(ge=0, description="amplitude of the load, in output_unit")
+    output_phase_deg: float = Field(ge=-360, le=360, description="phase of the load, degrees")
+    output_unit: Literal["N", "N*m"]
+    source_table: Name
+
+    @field_validator("input_amplitude_deg", "omega_rad_s", "output_amplitude", "output_phase_deg")
+    @classmethod
+    def _finite(cls, value: float) -> float:
+        if not math.isfinite(value):
+            raise ValueError("must be a finite number")
+        return value

@@ -1,0 +1,19 @@
+"""Fitting transfer functions to harmonic data."""
+
+from ident.fit.linear import levy, sanathanan_koerner
+from ident.fit.optimize import FitResult, FittedParameter, SearchSettings, default_max_delay, fit_rational
+from ident.fit.structure import Structure, parse_delay, resolve_structure, table2_preset
+
+__all__ = [
+    "FitResult",
+    "FittedParameter",
+    "SearchSettings",
+    "Structure",
+    "default_max_delay",
+    "fit_rational",
+    "levy",
+    "parse_delay",
+    "resolve_structure",
+    "sanathanan_koerner",
+    "table2_preset",
+]

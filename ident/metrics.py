@@ -1,0 +1,126 @@
+"""Figures of merit of a transfer-function model against harmonic data.
+
+All of them follow Appendix C of Liao et al., *Aerospace* 2026, 13(2), 148
+(doi:10.3390/aerospace13020148), where the paper defines them, and say where the printed
+formula and the paper's printed numbers disagree.
+
+Notation: :math:`G_i` is the measured complex response of data row *i* (output unit per rad),
+:math:`\\bar G_j` the complex mean over input amplitudes at frequency :math:`\\omega_j`
+(:func:`ident.data.frequency_means`), :math:`\\hat G` the model's response, *k* the number of
+frequencies and *n* the number of input amplitudes at one frequency.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike
+
+from ident.data.harmonic import complex_response, frequency_means
+from ident.models.transfer_function import TransferFunction
+
+
+def relative_error(measured: ArrayLike, predicted: ArrayLike) -> float:
+    """Complex relative error :math:`\\|G - \\hat G\\|_2 / \\|G\\|_2`."""
+    g = np.asarray(measured, dtype=complex)
+    return float(np.linalg.norm(g - np.asarray(predicted, dtype=complex)) / np.linalg.norm(g))
+
+
+def goodness_of_fit(
+    measured: ArrayLike, predicted: ArrayLike, form: Literal["root", "squared"] = "root"
+) -> float:
+    """Goodness of fit R of Appendix C, in percent.
+
+    .. math:: R = \\left(1 - \\sqrt{\\frac{\\sum_{j=1}^k |Y_j - \\hat Y_j|^2}
+                                         {\\sum_{j=1}^k |Y_j - \\bar Y|^2}}\\right) \\times 100\\%,
+              \\qquad \\bar Y = \\frac1k \\sum_{j=1}^k Y_j
+
+    with complex :math:`Y_j = \\bar G_j`. The extracted text shows no radical; ``form="squared"``
+    gives that reading, :math:`1 - \\sum|\\cdot|^2/\\sum|\\cdot|^2`. With the root, the paper's
+    own models reproduce its printed R on the six pitch channels within 1.2 points; neither
+    form reproduces the printed R of the roll channels, which the paper probably computed on
+    CFD time histories that it does not publish. R can be negative for data that barely vary
+    with frequency (a pure gain): the denominator is then small.
+    """
+    y = np.asarray(measured, dtype=complex)
+    ratio = np.sum(np.abs(y - np.asarray(predicted, dtype=complex)) ** 2) / np.sum(np.abs(y - y.mean()) ** 2)
+    if form == "root":
+        return float(100.0 * (1.0 - np.sqrt(ratio)))
+    if form == "squared":
+        return float(100.0 * (1.0 - ratio))
+    raise ValueError(f"form must be 'root' or 'squared', got {form!r}")
+
+
+def magnitude_dispersion(
+    omega: ArrayLike, response: ArrayLike, convention: Literal["paper", "printed"] = "paper"
+) -> float:
+    """Magnitude dispersion r̄σ of Appendix C across input amplitudes, in percent.
+
+    .. math:: \\bar r_\\sigma = \\frac1k \\sum_{j=1}^k \\frac{\\sigma_{y_j}}{\\bar y_j} \\times 100\\%,
+              \\qquad \\bar y_j = \\frac1n \\sum_{i=1}^n y_i
+
+    ``convention="paper"`` (default) reproduces the r̄σ column of Tables A6/A7 within
+    0.05 points on all twelve channels: :math:`y_i = 20\\log_{10}|G_i|` is the magnitude in dB
+    of the gain in SI units per rad, and :math:`\\sigma` is the sample standard deviation,
+    :math:`\\sigma^2 = \\frac{1}{n-1}\\sum (y_i - \\bar y_j)^2`. (The ratio does not depend on
+    the base of the logarithm, but it does depend on the unit: per degree gives other values.)
+
+    ``convention="printed"`` is the formula as printed: linear magnitudes
+    :math:`y_i = |G_i|` and the population deviation,
+    :math:`\\sigma^2 = \\frac1n\\sum (y_i - \\bar y_j)^2`. It does not give the printed
+    numbers (about 2–22 % against 0.5–3.6 %).
+    """
+    omega = np.asarray(omega, dtype=float)
+    magnitude = np.abs(np.asarray(response, dtype=complex))
+    if convention == "paper":
+        y, ddof = 20.0 * np.log10(magnitude), 1
+    elif convention == "printed":
+        y, ddof = magnitude, 0
+    else:
+        raise ValueError(f"convention must be 'paper' or 'printed', got {convention!r}")
+    ratios = []
+    for w in np.unique(omega):
+        group = y[omega == w]
+        if group.size > ddof:
+            ratios.append(np.std(group, ddof=ddof) / abs(group.mean()))
+    return float(100.0 * np.mean(ratios)) if ratios else float("nan")
+
+
+def nonlinearity_floor(omega: ArrayLike, response: ArrayLike) -> float:
+    """Relative error of the per-frequency complex means against every row.
+
+    No linear time-invariant model can reproduce different responses at one frequency, so
+    :math:`\\|G - \\bar G(\\omega)\\|_2/\\|G\\|_2` bounds :func:`relative_error` from below.
+    """
+    omega = np.asarray(omega, dtype=float)
+    g = np.asarray(response, dtype=complex)
+    means = np.empty_like(g)
+    for w in np.unique(omega):
+        means[omega == w] = g[omega == w].mean()
+    return relative_error(g, means)
+
+
+def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, float | int]:
+    """Every figure of merit of ``model`` on the rows of one channel.
+
+    Keys match :class:`ident.models.document.Metrics`.
+    """
+    omega = rows["omega_rad_s"].to_numpy(float)
+    g = complex_response(rows)
+    means = frequency_means(rows)
+    w_means = means["omega_rad_s"].to_numpy(float)
+    g_means = means["G"].to_numpy(complex)
+    fitted_means = model.freqresp(w_means)
+    return {
+        "R_pct": goodness_of_fit(g_means, fitted_means, "root"),
+        "R_squared_form_pct": goodness_of_fit(g_means, fitted_means, "squared"),
+        "r_sigma_pct": magnitude_dispersion(omega, g, "paper"),
+        "r_sigma_printed_formula_pct": magnitude_dispersion(omega, g, "printed"),
+        "rel_err": relative_error(g, model.freqresp(omega)),
+        "rel_err_means": relative_error(g_means, fitted_means),
+        "nonlinearity_floor": nonlinearity_floor(omega, g),
+        "n_rows": int(len(rows)),
+        "n_frequencies": int(len(means)),
+    }

@@ -1,0 +1,15 @@
+"""The transfer-function model and its JSON document."""
+
+from ident.models.document import ModelDocument, json_schema, load_model, parse_model, save_model
+from ident.models.transfer_function import TransferFunction, format_polynomial, format_transfer_function
+
+__all__ = [
+    "ModelDocument",
+    "TransferFunction",
+    "format_polynomial",
+    "format_transfer_function",
+    "json_schema",
+    "load_model",
+    "parse_model",
+    "save_model",
+]

@@ -1,0 +1,198 @@
+"""The JSON model document, schema version 1.
+
+One file holds one transfer function from an attitude angle (rad) to a load, with the metrics it
+scored on its data, how it was obtained (a fit, or the paper's printed model) and provenance.
+Keys are named, never positional; coefficients are in descending powers of s; the file is
+written with a fixed key order so that the same model always gives the same bytes.
+
+Units: ``num``/``den`` describe G(s) in ``output.unit`` per ``input.unit`` (N/rad or
+N*m/rad) with s in rad/s; ``delay_s`` is in seconds; percentages end in ``_pct``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ident._files import write_text_atomic
+from ident.errors import IdentError, SchemaError
+from ident.models.transfer_function import TransferFunction
+
+SCHEMA_NAME = "ident.transfer_function"
+SCHEMA_VERSION = 1
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Signal(_Strict):
+    """A named signal and its unit."""
+
+    name: str = Field(min_length=1)
+    unit: str = Field(min_length=1)
+
+
+class Metrics(_Strict):
+    """Figures of merit on the model's data; see :mod:`ident.metrics` for the formulas."""
+
+    R_pct: float = Field(description="goodness of fit R, Appendix C (root form), on per-frequency complex means, %")
+    R_squared_form_pct: float = Field(description="R as printed, without the root, %")
+    r_sigma_pct: float = Field(description="magnitude dispersion r̄σ in the convention that reproduces Tables A6/A7, %")
+    r_sigma_printed_formula_pct: float = Field(description="r̄σ as the Appendix C formula is printed, %")
+    rel_err: float = Field(ge=0, description="‖G − Ĝ‖₂/‖G‖₂ over every data row")
+    rel_err_means: float = Field(ge=0, description="‖Ḡ − Ĝ‖₂/‖Ḡ‖₂ over the per-frequency complex means")
+    nonlinearity_floor: float = Field(ge=0, description="rel_err of the complex means themselves: no model does better")
+    n_rows: int = Field(ge=1)
+    n_frequencies: int = Field(ge=1)
+
+
+class Parameter(_Strict):
+    """One fitted parameter with its standard error (None where the covariance is unavailable)."""
+
+    name: str
+    value: float
+    stderr: float | None = None
+
+
+class FitInfo(_Strict):
+    """How a fitted model was obtained."""
+
+    method: str
+    num_order: int = Field(ge=0)
+    den_order: int = Field(ge=0)
+    settings: dict[str, Any]
+    success: bool
+    nfev: int = Field(ge=0)
+    message: str = ""
+    parameters: list[Parameter] = Field(default_factory=list)
+
+
+class PaperReference(_Strict):
+    """Where a model printed in the paper comes from and how its text was read."""
+
+    citation: str
+    table: str
+    extracted_text: str
+    restored_signs: str = Field(description="how the signs lost in extraction were restored")
+    printed_R_pct: float
+    printed_r_sigma_pct: float
+
+
+class Provenance(_Strict):
+    """What the numbers in this file were computed from."""
+
+    data_file: str
+    data_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    ident_version: str
+
+
+class ModelDocument(_Strict):
+    """A transfer-function model as stored in JSON (schema version 1)."""
+
+    schema_name: Literal["ident.transfer_function"] = Field(default=SCHEMA_NAME, alias="schema")
+    schema_version: Literal[1] = SCHEMA_VERSION
+    tank: str = Field(min_length=1)
+    channel: str = Field(min_length=1)
+    input: Signal
+    output: Signal
+    num: list[float] = Field(min_length=1, description="numerator, descending powers of s")
+    den: list[float] = Field(min_length=1, description="denominator, descending powers of s, monic")
+    delay_s: float = Field(ge=0, description="input delay τ in s: G(s) = e^{-τs} N(s)/D(s)")
+    metrics: Metrics
+    fit: FitInfo | None = None
+    reference: PaperReference | None = None
+    provenance: Provenance
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    @field_validator("num", "den")
+    @classmethod
+    def _finite(cls, values: list[float]) -> list[float]:
+        if not all(np.isfinite(values)):
+            raise ValueError("coefficients must be finite numbers")
+        return values
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ModelDocument:
+        if self.den[0] != 1.0:
+            raise ValueError("den must be monic (den[0] == 1)")
+        if self.fit is None and self.reference is None:
+            raise ValueError("a model needs a 'fit' or a 'reference' block saying where it comes from")
+        return self
+
+    @cached_property
+    def transfer_function(self) -> TransferFunction:
+        """The model as a :class:`TransferFunction`."""
+        return TransferFunction(self.num, self.den, self.delay_s)
+
+    def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        """Complex response at ``omega`` (rad/s), in ``output.unit`` per rad."""
+        return self.transfer_function.freqresp(omega)
+
+    def poles(self) -> NDArray[np.complex128]:
+        return self.transfer_function.poles()
+
+    def to_scipy(self) -> Any:
+        return self.transfer_function.to_scipy()
+
+    def to_control(self, pade_order: int | None = None) -> Any:
+        return self.transfer_function.to_control(pade_order)
+
+    def dumps(self) -> str:
+        """JSON text with a fixed key order and a final newline."""
+        return json.dumps(self.model_dump(mode="json", by_alias=True), indent=2, ensure_ascii=False) + "\n"
+
+
+def load_model(path: str | os.PathLike[str]) -> ModelDocument:
+    """Load and validate a model JSON file.
+
+    Raises
+    ------
+    SchemaError
+        naming the file and the offending field, for unreadable, corrupt or invalid JSON.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SchemaError(f"{source}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SchemaError(f"{source}, line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})") from None
+    return parse_model(raw, source)
+
+
+def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:
+    """Validate an already decoded JSON value as a :class:`ModelDocument`."""
+    if not isinstance(raw, dict):
+        raise SchemaError(f"{source}: a model must be a JSON object, got {type(raw).__name__}")
+    if raw.get("schema_version") not in (None, SCHEMA_VERSION):
+        raise SchemaError(f"{source}, field schema_version: {raw['schema_version']!r} is not supported (expected {SCHEMA_VERSION})")
+    try:
+        return ModelDocument.model_validate(raw)
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        field = ".".join(str(part) for part in error["loc"]) or "(document)"
+        raise SchemaError(f"{source}, field {field}: {error['msg']}") from None
+
+
+def save_model(document: ModelDocument, path: str | os.PathLike[str]) -> Path:
+    """Write a model document atomically (temporary file, then rename)."""
+    try:
+        return write_text_atomic(path, document.dumps())
+    except OSError as exc:
+        raise IdentError(f"{path}: cannot write ({exc.strerror or exc})") from None
+
+
+def json_schema() -> dict[str, Any]:
+    """The published JSON Schema of the model document."""
+    return ModelDocument.model_json_schema(by_alias=True)

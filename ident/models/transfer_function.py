@@ -1,0 +1,169 @@
+"""The transfer-function model: G(s) = e^{-τs} N(s)/D(s).
+
+Coefficients are float arrays in descending powers of s (the scipy.signal and MATLAB
+convention). ``den[0] == 1`` (monic) unless the model is a polynomial, where ``den == [1]``.
+The input is an attitude angle in rad; the output is a force (N) or a moment (N*m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ident.errors import ModelSpecError
+
+
+def _clean_part(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """One coefficient vector: 1-D, finite, real, leading zeros dropped (one zero is kept)."""
+    array = np.atleast_1d(np.asarray(values, dtype=float))
+    if array.ndim != 1 or array.size == 0:
+        raise ModelSpecError(f"{name} must be a non-empty 1-D list of coefficients")
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        raise ModelSpecError(f"{name}[{bad[0]}] is {array[bad[0]]}, not a finite number")
+    nonzero = np.flatnonzero(array)
+    return array[nonzero[0] :].copy() if nonzero.size else np.zeros(1)
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class TransferFunction:
+    """A SISO transfer function with an input delay.
+
+    Parameters
+    ----------
+    num, den
+        Numerator and denominator coefficients, descending powers of s. The denominator is
+        normalised to be monic.
+    delay_s
+        Input delay τ ≥ 0 in seconds: the model is :math:`e^{-\\tau s} N(s)/D(s)`.
+    """
+
+    num: NDArray[np.float64]
+    den: NDArray[np.float64]
+    delay_s: float = 0.0
+
+    def __init__(self, num: ArrayLike, den: ArrayLike = (1.0,), delay_s: float = 0.0) -> None:
+        numerator = _clean_part(num, "num")
+        denominator = _clean_part(den, "den")
+        if denominator[0] == 0.0:
+            raise ModelSpecError("den is all zeros")
+        if not np.isfinite(delay_s) or delay_s < 0:
+            raise ModelSpecError(f"delay_s must be a finite number >= 0, got {delay_s}")
+        scale = denominator[0]
+        object.__setattr__(self, "num", numerator / scale)
+        object.__setattr__(self, "den", denominator / scale)
+        object.__setattr__(self, "delay_s", float(delay_s))
+        self.num.setflags(write=False)
+        self.den.setflags(write=False)
+
+    @property
+    def num_order(self) -> int:
+        return self.num.size - 1
+
+    @property
+    def den_order(self) -> int:
+        return self.den.size - 1
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TransferFunction):
+            return NotImplemented
+        return (
+            np.array_equal(self.num, other.num)
+            and np.array_equal(self.den, other.den)
+            and self.delay_s == other.delay_s
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.num.tobytes(), self.den.tobytes(), self.delay_s))
+
+    def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        """Complex response :math:`G(j\\omega)` at frequencies ``omega`` (rad/s)."""
+        w = np.asarray(omega, dtype=float)
+        s = 1j * w
+        with np.errstate(all="ignore"):
+            rational = np.polyval(self.num, s) / np.polyval(self.den, s)
+        return rational * np.exp(-s * self.delay_s)
+
+    def poles(self) -> NDArray[np.complex128]:
+        """Roots of the denominator, sorted by natural frequency then imaginary part."""
+        return _sorted_roots(self.den)
+
+    def zeros(self) -> NDArray[np.complex128]:
+        """Roots of the numerator (finite zeros of the rational part)."""
+        return _sorted_roots(self.num)
+
+    def is_stable(self) -> bool:
+        """True if every pole lies strictly in the left half-plane."""
+        return bool(np.all(self.poles().real < 0))
+
+    def to_scipy(self) -> Any:
+        """The rational part as ``scipy.signal.TransferFunction``; the delay is not included.
+
+        scipy has no delay element; use :attr:`delay_s` alongside, or :meth:`to_control`
+        with a Padé approximation. scipy refuses improper models, so this raises for them.
+        """
+        from scipy import signal
+
+        if self.num_order > self.den_order:
+            raise ModelSpecError(
+                f"scipy.signal cannot represent an improper model (num order {self.num_order} > den order {self.den_order})"
+            )
+        return signal.TransferFunction(self.num, self.den)
+
+    def to_control(self, pade_order: int | None = None) -> Any:
+        """The model as a python-control ``TransferFunction``.
+
+        python-control has no delay element. With ``pade_order=None`` a model with a delay is
+        refused; otherwise the delay becomes a Padé approximation of that order
+        (``control.pade``), multiplied in series.
+        """
+        import control
+
+        rational = control.tf(self.num.tolist(), self.den.tolist())
+        if self.delay_s == 0.0:
+            return rational
+        if pade_order is None:
+            raise ModelSpecError(f"the model has a delay of {self.delay_s} s; give pade_order to approximate it")
+        num, den = control.pade(self.delay_s, pade_order)
+        return rational * control.tf(num, den)
+
+    def __str__(self) -> str:
+        return format_transfer_function(self)
+
+
+def _sorted_roots(coefficients: NDArray[np.float64]) -> NDArray[np.complex128]:
+    roots = np.roots(coefficients).astype(complex)
+    order = np.lexsort((roots.imag, np.abs(roots)))
+    return roots[order]
+
+
+def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int = 4) -> str:
+    """A polynomial as text, highest power first: ``1183 s^2 − 722.3``."""
+    coefficients = np.asarray(coefficients, dtype=float)
+    degree = coefficients.size - 1
+    parts: list[str] = []
+    for k, c in enumerate(coefficients):
+        power = degree - k
+        if c == 0 and coefficients.size > 1:
+            continue
+        magnitude = f"{abs(c):.{digits}g}"
+        if power > 0 and magnitude == "1":
+            magnitude = ""
+        term = magnitude + (f" {variable}" if power and magnitude else variable if power else "")
+        term += f"^{power}" if power > 1 else ""
+        sign = "−" if c < 0 else "+"
+        parts.append((("−" if c < 0 else "") + term) if not parts else f" {sign} {term}")
+    return "".join(parts) or "0"
+
+
+def format_transfer_function(model: TransferFunction, digits: int = 4) -> str:
+    """One-line text form, e.g. ``e^(−1 s)·(1.109e+04 s^3 + …)/(s^3 + …)``."""
+    text = format_polynomial(model.num, digits=digits)
+    if model.den_order > 0:
+        text = f"({text}) / ({format_polynomial(model.den, digits=digits)})"
+    if model.delay_s:
+        text = f"e^(−{model.delay_s:.{digits}g} s) · {text}"
+    return text

@@ -1,0 +1,66 @@
+"""Regenerate every output that ships with the project, from the paper's text alone.
+
+``ident rebuild`` writes, below the project root:
+
+* ``cfd_data/appendix_b.csv`` — Tables A2–A5 parsed from the extracted text;
+* ``fitted_models/paper/<tank>_<channel>.json`` — the paper's 12 models, signs restored;
+* ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``).
+
+The test suite rebuilds into a temporary folder and fails when the committed copies differ.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ident._files import write_text_atomic
+from ident.models.document import ModelDocument
+from ident.paper.appendix_b import parse_appendix_b
+from ident.pipeline import DataSource, fit_all, load_source, model_filename, paper_documents
+
+SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
+MODELS_DIR = Path("fitted_models")
+PAPER_MODELS_DIR = MODELS_DIR / "paper"
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, float):
+        return np.format_float_positional(value, trim="-")
+    return str(value)
+
+
+def appendix_b_csv_text() -> str:
+    """Tables A2–A5 as CSV text, numbers as the paper prints them (2.09, 230, −56.25)."""
+    table: pd.DataFrame = parse_appendix_b()
+    lines = [",".join(table.columns)]
+    lines += [",".join(_cell(v) for v in row) for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
+    """The paper's models and ours for every channel of ``source``, by relative output path."""
+    outputs: dict[Path, ModelDocument] = {}
+    for document in paper_documents(source):
+        outputs[PAPER_MODELS_DIR / model_filename(document.tank, document.channel)] = document
+    for document in fit_all(source):
+        outputs[MODELS_DIR / model_filename(document.tank, document.channel)] = document
+    return outputs
+
+
+def rebuild(root: str | os.PathLike[str] = ".") -> list[Path]:
+    """Write every shipped output below ``root``; returns the paths written.
+
+    Each file is written atomically; the models are all computed before the first is written.
+    """
+    root = Path(root)
+    data_path = write_text_atomic(root / SHIPPED_DATA, appendix_b_csv_text())
+    source = load_source(data_path, name=SHIPPED_DATA.as_posix())
+    outputs = model_outputs(source)
+    written = [data_path]
+    for relative, document in outputs.items():
+        written.append(write_text_atomic(root / relative, document.dumps()))
+    return written

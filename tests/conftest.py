@@ -1,0 +1,35 @@
+"""Shared fixtures: paths into the repository and the shipped data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ident.pipeline import DataSource, load_source
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED_DATA = ROOT / "cfd_data" / "appendix_b.csv"
+TEST_DATA = Path(__file__).resolve().parent / "data"
+
+# Printed in Tables A6/A7 of the paper: (tank, channel) -> (R %, r̄σ %). Typed in from the paper.
+PRINTED_R_AND_R_SIGMA = {
+    ("lox", "Fsx"): (86.6, 1.16),
+    ("lox", "Fsz"): (94.1, 0.89),
+    ("lox", "Msy"): (78.9, 1.81),
+    ("lox", "Fsy"): (93.8, 2.37),
+    ("lox", "Msx"): (93.7, 0.54),
+    ("lox", "Msz"): (96.1, 1.83),
+    ("kerosene", "Fsx"): (88.1, 1.55),
+    ("kerosene", "Fsz"): (88.1, 2.28),
+    ("kerosene", "Msy"): (75.4, 3.58),
+    ("kerosene", "Fsy"): (94.9, 1.61),
+    ("kerosene", "Msx"): (97.7, 0.50),
+    ("kerosene", "Msz"): (91.9, 1.57),
+}
+PAPER_CHANNELS = list(PRINTED_R_AND_R_SIGMA)
+
+
+@pytest.fixture(scope="session")
+def shipped_source() -> DataSource:
+    return load_source(SHIPPED_DATA, name="cfd_data/appendix_b.csv")
