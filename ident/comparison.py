@@ -72,9 +72,10 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
     lines = [header, "-" * len(header)]
     for r in records:
         p, o = r["paper"]["metrics"], r["ours"]["metrics"]
+        printed_R, printed_r_sigma = r["paper"]["printed_R_pct"], r["paper"]["printed_r_sigma_pct"]
         lines.append(
-            f"{r['tank']:9} {r['channel']:4} | {r['paper']['printed_R_pct']:9.1f} {p['R_pct']:8.1f} {o['R_pct']:7.1f} | "
-            f"{r['paper']['printed_r_sigma_pct']:10.2f} {p['r_sigma_pct']:8.2f} | "
+            f"{r['tank']:9} {r['channel']:4} | {printed_R:9.1f} {p['R_pct']:8.1f} {o['R_pct']:7.1f} | "
+            f"{printed_r_sigma:10.2f} {p['r_sigma_pct']:8.2f} | "
             f"{p['rel_err']:9.4f} {o['rel_err']:8.4f} {p['nonlinearity_floor']:6.3f} | "
             f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f}"
         )

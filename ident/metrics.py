@@ -28,9 +28,7 @@ def relative_error(measured: ArrayLike, predicted: ArrayLike) -> float:
     return float(np.linalg.norm(g - np.asarray(predicted, dtype=complex)) / np.linalg.norm(g))
 
 
-def goodness_of_fit(
-    measured: ArrayLike, predicted: ArrayLike, form: Literal["root", "squared"] = "root"
-) -> float:
+def goodness_of_fit(measured: ArrayLike, predicted: ArrayLike, form: Literal["root", "squared"] = "root") -> float:
     """Goodness of fit R of Appendix C, in percent.
 
     .. math:: R = \\left(1 - \\sqrt{\\frac{\\sum_{j=1}^k |Y_j - \\hat Y_j|^2}
@@ -121,6 +119,6 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
         "rel_err": relative_error(g, model.freqresp(omega)),
         "rel_err_means": relative_error(g_means, fitted_means),
         "nonlinearity_floor": nonlinearity_floor(omega, g),
-        "n_rows": int(len(rows)),
-        "n_frequencies": int(len(means)),
+        "n_rows": len(rows),
+        "n_frequencies": len(means),
     }

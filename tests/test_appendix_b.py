@@ -122,7 +122,9 @@ def test_every_zero_phase_can_vanish_from_the_text_and_is_restored(parsed: pd.Da
             text = lines.copy()
             text[index] = prefix + f"{omega:.2f}" + "".join(damaged)
             got = parse_table("\n".join(text), spec)
-            pd.testing.assert_frame_equal(got, expected, check_like=False, obj=f"{table} {line} without cell {2 * c + 1}")
+            pd.testing.assert_frame_equal(
+                got, expected, check_like=False, obj=f"{table} {line} without cell {2 * c + 1}"
+            )
             dropped += 1
     assert dropped == 80
 

@@ -18,9 +18,7 @@ DataOption = Annotated[
     Path,
     typer.Option("--data", help="Harmonic CSV in the Appendix-B format (see cfd_data/README.md).", show_default=True),
 ]
-ModelsOption = Annotated[
-    Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)
-]
+ModelsOption = Annotated[Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)]
 
 
 @contextmanager

@@ -81,7 +81,9 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
         for field in ("output_unit", "motion"):
             if group[field].nunique() > 1:
                 line = int(group.index[group[field] != group[field].iloc[0]][0]) + 2
-                raise DataError(f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(group[field]))}")
+                raise DataError(
+                    f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(group[field]))}"
+                )
     return data
 
 
@@ -113,7 +115,9 @@ def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<
     """The rows of one tank and channel, sorted by input amplitude then ω."""
     rows = data[(data["tank"] == tank) & (data["channel"] == channel)]
     if rows.empty:
-        available = ", ".join(f"{t}/{c}" for t, c in data[["tank", "channel"]].drop_duplicates().itertuples(index=False))
+        available = ", ".join(
+            f"{t}/{c}" for t, c in data[["tank", "channel"]].drop_duplicates().itertuples(index=False)
+        )
         raise DataError(f"{source}: no rows for tank {tank!r}, channel {channel!r}; the file holds {available}")
     return rows.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
 

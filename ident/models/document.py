@@ -176,7 +176,9 @@ def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:
     if not isinstance(raw, dict):
         raise SchemaError(f"{source}: a model must be a JSON object, got {type(raw).__name__}")
     if raw.get("schema_version") not in (None, SCHEMA_VERSION):
-        raise SchemaError(f"{source}, field schema_version: {raw['schema_version']!r} is not supported (expected {SCHEMA_VERSION})")
+        raise SchemaError(
+            f"{source}, field schema_version: {raw['schema_version']!r} is not supported (expected {SCHEMA_VERSION})"
+        )
     try:
         return ModelDocument.model_validate(raw)
     except ValidationError as exc:

@@ -109,7 +109,8 @@ class TransferFunction:
 
         if self.num_order > self.den_order:
             raise ModelSpecError(
-                f"scipy.signal cannot represent an improper model (num order {self.num_order} > den order {self.den_order})"
+                "scipy.signal cannot represent an improper model "
+                f"(num order {self.num_order} > den order {self.den_order})"
             )
         return signal.TransferFunction(self.num, self.den)
 

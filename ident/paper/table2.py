@@ -57,6 +57,8 @@ _ROW = re.compile(
     r"^(?P<motion>[θϕ]) (?P<label>F ?s ?[xyz]|M ?s ?[xyz]) G .*? s = (?P<formula>.+?) "
     r"(?P<R>\d+(?:\.\d+)?)%(?P<rs>\d+(?:\.\d+)?)%$"
 )
+
+
 @dataclass(frozen=True)
 class Term:
     """One printed term: magnitude, power of s, and how its sign reads in the text."""

@@ -1,0 +1,181 @@
+"""The command line: outputs, messages, exit codes, and no partial files on bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from ident._files import write_text_atomic
+from ident.cli.main import app
+from ident.data import COLUMNS
+
+from .conftest import ROOT, SHIPPED_DATA
+
+runner = CliRunner()
+
+
+def _run(*args: str):
+    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def _assert_clean_failure(result, *fragments: str) -> None:
+    assert result.exit_code == 1, result.output
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, result.stderr
+    assert result.stderr.rstrip().splitlines()[-1] == errors[0]
+    for fragment in fragments:
+        assert fragment in errors[0]
+    assert "Traceback" not in result.output
+
+
+def test_fit_one_channel_writes_json_and_prints_the_model(tmp_path: Path) -> None:
+    result = _run("fit", "--tank", "lox", "--channel", "Fsz", "--data", SHIPPED_DATA, "--out-dir", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert "G(s) = 1186 s^2" in result.stdout
+    assert "poles: none" in result.stdout
+    assert "R = 94.1 %" in result.stdout and "r̄σ = 0.90 %" in result.stdout
+    written = json.loads((tmp_path / "lox_Fsz.json").read_text())
+    assert written["fit"]["num_order"] == 2 and written["den"] == [1.0]
+    assert [p.name for p in tmp_path.iterdir()] == ["lox_Fsz.json"]
+
+
+def test_fit_prints_poles_with_frequency_and_damping(tmp_path: Path) -> None:
+    result = _run("fit", "--tank", "lox", "--channel", "Fsx", "--data", SHIPPED_DATA, "--out-dir", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert "± " in result.stdout and "ωn 1.8" in result.stdout and "ζ 0.26" in result.stdout
+
+
+def test_user_channels_are_free_text_and_need_orders(tmp_path: Path) -> None:
+    data = tmp_path / "mine.csv"
+    lines = [",".join(COLUMNS)]
+    for amplitude in (4, 8):
+        for omega, amp, phase in ((1.0, 10, -10), (2.0, 18, -25), (3.0, 22, -45), (4.0, 21, -70)):
+            lines.append(f"aft tank,pitch,{amplitude},{omega},Fz body,{amp * amplitude / 4},{phase},N,run-{amplitude}")
+    data.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    result = _run("fit", "--tank", "aft tank", "--channel", "Fz body", "--data", data, "--out-dir", out)
+    _assert_clean_failure(result, "not one of the paper's 12 channels", "--num-order and --den-order")
+    assert not out.exists()
+    result = _run(
+        "fit", "--tank", "aft tank", "--channel", "Fz body", "--data", data, "--out-dir", out,
+        "--num-order", "0", "--den-order", "1",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert (out / "aft_tank_Fz_body.json").is_file()
+
+
+def test_table_side_by_side_and_json() -> None:
+    result = _run("table", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models")
+    assert result.exit_code == 0, result.output
+    assert "lox       Msy" in result.stdout and "paper: e^(−1 s)" in result.stdout
+    assert "not reproduce" in result.stdout or "reproduced on the" in result.stdout
+    records = json.loads(_run("table", "--json", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models").stdout)
+    assert len(records) == 12
+    assert records[2]["paper"]["printed_R_pct"] == 78.9
+    assert set(records[0]["ours"]["metrics"]) >= {"R_pct", "r_sigma_pct", "rel_err"}
+
+
+def _bad_csv(tmp_path: Path, kind: str) -> Path:
+    lines = SHIPPED_DATA.read_text().splitlines()
+    fields = lines[5].split(",")
+    if kind == "malformed":
+        fields.append('"unclosed')
+    elif kind == "nan":
+        fields[COLUMNS.index("output_amplitude")] = "NaN"
+    elif kind == "negative frequency":
+        fields[COLUMNS.index("omega_rad_s")] = "-2.51"
+    lines[5] = ",".join(fields)
+    path = tmp_path / f"{kind.replace(' ', '_')}.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("kind", "fragments"),
+    [
+        ("malformed", ["malformed.csv", "not a readable CSV"]),
+        ("nan", ["nan.csv", "line 6", "field output_amplitude", "not a finite number"]),
+        ("negative frequency", ["negative_frequency.csv", "line 6", "field omega_rad_s", "greater than 0"]),
+    ],
+)
+def test_bad_data_fails_cleanly_and_leaves_good_files_alone(tmp_path: Path, kind: str, fragments) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    good = out / "lox_Fsx.json"
+    good.write_text((ROOT / "fitted_models" / "lox_Fsx.json").read_text())
+    before = good.read_bytes()
+    result = _run("fit", "--all", "--data", _bad_csv(tmp_path, kind), "--out-dir", out)
+    _assert_clean_failure(result, *fragments)
+    assert good.read_bytes() == before
+    assert sorted(p.name for p in out.iterdir()) == ["lox_Fsx.json"]
+
+
+def test_unknown_channel(tmp_path: Path) -> None:
+    result = _run("fit", "--tank", "lox", "--channel", "Fzz", "--data", SHIPPED_DATA, "--out-dir", tmp_path / "o")
+    _assert_clean_failure(result, "appendix_b.csv", "no rows for tank 'lox', channel 'Fzz'", "lox/Msy")
+    assert not (tmp_path / "o").exists()
+
+
+def test_too_few_points_for_the_model_order(tmp_path: Path) -> None:
+    result = _run(
+        "fit", "--tank", "lox", "--channel", "Msy", "--data", SHIPPED_DATA, "--out-dir", tmp_path / "o",
+        "--num-order", "6", "--den-order", "6",
+    )  # fmt: skip
+    _assert_clean_failure(result, "too few points for the model order", "6 frequencies determine at most 12")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--all", "--tank", "lox"], "either --all, or both --tank and --channel"),
+        (["--tank", "lox"], "both --tank and --channel"),
+        (["--tank", "lox", "--channel", "Fsz", "--delay", "soon"], "--delay must be 'auto', 'none' or a number"),
+        (["--tank", "lox", "--channel", "Fsz", "--delay", "-1"], "finite number of seconds >= 0"),
+        (["--tank", "lox", "--channel", "Fsz", "--num-order", "-1"], "num_order must be a whole number >= 0"),
+    ],
+)
+def test_bad_options(tmp_path: Path, args, fragment) -> None:
+    result = _run("fit", *args, "--data", SHIPPED_DATA, "--out-dir", tmp_path / "o")
+    _assert_clean_failure(result, fragment)
+    assert not (tmp_path / "o").exists()
+
+
+def test_corrupt_model_json(tmp_path: Path) -> None:
+    models = tmp_path / "models"
+    models.mkdir()
+    for path in (ROOT / "fitted_models").glob("*.json"):
+        (models / path.name).write_text(path.read_text())
+    (models / "lox_Msy.json").write_text('{"schema": "ident.transfer_function", "num": [1,')
+    result = _run("table", "--data", SHIPPED_DATA, "--models", models)
+    _assert_clean_failure(result, "lox_Msy.json, line 1", "not valid JSON")
+
+
+def test_model_fitted_on_other_data_is_refused(tmp_path: Path) -> None:
+    other = tmp_path / "other.csv"
+    other.write_text(SHIPPED_DATA.read_text().replace("lox,pitch,5,1.05,Fsx,230,", "lox,pitch,5,1.05,Fsx,231,"))
+    result = _run("table", "--data", other, "--models", ROOT / "fitted_models")
+    _assert_clean_failure(result, "lox_Fsx.json: fitted on data with sha256", "refit")
+
+
+def test_atomic_write_leaves_the_old_file_when_the_rename_fails(tmp_path: Path, monkeypatch) -> None:
+    target = tmp_path / "model.json"
+    target.write_text("good")
+
+    def fail(*_args, **_kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        write_text_atomic(target, "bad")
+    assert target.read_text() == "good"
+    assert [p.name for p in tmp_path.iterdir()] == ["model.json"]
+
+
+def test_version() -> None:
+    result = _run("--version")
+    assert result.exit_code == 0 and result.stdout.startswith("ident ")

@@ -1,0 +1,126 @@
+"""The transfer-function model and its JSON document."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+from scipy import signal
+
+from ident.errors import ModelSpecError, SchemaError
+from ident.models import TransferFunction, format_transfer_function, json_schema, load_model, save_model
+from ident.models.document import parse_model
+
+from .conftest import ROOT
+
+EXAMPLE = ROOT / "fitted_models" / "paper" / "lox_Msy.json"
+
+
+def test_freqresp_matches_scipy_and_python_control() -> None:
+    model = TransferFunction([2.0, -1.0, 5.0], [2.0, 1.6, 8.0, 3.0])  # normalised to monic
+    assert model.den[0] == 1.0 and model.num[0] == 1.0
+    omega = np.geomspace(0.1, 10, 25)
+    _, h = signal.freqs(model.num, model.den, worN=omega)
+    np.testing.assert_allclose(model.freqresp(omega), h, rtol=1e-12)
+    np.testing.assert_allclose(model.to_control()(1j * omega), h, rtol=1e-12)
+    _, h_scipy = signal.freqresp(model.to_scipy(), omega)
+    np.testing.assert_allclose(h_scipy, h, rtol=1e-12)
+
+
+def test_delay_and_pade() -> None:
+    model = TransferFunction([1.0], [1.0, 1.0], delay_s=0.5)
+    omega = np.array([0.5, 1.0, 2.0])
+    expected = np.exp(-0.5j * omega) / (1j * omega + 1)
+    np.testing.assert_allclose(model.freqresp(omega), expected, rtol=1e-14)
+    with pytest.raises(ModelSpecError, match="pade_order"):
+        model.to_control()
+    approx = model.to_control(pade_order=6)(1j * omega)
+    np.testing.assert_allclose(approx, expected, rtol=1e-6)
+
+
+def test_improper_model_is_evaluated_and_refused_by_scipy() -> None:
+    model = TransferFunction([1183.0, 0.0, -722.3])
+    assert model.freqresp([1.0])[0] == pytest.approx(-1183.0 - 722.3)
+    assert model.poles().size == 0
+    np.testing.assert_allclose(model.zeros(), [-np.sqrt(722.3 / 1183), np.sqrt(722.3 / 1183)])
+    with pytest.raises(ModelSpecError, match="improper"):
+        model.to_scipy()
+
+
+@pytest.mark.parametrize(
+    ("num", "den", "delay", "message"),
+    [
+        ([1.0, np.nan], [1.0], 0.0, r"num\[1\] is nan"),
+        ([1.0], [0.0, 0.0], 0.0, "den is all zeros"),
+        ([1.0], [1.0, 1.0], -0.1, "delay_s must be"),
+        ([], [1.0], 0.0, "non-empty"),
+    ],
+)
+def test_bad_coefficients_are_refused(num, den, delay, message) -> None:
+    with pytest.raises(ModelSpecError, match=message):
+        TransferFunction(num, den, delay)
+
+
+def test_formatting_uses_real_minus_signs() -> None:
+    assert format_transfer_function(TransferFunction([1183.0, 0.0, -722.3])) == "1183 s^2 − 722.3"
+    text = format_transfer_function(TransferFunction([-577.0, -1931.0], [1.0, 3.519], 0.5))
+    assert text == "e^(−0.5 s) · (−577 s − 1931) / (s + 3.519)"
+
+
+def test_json_round_trip(tmp_path: Path) -> None:
+    document = load_model(EXAMPLE)
+    path = save_model(document, tmp_path / "copy.json")
+    again = load_model(path)
+    assert again == document
+    assert path.read_text() == EXAMPLE.read_text()
+    assert list(json.loads(path.read_text())) == [
+        "schema", "schema_version", "tank", "channel", "input", "output", "num", "den", "delay_s",
+        "metrics", "fit", "reference", "provenance",
+    ]  # fmt: skip
+
+
+def test_document_delegates_to_the_model() -> None:
+    document = load_model(EXAMPLE)
+    assert document.delay_s == 1.0
+    np.testing.assert_allclose(document.freqresp([1.0]), document.transfer_function.freqresp([1.0]))
+    assert np.all(document.poles().real < 0)
+    assert isinstance(document.to_control(pade_order=4), control.TransferFunction)
+
+
+def _mutated(change) -> dict:
+    raw = json.loads(EXAMPLE.read_text())
+    change(raw)
+    return raw
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d.pop("num"), r"field num: Field required"),
+        (lambda d: d.update(schema_version=2), r"field schema_version: 2 is not supported"),
+        (lambda d: d.update(den=[2.0, 1.0]), r"den must be monic"),
+        (lambda d: d.update(delay_s=-1), r"field delay_s"),
+        (lambda d: d.update(colour="red"), r"field colour: Extra inputs are not permitted"),
+        (lambda d: d["provenance"].update(data_sha256="abc"), r"field provenance.data_sha256"),
+        (lambda d: d.update(reference=None), r"needs a 'fit' or a 'reference'"),
+    ],
+)
+def test_invalid_documents_are_refused(change, message) -> None:
+    with pytest.raises(SchemaError, match=message):
+        parse_model(_mutated(change), "model.json")
+
+
+def test_corrupt_json_names_file_line_and_column(tmp_path: Path) -> None:
+    path = tmp_path / "broken.json"
+    path.write_text('{\n  "schema": "ident.transfer_function",\n  "num": [1, 2,\n')
+    with pytest.raises(SchemaError, match=r"broken.json, line \d+, column \d+: not valid JSON"):
+        load_model(path)
+
+
+def test_json_schema_is_published() -> None:
+    schema = json_schema()
+    assert schema["title"] == "ModelDocument"
+    assert {"num", "den", "delay_s", "metrics", "provenance"} <= set(schema["properties"])
