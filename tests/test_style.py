@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 
@@ -10,8 +9,8 @@ from .conftest import ROOT
 
 
 def _ruff(*args: str) -> subprocess.CompletedProcess[str]:
-    command = [shutil.which("ruff") or sys.executable, *([] if shutil.which("ruff") else ["-m", "ruff"]), *args]
-    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
+    # the ruff of this environment (the test extra), not whichever one is on PATH
+    return subprocess.run([sys.executable, "-m", "ruff", *args], cwd=ROOT, capture_output=True, text=True, check=False)
 
 
 def test_ruff_lint() -> None:
