@@ -40,10 +40,14 @@ def goodness_of_fit(measured: ArrayLike, predicted: ArrayLike, form: Literal["ro
     own models reproduce its printed R on the six pitch channels within 1.2 points; neither
     form reproduces the printed R of the roll channels, which the paper probably computed on
     CFD time histories that it does not publish. R can be negative for data that barely vary
-    with frequency (a pure gain): the denominator is then small.
+    with frequency (a pure gain): the denominator is then small. It is NaN for data that do not
+    vary at all (a single frequency).
     """
     y = np.asarray(measured, dtype=complex)
-    ratio = np.sum(np.abs(y - np.asarray(predicted, dtype=complex)) ** 2) / np.sum(np.abs(y - y.mean()) ** 2)
+    spread = np.sum(np.abs(y - y.mean()) ** 2)
+    if spread == 0:
+        return float("nan")
+    ratio = np.sum(np.abs(y - np.asarray(predicted, dtype=complex)) ** 2) / spread
     if form == "root":
         return float(100.0 * (1.0 - np.sqrt(ratio)))
     if form == "squared":
@@ -100,10 +104,15 @@ def nonlinearity_floor(omega: ArrayLike, response: ArrayLike) -> float:
     return relative_error(g, means)
 
 
-def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, float | int]:
+def _defined(value: float) -> float | None:
+    return None if np.isnan(value) else value
+
+
+def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, float | int | None]:
     """Every figure of merit of ``model`` on the rows of one channel.
 
-    Keys match :class:`ident.models.document.Metrics`.
+    Keys match :class:`ident.models.document.Metrics`; a figure that the data cannot define
+    (R with one frequency, r̄σ with one amplitude) is None.
     """
     omega = rows["omega_rad_s"].to_numpy(float)
     g = complex_response(rows)
@@ -112,10 +121,10 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     g_means = means["G"].to_numpy(complex)
     fitted_means = model.freqresp(w_means)
     return {
-        "R_pct": goodness_of_fit(g_means, fitted_means, "root"),
-        "R_squared_form_pct": goodness_of_fit(g_means, fitted_means, "squared"),
-        "r_sigma_pct": magnitude_dispersion(omega, g, "paper"),
-        "r_sigma_printed_formula_pct": magnitude_dispersion(omega, g, "printed"),
+        "R_pct": _defined(goodness_of_fit(g_means, fitted_means, "root")),
+        "R_squared_form_pct": _defined(goodness_of_fit(g_means, fitted_means, "squared")),
+        "r_sigma_pct": _defined(magnitude_dispersion(omega, g, "paper")),
+        "r_sigma_printed_formula_pct": _defined(magnitude_dispersion(omega, g, "printed")),
         "rel_err": relative_error(g, model.freqresp(omega)),
         "rel_err_means": relative_error(g_means, fitted_means),
         "nonlinearity_floor": nonlinearity_floor(omega, g),

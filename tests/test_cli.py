@@ -68,6 +68,22 @@ def test_user_channels_are_free_text_and_need_orders(tmp_path: Path) -> None:
     assert (out / "aft_tank_Fz_body.json").is_file()
 
 
+def test_single_amplitude_data_gives_valid_json_without_r_sigma(tmp_path: Path) -> None:
+    data = tmp_path / "one_amplitude.csv"
+    rows = [",".join(COLUMNS)] + [f"t,roll,10,{w},C,{50 + 10 * w},0,N*m,x" for w in (1.0, 2.0, 3.0)]
+    data.write_text("\n".join(rows) + "\n")
+    result = _run("fit", "--tank", "t", "--channel", "C", "--num-order", "0", "--den-order", "0", "--data", data,
+                  "--out-dir", tmp_path)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "r̄σ = n/a" in result.stdout
+
+    def no_nan(token: str) -> None:
+        raise AssertionError(f"invalid JSON constant {token}")
+
+    document = json.loads((tmp_path / "t_C.json").read_text(), parse_constant=no_nan)
+    assert document["metrics"]["r_sigma_pct"] is None
+
+
 def test_table_side_by_side_and_json() -> None:
     result = _run("table", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models")
     assert result.exit_code == 0, result.output

@@ -32,6 +32,10 @@ def describe_poles(poles: np.ndarray) -> str:
     return "; ".join(parts)
 
 
+def _percent(value: float | None, digits: int) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f} %"
+
+
 def summary(document: ModelDocument) -> str:
     m = document.metrics
     model = document.transfer_function
@@ -40,7 +44,7 @@ def summary(document: ModelDocument) -> str:
             f"{document.tank}/{document.channel}  [{document.output.unit}/{document.input.unit}]",
             f"  G(s) = {format_transfer_function(model)}",
             f"  poles: {describe_poles(model.poles())}",
-            f"  R = {m.R_pct:.1f} %   r̄σ = {m.r_sigma_pct:.2f} %   "
+            f"  R = {_percent(m.R_pct, 1)}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
             f"rel. error = {m.rel_err:.4f} (all rows; floor {m.nonlinearity_floor:.4f})",
         ]
     )

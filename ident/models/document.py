@@ -43,10 +43,16 @@ class Signal(_Strict):
 class Metrics(_Strict):
     """Figures of merit on the model's data; see :mod:`ident.metrics` for the formulas."""
 
-    R_pct: float = Field(description="goodness of fit R, Appendix C (root form), on per-frequency complex means, %")
-    R_squared_form_pct: float = Field(description="R as printed, without the root, %")
-    r_sigma_pct: float = Field(description="magnitude dispersion r̄σ in the convention that reproduces Tables A6/A7, %")
-    r_sigma_printed_formula_pct: float = Field(description="r̄σ as the Appendix C formula is printed, %")
+    R_pct: float | None = Field(
+        description="goodness of fit R, Appendix C (root form), on per-frequency complex means, %; "
+        "None with a single frequency"
+    )
+    R_squared_form_pct: float | None = Field(description="R as printed, without the root, %")
+    r_sigma_pct: float | None = Field(
+        description="magnitude dispersion r̄σ in the convention that reproduces Tables A6/A7, %; "
+        "None without repeated amplitudes"
+    )
+    r_sigma_printed_formula_pct: float | None = Field(description="r̄σ as the Appendix C formula is printed, %")
     rel_err: float = Field(ge=0, description="‖G − Ĝ‖₂/‖G‖₂ over every data row")
     rel_err_means: float = Field(ge=0, description="‖Ḡ − Ĝ‖₂/‖Ḡ‖₂ over the per-frequency complex means")
     nonlinearity_floor: float = Field(ge=0, description="rel_err of the complex means themselves: no model does better")
@@ -148,7 +154,8 @@ class ModelDocument(_Strict):
 
     def dumps(self) -> str:
         """JSON text with a fixed key order and a final newline."""
-        return json.dumps(self.model_dump(mode="json", by_alias=True), indent=2, ensure_ascii=False) + "\n"
+        data = self.model_dump(mode="json", by_alias=True)
+        return json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def load_model(path: str | os.PathLike[str]) -> ModelDocument:
