@@ -7,7 +7,7 @@ Public API::
 
 from ident.data import complex_response, frequency_means, load_harmonic_csv, select_channel
 from ident.errors import ConvergenceWarning, DataError, FitError, IdentError, ModelSpecError, SchemaError
-from ident.fit import FitResult, SearchSettings, Structure, fit_rational, levy, sanathanan_koerner
+from ident.fit import FitOptions, FitResult, Structure, fit_rational, levy, sanathanan_koerner
 from ident.models import ModelDocument, TransferFunction, load_model, save_model
 from ident.pipeline import fit_channel, load_source, paper_documents
 from ident.version import __version__
@@ -16,12 +16,12 @@ __all__ = [
     "ConvergenceWarning",
     "DataError",
     "FitError",
+    "FitOptions",
     "FitResult",
     "IdentError",
     "ModelDocument",
     "ModelSpecError",
     "SchemaError",
-    "SearchSettings",
     "Structure",
     "TransferFunction",
     "__version__",

@@ -120,14 +120,17 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     w_means = means["omega_rad_s"].to_numpy(float)
     g_means = means["G"].to_numpy(complex)
     fitted_means = model.freqresp(w_means)
+    error = relative_error(g, model.freqresp(omega))
+    floor = nonlinearity_floor(omega, g)
     return {
         "R_pct": _defined(goodness_of_fit(g_means, fitted_means, "root")),
         "R_squared_form_pct": _defined(goodness_of_fit(g_means, fitted_means, "squared")),
         "r_sigma_pct": _defined(magnitude_dispersion(omega, g, "paper")),
         "r_sigma_printed_formula_pct": _defined(magnitude_dispersion(omega, g, "printed")),
-        "rel_err": relative_error(g, model.freqresp(omega)),
+        "rel_err": error,
         "rel_err_means": relative_error(g_means, fitted_means),
-        "nonlinearity_floor": nonlinearity_floor(omega, g),
+        "nonlinearity_floor": floor,
+        "rel_err_over_floor": error / floor if floor > 0 else None,
         "n_rows": len(rows),
         "n_frequencies": len(means),
     }

@@ -4,20 +4,29 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path, PurePath
+from typing import Literal
 
+import numpy as np
 import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
-from ident.fit.optimize import FitResult, SearchSettings, fit_rational
-from ident.fit.structure import Structure, resolve_structure, table2_preset
+from ident.fit.optimize import FitOptions, FitResult, fit_rational
+from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
+from ident.fit.structure import NONE, Structure, resolve_structure, table2_preset
+from ident.fit.weighting import Weighting, row_weights
 from ident.metrics import channel_metrics
 from ident.models.document import (
+    Candidate,
+    ConfidenceBand,
+    Correlation,
+    DelaySearch,
     FitInfo,
     Metrics,
     ModelDocument,
+    OrderSelection,
     PaperReference,
     Parameter,
     Provenance,
@@ -28,8 +37,7 @@ from ident.paper.table2 import CITATION, PaperFormula, paper_formulas
 from ident.version import __version__
 
 INPUT_NAME = {"pitch": "theta", "roll": "phi", "yaw": "psi"}
-FIT_METHOD = "sk-start+varpro-multistart+lmfit"
-WEIGHTING = "none: complex output error over every row (equivalently, over per-frequency complex means)"
+STABILITY = "enforced: denominator parametrised as positive quadratic and linear factors"
 
 
 @dataclass(frozen=True)
@@ -97,55 +105,133 @@ def _document(
     )
 
 
-def _fit_info(result: FitResult, preset_used: bool) -> FitInfo:
+@dataclass(frozen=True)
+class FitSettings:
+    """Everything ``ident fit`` lets a user choose, with the library's defaults.
+
+    ``num_order``/``den_order``/``delay`` of None take the ``table2`` preset; an order of
+    ``"auto"`` is chosen by :mod:`ident.fit.selection`.
+    """
+
+    num_order: int | Literal["auto"] | None = None
+    den_order: int | Literal["auto"] | None = None
+    delay: str | float | None = None
+    weighting: Weighting = "unweighted"
+    user_weights: dict[float, float] | None = None
+    options: FitOptions = field(default_factory=FitOptions)
+
+
+CONFIDENCE = 0.95
+_Z = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def _band_block(result: FitResult) -> ConfidenceBand | None:
+    band = result.band
+    if band is None:
+        return None
+    return ConfidenceBand(
+        confidence=CONFIDENCE,
+        omega_rad_s=band.omega.tolist(),
+        magnitude=band.magnitude.tolist(),
+        magnitude_lower=np.maximum(band.magnitude - _Z * band.magnitude_stderr, 0.0).tolist(),
+        magnitude_upper=(band.magnitude + _Z * band.magnitude_stderr).tolist(),
+        phase_deg=band.phase_deg.tolist(),
+        phase_lower_deg=(band.phase_deg - _Z * band.phase_stderr_deg).tolist(),
+        phase_upper_deg=(band.phase_deg + _Z * band.phase_stderr_deg).tolist(),
+    )
+
+
+def fit_info(result: FitResult, settings: FitSettings, preset_used: bool) -> FitInfo:
+    """The ``fit`` block of a document: method, structure, settings, parameters, uncertainty."""
     structure = result.structure
-    settings = {
-        "preset": "table2" if preset_used else "user",
-        "delay": structure.delay,
-        "weighting": WEIGHTING,
-        "stability": "enforced: denominator parametrised as positive quadratic and linear factors",
-        "delay_search_range_s": [0.0, result.max_delay_s] if structure.delay_is_free else None,
-        **result.settings.as_dict(),
-        "starts": result.starts,
-    }
+    names = [p.name for p in result.parameters]
+    correlation = None
+    if result.correlation is not None:
+        correlation = Correlation(names=names, matrix=result.correlation.tolist())
+    delay_search = None
+    if result.delay_grid_s is not None:
+        grid = result.delay_grid_s
+        delay_search = DelaySearch(range_s=[float(grid[0]), float(grid[-1])], grid_points=int(grid.size))
     return FitInfo(
-        method=FIT_METHOD,
+        method=result.options.method,
+        refined=result.options.refine,
+        weighting=settings.weighting,
         num_order=structure.num_order,
         den_order=structure.den_order,
-        settings=settings,
+        settings={
+            "preset": "table2" if preset_used else "user",
+            "delay": structure.delay,
+            "stability": "allowed unstable" if result.options.allow_unstable else STABILITY,
+            **result.options.as_dict(),
+            "starts": result.starts,
+        },
         success=result.success,
         nfev=result.nfev,
         message=result.message,
         parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in result.parameters],
+        correlation=correlation,
+        confidence_band=_band_block(result),
+        delay_search=delay_search,
+        warnings=list(result.warnings),
     )
 
 
-def fit_channel(
-    source: DataSource,
-    tank: str,
-    channel: str,
-    num_order: int | None = None,
-    den_order: int | None = None,
-    delay: str | float | None = None,
-    settings: SearchSettings | None = None,
-) -> ModelDocument:
+def _weights(rows: pd.DataFrame, settings: FitSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    omega = rows["omega_rad_s"].to_numpy(float)
+    response = complex_response(rows)
+    return omega, response, row_weights(omega, response, settings.weighting, settings.user_weights)
+
+
+def fit_rows(rows: pd.DataFrame, structure: Structure, settings: FitSettings) -> FitResult:
+    """Fit one channel's rows with the weighting and options of ``settings``."""
+    omega, response, weights = _weights(rows, settings)
+    return fit_rational(omega, response, structure, settings.options, weights)
+
+
+def _order_selection(scores: list[CandidateScore], chosen: Structure) -> OrderSelection:
+    candidates = [
+        Candidate(
+            num_order=c.structure.num_order,
+            den_order=c.structure.den_order,
+            n_parameters=c.n_parameters,
+            rel_err=c.rel_err,
+            aicc=c.aicc,
+            bic=c.bic,
+            cv_rel_err=c.cv_rel_err,
+        )
+        for c in scores
+    ]
+    return OrderSelection(rule=RULE, candidates=candidates, chosen=[chosen.num_order, chosen.den_order])
+
+
+def _fixed(value: int | str | None) -> int | None:
+    return None if value == "auto" else value  # type: ignore[return-value]
+
+
+def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettings | None = None) -> ModelDocument:
     """Fit one channel of ``source``; orders and delay default to the ``table2`` preset."""
+    settings = settings or FitSettings()
     rows = source.rows(tank, channel)
-    structure: Structure = resolve_structure(tank, channel, num_order, den_order, delay)
-    preset_used = table2_preset().get((tank, channel)) == structure
-    result = fit_rational(rows["omega_rad_s"].to_numpy(float), complex_response(rows), structure, settings)
-    return _document(result.model, source, tank, channel, fit=_fit_info(result, preset_used))
+    if "auto" in (settings.num_order, settings.den_order):
+        preset = table2_preset().get((tank, channel))
+        delay = settings.delay if settings.delay is not None else (preset.delay if preset else NONE)
+        candidates = candidate_structures(
+            int(rows["omega_rad_s"].nunique()), _fixed(settings.num_order), _fixed(settings.den_order), delay
+        )
+        omega, response, weights = _weights(rows, settings)
+        result, scores = select_structure(omega, response, candidates, settings.options, weights)
+        info = fit_info(result, settings, preset_used=False)
+        info = info.model_copy(update={"order_selection": _order_selection(scores, result.structure)})
+    else:
+        structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
+        result = fit_rows(rows, structure, settings)
+        info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
+    return _document(result.model, source, tank, channel, fit=info)
 
 
-def fit_all(
-    source: DataSource,
-    num_order: int | None = None,
-    den_order: int | None = None,
-    delay: str | float | None = None,
-    settings: SearchSettings | None = None,
-) -> list[ModelDocument]:
+def fit_all(source: DataSource, settings: FitSettings | None = None) -> list[ModelDocument]:
     """Fit every channel of ``source``, in file order; nothing is written."""
-    return [fit_channel(source, t, c, num_order, den_order, delay, settings) for t, c in source.channels()]
+    return [fit_channel(source, t, c, settings) for t, c in source.channels()]
 
 
 def paper_model(formula: PaperFormula) -> TransferFunction:

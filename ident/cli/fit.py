@@ -11,10 +11,12 @@ import typer
 from ident._files import write_text_atomic
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error
 from ident.errors import ModelSpecError
+from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
+from ident.fit.weighting import WEIGHTINGS, load_user_weights
 from ident.models.document import ModelDocument
 from ident.models.transfer_function import format_transfer_function
-from ident.pipeline import fit_channel, load_source, output_path
+from ident.pipeline import FitSettings, fit_channel, load_source, output_path
 
 
 def describe_poles(poles: np.ndarray) -> str:
@@ -36,18 +38,61 @@ def _percent(value: float | None, digits: int) -> str:
     return "n/a" if value is None else f"{value:.{digits}f} %"
 
 
+def _delay_line(document: ModelDocument) -> str | None:
+    fit = document.fit
+    if fit is None or fit.delay_search is None:
+        return None
+    stderr = next((p.stderr for p in fit.parameters if p.name == "delay_s"), None)
+    low, high = fit.delay_search.range_s
+    spread = "" if stderr is None else f" ± {stderr:.3g}"
+    searched = f"searched {low:g}–{high:.3g} s on {fit.delay_search.grid_points} grid points, then refined"
+    return f"  delay τ = {document.delay_s:.4g}{spread} s ({searched})"
+
+
+def _candidate_table(document: ModelDocument) -> list[str]:
+    selection = document.fit.order_selection if document.fit else None
+    if selection is None:
+        return []
+    lines = ["  order selection (" + selection.rule + "):", "    num den  k   rel_err    AICc      BIC   CV_err"]
+    for c in selection.candidates:
+        mark = " <" if [c.num_order, c.den_order] == selection.chosen else ""
+        aicc = "    n/a" if c.aicc is None else f"{c.aicc:8.1f}"
+        cv = "   n/a" if c.cv_rel_err is None else f"{c.cv_rel_err:7.4f}"
+        lines.append(
+            f"    {c.num_order:3d} {c.den_order:3d} {c.n_parameters:2d} {c.rel_err:9.4f} {aicc} {c.bic:8.1f} {cv}{mark}"
+        )
+    return lines
+
+
 def summary(document: ModelDocument) -> str:
     m = document.metrics
     model = document.transfer_function
-    return "\n".join(
-        [
-            f"{document.tank}/{document.channel}  [{document.output.unit}/{document.input.unit}]",
-            f"  G(s) = {format_transfer_function(model)}",
-            f"  poles: {describe_poles(model.poles())}",
-            f"  R = {_percent(m.R_pct, 1)}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
-            f"rel. error = {m.rel_err:.4f} (all rows; floor {m.nonlinearity_floor:.4f})",
-        ]
+    lines = [
+        f"{document.tank}/{document.channel}  [{document.output.unit}/{document.input.unit}]",
+        *_candidate_table(document),
+        f"  G(s) = {format_transfer_function(model)}",
+        f"  poles: {describe_poles(model.poles())}",
+    ]
+    delay = _delay_line(document)
+    if delay:
+        lines.append(delay)
+    floor = "" if m.rel_err_over_floor is None else f", {m.rel_err_over_floor:.3f}× the floor"
+    lines.append(
+        f"  R = {_percent(m.R_pct, 1)}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
+        f"rel. error = {m.rel_err:.4f} (all rows; floor {m.nonlinearity_floor:.4f}{floor})"
     )
+    for warning in document.fit.warnings if document.fit else []:
+        lines.append(f"  warning: {warning}")
+    return "\n".join(lines)
+
+
+def _order(text: str | None, name: str) -> int | str | None:
+    if text is None or text.strip().lower() == "auto":
+        return None if text is None else "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise ModelSpecError(f"{name} must be a whole number or 'auto', got {text!r}") from None
 
 
 def fit(
@@ -56,10 +101,26 @@ def fit(
     all_channels: Annotated[bool, typer.Option("--all", help="Fit every channel in the data file.")] = False,
     data: DataOption = DEFAULT_DATA,
     out_dir: Annotated[Path, typer.Option(help="Folder for the JSON models.")] = DEFAULT_MODELS,
-    num_order: Annotated[int | None, typer.Option(help="Numerator order (overrides the table2 preset).")] = None,
-    den_order: Annotated[int | None, typer.Option(help="Denominator order (overrides the table2 preset).")] = None,
+    num_order: Annotated[
+        str | None, typer.Option(help="Numerator order, or 'auto' (overrides the table2 preset).")
+    ] = None,
+    den_order: Annotated[
+        str | None, typer.Option(help="Denominator order, or 'auto' (overrides the table2 preset).")
+    ] = None,
     delay: Annotated[
         str | None, typer.Option(help="'auto' (fit τ ≥ 0), 'none', or seconds; default: the preset's.")
+    ] = None,
+    method: Annotated[str, typer.Option(help="Linear start: levy, sk or vf.")] = "sk",
+    no_refine: Annotated[bool, typer.Option("--no-refine", help="Keep the linear start; no lmfit refinement.")] = False,
+    weighting: Annotated[
+        str, typer.Option(help="unweighted, relative, inverse-variance or user (with --weights).")
+    ] = "unweighted",
+    weights: Annotated[
+        Path | None, typer.Option(help="CSV with columns omega_rad_s and weight, for --weighting user.")
+    ] = None,
+    allow_unstable: Annotated[bool, typer.Option("--allow-unstable", help="Do not enforce stable poles.")] = False,
+    max_delay: Annotated[
+        float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")
     ] = None,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
@@ -68,13 +129,29 @@ def fit(
             raise ModelSpecError("give either --all, or both --tank and --channel")
         if not all_channels and (tank is None or channel is None):
             raise ModelSpecError("give both --tank and --channel (or --all)")
-        delay_value = None if delay is None else parse_delay(delay)
+        if weighting not in WEIGHTINGS:
+            raise ModelSpecError(f"--weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
+        if (weights is not None) != (weighting == "user"):
+            raise ModelSpecError("--weights FILE goes with --weighting user, and only with it")
+        settings = FitSettings(
+            num_order=_order(num_order, "--num-order"),
+            den_order=_order(den_order, "--den-order"),
+            delay=None if delay is None else parse_delay(delay),
+            weighting=weighting,  # type: ignore[arg-type]
+            user_weights=None if weights is None else load_user_weights(weights),
+            options=FitOptions(
+                method=method,  # type: ignore[arg-type]
+                refine=not no_refine,
+                allow_unstable=allow_unstable,
+                max_delay_s=max_delay,
+            ),
+        )
         source = load_source(data)
         targets = source.channels() if all_channels else [(tank, channel)]
         documents = []
         for t, c in targets:
             typer.echo(f"fitting {t}/{c} …", err=True)
-            documents.append(fit_channel(source, t, c, num_order, den_order, delay_value))
+            documents.append(fit_channel(source, t, c, settings))
         for document in documents:
             path = output_path(out_dir, document)
             try:

@@ -1,13 +1,13 @@
 """Fitting transfer functions to harmonic data."""
 
 from ident.fit.linear import levy, sanathanan_koerner
-from ident.fit.optimize import FitResult, FittedParameter, SearchSettings, default_max_delay, fit_rational
+from ident.fit.optimize import FitOptions, FitResult, FittedParameter, default_max_delay, fit_rational
 from ident.fit.structure import Structure, parse_delay, resolve_structure, table2_preset
 
 __all__ = [
+    "FitOptions",
     "FitResult",
     "FittedParameter",
-    "SearchSettings",
     "Structure",
     "default_max_delay",
     "fit_rational",

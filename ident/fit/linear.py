@@ -77,18 +77,21 @@ def sanathanan_koerner(
     den_order: int,
     iterations: int = 30,
     tolerance: float = 1e-10,
+    weights: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Sanathanan–Koerner iteration started from Levy's fit.
 
-    Returns ``(num, den, iterations_used)``. Stops when the denominator changes by less than
+    ``weights`` (shape (N,)) multiply the SK weights :math:`1/|D_{k-1}|`. Returns
+    ``(num, den, iterations_used)``. Stops when the denominator changes by less than
     ``tolerance`` (relative, 2-norm) between iterations.
     """
     s = 1j * np.asarray(omega, dtype=float)
-    num, den = levy(omega, response, num_order, den_order)
+    user = np.ones(s.size) if weights is None else np.asarray(weights, dtype=float)
+    num, den = levy(omega, response, num_order, den_order, user)
     for iteration in range(1, iterations + 1):
         magnitude = np.abs(np.polyval(den, s))
-        weights = 1.0 / np.maximum(magnitude, 1e-12 * magnitude.max(initial=1.0))
-        new_num, new_den = levy(omega, response, num_order, den_order, weights)
+        sk_weights = user / np.maximum(magnitude, 1e-12 * magnitude.max(initial=1.0))
+        new_num, new_den = levy(omega, response, num_order, den_order, sk_weights)
         change = np.linalg.norm(new_den - den) / np.linalg.norm(new_den)
         num, den = new_num, new_den
         if change < tolerance:

@@ -1,33 +1,39 @@
-"""Output-error fitting of :math:`e^{-\\tau s}N(s)/D(s)` with a stable denominator.
+"""Output-error fitting of :math:`e^{-\\tau s}N(s)/D(s)`, stable by construction.
 
-The fit minimises the unweighted complex output error over every data row,
+The fit minimises the weighted complex output error over every data row,
 
-.. math:: \\min_{N,\\,D \\text{ stable},\\,\\tau\\ge 0}\\;
-          \\sum_i \\left| e^{-j\\omega_i\\tau}\\frac{N(j\\omega_i)}{D(j\\omega_i)} - G_i \\right|^2 ,
+.. math:: \\min_{N,\\,D,\\,\\tau\\in[0,\\tau_{max}]}\\;
+          \\sum_i w_i^2 \\left| e^{-j\\omega_i\\tau}\\frac{N(j\\omega_i)}{D(j\\omega_i)} - G_i \\right|^2 .
 
-which is the same as fitting the per-frequency complex means (see :mod:`ident.data.harmonic`).
-The work is done in scaled units, :math:`\\tilde s = s/\\omega_0` with
-:math:`\\omega_0 = \\sqrt{\\omega_{min}\\omega_{max}}` and the response divided by its RMS
-magnitude, which keeps the normal equations well conditioned.
+Unweighted (:math:`w_i = 1`), this is the same as fitting the per-frequency complex means (see
+:mod:`ident.data.harmonic`). The work is done in scaled units, :math:`\\tilde s = s/\\omega_0`
+with :math:`\\omega_0 = \\sqrt{\\omega_{min}\\omega_{max}}`, and with the response divided by its
+RMS magnitude, which keeps high orders well conditioned.
 
-Three stages:
+Stages
+------
+1. *Starts.* The chosen linear method (Levy, Sanathanan–Koerner or vector fitting) is run on
+   :math:`G e^{j\\omega\\tau}` for every τ on a grid over :math:`[0, \\tau_{max}]` (or at the
+   fixed τ); for low orders, seeded random stable denominators spread over the band are added.
+   Each start is scored by its output error with the numerator solved exactly by least squares
+   for its poles and τ (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).
+2. *Local searches* (the refinement): from the best few starts, every parameter (numerator,
+   denominator, τ) is optimised with an analytic Jacobian. The best optimum is kept.
+3. *lmfit* polishes that optimum and supplies the covariance behind the standard errors, the
+   correlations and the confidence band.
 
-1. *Starts.* For each τ on a grid over :math:`[0, \\tau_{max}]` (or the fixed τ), a
-   Sanathanan–Koerner fit of :math:`G e^{j\\omega\\tau}` with its unstable poles reflected,
-   plus seeded random stable denominators spread over the data band.
-2. *Global search.* From every start, a local search over the denominator and τ only. N enters
-   linearly, so for given D and τ it is solved exactly by least squares (variable projection,
-   Golub & Pereyra 1973, doi:10.1137/0710036). The best local optimum is kept.
-3. *Refinement.* lmfit refines every parameter jointly from that optimum and supplies the
-   covariance behind the standard errors.
+With ``refine=False`` the result is the best start: the method's poles (reflected into the
+left half-plane unless unstable poles are allowed) with its least-squares numerator.
 
-The denominator is parametrised as in :mod:`ident.fit.stable`, so every model tried, and the
-result, has all its poles in the open left half-plane.
+Stability is enforced by the parametrisation of :mod:`ident.fit.stable`: every model tried has
+its poles in the open left half-plane. ``allow_unstable=True`` switches to free denominator
+coefficients.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import lmfit
 import numpy as np
@@ -35,27 +41,47 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from ident.errors import FitError, ModelSpecError
-from ident.fit.linear import sanathanan_koerner, solve_real
-from ident.fit.stable import log_params_from_poles, parameter_names, stable_polynomial
+from ident.fit.linear import levy, sanathanan_koerner, solve_real
+from ident.fit.stable import log_params_from_poles, parameter_names, reflect_unstable, stable_polynomial
 from ident.fit.structure import Structure
+from ident.fit.vector_fitting import residues_and_polynomial, vector_fitting
 from ident.models.transfer_function import TransferFunction
 
-LOG_BOUND = np.log(1e8)
+Method = Literal["levy", "sk", "vf"]
+METHODS: tuple[str, ...] = ("levy", "sk", "vf")
+LOG_BOUND = float(np.log(1e8))
+RANDOM_START_MAX_ORDER = 6
+SCREENING_NFEV = 40
+#: A delay whose multiple correlation with the rational parameters exceeds this is reported as
+#: not separable from the phase of the rational part.
+CONFOUNDED_DELAY_R2 = 0.99
 
 
 @dataclass(frozen=True)
-class SearchSettings:
-    """Settings of the global search, recorded in every fitted model."""
+class FitOptions:
+    """How to fit; every field is recorded in the model's JSON."""
 
-    delay_grid_points: int = 7
-    random_starts: int = 6
+    method: Method = "sk"
+    refine: bool = True
+    allow_unstable: bool = False
+    random_starts: int = 8
+    local_searches: int = 4
     seed: int = 0
     max_delay_s: float | None = None
 
-    def as_dict(self) -> dict[str, int | float | None]:
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ModelSpecError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and self.max_delay_s > 0):
+            raise ModelSpecError(f"max_delay_s must be a finite number > 0, got {self.max_delay_s!r}")
+
+    def as_dict(self) -> dict[str, object]:
         return {
-            "delay_grid_points": self.delay_grid_points,
+            "method": self.method,
+            "refine": self.refine,
+            "allow_unstable": self.allow_unstable,
             "random_starts": self.random_starts,
+            "local_searches": self.local_searches,
             "seed": self.seed,
             "max_delay_s": self.max_delay_s,
         }
@@ -71,168 +97,336 @@ class FittedParameter:
 
 
 @dataclass(frozen=True)
+class ResponseBand:
+    """Model response on a frequency grid with its delta-method standard errors."""
+
+    omega: NDArray[np.float64]
+    magnitude: NDArray[np.float64]
+    magnitude_stderr: NDArray[np.float64]
+    phase_deg: NDArray[np.float64]
+    phase_stderr_deg: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class FitResult:
     """What a fit returns: the model and how it was found. Nothing is stored on a fitter."""
 
     model: TransferFunction
     structure: Structure
+    options: FitOptions
     parameters: tuple[FittedParameter, ...]
+    correlation: NDArray[np.float64] | None
+    band: ResponseBand | None
     success: bool
     nfev: int
     message: str
     starts: int
-    max_delay_s: float
-    settings: SearchSettings
+    delay_grid_s: NDArray[np.float64] | None
+    cost: float
+    warnings: tuple[str, ...]
 
 
 class _Problem:
-    """The scaled data and structure of one fit."""
+    """Scaled data, weights and structure of one fit, with the model and its Jacobian."""
 
-    def __init__(self, omega: NDArray, response: NDArray, structure: Structure, max_delay_s: float) -> None:
+    def __init__(
+        self,
+        omega: NDArray,
+        response: NDArray,
+        weights: NDArray,
+        structure: Structure,
+        max_delay_s: float,
+        allow_unstable: bool,
+    ) -> None:
         self.omega = omega
         self.structure = structure
-        self.omega_scale = float(np.sqrt(omega.min() * omega.max()))
+        positive = omega[omega > 0]
+        self.omega_scale = float(np.sqrt(positive.min() * positive.max()))
         self.gain_scale = float(np.sqrt(np.mean(np.abs(response) ** 2))) or 1.0
         self.target = response / self.gain_scale
+        self.weights = weights
         self.s = 1j * omega / self.omega_scale
         self.max_delay_s = max_delay_s
-        self.n_den = structure.den_order
-        self.powers = np.arange(structure.num_order, -1, -1)
+        self.allow_unstable = allow_unstable
+        self.m1 = structure.num_order + 1
+        self.n = structure.den_order
+        self.num_powers = np.arange(structure.num_order, -1, -1)
 
-    def delay(self, x: NDArray) -> float:
-        return float(x[self.n_den]) if self.structure.delay_is_free else self.structure.fixed_delay_s
+    # -- parameter vector x = [numerator (m+1), denominator (n), τ if free] -------------------
+    def split(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
+        tau = float(x[self.m1 + self.n]) if self.structure.delay_is_free else self.structure.fixed_delay_s
+        return x[: self.m1], x[self.m1 : self.m1 + self.n], tau
 
-    def basis(self, den_log: NDArray, tau: float) -> NDArray[np.complex128]:
-        """Columns :math:`\\tilde s^p e^{-j\\omega\\tau}/\\tilde D(\\tilde s)`, p descending."""
-        den = stable_polynomial(den_log, self.n_den)
-        factor = np.exp(-1j * self.omega * tau) / np.polyval(den, self.s)
-        return self.s[:, None] ** self.powers[None, :] * factor[:, None]
+    def den(self, den_params: NDArray) -> NDArray:
+        if self.allow_unstable:
+            return np.concatenate([[1.0], den_params])
+        return stable_polynomial(den_params, self.n)
 
-    def projected(self, x: NDArray) -> tuple[NDArray, NDArray]:
-        """Best numerator for the denominator and delay in ``x``, and the complex residual."""
-        basis = self.basis(x[: self.n_den], self.delay(x))
-        num = solve_real(basis, self.target)
-        return num, basis @ num - self.target
+    def den_params_from(self, den: NDArray) -> NDArray:
+        if self.allow_unstable:
+            return np.asarray(den[1:], dtype=float)
+        return np.clip(log_params_from_poles(np.roots(den)), -LOG_BOUND, LOG_BOUND)
+
+    def den_parameter_names(self) -> list[str]:
+        if self.allow_unstable:
+            return [f"d{k}" for k in range(1, self.n + 1)]
+        return parameter_names(self.n)
 
     def bounds(self) -> tuple[NDArray, NDArray]:
-        lower = [-LOG_BOUND] * self.n_den + ([0.0] if self.structure.delay_is_free else [])
-        upper = [LOG_BOUND] * self.n_den + ([self.max_delay_s] if self.structure.delay_is_free else [])
+        den_bound = np.inf if self.allow_unstable else LOG_BOUND
+        lower = [-np.inf] * self.m1 + [-den_bound] * self.n
+        upper = [np.inf] * self.m1 + [den_bound] * self.n
+        if self.structure.delay_is_free:
+            lower.append(0.0)
+            upper.append(self.max_delay_s)
         return np.array(lower), np.array(upper)
 
-    def physical(self, num_scaled: NDArray, den_log: NDArray) -> tuple[NDArray, NDArray]:
-        """Unscale: coefficient of :math:`s^p` is :math:`g_0\\tilde n_p\\omega_0^{n-p}` (den alike)."""
-        n = self.n_den
-        num = self.gain_scale * num_scaled * self.omega_scale ** (n - self.powers.astype(float))
-        den = stable_polynomial(den_log, n) * self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
-        return num, den
+    # -- model -------------------------------------------------------------------------------
+    def _parts(self, den_params: NDArray, tau: float, s: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
+        """``(e^{-jωτ}/D̃, D̃)`` at ``s``."""
+        den = np.polyval(self.den(den_params), s)
+        return np.exp(-1j * omega * tau) / den, den
+
+    def projected(self, den_params: NDArray, tau: float) -> tuple[NDArray, float]:
+        """Least-squares numerator for fixed poles and τ, and the cost ½‖w r‖²."""
+        factor, _ = self._parts(den_params, tau, self.s, self.omega)
+        basis = self.s[:, None] ** self.num_powers[None, :] * (factor * self.weights)[:, None]
+        num = solve_real(basis, self.target * self.weights)
+        residual = basis @ num - self.target * self.weights
+        return num, 0.5 * float(np.vdot(residual, residual).real)
+
+    def residual(self, x: NDArray) -> NDArray:
+        num, den_params, tau = self.split(x)
+        factor, _ = self._parts(den_params, tau, self.s, self.omega)
+        r = self.weights * (factor * np.polyval(num, self.s) - self.target)
+        return np.concatenate([r.real, r.imag])
+
+    def model_derivatives(self, x: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
+        """Scaled response :math:`\\tilde H(j\\omega)` and its derivatives (len ω, len x)."""
+        num, den_params, tau = self.split(x)
+        s = 1j * omega / self.omega_scale
+        factor, den = self._parts(den_params, tau, s, omega)
+        h = factor * np.polyval(num, s)
+        columns = [s[:, None] ** self.num_powers[None, :] * factor[:, None]]
+        if self.n:
+            columns.append(-h[:, None] * self._den_derivatives(den_params, s) / den[:, None])
+        if self.structure.delay_is_free:
+            columns.append((-1j * omega * h)[:, None])
+        return h, np.hstack(columns)
+
+    def _den_derivatives(self, den_params: NDArray, s: NDArray) -> NDArray:
+        """∂D̃/∂θ at ``s`` for each denominator parameter θ."""
+        if self.allow_unstable:
+            return s[:, None] ** np.arange(self.n - 1, -1, -1)[None, :]
+        p = np.exp(den_params)
+        total = np.polyval(self.den(den_params), s)
+        columns = []
+        for k in range(self.n // 2):
+            quadratic = s**2 + p[2 * k] * s + p[2 * k + 1]
+            columns += [p[2 * k] * s * total / quadratic, p[2 * k + 1] * total / quadratic]
+        if self.n % 2:
+            columns.append(p[-1] * total / (s + p[-1]))
+        return np.array(columns).T
+
+    def jacobian(self, x: NDArray) -> NDArray:
+        _, derivatives = self.model_derivatives(x, self.omega)
+        weighted = derivatives * self.weights[:, None]
+        return np.vstack([weighted.real, weighted.imag])
+
+    def physical(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
+        """Unscaled ``(num, den, τ)``: coefficient of :math:`s^p` is :math:`g_0 \\tilde n_p \\omega_0^{n-p}`."""
+        num_scaled, den_params, tau = self.split(x)
+        n = self.n
+        num = self.gain_scale * num_scaled * self.omega_scale ** (n - self.num_powers.astype(float))
+        den = self.den(den_params) * self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
+        return num, den, tau
+
+    def pack(self, num: NDArray, den_params: NDArray, tau: float) -> NDArray:
+        tail = [tau] if self.structure.delay_is_free else []
+        return np.concatenate([num, den_params, tail])
 
 
-def _real(residual: NDArray[np.complex128]) -> NDArray[np.float64]:
-    return np.concatenate([residual.real, residual.imag])
-
-
-def _starts(problem: _Problem, settings: SearchSettings) -> list[NDArray]:
-    """Starting points ``[den log-parameters…, τ]`` for the global search (see module doc)."""
+def _delay_grid(problem: _Problem) -> NDArray:
+    """τ values a quarter period apart at ω_max, from 0 to τ_max (or the fixed τ)."""
     structure = problem.structure
-    if structure.delay_is_free:
-        delays = np.linspace(0.0, problem.max_delay_s, settings.delay_grid_points)
-    else:
-        delays = np.array([structure.fixed_delay_s])
-    rng = np.random.default_rng(settings.seed)
+    if not structure.delay_is_free:
+        return np.array([structure.fixed_delay_s])
+    step = (np.pi / 2) / problem.omega.max()
+    return np.linspace(0.0, problem.max_delay_s, max(2, int(np.ceil(problem.max_delay_s / step)) + 1))
+
+
+def _method_den(problem: _Problem, method: str, undelayed: NDArray, weights: NDArray) -> NDArray:
+    """Monic scaled denominator from a linear method applied to :math:`G e^{j\\omega\\tau}`."""
     w = problem.omega / problem.omega_scale
-    band = np.log([w.min() / 3.0, w.max() * 3.0])
-    starts = []
+    m, n = problem.structure.num_order, problem.n
+    if method == "levy":
+        _, den = levy(w, undelayed, m, n, weights)
+    elif method == "sk":
+        _, den, _ = sanathanan_koerner(w, undelayed, m, n, weights=weights)
+    else:
+        poles, _ = vector_fitting(w, undelayed, n, m - n, weights, stable=not problem.allow_unstable)
+        _, den = residues_and_polynomial(w, undelayed, poles, max(m - n, -1), weights)
+    if not problem.allow_unstable:
+        den = np.real(np.poly(reflect_unstable(np.roots(den))))
+    return den
+
+
+def _random_den_params(problem: _Problem, rng: np.random.Generator) -> NDArray:
+    w = problem.omega / problem.omega_scale
+    natural = np.exp(rng.uniform(np.log(w.min() / 3.0), np.log(w.max() * 3.0), size=problem.n))
+    damping = rng.uniform(0.02, 1.0, size=problem.n)
+    params = []
+    for k in range(problem.n // 2):
+        params += [2.0 * damping[k] * natural[k], natural[k] ** 2]
+    if problem.n % 2:
+        params.append(natural[-1])
+    if problem.allow_unstable:
+        return stable_polynomial(np.log(params), problem.n)[1:]
+    return np.log(params)
+
+
+def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tuple[float, NDArray]]:
+    """Scored starting points ``(cost, x)``, best first (see module doc, stage 1)."""
+    den_candidates: list[NDArray] = []
+    scored = []
     for tau in delays:
-        den_starts = []
-        if problem.n_den:
+        if problem.n:
             undelayed = problem.target * np.exp(1j * problem.omega * tau)
-            _, den, _ = sanathanan_koerner(w, undelayed, structure.num_order, problem.n_den)
-            den_starts.append(log_params_from_poles(np.roots(den)))
-            for _ in range(settings.random_starts):
-                natural = np.exp(rng.uniform(*band, size=problem.n_den))
-                damping = rng.uniform(0.02, 1.0, size=problem.n_den)
-                params = []
-                for k in range(problem.n_den // 2):
-                    params += [2.0 * damping[k] * natural[k], natural[k] ** 2]
-                if problem.n_den % 2:
-                    params.append(natural[-1])
-                den_starts.append(np.log(params))
+            den_params = problem.den_params_from(_method_den(problem, options.method, undelayed, problem.weights))
+            den_candidates.append(den_params)
         else:
-            den_starts.append(np.zeros(0))
-        for den_log in den_starts:
-            x = np.clip(den_log, -LOG_BOUND, LOG_BOUND)
-            starts.append(np.concatenate([x, [tau]]) if structure.delay_is_free else x)
-    return starts
+            den_params = np.zeros(0)
+        num, cost = problem.projected(den_params, tau)
+        scored.append((cost, problem.pack(num, den_params, tau)))
+    if options.refine and 0 < problem.n <= RANDOM_START_MAX_ORDER:
+        rng = np.random.default_rng(options.seed)
+        for _ in range(options.random_starts):
+            den_params = _random_den_params(problem, rng)
+            for tau in delays:
+                num, cost = problem.projected(den_params, tau)
+                scored.append((cost, problem.pack(num, den_params, tau)))
+    scored.sort(key=lambda item: item[0])
+    return scored
 
 
-def _global_search(problem: _Problem, settings: SearchSettings) -> tuple[NDArray, int, int]:
-    """Best ``x`` over all starts, the number of starts, and the residual evaluations used."""
-    starts = _starts(problem, settings)
-    if starts[0].size == 0:
-        return starts[0], 1, 1
+def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, float, int]:
+    """Trust-region least squares (scipy ``trf``) from ``x0`` with the analytic Jacobian."""
     lower, upper = problem.bounds()
-    best_x, best_cost, nfev = None, np.inf, 0
-    for x0 in starts:
-        result = least_squares(
-            lambda x: _real(problem.projected(x)[1]),
-            np.clip(x0, lower, upper),
-            bounds=(lower, upper),
-            method="trf",
-            x_scale="jac",
-        )
-        nfev += result.nfev
-        if result.cost < best_cost:
-            best_x, best_cost = result.x, result.cost
-    return best_x, len(starts), nfev
+    if x0.size == 0:
+        return x0, 0.5 * float(np.sum(problem.residual(x0) ** 2)), 1
+    result = least_squares(
+        problem.residual,
+        np.clip(x0, lower, upper),
+        jac=problem.jacobian,
+        bounds=(lower, upper),
+        method="trf",
+        x_scale="jac",
+        max_nfev=max_nfev or 100 * (x0.size + 1),
+    )
+    return result.x, float(result.cost), int(result.nfev)
 
 
-def _lmfit_parameters(problem: _Problem, x: NDArray, num_scaled: NDArray) -> lmfit.Parameters:
+def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
+    names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
+    names += ["tau"] if problem.structure.delay_is_free else []
+    lower, upper = problem.bounds()
     params = lmfit.Parameters()
-    for k, value in enumerate(num_scaled):
-        params.add(f"n{k}", value=float(value))
-    for name, value in zip(parameter_names(problem.n_den), x[: problem.n_den], strict=True):
-        params.add(name, value=float(value), min=-LOG_BOUND, max=LOG_BOUND)
-    if problem.structure.delay_is_free:
-        params.add("tau", value=float(x[problem.n_den]), min=0.0, max=problem.max_delay_s)
-    return params
+    for name, value, lo, hi in zip(names, x, lower, upper, strict=True):
+        params.add(name, value=float(np.clip(value, lo, hi)), min=lo, max=hi)
+
+    def residual(p: lmfit.Parameters) -> NDArray:
+        return problem.residual(np.array([p[name].value for name in names]))
+
+    if not names:
+        return x, None, True, 1, "no free parameters"
+    result = lmfit.minimize(residual, params, method="least_squares")
+    polished = np.array([result.params[name].value for name in names])
+    if np.sum(problem.residual(polished) ** 2) > np.sum(problem.residual(x) ** 2):
+        polished = x  # the polish never makes the fit worse than the search found
+    covariance = getattr(result, "covar", None)
+    return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
 
 
-def _split(problem: _Problem, values: NDArray) -> tuple[NDArray, NDArray, float]:
-    m1 = problem.structure.num_order + 1
-    num, den_log = values[:m1], values[m1 : m1 + problem.n_den]
-    tau = float(values[m1 + problem.n_den]) if problem.structure.delay_is_free else problem.structure.fixed_delay_s
-    return num, den_log, tau
+def _physical_covariance(problem: _Problem, x: NDArray, covariance: NDArray) -> NDArray:
+    """Delta method :math:`J C J^T` for the physical coefficients (central differences)."""
+
+    def physical_vector(values: NDArray) -> NDArray:
+        num, den, tau = problem.physical(values)
+        return np.concatenate([num, den[1:], [tau] if problem.structure.delay_is_free else []])
+
+    steps = 1e-6 * np.maximum(np.abs(x), 1e-3)
+    jacobian = np.empty((physical_vector(x).size, x.size))
+    for k in range(x.size):
+        delta = np.zeros_like(x)
+        delta[k] = steps[k]
+        jacobian[:, k] = (physical_vector(x + delta) - physical_vector(x - delta)) / (2 * steps[k])
+    return jacobian @ covariance @ jacobian.T
 
 
-def _physical_vector(problem: _Problem, values: NDArray) -> NDArray:
-    num_scaled, den_log, tau = _split(problem, values)
-    num, den = problem.physical(num_scaled, den_log)
-    return np.concatenate([num, den[1:], [tau] if problem.structure.delay_is_free else []])
-
-
-def _physical_parameters(problem: _Problem, values: NDArray, covariance: NDArray | None) -> tuple[FittedParameter, ...]:
-    """Physical coefficients with standard errors by the delta method, J C Jᵀ."""
+def _parameters(
+    problem: _Problem, x: NDArray, covariance: NDArray | None
+) -> tuple[tuple[FittedParameter, ...], NDArray | None]:
     structure = problem.structure
     names = [f"num[{k}]" for k in range(structure.num_order + 1)]
     names += [f"den[{k}]" for k in range(1, structure.den_order + 1)]
     names += ["delay_s"] if structure.delay_is_free else []
-    centre = _physical_vector(problem, values)
-    stderr: NDArray | list[None] = [None] * centre.size
-    if covariance is not None:
-        steps = 1e-6 * np.maximum(np.abs(values), 1e-3)
-        jacobian = np.empty((centre.size, values.size))
-        for k in range(values.size):
-            delta = np.zeros_like(values)
-            delta[k] = steps[k]
-            jacobian[:, k] = (_physical_vector(problem, values + delta) - _physical_vector(problem, values - delta)) / (
-                2 * steps[k]
-            )
-        variance = np.einsum("ij,jk,ik->i", jacobian, covariance, jacobian)
-        stderr = np.sqrt(np.maximum(variance, 0.0))
-    return tuple(
-        FittedParameter(name, float(v), None if e is None else float(e))
-        for name, v, e in zip(names, centre, stderr, strict=True)
+    num, den, tau = problem.physical(x)
+    values = np.concatenate([num, den[1:], [tau] if structure.delay_is_free else []])
+    if covariance is None:
+        return tuple(FittedParameter(n, float(v), None) for n, v in zip(names, values, strict=True)), None
+    physical = _physical_covariance(problem, x, covariance)
+    stderr = np.sqrt(np.maximum(np.diag(physical), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        correlation = physical / np.outer(stderr, stderr)
+    correlation = np.where(np.isfinite(correlation), correlation, 0.0)
+    parameters = tuple(FittedParameter(n, float(v), float(e)) for n, v, e in zip(names, values, stderr, strict=True))
+    return parameters, np.clip(correlation, -1.0, 1.0)
+
+
+def band_grid(omega: ArrayLike, points: int = 80) -> NDArray[np.float64]:
+    """Log-spaced frequencies from half the lowest to twice the highest data frequency."""
+    w = np.asarray(omega, dtype=float)
+    w = w[w > 0]
+    return np.geomspace(w.min() / 2.0, w.max() * 2.0, points)
+
+
+def _band(problem: _Problem, x: NDArray, covariance: NDArray) -> ResponseBand:
+    omega = band_grid(problem.omega)
+    h, derivatives = problem.model_derivatives(x, omega)
+    magnitude = np.abs(h)
+    d_magnitude = (np.conj(h)[:, None] * derivatives).real / magnitude[:, None]
+    d_phase = (derivatives / h[:, None]).imag
+    magnitude_var = np.einsum("ij,jk,ik->i", d_magnitude, covariance, d_magnitude)
+    phase_var = np.einsum("ij,jk,ik->i", d_phase, covariance, d_phase)
+    return ResponseBand(
+        omega=omega,
+        magnitude=problem.gain_scale * magnitude,
+        magnitude_stderr=problem.gain_scale * np.sqrt(np.maximum(magnitude_var, 0.0)),
+        phase_deg=np.degrees(np.unwrap(np.angle(h))),
+        phase_stderr_deg=np.degrees(np.sqrt(np.maximum(phase_var, 0.0))),
     )
+
+
+def _delay_warnings(problem: _Problem, covariance: NDArray | None, tau: float) -> list[str]:
+    """Say when τ cannot be told apart from the phase of the rational part (see module doc)."""
+    if not problem.structure.delay_is_free or covariance is None:
+        return []
+    index = covariance.shape[0] - 1
+    try:
+        precision = np.linalg.inv(covariance)
+    except np.linalg.LinAlgError:
+        return ["the delay is not identifiable: the covariance is singular"]
+    r_squared = 1.0 - 1.0 / (covariance[index, index] * precision[index, index])
+    messages = []
+    if r_squared > CONFOUNDED_DELAY_R2:
+        messages.append(
+            f"the delay ({tau:.3g} s) and the phase of the rational part cannot be told apart on these data: "
+            f"τ is {100 * r_squared:.2f} % explained by the other parameters (multiple correlation R² > "
+            f"{CONFOUNDED_DELAY_R2}); treat τ and the poles as one phase model, not separately"
+        )
+    if tau in (0.0, problem.max_delay_s):
+        messages.append(f"the delay sits at the end of its search range [0, {problem.max_delay_s:.3g}] s")
+    return messages
 
 
 def default_max_delay(omega: ArrayLike) -> float:
@@ -244,7 +438,8 @@ def fit_rational(
     omega: ArrayLike,
     response: ArrayLike,
     structure: Structure,
-    settings: SearchSettings | None = None,
+    options: FitOptions | None = None,
+    weights: ArrayLike | None = None,
 ) -> FitResult:
     """Fit :math:`e^{-\\tau s}N(s)/D(s)` of the given structure to complex samples.
 
@@ -256,15 +451,19 @@ def fit_rational(
         Complex samples :math:`G(j\\omega_i)`, shape (N,), output unit per rad.
     structure
         Orders and delay; see :class:`ident.fit.structure.Structure`.
+    options
+        Method, refinement, stability and search settings; see :class:`FitOptions`.
+    weights
+        Real weights :math:`w_i > 0` per sample, shape (N,); default 1.
 
     Raises
     ------
     ModelSpecError
         if the structure has more real parameters than the data can determine.
     FitError
-        if the optimiser returns a non-finite or unstable model.
+        if the result is non-finite, or unstable where stability is enforced.
     """
-    settings = settings or SearchSettings()
+    options = options or FitOptions()
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     distinct = np.unique(w).size
@@ -273,39 +472,48 @@ def fit_rational(
             f"too few points for the model order: {structure.describe()} has {structure.n_real_parameters} real "
             f"parameters, but {distinct} frequencies determine at most {2 * distinct}"
         )
-    max_delay = settings.max_delay_s if settings.max_delay_s is not None else default_max_delay(w)
-    problem = _Problem(w, g, structure, max_delay)
-    x, starts, nfev = _global_search(problem, settings)
-    num_scaled, _ = problem.projected(x)
-
-    params = _lmfit_parameters(problem, x, num_scaled)
-
-    def residual(p: lmfit.Parameters) -> NDArray:
-        values = np.array([p[name].value for name in p])
-        num_s, den_log, tau = _split(problem, values)
-        return _real(problem.basis(den_log, tau) @ num_s - problem.target)
-
-    refined = lmfit.minimize(residual, params, method="least_squares")
-    values = np.array([refined.params[name].value for name in refined.params])
-    start_values = np.array([params[name].value for name in params])
-    if np.sum(residual(refined.params) ** 2) > np.sum(residual(params) ** 2):
-        values = start_values  # the refinement never makes the fit worse than the search found
-    covariance = refined.covar if getattr(refined, "covar", None) is not None else None
-    num_scaled, den_log, tau = _split(problem, values)
-    num, den = problem.physical(num_scaled, den_log)
+    row_weights = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float)
+    if row_weights.shape != w.shape or not np.all(np.isfinite(row_weights)) or np.any(row_weights <= 0):
+        raise ModelSpecError("weights must be finite, > 0 and one per data row")
+    row_weights = row_weights / np.sqrt(np.mean(row_weights**2))
+    max_delay = options.max_delay_s if options.max_delay_s is not None else default_max_delay(w)
+    problem = _Problem(w, g, row_weights, structure, max_delay, options.allow_unstable)
+    delays = _delay_grid(problem)
+    starts = _starts(problem, options, delays)
+    nfev = len(starts)
+    x, cost = starts[0][1], starts[0][0]
+    covariance, success, message = None, True, "best linear start, not refined"
+    if options.refine:
+        # short searches from the best starts pick the basin; the best one is then converged
+        for _, x0 in starts[: options.local_searches]:
+            candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
+            nfev += used
+            if candidate_cost < cost:
+                x, cost = candidate, candidate_cost
+        x, cost, used = _local_search(problem, x)
+        nfev += used
+        x, covariance, success, used, message = _lmfit_polish(problem, x)
+        nfev += used
+        cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
+    num, den, tau = problem.physical(x)
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
     model = TransferFunction(num, den, tau)
-    if structure.den_order and not model.is_stable():
+    if structure.den_order and not options.allow_unstable and not model.is_stable():
         raise FitError(f"the fit of {structure.describe()} produced an unstable denominator")
+    parameters, correlation = _parameters(problem, x, covariance)
     return FitResult(
         model=model,
         structure=structure,
-        parameters=_physical_parameters(problem, values, covariance),
-        success=bool(refined.success),
-        nfev=int(nfev + refined.nfev),
-        message=str(refined.message),
-        starts=starts,
-        max_delay_s=max_delay,
-        settings=settings,
+        options=options,
+        parameters=parameters,
+        correlation=correlation,
+        band=None if covariance is None else _band(problem, x, covariance),
+        success=success,
+        nfev=nfev,
+        message=message,
+        starts=len(starts),
+        delay_grid_s=delays if structure.delay_is_free else None,
+        cost=cost * problem.gain_scale**2,
+        warnings=tuple(_delay_warnings(problem, covariance, tau)),
     )

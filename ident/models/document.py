@@ -56,6 +56,7 @@ class Metrics(_Strict):
     rel_err: float = Field(ge=0, description="‖G − Ĝ‖₂/‖G‖₂ over every data row")
     rel_err_means: float = Field(ge=0, description="‖Ḡ − Ĝ‖₂/‖Ḡ‖₂ over the per-frequency complex means")
     nonlinearity_floor: float = Field(ge=0, description="rel_err of the complex means themselves: no model does better")
+    rel_err_over_floor: float | None = Field(description="rel_err / nonlinearity_floor (1 is the best possible)")
     n_rows: int = Field(ge=1)
     n_frequencies: int = Field(ge=1)
 
@@ -68,10 +69,70 @@ class Parameter(_Strict):
     stderr: float | None = None
 
 
+class Correlation(_Strict):
+    """Correlation matrix of the fitted parameters, rows and columns in ``names`` order."""
+
+    names: list[str]
+    matrix: list[list[float]]
+
+
+class ConfidenceBand(_Strict):
+    """Delta-method confidence band of |G| and ∠G (from the lmfit covariance)."""
+
+    confidence: float = Field(gt=0, lt=1)
+    omega_rad_s: list[float]
+    magnitude: list[float] = Field(description="|G|, output unit per rad")
+    magnitude_lower: list[float]
+    magnitude_upper: list[float]
+    phase_deg: list[float]
+    phase_lower_deg: list[float]
+    phase_upper_deg: list[float]
+
+
+class DelaySearch(_Strict):
+    """The bounded range and grid over which a free delay was searched."""
+
+    range_s: list[float] = Field(min_length=2, max_length=2)
+    grid_points: int = Field(ge=1)
+
+
+class Candidate(_Strict):
+    """One structure tried by order selection, with its scores."""
+
+    num_order: int
+    den_order: int
+    n_parameters: int
+    rel_err: float
+    aicc: float | None
+    bic: float
+    cv_rel_err: float | None = Field(description="leave-one-frequency-out prediction error, ‖G−Ĝ‖/‖G‖")
+
+
+class OrderSelection(_Strict):
+    """Why a structure was chosen: every candidate and the rule applied."""
+
+    rule: str
+    candidates: list[Candidate]
+    chosen: list[int] = Field(min_length=2, max_length=2, description="[num_order, den_order]")
+
+
+class Bootstrap(_Strict):
+    """Spread of the parameters over refits to resampled amplitude groups."""
+
+    replicates: int = Field(ge=1)
+    seed: int
+    scheme: str
+    stderr: dict[str, float]
+    percentile_2_5: dict[str, float]
+    percentile_97_5: dict[str, float]
+
+
 class FitInfo(_Strict):
     """How a fitted model was obtained."""
 
-    method: str
+    method: str = Field(description="linear start: levy, sk or vf")
+    refined: bool = Field(description="whether the start was refined by nonlinear least squares (lmfit)")
+    weighting: str
     num_order: int = Field(ge=0)
     den_order: int = Field(ge=0)
     settings: dict[str, Any]
@@ -79,6 +140,12 @@ class FitInfo(_Strict):
     nfev: int = Field(ge=0)
     message: str = ""
     parameters: list[Parameter] = Field(default_factory=list)
+    correlation: Correlation | None = None
+    confidence_band: ConfidenceBand | None = None
+    delay_search: DelaySearch | None = None
+    warnings: list[str] = Field(default_factory=list)
+    order_selection: OrderSelection | None = None
+    bootstrap: Bootstrap | None = None
 
 
 class PaperReference(_Strict):

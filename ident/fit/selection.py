@@ -1,0 +1,128 @@
+"""Choosing the numerator and denominator orders from the data.
+
+Every candidate structure is fitted and scored three ways. With :math:`N_r` real residuals
+(twice the rows), *k* real parameters and :math:`S` the weighted sum of squared residuals:
+
+.. math:: \\mathrm{AICc} = N_r \\ln\\frac{S}{N_r} + 2k + \\frac{2k(k+1)}{N_r - k - 1},
+          \\qquad
+          \\mathrm{BIC} = N_r \\ln\\frac{S}{N_r} + k \\ln N_r,
+
+and the leave-one-frequency-out prediction error: each frequency in turn is left out, the
+structure is refitted on the others, and the rows at the left-out frequency are predicted,
+
+.. math:: \\mathrm{CV} = \\sqrt{\\sum_j \\sum_{i \\in j} |G_i - \\hat G_{-j}(\\omega_j)|^2
+                              \\Big/ \\sum_i |G_i|^2 } .
+
+AICc and BIC assume independent residuals, which rows at several amplitudes of one frequency
+are not (their scatter is the nonlinearity floor), so the choice rests on CV: the structure
+with the least CV wins, except that a structure with fewer parameters whose CV is within
+:data:`CV_TOLERANCE` of the least is preferred (parsimony); BIC breaks ties.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ident.errors import FitError, ModelSpecError
+from ident.fit.optimize import FitOptions, FitResult, fit_rational
+from ident.fit.structure import Structure
+
+CV_TOLERANCE = 0.05
+MAX_DEN_ORDER = 4
+MAX_EXCESS_NUM_ORDER = 2
+RULE = (
+    f"least leave-one-frequency-out CV error; among structures within {100 * CV_TOLERANCE:.0f} % of it, "
+    "the one with the fewest parameters, then the least BIC"
+)
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    """Scores of one candidate structure (see the module docstring)."""
+
+    structure: Structure
+    n_parameters: int
+    rel_err: float
+    aicc: float | None
+    bic: float
+    cv_rel_err: float | None
+
+
+def candidate_structures(
+    n_frequencies: int, num_order: int | None, den_order: int | None, delay: str | float
+) -> list[Structure]:
+    """Structures to try: den order 0…4 and num order 0…den+2 unless fixed, that CV can fit."""
+    dens = [den_order] if den_order is not None else list(range(MAX_DEN_ORDER + 1))
+    candidates = []
+    for n in dens:
+        nums = [num_order] if num_order is not None else list(range(n + MAX_EXCESS_NUM_ORDER + 1))
+        for m in nums:
+            structure = Structure(m, n, delay)
+            # leaving one frequency out must still leave enough data for the structure
+            if structure.n_real_parameters <= 2 * (n_frequencies - 1):
+                candidates.append(structure)
+    if not candidates:
+        raise ModelSpecError(
+            f"no structure can be chosen automatically from {n_frequencies} frequencies: cross-validation needs "
+            "more real data than parameters with one frequency left out"
+        )
+    return candidates
+
+
+def _information(cost: float, n_residuals: int, k: int) -> tuple[float | None, float]:
+    log_likelihood_term = n_residuals * np.log(max(2.0 * cost, 1e-300) / n_residuals)
+    aicc = None
+    if n_residuals - k - 1 > 0:
+        aicc = float(log_likelihood_term + 2 * k + 2 * k * (k + 1) / (n_residuals - k - 1))
+    return aicc, float(log_likelihood_term + k * np.log(n_residuals))
+
+
+def _cross_validation(
+    omega: np.ndarray, response: np.ndarray, weights: np.ndarray, structure: Structure, options: FitOptions
+) -> float | None:
+    squared = 0.0
+    for w in np.unique(omega):
+        train = omega != w
+        try:
+            result = fit_rational(omega[train], response[train], structure, options, weights[train])
+        except (FitError, ModelSpecError):
+            return None
+        squared += float(np.sum(np.abs(result.model.freqresp(omega[~train]) - response[~train]) ** 2))
+    return float(np.sqrt(squared / np.sum(np.abs(response) ** 2)))
+
+
+def select_structure(
+    omega: ArrayLike,
+    response: ArrayLike,
+    candidates: list[Structure],
+    options: FitOptions | None = None,
+    weights: ArrayLike | None = None,
+) -> tuple[FitResult, list[CandidateScore]]:
+    """Fit every candidate, score it, and return the chosen fit with all the scores."""
+    options = options or FitOptions()
+    w = np.asarray(omega, dtype=float)
+    g = np.asarray(response, dtype=complex)
+    row_weights = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float)
+    fits: list[FitResult] = []
+    scores: list[CandidateScore] = []
+    for structure in candidates:
+        try:
+            result = fit_rational(w, g, structure, options, row_weights)
+        except FitError:
+            continue
+        k = structure.n_real_parameters
+        aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
+        rel_err = float(np.linalg.norm(result.model.freqresp(w) - g) / np.linalg.norm(g))
+        cv = _cross_validation(w, g, row_weights, structure, options)
+        fits.append(result)
+        scores.append(CandidateScore(structure, k, rel_err, aicc, bic, cv))
+    scored = [(s, f) for s, f in zip(scores, fits, strict=True) if s.cv_rel_err is not None]
+    if not scored:
+        raise FitError("order selection: no candidate structure could be cross-validated")
+    best_cv = min(s.cv_rel_err for s, _ in scored)
+    eligible = [(s, f) for s, f in scored if s.cv_rel_err <= (1 + CV_TOLERANCE) * best_cv]
+    chosen = min(eligible, key=lambda item: (item[0].n_parameters, item[0].bic))
+    return chosen[1], scores

@@ -1,0 +1,101 @@
+"""Weights of the output error, one per data row.
+
+Schemes
+-------
+``unweighted`` (default)
+    :math:`w_i = 1`. The complex output error in the units of the data, the measure the
+    paper's R, our acceptance criterion and the moment balance of a vehicle all use; with the
+    same number of amplitudes at every frequency it is also the fit to the complex means. It
+    is the default because the alternatives need information the data rarely give: three
+    amplitudes per frequency estimate a variance poorly, and relative weighting lets the
+    smallest, least important loads (far below resonance) steer the model.
+``relative``
+    :math:`w_i = 1/|G_i|`: every row counts by its relative error, as on a Bode plot.
+``inverse-variance``
+    :math:`w_i = 1/\\sigma_j` at the row's frequency :math:`\\omega_j`, with
+    :math:`\\sigma_j^2 = \\frac{1}{n-1}\\sum_{i \\in j}|G_i - \\bar G_j|^2` the spread across
+    amplitudes. A frequency where the amplitudes happen to agree would get an unbounded
+    weight, so :math:`\\sigma_j` is floored at a tenth of the median :math:`\\sigma`.
+``user``
+    Weights given per frequency (a CSV with columns ``omega_rad_s`` and ``weight``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from ident.errors import DataError, ModelSpecError
+
+Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
+WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "user")
+
+
+def spread_by_frequency(omega: NDArray, response: NDArray) -> NDArray:
+    """Per-row :math:`\\sigma_j`, the sample spread of the complex response at its frequency."""
+    sigma = np.empty(omega.size)
+    for w in np.unique(omega):
+        at = omega == w
+        if at.sum() < 2:
+            raise ModelSpecError(f"inverse-variance weighting needs two or more amplitudes at every ω; ω={w} has one")
+        values = response[at]
+        sigma[at] = np.sqrt(np.sum(np.abs(values - values.mean()) ** 2) / (values.size - 1))
+    return sigma
+
+
+def load_user_weights(path: str | os.PathLike[str]) -> dict[float, float]:
+    """Read a weights CSV: columns ``omega_rad_s`` and ``weight`` (> 0), one row per ω."""
+    source = str(path)
+    if not Path(path).is_file():
+        raise DataError(f"{source}: no such file")
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"{source}: not a readable CSV ({' '.join(str(exc).split())})") from None
+    for column in ("omega_rad_s", "weight"):
+        if column not in table.columns:
+            raise DataError(f"{source}: missing column {column}")
+    weights = {}
+    for index, (omega, weight) in enumerate(zip(table["omega_rad_s"], table["weight"], strict=True)):
+        try:
+            omega, weight = float(omega), float(weight)
+        except (TypeError, ValueError):
+            raise DataError(f"{source}, line {index + 2}: omega_rad_s and weight must be numbers") from None
+        if not (np.isfinite(weight) and weight > 0 and np.isfinite(omega) and omega > 0):
+            raise DataError(f"{source}, line {index + 2}, field weight: must be a finite number > 0 at ω > 0")
+        weights[omega] = weight
+    return weights
+
+
+def row_weights(
+    omega: ArrayLike,
+    response: ArrayLike,
+    scheme: Weighting = "unweighted",
+    user: dict[float, float] | None = None,
+) -> NDArray[np.float64]:
+    """Weights :math:`w_i` for every row under ``scheme`` (see the module docstring)."""
+    w = np.asarray(omega, dtype=float)
+    g = np.asarray(response, dtype=complex)
+    if scheme == "unweighted":
+        return np.ones(w.size)
+    if scheme == "relative":
+        magnitude = np.abs(g)
+        if np.any(magnitude == 0):
+            raise ModelSpecError("relative weighting needs every |G| > 0")
+        return 1.0 / magnitude
+    if scheme == "inverse-variance":
+        sigma = spread_by_frequency(w, g)
+        return 1.0 / np.maximum(sigma, 0.1 * np.median(sigma))
+    if scheme == "user":
+        if not user:
+            raise ModelSpecError("user weighting needs a weights file (--weights FILE)")
+        missing = sorted({float(x) for x in w} - set(user))
+        if missing:
+            raise ModelSpecError(f"the weights file has no weight for ω = {', '.join(map(str, missing))} rad/s")
+        return np.array([user[float(x)] for x in w])
+    raise ModelSpecError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {scheme!r}")
