@@ -13,12 +13,14 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
+from ident.fit.bootstrap import SCHEME, bootstrap
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
 from ident.fit.structure import NONE, Structure, resolve_structure, table2_preset
 from ident.fit.weighting import Weighting, row_weights
 from ident.metrics import channel_metrics
 from ident.models.document import (
+    Bootstrap,
     Candidate,
     ConfidenceBand,
     Correlation,
@@ -119,6 +121,7 @@ class FitSettings:
     weighting: Weighting = "unweighted"
     user_weights: dict[float, float] | None = None
     options: FitOptions = field(default_factory=FitOptions)
+    bootstrap: int = 0
 
 
 CONFIDENCE = 0.95
@@ -226,6 +229,18 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
         result = fit_rows(rows, structure, settings)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
+    if settings.bootstrap:
+        omega, response, weights = _weights(rows, settings)
+        summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
+        block = Bootstrap(
+            replicates=summary.replicates,
+            seed=summary.seed,
+            scheme=SCHEME,
+            stderr=summary.stderr,
+            percentile_2_5=summary.percentile_2_5,
+            percentile_97_5=summary.percentile_97_5,
+        )
+        info = info.model_copy(update={"bootstrap": block})
     return _document(result.model, source, tank, channel, fit=info)
 
 

@@ -122,6 +122,7 @@ def fit(
     max_delay: Annotated[
         float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")
     ] = None,
+    bootstrap: Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")] = 0,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
     with exit_on_error():
@@ -145,6 +146,7 @@ def fit(
                 allow_unstable=allow_unstable,
                 max_delay_s=max_delay,
             ),
+            bootstrap=bootstrap,
         )
         source = load_source(data)
         targets = source.channels() if all_channels else [(tank, channel)]

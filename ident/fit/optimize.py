@@ -68,6 +68,7 @@ class FitOptions:
     local_searches: int = 4
     seed: int = 0
     max_delay_s: float | None = None
+    uncertainty: bool = True  # lmfit polish, covariance and confidence band
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -84,6 +85,7 @@ class FitOptions:
             "local_searches": self.local_searches,
             "seed": self.seed,
             "max_delay_s": self.max_delay_s,
+            "uncertainty": self.uncertainty,
         }
 
 
@@ -241,6 +243,16 @@ class _Problem:
         den = self.den(den_params) * self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
         return num, den, tau
 
+    def from_physical(self, model: TransferFunction) -> NDArray:
+        """The parameter vector of a model of this structure (inverse of :meth:`physical`)."""
+        if (model.num_order, model.den_order) != (self.m1 - 1, self.n):
+            raise ModelSpecError("a warm start must have the structure being fitted")
+        n = self.n
+        num = model.num / (self.gain_scale * self.omega_scale ** (n - self.num_powers.astype(float)))
+        den = model.den / self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
+        tau = min(model.delay_s, self.max_delay_s) if self.structure.delay_is_free else 0.0
+        return self.pack(num, self.den_params_from(den) if n else np.zeros(0), tau)
+
     def pack(self, num: NDArray, den_params: NDArray, tau: float) -> NDArray:
         tail = [tau] if self.structure.delay_is_free else []
         return np.concatenate([num, den_params, tail])
@@ -334,12 +346,19 @@ def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | Non
     for name, value, lo, hi in zip(names, x, lower, upper, strict=True):
         params.add(name, value=float(np.clip(value, lo, hi)), min=lo, max=hi)
 
-    def residual(p: lmfit.Parameters) -> NDArray:
-        return problem.residual(np.array([p[name].value for name in names]))
+    def values(p: lmfit.Parameters) -> NDArray:
+        return np.array([p[name].value for name in names])
 
     if not names:
         return x, None, True, 1, "no free parameters"
-    result = lmfit.minimize(residual, params, method="least_squares")
+    with np.errstate(invalid="ignore"):  # lmfit takes sqrt of a singular covariance's negative diagonal
+        result = lmfit.minimize(
+            lambda p: problem.residual(values(p)),
+            params,
+            method="least_squares",
+            jac=lambda p: problem.jacobian(values(p)),
+            max_nfev=20 * (len(names) + 1),
+        )
     polished = np.array([result.params[name].value for name in names])
     if np.sum(problem.residual(polished) ** 2) > np.sum(problem.residual(x) ** 2):
         polished = x  # the polish never makes the fit worse than the search found
@@ -440,6 +459,7 @@ def fit_rational(
     structure: Structure,
     options: FitOptions | None = None,
     weights: ArrayLike | None = None,
+    initial: TransferFunction | None = None,
 ) -> FitResult:
     """Fit :math:`e^{-\\tau s}N(s)/D(s)` of the given structure to complex samples.
 
@@ -455,6 +475,9 @@ def fit_rational(
         Method, refinement, stability and search settings; see :class:`FitOptions`.
     weights
         Real weights :math:`w_i > 0` per sample, shape (N,); default 1.
+    initial
+        A model of the same structure to start from as well (a warm start), e.g. a fit to
+        nearly the same data.
 
     Raises
     ------
@@ -480,6 +503,10 @@ def fit_rational(
     problem = _Problem(w, g, row_weights, structure, max_delay, options.allow_unstable)
     delays = _delay_grid(problem)
     starts = _starts(problem, options, delays)
+    if initial is not None:
+        x0 = problem.from_physical(initial)
+        starts.insert(0, (0.5 * float(np.sum(problem.residual(x0) ** 2)), x0))
+        starts.sort(key=lambda item: item[0])
     nfev = len(starts)
     x, cost = starts[0][1], starts[0][0]
     covariance, success, message = None, True, "best linear start, not refined"
@@ -492,8 +519,10 @@ def fit_rational(
                 x, cost = candidate, candidate_cost
         x, cost, used = _local_search(problem, x)
         nfev += used
-        x, covariance, success, used, message = _lmfit_polish(problem, x)
-        nfev += used
+        message = "converged local search, no covariance asked for"
+        if options.uncertainty:
+            x, covariance, success, used, message = _lmfit_polish(problem, x)
+            nfev += used
         cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
     num, den, tau = problem.physical(x)
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):

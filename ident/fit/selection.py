@@ -14,14 +14,21 @@ structure is refitted on the others, and the rows at the left-out frequency are 
                               \\Big/ \\sum_i |G_i|^2 } .
 
 AICc and BIC assume independent residuals, which rows at several amplitudes of one frequency
-are not (their scatter is the nonlinearity floor), so the choice rests on CV: the structure
-with the least CV wins, except that a structure with fewer parameters whose CV is within
-:data:`CV_TOLERANCE` of the least is preferred (parsimony); BIC breaks ties.
+are not (their scatter is the nonlinearity floor), so the choice rests on CV, with the
+one-standard-error rule (Hastie, Tibshirani & Friedman, *The Elements of Statistical
+Learning*, 2nd ed., §7.10): with :math:`L_j` the squared prediction error of fold *j*, a
+structure is eligible when its :math:`\\sum_j L_j` is within one standard error,
+:math:`\\sqrt{K}\\,\\mathrm{sd}(L_j)`, of the least; of the eligible ones the one with the fewest
+parameters wins, and BIC breaks ties. With a handful of frequencies CV is noisy, and the rule
+keeps it from rewarding a structure that got one lucky fold.
+
+The LOFO refits start from the full-data fit of the same structure, so each costs one local
+search rather than a global one.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,12 +37,11 @@ from ident.errors import FitError, ModelSpecError
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import Structure
 
-CV_TOLERANCE = 0.05
 MAX_DEN_ORDER = 4
 MAX_EXCESS_NUM_ORDER = 2
 RULE = (
-    f"least leave-one-frequency-out CV error; among structures within {100 * CV_TOLERANCE:.0f} % of it, "
-    "the one with the fewest parameters, then the least BIC"
+    "leave-one-frequency-out CV with the one-standard-error rule: among structures whose CV error is within "
+    "one standard error of the least, the one with the fewest parameters, then the least BIC"
 )
 
 
@@ -49,6 +55,7 @@ class CandidateScore:
     aicc: float | None
     bic: float
     cv_rel_err: float | None
+    cv_upper: float | None = None
 
 
 def candidate_structures(
@@ -81,17 +88,25 @@ def _information(cost: float, n_residuals: int, k: int) -> tuple[float | None, f
 
 
 def _cross_validation(
-    omega: np.ndarray, response: np.ndarray, weights: np.ndarray, structure: Structure, options: FitOptions
-) -> float | None:
-    squared = 0.0
+    omega: np.ndarray,
+    response: np.ndarray,
+    weights: np.ndarray,
+    full: FitResult,
+    options: FitOptions,
+) -> tuple[float, float] | None:
+    """CV error and its one-standard-error upper end, or None if a fold cannot be fitted."""
+    losses = []
+    warm = replace(options, random_starts=0, local_searches=1, uncertainty=False)
     for w in np.unique(omega):
         train = omega != w
         try:
-            result = fit_rational(omega[train], response[train], structure, options, weights[train])
+            result = fit_rational(omega[train], response[train], full.structure, warm, weights[train], full.model)
         except (FitError, ModelSpecError):
             return None
-        squared += float(np.sum(np.abs(result.model.freqresp(omega[~train]) - response[~train]) ** 2))
-    return float(np.sqrt(squared / np.sum(np.abs(response) ** 2)))
+        losses.append(float(np.sum(np.abs(result.model.freqresp(omega[~train]) - response[~train]) ** 2)))
+    total, scale = float(np.sum(losses)), float(np.sum(np.abs(response) ** 2))
+    spread = float(np.sqrt(len(losses)) * np.std(losses, ddof=1)) if len(losses) > 1 else 0.0
+    return float(np.sqrt(total / scale)), float(np.sqrt((total + spread) / scale))
 
 
 def select_structure(
@@ -116,13 +131,13 @@ def select_structure(
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
         rel_err = float(np.linalg.norm(result.model.freqresp(w) - g) / np.linalg.norm(g))
-        cv = _cross_validation(w, g, row_weights, structure, options)
+        cv = _cross_validation(w, g, row_weights, result, options)
         fits.append(result)
-        scores.append(CandidateScore(structure, k, rel_err, aicc, bic, cv))
+        scores.append(CandidateScore(structure, k, rel_err, aicc, bic, *(cv or (None, None))))
     scored = [(s, f) for s, f in zip(scores, fits, strict=True) if s.cv_rel_err is not None]
     if not scored:
         raise FitError("order selection: no candidate structure could be cross-validated")
-    best_cv = min(s.cv_rel_err for s, _ in scored)
-    eligible = [(s, f) for s, f in scored if s.cv_rel_err <= (1 + CV_TOLERANCE) * best_cv]
+    best = min((s for s, _ in scored), key=lambda s: s.cv_rel_err)
+    eligible = [(s, f) for s, f in scored if s.cv_rel_err <= best.cv_upper]
     chosen = min(eligible, key=lambda item: (item[0].n_parameters, item[0].bic))
     return chosen[1], scores

@@ -1,0 +1,261 @@
+"""The fitting engine: start methods, vector fitting, delay search, weighting, uncertainty,
+stability, order selection and the global optimum on the paper's channels."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ident.cli.main import app
+from ident.data import complex_response
+from ident.data.synthetic import simulate_harmonic
+from ident.errors import ModelSpecError
+from ident.fit import FitOptions, Structure, fit_rational
+from ident.fit.selection import candidate_structures, select_structure
+from ident.fit.structure import table2_preset
+from ident.fit.weighting import row_weights
+from ident.models.transfer_function import TransferFunction
+from ident.pipeline import DataSource
+
+runner = CliRunner()
+
+# Gustavsen's 18-pole test function (vectfit3, ex2): poles and residues in rad/s, d = 0.2, h = 2e-5
+EX2_POLES = 2 * np.pi * np.array(
+    [-4500, -41000, -100 + 5e3j, -120 + 15e3j, -3e3 + 35e3j, -200 + 45e3j, -1500 + 45e3j, -500 + 70e3j,
+     -1e3 + 73e3j, -2e3 + 90e3j]
+)  # fmt: skip
+EX2_RESIDUES = 2 * np.pi * np.array(
+    [-3000, -83000, -5 + 7e3j, -20 + 18e3j, 6e3 + 45e3j, 40 + 60e3j, 90 + 10e3j, 5e4 + 8e4j, 1e3 + 45e3j,
+     -5e3 + 92e3j]
+)  # fmt: skip
+
+
+def ex2(omega: np.ndarray) -> np.ndarray:
+    s = 1j * omega
+    total = 0.2 + 2e-5 * s
+    for pole, residue in zip(EX2_POLES, EX2_RESIDUES, strict=True):
+        total = total + residue / (s - pole)
+        if pole.imag:
+            total = total + np.conj(residue) / (s - np.conj(pole))
+    return total
+
+
+def _all_ex2_poles() -> np.ndarray:
+    return np.concatenate([EX2_POLES, np.conj(EX2_POLES[EX2_POLES.imag != 0])])
+
+
+def _pole_error(found: np.ndarray, true: np.ndarray) -> float:
+    return max(np.min(np.abs(found - p)) / abs(p) for p in true)
+
+
+@pytest.mark.parametrize("method", ["vf", "sk", "levy"])
+def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) -> None:
+    omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
+    g = ex2(omega)
+    result = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method=method))
+    assert np.linalg.norm(result.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-10
+    assert _pole_error(result.model.poles(), _all_ex2_poles()) < 1e-9
+    if method == "vf":  # vector fitting alone, before any refinement
+        alone = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method="vf", refine=False))
+        assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-8
+
+
+@pytest.mark.parametrize(
+    "true",
+    [
+        TransferFunction([1183.0, 0.0, -722.3]),  # Fsz: a pure polynomial
+        TransferFunction([505.9]),  # Msx: a pure gain
+        TransferFunction([2.0, 30.0, 5.0, 40.0], [1.0, 1.2, 9.0]),  # improper by one with poles
+        TransferFunction([50.0], [1.0, 2.0, 6.0, 4.0]),  # relative degree 3
+    ],
+    ids=["polynomial", "gain", "improper", "relative-degree-3"],
+)
+@pytest.mark.parametrize("method", ["levy", "sk", "vf"])
+def test_every_method_handles_any_relative_degree(true: TransferFunction, method: str) -> None:
+    omega = np.geomspace(0.5, 6.0, 12)
+    structure = Structure(true.num_order, true.den_order, "none")
+    for refine in (False, True):
+        result = fit_rational(omega, true.freqresp(omega), structure, FitOptions(method=method, refine=refine))
+        np.testing.assert_allclose(result.model.freqresp(omega), true.freqresp(omega), rtol=1e-7)
+
+
+def test_unstable_poles_are_reflected_by_default_and_kept_when_allowed() -> None:
+    unstable = TransferFunction([4.0, 1.0], [1.0, -0.4, 4.0])
+    omega = np.geomspace(0.5, 6.0, 12)
+    g = unstable.freqresp(omega)
+    for method in ("levy", "sk", "vf"):
+        stable = fit_rational(omega, g, Structure(1, 2, "none"), FitOptions(method=method))
+        assert np.all(stable.model.poles().real < 0)
+    free = fit_rational(omega, g, Structure(1, 2, "none"), FitOptions(allow_unstable=True))
+    np.testing.assert_allclose(np.sort_complex(free.model.poles()), np.sort_complex(unstable.poles()), rtol=1e-8)
+
+
+RECOVERY = {
+    "resonance-with-delay": (TransferFunction([300.0, 2000.0], [1.0, 0.3, 9.0], 0.4), 1, 2),
+    "third-order-real-pole-delay": (TransferFunction([50.0, 400.0, 900.0], [1.0, 2.6, 7.0, 6.5], 0.25), 2, 3),
+    "improper-polynomial": (TransferFunction([1183.0, 0.0, -722.3]), 2, 0),
+    "non-minimum-phase-with-delay": (TransferFunction([-400.0, 350.0, 2600.0], [1.0, 0.45, 15.0], 0.6), 2, 2),
+    "two-resonances": (TransferFunction([10.0, 40.0, 900.0], [1.0, 0.5, 5.2, 1.0, 4.0]), 2, 4),
+}
+
+
+@pytest.mark.parametrize("name", list(RECOVERY))
+def test_known_systems_are_recovered_from_the_command_line(name: str, tmp_path: Path) -> None:
+    """8+ frequencies × 3 amplitudes, 1 % magnitude and 0.7° phase noise, 2 % amplitude dependence;
+    ``ident fit --data … --delay auto`` gets every pole within 8 % and τ within 0.05 s."""
+    true, m, n = RECOVERY[name]
+    rows = simulate_harmonic(
+        true, np.geomspace(0.6, 6.0, 10), [5, 10, 20], magnitude_noise=0.01, phase_noise_deg=0.7,
+        amplitude_dependence=0.02, seed=11,
+    )  # fmt: skip
+    data = tmp_path / "sim.csv"
+    rows.to_csv(data, index=False)
+    args = ["fit", "--data", data, "--tank", "sim", "--channel", "F", "--num-order", m, "--den-order", n]
+    result = runner.invoke(app, [*map(str, args), "--delay", "auto", "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "delay τ = " in result.stdout and "searched 0–" in result.stdout
+    document = json.loads((tmp_path / "sim_F.json").read_text())
+    model = TransferFunction(document["num"], document["den"], document["delay_s"])
+    if n:
+        assert _pole_error(model.poles(), true.poles()) < 0.08
+    assert abs(model.delay_s - true.delay_s) < 0.05
+    delay = next(p for p in document["fit"]["parameters"] if p["name"] == "delay_s")
+    assert delay["stderr"] is not None and delay["stderr"] > 0
+    assert document["fit"]["delay_search"]["range_s"] == [0.0, pytest.approx(2 * np.pi / 6.0)]
+
+
+def test_confounded_delay_is_warned_about(shipped_source: DataSource) -> None:
+    rows = shipped_source.rows("lox", "Msy")
+    result = fit_rational(rows.omega_rad_s, complex_response(rows), table2_preset()["lox", "Msy"])
+    assert any("cannot be told apart" in w for w in result.warnings)
+    # a pure delay on a first-order lag over a wide band is well identified: no warning
+    true = TransferFunction([800.0], [1.0, 2.0], 0.5)
+    sim = simulate_harmonic(true, np.geomspace(0.5, 10.0, 10), [5, 10, 20], magnitude_noise=0.01, seed=2)
+    clear = fit_rational(sim.omega_rad_s, complex_response(sim), Structure(0, 1, "auto"))
+    assert not any("cannot be told apart" in w for w in clear.warnings)
+    assert abs(clear.model.delay_s - 0.5) < 0.02
+
+
+def test_weighting_schemes(shipped_source: DataSource, tmp_path: Path) -> None:
+    rows = shipped_source.rows("lox", "Fsz")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    np.testing.assert_allclose(row_weights(omega, g, "relative"), 1 / np.abs(g))
+    sigma_weights = row_weights(omega, g, "inverse-variance")
+    assert np.all(sigma_weights > 0) and len(np.unique(sigma_weights)) <= 6
+    structure = Structure(2, 0, "none")
+    plain = fit_rational(omega, g, structure)
+    relative = fit_rational(omega, g, structure, weights=row_weights(omega, g, "relative"))
+
+    def worst_relative(model: TransferFunction) -> float:
+        return float(np.max(np.abs(model.freqresp(omega) - g) / np.abs(g)))
+
+    assert worst_relative(relative.model) < worst_relative(plain.model)
+    user = row_weights(omega, g, "user", {w: 1.0 for w in np.unique(omega)})
+    np.testing.assert_array_equal(user, np.ones(omega.size))
+    with pytest.raises(ModelSpecError, match=r"no weight for ω = 3\.14"):
+        row_weights(omega, g, "user", {w: 1.0 for w in np.unique(omega) if w != 3.14})
+    with pytest.raises(ModelSpecError, match="two or more amplitudes"):
+        row_weights(omega[:6], g[:6], "inverse-variance")
+
+
+def test_user_weights_from_the_command_line(tmp_path: Path) -> None:
+    weights = tmp_path / "w.csv"
+    weights.write_text(
+        "omega_rad_s,weight\n" + "".join(f"{w},{1 + k}\n" for k, w in enumerate([1.05, 1.26, 1.57, 2.09, 2.51, 3.14]))
+    )
+    args = ["fit", "--tank", "lox", "--channel", "Fsz", "--weighting", "user", "--weights", str(weights)]
+    result = runner.invoke(app, [*args, "--out-dir", str(tmp_path / "o")])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "o" / "lox_Fsz.json").read_text())["fit"]["weighting"] == "user"
+
+
+def test_uncertainty_correlations_band_and_bootstrap(tmp_path: Path) -> None:
+    args = ["fit", "--tank", "lox", "--channel", "Fsx", "--bootstrap", "20", "--out-dir", str(tmp_path)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    fit = json.loads((tmp_path / "lox_Fsx.json").read_text())["fit"]
+    assert all(p["stderr"] > 0 for p in fit["parameters"])
+    correlation = np.array(fit["correlation"]["matrix"])
+    np.testing.assert_allclose(np.diag(correlation), 1.0)
+    np.testing.assert_allclose(correlation, correlation.T)
+    assert fit["correlation"]["names"] == [p["name"] for p in fit["parameters"]]
+    band = fit["confidence_band"]
+    assert band["confidence"] == 0.95
+    assert np.all(np.array(band["magnitude_lower"]) <= np.array(band["magnitude"]))
+    assert np.all(np.array(band["magnitude"]) <= np.array(band["magnitude_upper"]))
+    assert fit["bootstrap"]["replicates"] >= 15 and set(fit["bootstrap"]["stderr"]) == {
+        p["name"] for p in fit["parameters"]
+    }
+
+
+def test_confidence_band_covers_the_true_response() -> None:
+    """With the errors the covariance assumes (additive, equal variance), the 95 % band of |G|
+    holds the true response at about 95 % of the grid points inside the data band."""
+    true = TransferFunction([300.0, 2000.0], [1.0, 0.6, 9.0])
+    omega = np.tile(np.geomspace(0.6, 6.0, 10), 3)
+    sigma = 0.02 * np.sqrt(np.mean(np.abs(true.freqresp(omega)) ** 2))
+    inside = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        g = true.freqresp(omega) + sigma * (rng.standard_normal(omega.size) + 1j * rng.standard_normal(omega.size))
+        band = fit_rational(omega, g, Structure(1, 2, "none")).band
+        within = (band.omega >= omega.min()) & (band.omega <= omega.max())
+        exact = np.abs(true.freqresp(band.omega[within]))
+        inside.append(np.mean(np.abs(exact - band.magnitude[within]) <= 1.96 * band.magnitude_stderr[within]))
+    assert 0.88 <= np.mean(inside) <= 0.99
+
+
+def test_order_selection_finds_the_true_structure() -> None:
+    true = TransferFunction([300.0, 2000.0], [1.0, 0.6, 9.0])
+    rows = simulate_harmonic(
+        true, np.geomspace(0.6, 6.0, 10), [5, 10, 20], magnitude_noise=0.01, phase_noise_deg=0.7, seed=4
+    )
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    result, scores = select_structure(omega, g, candidate_structures(10, None, None, "none"))
+    assert (result.structure.num_order, result.structure.den_order) == (1, 2)
+    assert len(scores) >= 15 and all(s.bic is not None for s in scores)
+
+
+def test_order_selection_from_the_command_line(tmp_path: Path) -> None:
+    args = ["fit", "--tank", "lox", "--channel", "Fsx", "--num-order", "auto", "--den-order", "auto"]
+    result = runner.invoke(app, [*args, "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "order selection (leave-one-frequency-out CV with the one-standard-error rule" in result.stdout
+    assert "CV_err" in result.stdout and " <" in result.stdout
+    selection = json.loads((tmp_path / "lox_Fsx.json").read_text())["fit"]["order_selection"]
+    assert selection["chosen"] in [[c["num_order"], c["den_order"]] for c in selection["candidates"]]
+    assert "fewest parameters" in selection["rule"]
+
+
+def test_impossible_structures_are_refused() -> None:
+    with pytest.raises(ModelSpecError, match="no structure can be chosen automatically from 1 frequencies"):
+        candidate_structures(1, None, None, "none")
+    result = runner.invoke(app, ["fit", "--tank", "lox", "--channel", "Msy", "--num-order", "9", "--den-order", "auto"])
+    assert result.exit_code == 1 and "no structure can be chosen" in result.stderr
+
+
+def test_nonlinearity_floor_ratio_is_reported(shipped_source: DataSource) -> None:
+    from ident.pipeline import fit_channel
+
+    document = fit_channel(shipped_source, "kerosene", "Msz")
+    metrics = document.metrics
+    assert metrics.rel_err_over_floor == pytest.approx(metrics.rel_err / metrics.nonlinearity_floor)
+    assert 1.0 <= metrics.rel_err_over_floor < 1.01  # the fit is as good as a linear model can be here
+
+
+GLOBAL = [("lox", "Msy"), ("lox", "Fsy"), ("lox", "Msz"), ("kerosene", "Fsy"), ("kerosene", "Msz")]
+
+
+@pytest.mark.parametrize("key", GLOBAL, ids="/".join)
+def test_restarts_from_other_points_find_no_better_stable_fit(key, shipped_source: DataSource) -> None:
+    """Our default fit against 40 more random stable starts at every delay on the grid."""
+    rows = shipped_source.rows(*key)
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    structure = table2_preset()[key]
+    ours = fit_rational(omega, g, structure)
+    many = fit_rational(omega, g, structure, FitOptions(random_starts=40, local_searches=40, seed=12345))
+    assert ours.cost <= many.cost * (1 + 1e-6)
