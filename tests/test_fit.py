@@ -122,3 +122,16 @@ def test_our_fits_beat_the_paper_clearly_where_the_paper_is_far_from_the_optimum
         ours = our_fits[key].metrics.rel_err_means
         theirs = channel_metrics(paper_model(formulas[key]), shipped_source.rows(*key))["rel_err_means"]
         assert theirs >= 2.0 * ours, (key, theirs, ours)
+
+
+def test_with_a_free_delay_on_every_channel_no_channel_is_worse_than_the_paper(shipped_source: DataSource) -> None:
+    """``ident fit --all --delay auto``: τ = 0 is inside the search range, so freeing it never loses."""
+    from ident.pipeline import FitSettings
+
+    formulas = {(f.tank, f.channel): f for f in paper_formulas()}
+    for document in fit_all(shipped_source, FitSettings(delay="auto")):
+        formula = formulas[document.tank, document.channel]
+        paper = channel_metrics(paper_model(formula), shipped_source.rows(document.tank, document.channel))
+        assert document.metrics.rel_err <= paper["rel_err"] * (1 + 1e-9), (document.tank, document.channel)
+        assert document.transfer_function.is_stable()
+        assert document.fit.delay_search is not None

@@ -443,8 +443,13 @@ def _delay_warnings(problem: _Problem, covariance: NDArray | None, tau: float) -
             f"τ is {100 * r_squared:.2f} % explained by the other parameters (multiple correlation R² > "
             f"{CONFOUNDED_DELAY_R2}); treat τ and the poles as one phase model, not separately"
         )
-    if tau in (0.0, problem.max_delay_s):
-        messages.append(f"the delay sits at the end of its search range [0, {problem.max_delay_s:.3g}] s")
+    if tau == 0.0:
+        messages.append("the best delay is 0, the lower end of its search range: these data show no delay")
+    elif tau >= problem.max_delay_s * (1 - 1e-9):
+        messages.append(
+            f"the delay sits at the upper end of its search range ({problem.max_delay_s:.3g} s); "
+            "a larger --max-delay may fit better"
+        )
     return messages
 
 
@@ -525,6 +530,8 @@ def fit_rational(
             nfev += used
         cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
     num, den, tau = problem.physical(x)
+    if tau < 1e-9 * problem.max_delay_s:
+        tau = 0.0  # the bound: round-off above it is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
     model = TransferFunction(num, den, tau)

@@ -165,6 +165,8 @@ def format_transfer_function(model: TransferFunction, digits: int = 4) -> str:
     text = format_polynomial(model.num, digits=digits)
     if model.den_order > 0:
         text = f"({text}) / ({format_polynomial(model.den, digits=digits)})"
+    elif model.delay_s and np.count_nonzero(model.num) > 1:
+        text = f"({text})"
     if model.delay_s:
         text = f"e^(−{model.delay_s:.{digits}g} s) · {text}"
     return text
