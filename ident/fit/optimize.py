@@ -52,6 +52,8 @@ METHODS: tuple[str, ...] = ("levy", "sk", "vf")
 LOG_BOUND = float(np.log(1e8))
 RANDOM_START_MAX_ORDER = 6
 SCREENING_NFEV = 40
+#: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
+START_MIN_DAMPING = 1e-3
 #: A delay whose multiple correlation with the rational parameters exceeds this is reported as
 #: not separable from the phase of the rational part.
 CONFOUNDED_DELAY_R2 = 0.99
@@ -162,7 +164,7 @@ class _Problem:
     def den(self, den_params: NDArray) -> NDArray:
         if self.allow_unstable:
             return np.concatenate([[1.0], den_params])
-        return stable_polynomial(den_params, self.n)
+        return stable_polynomial(np.clip(den_params, -LOG_BOUND, LOG_BOUND), self.n)
 
     def den_params_from(self, den: NDArray) -> NDArray:
         if self.allow_unstable:
@@ -220,7 +222,7 @@ class _Problem:
         """∂D̃/∂θ at ``s`` for each denominator parameter θ."""
         if self.allow_unstable:
             return s[:, None] ** np.arange(self.n - 1, -1, -1)[None, :]
-        p = np.exp(den_params)
+        p = np.exp(np.clip(den_params, -LOG_BOUND, LOG_BOUND))
         total = np.polyval(self.den(den_params), s)
         columns = []
         for k in range(self.n // 2):
@@ -279,7 +281,7 @@ def _method_den(problem: _Problem, method: str, undelayed: NDArray, weights: NDA
         poles, _ = vector_fitting(w, undelayed, n, m - n, weights, stable=not problem.allow_unstable)
         _, den = residues_and_polynomial(w, undelayed, poles, max(m - n, -1), weights)
     if not problem.allow_unstable:
-        den = np.real(np.poly(reflect_unstable(np.roots(den))))
+        den = np.real(np.poly(reflect_unstable(np.roots(den), START_MIN_DAMPING)))
     return den
 
 
@@ -322,20 +324,43 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
 
 
 def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, float, int]:
-    """Trust-region least squares (scipy ``trf``) from ``x0`` with the analytic Jacobian."""
-    lower, upper = problem.bounds()
+    r"""Levenberg–Marquardt (MINPACK) from ``x0`` with the analytic Jacobian.
+
+    LM takes no bounds, so a free delay is searched as :math:`\tau = \tau_{max}\sin^2 u`,
+    which keeps it inside :math:`[0, \tau_{max}]` for every u.
+    """
     if x0.size == 0:
         return x0, 0.5 * float(np.sum(problem.residual(x0) ** 2)), 1
+    free = problem.structure.delay_is_free
+    tau_max = problem.max_delay_s
+
+    def to_x(z: NDArray) -> NDArray:
+        if not free:
+            return z
+        return np.concatenate([z[:-1], [tau_max * np.sin(z[-1]) ** 2]])
+
+    def jacobian(z: NDArray) -> NDArray:
+        j = problem.jacobian(to_x(z))
+        if free:
+            j[:, -1] *= tau_max * np.sin(2 * z[-1])
+        return j
+
+    z0 = x0.copy()
+    if free:
+        # off the ends, where dτ/du = 0 would pin τ
+        z0[-1] = np.clip(np.arcsin(np.sqrt(np.clip(x0[-1] / tau_max, 0.0, 1.0))), 1e-3, np.pi / 2 - 1e-3)
     result = least_squares(
-        problem.residual,
-        np.clip(x0, lower, upper),
-        jac=problem.jacobian,
-        bounds=(lower, upper),
-        method="trf",
+        lambda z: problem.residual(to_x(z)),
+        z0,
+        jac=jacobian,
+        method="lm",
         x_scale="jac",
         max_nfev=max_nfev or 100 * (x0.size + 1),
     )
-    return result.x, float(result.cost), int(result.nfev)
+    x = to_x(result.x)
+    if not problem.allow_unstable:
+        x[problem.m1 : problem.m1 + problem.n] = np.clip(x[problem.m1 : problem.m1 + problem.n], -LOG_BOUND, LOG_BOUND)
+    return x, 0.5 * float(np.sum(problem.residual(x) ** 2)), int(result.nfev)
 
 
 def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:

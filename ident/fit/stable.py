@@ -40,14 +40,16 @@ def stable_polynomial(log_params: ArrayLike, order: int) -> NDArray[np.float64]:
     return coefficients
 
 
-def reflect_unstable(poles: ArrayLike, margin: float = 1e-6) -> NDArray[np.complex128]:
-    """Mirror poles with Re ≥ 0 into the left half-plane (used for starting points only).
+def reflect_unstable(poles: ArrayLike, min_damping: float = 1e-9) -> NDArray[np.complex128]:
+    r"""Mirror poles into the left half-plane, with a damping ratio of at least ``min_damping``.
 
-    A pole on the imaginary axis is moved to ``-margin·max(|p|, 1)``.
+    Used for starting points only: a pole with :math:`\mathrm{Re}\,p \ge -\zeta_{min}|p|`
+    gets :math:`\mathrm{Re}\,p = -\max(|\mathrm{Re}\,p|, \zeta_{min}|p|)`, so that no start
+    sits on (or across) the imaginary axis, where the fit is singular.
     """
     p = np.asarray(poles, dtype=complex).copy()
-    scale = margin * np.maximum(np.abs(p), 1.0)
-    p.real = np.where(p.real < 0, p.real, -np.maximum(np.abs(p.real), scale))
+    floor = min_damping * np.maximum(np.abs(p), 1e-12)
+    p.real = -np.maximum(np.abs(p.real), floor)
     return p
 
 
