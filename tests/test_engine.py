@@ -247,7 +247,7 @@ def test_nonlinearity_floor_ratio_is_reported(shipped_source: DataSource) -> Non
     assert 1.0 <= metrics.rel_err_over_floor < 1.01  # the fit is as good as a linear model can be here
 
 
-GLOBAL = [("lox", "Msy"), ("lox", "Fsy"), ("lox", "Msz"), ("kerosene", "Fsy"), ("kerosene", "Msz")]
+GLOBAL = [key for key, structure in table2_preset().items() if structure.den_order > 0]  # the rest are linear
 
 
 @pytest.mark.parametrize("key", GLOBAL, ids="/".join)

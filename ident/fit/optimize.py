@@ -14,7 +14,8 @@ Stages
 ------
 1. *Starts.* The chosen linear method (Levy, Sanathanan–Koerner or vector fitting) is run on
    :math:`G e^{j\\omega\\tau}` for every τ on a grid over :math:`[0, \\tau_{max}]` (or at the
-   fixed τ); for low orders, seeded random stable denominators spread over the band are added.
+   fixed τ); for low orders (≤ 6) on sparse data (≤ 50 frequencies), seeded random stable
+   denominators spread over the band are added.
    Each start is scored by its output error with the numerator solved exactly by least squares
    for its poles and τ (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).
 2. *Local searches* (the refinement): from the best few starts, every parameter (numerator,
@@ -50,7 +51,10 @@ from ident.models.transfer_function import TransferFunction
 Method = Literal["levy", "sk", "vf"]
 METHODS: tuple[str, ...] = ("levy", "sk", "vf")
 LOG_BOUND = float(np.log(1e8))
+#: Random starts are added for low orders on sparse data, where the linear start can miss the
+#: global optimum; dense data pin the linear start in the right basin.
 RANDOM_START_MAX_ORDER = 6
+SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
 #: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
 START_MIN_DAMPING = 1e-3
@@ -312,7 +316,8 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
             den_params = np.zeros(0)
         num, cost = problem.projected(den_params, tau)
         scored.append((cost, problem.pack(num, den_params, tau)))
-    if options.refine and 0 < problem.n <= RANDOM_START_MAX_ORDER:
+    sparse = np.unique(problem.omega).size <= SPARSE_MAX_FREQUENCIES
+    if options.refine and sparse and 0 < problem.n <= RANDOM_START_MAX_ORDER:
         rng = np.random.default_rng(options.seed)
         for _ in range(options.random_starts):
             den_params = _random_den_params(problem, rng)
