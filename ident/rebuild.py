@@ -4,7 +4,8 @@
 
 * ``cfd_data/appendix_b.csv`` — Tables A2–A5 parsed from the extracted text;
 * ``fitted_models/paper/<tank>_<channel>.json`` — the paper's 12 models, signs restored;
-* ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``).
+* ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``);
+* ``reports/index.html`` — the fit report (``ident report``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies differ.
 """
@@ -21,10 +22,12 @@ from ident._files import write_text_atomic
 from ident.models.document import ModelDocument
 from ident.paper.appendix_b import parse_appendix_b
 from ident.pipeline import DataSource, fit_all, load_source, model_filename, paper_documents
+from ident.report.html import render_report
 
 SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
 MODELS_DIR = Path("fitted_models")
 PAPER_MODELS_DIR = MODELS_DIR / "paper"
+REPORT = Path("reports") / "index.html"
 
 
 def _cell(value: object) -> str:
@@ -63,4 +66,5 @@ def rebuild(root: str | os.PathLike[str] = ".") -> list[Path]:
     written = [data_path]
     for relative, document in outputs.items():
         written.append(write_text_atomic(root / relative, document.dumps()))
+    written.append(write_text_atomic(root / REPORT, render_report(source, root / MODELS_DIR)))
     return written

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,14 @@ def _shipped(root: Path) -> list[Path]:
     files = [root / "cfd_data" / "appendix_b.csv"]
     files += sorted((root / "fitted_models" / "paper").glob("*.json"))
     files += sorted((root / "fitted_models").glob("*.json"))
+    files += sorted((root / "reports").glob("*.html"))
     return [f.relative_to(root) for f in files]
+
+
+def _without_figures(html: str) -> str:
+    """The page with each inline SVG reduced to a marker: figures' path data may differ in the
+    last digits between matplotlib builds; every table, number and formula must not."""
+    return re.sub(r"<svg.*?</svg>", "<svg/>", html, flags=re.DOTALL)
 
 
 def _assert_same_document(fresh: object, committed: object, where: str) -> None:
@@ -58,12 +66,12 @@ def _assert_same_document(fresh: object, committed: object, where: str) -> None:
 
 def test_the_same_files_are_shipped(rebuilt: Path) -> None:
     assert _shipped(rebuilt) == _shipped(ROOT)
-    assert len(_shipped(ROOT)) == 1 + 12 + 12
+    assert len(_shipped(ROOT)) == 1 + 12 + 12 + 1
 
 
 def test_shipped_data_and_paper_models_are_current(rebuilt: Path) -> None:
     for relative in _shipped(rebuilt):
-        if relative.parts[1:2] != ("paper",) and relative.suffix == ".json":
+        if relative.parts[1:2] != ("paper",) and relative.suffix in (".json", ".html"):
             continue
         assert (rebuilt / relative).read_text() == (ROOT / relative).read_text(), (
             f"{relative} is stale: run `ident rebuild`"
@@ -76,6 +84,13 @@ def test_shipped_fitted_models_are_current(rebuilt: Path) -> None:
             fresh = json.loads((rebuilt / relative).read_text())
             committed = json.loads((ROOT / relative).read_text())
             _assert_same_document(fresh, committed, str(relative))
+
+
+def test_shipped_report_is_current(rebuilt: Path) -> None:
+    fresh = (rebuilt / "reports" / "index.html").read_text()
+    committed = (ROOT / "reports" / "index.html").read_text()
+    assert fresh.count("<svg") == committed.count("<svg") == 24
+    assert _without_figures(fresh) == _without_figures(committed), "reports/index.html is stale: run `ident rebuild`"
 
 
 def test_fit_all_twice_gives_byte_identical_files(rebuilt: Path, tmp_path: Path, monkeypatch) -> None:

@@ -8,6 +8,7 @@ import typer
 
 from ident.cli.fit import fit
 from ident.cli.rebuild import rebuild
+from ident.cli.report import plot, report
 from ident.cli.table import table
 from ident.version import __version__
 
@@ -21,6 +22,8 @@ app = typer.Typer(
 app.command()(fit)
 app.command()(table)
 app.command()(rebuild)
+app.command()(report)
+app.command()(plot)
 
 
 def _version(value: bool) -> None:

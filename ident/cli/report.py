@@ -1,0 +1,40 @@
+"""``ident report`` and ``ident plot``: the HTML fit report, and one Bode figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
+from ident.errors import ModelSpecError
+from ident.report.html import build_report
+from ident.report.plots import save_bode
+
+DEFAULT_REPORTS = Path("reports")
+
+
+def report(
+    models: ModelsOption = DEFAULT_MODELS,
+    data: DataOption = DEFAULT_DATA,
+    out: Annotated[Path, typer.Option(help="Folder for index.html.")] = DEFAULT_REPORTS,
+) -> None:
+    """Write a self-contained HTML fit report (figures inline, no external resources)."""
+    with exit_on_error():
+        typer.echo(f"wrote {build_report(data, models, out)}")
+
+
+def plot(
+    tank: Annotated[str, typer.Option(help="Tank name as it appears in the data.")],
+    channel: Annotated[str, typer.Option(help="Channel name as it appears in the data.")],
+    data: DataOption = DEFAULT_DATA,
+    models: ModelsOption = DEFAULT_MODELS,
+    out: Annotated[Path | None, typer.Option(help="Output file, .svg or .png (default <tank>_<channel>.svg).")] = None,
+) -> None:
+    """Save the Bode figure of one channel: CFD points, the paper's model and ours."""
+    with exit_on_error():
+        target = out or Path(f"{tank}_{channel}.svg")
+        if target.suffix.lower() not in (".svg", ".png"):
+            raise ModelSpecError(f"--out must end in .svg or .png, got {target.name!r}")
+        typer.echo(f"wrote {save_bode(data, models, tank, channel, target)}")

@@ -1,0 +1,170 @@
+"""The HTML fit report: one self-contained page, figures inline as SVG, rendered with jinja2."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+from markupsafe import Markup
+
+from ident._files import write_text_atomic
+from ident.comparison import load_fitted
+from ident.errors import DataError
+from ident.models.document import ModelDocument, load_model
+from ident.models.transfer_function import TransferFunction
+from ident.pipeline import DataSource, load_source, paper_documents
+from ident.report.plots import bode, nyquist, svg_text
+from ident.version import __version__
+
+#: Coefficients this small against the largest are round-off, left out of the displayed formula.
+NEGLIGIBLE = 1e-12
+
+
+def number_html(value: float, digits: int = 4) -> str:
+    """A number to ``digits`` significant figures, real minus sign, ×10ⁿ only when very large or small."""
+    if value != 0 and not 1e-4 <= abs(value) < 1e6:
+        mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
+        mantissa = mantissa.rstrip("0").rstrip(".")
+        return f"{mantissa}×10<sup>{int(exponent)}</sup>".replace("-", "−")
+    text = np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
+    return text.replace("-", "−")
+
+
+def polynomial_html(coefficients: list[float] | np.ndarray, digits: int = 4) -> str:
+    """A polynomial in s, highest power first, with superscripts and real minus signs."""
+    coefficients = np.asarray(coefficients, dtype=float)
+    degree = coefficients.size - 1
+    negligible = NEGLIGIBLE * np.max(np.abs(coefficients))
+    terms = []
+    for k, c in enumerate(coefficients):
+        power = degree - k
+        if abs(c) <= negligible and coefficients.size > 1:
+            continue
+        magnitude = number_html(abs(c), digits)
+        if power and magnitude == "1":
+            magnitude = ""
+        variable = "" if power == 0 else ("<i>s</i>" if power == 1 else f"<i>s</i><sup>{power}</sup>")
+        term = f"{magnitude}&#8201;{variable}" if magnitude and variable else magnitude + variable
+        sign = "−" if c < 0 else "+"
+        terms.append(("−" if c < 0 else "") + term if not terms else f" {sign} {term}")
+    return "".join(terms) or "0"
+
+
+def transfer_function_html(model: TransferFunction) -> str:
+    """:math:`e^{-\\tau s} N(s)/D(s)` as HTML, with the fraction set as numerator over denominator."""
+    numerator = polynomial_html(model.num)
+    if model.den_order:
+        body = (
+            f'<span class="frac"><span class="num">{numerator}</span>'
+            f'<span class="den">{polynomial_html(model.den)}</span></span>'
+        )
+    else:
+        body = numerator if not model.delay_s or np.count_nonzero(model.num) == 1 else f"({numerator})"
+    if model.delay_s:
+        return f"<i>e</i><sup>−{number_html(model.delay_s)}&#8201;<i>s</i></sup>&#8201;·&#8201;{body}"
+    return body
+
+
+def _roots(values: np.ndarray) -> list[dict[str, str]]:
+    table = []
+    for root in values:
+        if root.imag < 0:
+            continue
+        natural = abs(root)
+        damping = -root.real / natural if natural else float("nan")
+        text = number_html(root.real) + (f" ± {number_html(root.imag)}j" if root.imag > 0 else "")
+        table.append({"value": text, "natural": number_html(natural), "damping": number_html(damping, 3)})
+    return table
+
+
+def _delay(document: ModelDocument) -> str | None:
+    fit = document.fit
+    if fit is None or fit.delay_search is None:
+        return f"{number_html(document.delay_s)} s (fixed)" if document.delay_s else None
+    stderr = next((p.stderr for p in fit.parameters if p.name == "delay_s"), None)
+    spread = "" if stderr is None else f" ± {number_html(stderr, 2)}"
+    low, high = fit.delay_search.range_s
+    return f"{number_html(document.delay_s)}{spread} s (searched {number_html(low)}–{number_html(high, 3)} s)"
+
+
+def _check_models(models_dir: Path, source: DataSource) -> None:
+    """Every model JSON in the folder must belong to a channel of the data."""
+    channels = set(source.channels())
+    for path in sorted(models_dir.glob("*.json")):
+        document = load_model(path)
+        if (document.tank, document.channel) not in channels:
+            raise DataError(
+                f"{path}: model of {document.tank}/{document.channel} has no matching data in {source.path}"
+            )
+
+
+def _channel(paper: ModelDocument | None, ours: ModelDocument, rows: Any) -> dict[str, Any]:
+    key = f"{ours.tank}-{ours.channel}"
+    ratio = None
+    if paper is not None and ours.metrics.rel_err_means > 0:
+        ratio = paper.metrics.rel_err_means / ours.metrics.rel_err_means
+    return {
+        "id": key,
+        "tank": ours.tank,
+        "channel": ours.channel,
+        "unit": f"{ours.output.unit.replace('*', '·')}/{ours.input.unit}",
+        "paper": paper,
+        "ours": ours,
+        "paper_tf": transfer_function_html(paper.transfer_function) if paper else None,
+        "ours_tf": transfer_function_html(ours.transfer_function),
+        "improvement": ratio,
+        "poles": _roots(ours.transfer_function.poles()),
+        "zeros": _roots(ours.transfer_function.zeros()),
+        "delay": _delay(ours),
+        "bode": svg_text(bode(rows, ours, paper), f"{key}-bode"),
+        "nyquist": svg_text(nyquist(rows, ours, paper), f"{key}-nyquist"),
+    }
+
+
+def _environment() -> jinja2.Environment:
+    environment = jinja2.Environment(
+        loader=jinja2.PackageLoader("ident.report", "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+    )
+    environment.filters["ratio"] = lambda value: Markup("n/a" if value is None else f"{value:.2f}×")
+    environment.filters["num"] = lambda value, digits=4: Markup("n/a" if value is None else number_html(value, digits))
+    return environment
+
+
+def render_report(source: DataSource, models_dir: str | os.PathLike[str]) -> str:
+    """The report page for the data in ``source`` and the fitted models in ``models_dir``."""
+    models_dir = Path(models_dir)
+    if not models_dir.is_dir():
+        raise DataError(f"{models_dir}: no such folder of models")
+    _check_models(models_dir, source)
+    papers = {(p.tank, p.channel): p for p in paper_documents(source)}
+    channels = []
+    for tank, channel in source.channels():
+        ours = load_fitted(models_dir, tank, channel, source)
+        channels.append(_channel(papers.get((tank, channel)), ours, source.rows(tank, channel)))
+    settings = sorted({(c["ours"].fit.method, c["ours"].fit.weighting, str(c["ours"].fit.settings.get("preset")))
+                       for c in channels if c["ours"].fit})  # fmt: skip
+    return (
+        _environment()
+        .get_template("report.html.j2")
+        .render(
+            channels=channels,
+            source=source,
+            version=__version__,
+            settings=settings,
+            beaten=[c for c in channels if c["improvement"] is not None and c["improvement"] > 1.0],
+        )
+    )
+
+
+def build_report(
+    data: str | os.PathLike[str], models_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]
+) -> Path:
+    """Write ``<out_dir>/index.html`` atomically; nothing is written if anything fails."""
+    page = render_report(load_source(data), models_dir)
+    return write_text_atomic(Path(out_dir) / "index.html", page)

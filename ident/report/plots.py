@@ -1,0 +1,180 @@
+"""Figures of a fit: Bode plot and Nyquist plot, with the CFD points at each input amplitude.
+
+Every function takes the axes to draw on (``ax=``) and returns the figure, so figures compose
+into a user's own layouts. Magnitude is in dB of the gain per rad,
+:math:`20\\log_{10}|G|`; phase is in degrees on a logarithmic ω axis (rad/s).
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: the library renders files, never windows
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+from ident.data.harmonic import complex_response, frequency_means
+from ident.fit.optimize import band_grid
+from ident.models.document import ModelDocument
+
+MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+OURS = {"color": "#1f5fa8", "linewidth": 2.0, "label": "ident fit"}
+PAPER = {"color": "#c0392b", "linewidth": 1.5, "linestyle": "--", "label": "paper (Table 2)"}
+
+
+def _near(phase_deg: np.ndarray, reference_deg: np.ndarray) -> np.ndarray:
+    """Shift each phase by whole turns to lie nearest its reference (for readable plots)."""
+    return phase_deg - 360.0 * np.round((phase_deg - reference_deg) / 360.0)
+
+
+def _new_axes(
+    ax: Sequence[Axes] | np.ndarray | Axes | None, rows: int, size: tuple[float, float]
+) -> tuple[Figure, list[Axes]]:
+    if ax is None:
+        figure, axes = plt.subplots(rows, 1, figsize=size, sharex=rows > 1, layout="constrained")
+        return figure, list(np.atleast_1d(axes))
+    axes = list(np.atleast_1d(np.asarray(ax, dtype=object)))
+    return axes[0].figure, axes
+
+
+def _limit_to_curves(axis: Axes, margin: float) -> None:
+    """Fit the y-range to the lines and points, so a wide confidence band cannot swamp them."""
+    values = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in axis.get_lines()])
+    values = values[np.isfinite(values)]
+    if values.size:
+        axis.set_ylim(values.min() - margin, values.max() + margin)
+
+
+def bode(
+    rows: pd.DataFrame,
+    ours: ModelDocument | None = None,
+    paper: ModelDocument | None = None,
+    ax: Sequence[Axes] | None = None,
+) -> Figure:
+    """Bode plot of one channel: CFD points per amplitude, their complex mean, both models.
+
+    ``ax`` is a pair (magnitude axes, phase axes); new ones are made if omitted. Our model's
+    95 % confidence band is shaded where its JSON carries one.
+    """
+    figure, (ax_mag, ax_phase) = _new_axes(ax, 2, (7.0, 5.4))
+    omega_rows = rows["omega_rad_s"].to_numpy(float)
+    grid = band_grid(omega_rows, 200)
+    reference = next((m for m in (ours, paper) if m is not None), None)
+    reference_phase = np.degrees(np.unwrap(np.angle(reference.freqresp(grid)))) if reference else None
+
+    def phase_of(omega: np.ndarray, g: np.ndarray) -> np.ndarray:
+        phase = np.degrees(np.angle(g))
+        if reference_phase is None:
+            return phase
+        return _near(phase, np.interp(np.log(omega), np.log(grid), reference_phase))
+
+    for model, style in ((paper, PAPER), (ours, OURS)):
+        if model is None:
+            continue
+        g = model.freqresp(grid)
+        ax_mag.semilogx(grid, 20 * np.log10(np.abs(g)), **style)
+        ax_phase.semilogx(grid, phase_of(grid, g), **style)
+    band = ours.fit.confidence_band if ours is not None and ours.fit is not None else None
+    if band is not None:
+        w = np.array(band.omega_rad_s)
+        lower = np.maximum(np.array(band.magnitude_lower), 1e-300)
+        ax_mag.fill_between(w, 20 * np.log10(lower), 20 * np.log10(band.magnitude_upper), color=OURS["color"],
+                            alpha=0.15, linewidth=0, label="95 % band")  # fmt: skip
+        centre = phase_of(w, np.array(band.magnitude) * np.exp(1j * np.deg2rad(band.phase_deg)))
+        half = (np.array(band.phase_upper_deg) - np.array(band.phase_lower_deg)) / 2
+        ax_phase.fill_between(w, centre - half, centre + half, color=OURS["color"], alpha=0.15, linewidth=0)
+    for k, (amplitude, group) in enumerate(rows.groupby("input_amplitude_deg", sort=True)):
+        w, g = group["omega_rad_s"].to_numpy(float), complex_response(group)
+        marker = MARKERS[k % len(MARKERS)]
+        style = {"marker": marker, "linestyle": "none", "markersize": 6, "markerfacecolor": "none", "color": "0.25"}
+        ax_mag.semilogx(w, 20 * np.log10(np.abs(g)), label=f"CFD A = {amplitude:g}°", **style)
+        ax_phase.semilogx(w, phase_of(w, g), **style)
+    means = frequency_means(rows)
+    w, g = means["omega_rad_s"].to_numpy(float), means["G"].to_numpy(complex)
+    mean_style = {"marker": "x", "linestyle": "none", "markersize": 8, "color": "black"}
+    ax_mag.semilogx(w, 20 * np.log10(np.abs(g)), label="complex mean", **mean_style)
+    ax_phase.semilogx(w, phase_of(w, g), **mean_style)
+    _limit_to_curves(ax_mag, margin=5.0)
+    _limit_to_curves(ax_phase, margin=30.0)
+    unit = str(rows["output_unit"].iloc[0]).replace("*", "·")
+    ax_mag.set_ylabel(f"|G| (dB re 1 {unit}/rad)")
+    ax_phase.set_ylabel("∠G (°)")
+    ax_phase.set_xlabel("ω (rad/s)")
+    plain = FuncFormatter(lambda value, _: f"{value:g}")
+    for axis in (ax_mag, ax_phase):
+        axis.grid(True, which="both", linewidth=0.4, alpha=0.5)
+        axis.xaxis.set_major_formatter(plain)
+        axis.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:g}" if f"{value:g}"[0] in "25" else ""))
+    ax_mag.legend(fontsize=7, ncols=2, loc="best")
+    return figure
+
+
+def nyquist(
+    rows: pd.DataFrame,
+    ours: ModelDocument | None = None,
+    paper: ModelDocument | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """Nyquist plot over the data band: Re G against Im G, CFD points per amplitude."""
+    figure, (axis,) = _new_axes(ax, 1, (5.0, 4.6))
+    omega_rows = rows["omega_rad_s"].to_numpy(float)
+    grid = np.geomspace(omega_rows.min(), omega_rows.max(), 200)
+    for model, style in ((paper, PAPER), (ours, OURS)):
+        if model is not None:
+            g = model.freqresp(grid)
+            axis.plot(g.real, g.imag, **style)
+    for k, (amplitude, group) in enumerate(rows.groupby("input_amplitude_deg", sort=True)):
+        g = complex_response(group)
+        axis.plot(g.real, g.imag, MARKERS[k % len(MARKERS)], markerfacecolor="none", color="0.25",
+                  label=f"CFD A = {amplitude:g}°")  # fmt: skip
+    unit = str(rows["output_unit"].iloc[0]).replace("*", "·")
+    axis.set_xlabel(f"Re G ({unit}/rad)")
+    axis.set_ylabel(f"Im G ({unit}/rad)")
+    axis.axhline(0, color="0.6", linewidth=0.6)
+    axis.axvline(0, color="0.6", linewidth=0.6)
+    axis.grid(True, linewidth=0.4, alpha=0.5)
+    axis.legend(fontsize=7, loc="best")
+    return figure
+
+
+def svg_text(figure: Figure, salt: str) -> str:
+    """The figure as an inline ``<svg>`` element: text as paths (no fonts), stable ids and bytes."""
+    buffer = io.StringIO()
+    with matplotlib.rc_context({"svg.hashsalt": salt, "svg.fonttype": "path"}):
+        figure.savefig(buffer, format="svg", metadata={"Date": None, "Creator": None})
+    plt.close(figure)
+    text = buffer.getvalue()
+    return text[text.index("<svg") :]
+
+
+def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str, target: str | Path) -> Path:
+    """Write the Bode figure of one channel to an .svg or .png file, atomically."""
+    from ident.comparison import load_fitted
+    from ident.pipeline import load_source, paper_documents
+
+    source = load_source(data)
+    rows = source.rows(tank, channel)
+    ours = load_fitted(models_dir, tank, channel, source)
+    paper = next((p for p in paper_documents(source) if (p.tank, p.channel) == (tank, channel)), None)
+    figure = bode(rows, ours, paper)
+    figure.suptitle(f"{tank}/{channel}")
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = target.with_name(f".{target.name}.tmp{target.suffix}")
+    try:
+        with matplotlib.rc_context({"svg.hashsalt": f"{tank}-{channel}", "svg.fonttype": "path"}):
+            figure.savefig(temporary, metadata={"Date": None} if target.suffix == ".svg" else None, dpi=150)
+        temporary.replace(target)
+    finally:
+        plt.close(figure)
+        temporary.unlink(missing_ok=True)
+    return target

@@ -1,0 +1,159 @@
+"""The HTML report and the plots, with a render check in a real (headless Chromium) browser."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pytest
+from typer.testing import CliRunner
+
+from ident.cli.main import app
+from ident.pipeline import load_source
+from ident.report.html import build_report, number_html, polynomial_html
+from ident.report.plots import bode, nyquist
+
+from .conftest import ROOT, SHIPPED_DATA
+
+runner = CliRunner()
+ARTIFACTS = ROOT / "test-artifacts"
+CHROMIUM_FLAGS = (
+    "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync", "--window-size=1366,900",
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path_factory.mktemp("report"))
+
+
+def _browser(tmp_path: Path):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if not (chromium and driver):
+        message = "headless Chromium is needed: apt-get install chromium chromium-driver"
+        if os.environ.get("CI"):
+            pytest.fail(f"{message} (.ci/run installs them; CI must not skip this test)")
+        pytest.skip(message)
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for flag in (*CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(service=Service(driver), options=options)
+
+
+def test_report_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
+    browser = _browser(tmp_path)
+    try:
+        browser.get(report.resolve().as_uri())
+        errors = [entry for entry in browser.get_log("browser") if entry["level"] == "SEVERE"]
+        assert errors == [], errors
+        sizes = browser.execute_script(
+            "return Array.from(document.querySelectorAll('figure svg'))"
+            ".map(e => { const r = e.getBoundingClientRect(); return [r.width, r.height]; });"
+        )
+        assert len(sizes) == 24  # a Bode and a Nyquist plot for each of the 12 channels
+        assert all(width > 100 and height > 100 for width, height in sizes), sizes
+        sections = browser.execute_script(
+            "return Array.from(document.querySelectorAll('section.channel')).map(s => s.id);"
+        )
+        assert sorted(sections) == sorted(
+            f"{tank}-{channel}"
+            for tank in ("lox", "kerosene")
+            for channel in ("Fsx", "Fsz", "Msy", "Fsy", "Msx", "Msz")
+        )
+        # self-contained: the page fetched nothing (no CDN, font or image requests)
+        assert browser.execute_script("return performance.getEntriesByType('resource').length;") == 0
+        ARTIFACTS.mkdir(exist_ok=True)
+        assert browser.save_screenshot(str(ARTIFACTS / "report.png"))
+        assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+    finally:
+        browser.quit()
+
+
+def test_report_content(report: Path) -> None:
+    html = report.read_text()
+    assert html.count("<svg") == 24
+    for fragment in ("Table 2: the paper's models and ours", "Provenance", "Poles and zeros", "Fitted parameters",
+                     load_source(SHIPPED_DATA).sha256, "R printed", "floor"):  # fmt: skip
+        assert fragment in html
+    assert "<i>s</i><sup>2</sup>" in html and "−" in html  # readable math: superscripts, real minus
+    assert "http://" not in html.replace('xmlns="http://www.w3.org/2000/svg"', "").replace(
+        'xmlns:xlink="http://www.w3.org/1999/xlink"', ""
+    ).replace("http://www.w3.org/1999/xlink", "").replace("http://purl.org/dc", "").replace(
+        "http://creativecommons.org/ns#", ""
+    ).replace("http://www.w3.org/1999/02/22-rdf-syntax-ns#", "")
+    assert "https://" not in html
+    assert "@page { size: A4" in html
+
+
+def test_math_formatting() -> None:
+    assert number_html(-3.9e-13) == "−3.9×10<sup>−13</sup>"
+    assert number_html(18274.99) == "18270"
+    assert polynomial_html([1183.0, 3.9e-13, -722.3]) == "1183&#8201;<i>s</i><sup>2</sup> − 722.3"
+
+
+def test_plot_functions_take_axes_and_return_the_figure(shipped_source) -> None:
+    rows = shipped_source.rows("lox", "Fsx")
+    figure, axes = plt.subplots(2, 1)
+    assert bode(rows, ax=axes) is figure
+    figure2, axis = plt.subplots()
+    assert nyquist(rows, ax=axis) is figure2
+    assert len(axis.get_lines()) >= 3
+    plt.close("all")
+
+
+@pytest.mark.parametrize("suffix", [".svg", ".png"])
+def test_plot_command(tmp_path: Path, suffix: str) -> None:
+    out = tmp_path / f"msy{suffix}"
+    result = runner.invoke(app, ["plot", "--tank", "lox", "--channel", "Msy", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 10_000
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]
+
+
+def test_plot_command_refuses_other_formats(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["plot", "--tank", "lox", "--channel", "Msy", "--out", str(tmp_path / "x.jpg")])
+    assert result.exit_code == 1 and "must end in .svg or .png" in result.stderr
+
+
+def _models_copy(tmp_path: Path) -> Path:
+    models = tmp_path / "models"
+    models.mkdir()
+    for path in (ROOT / "fitted_models").glob("*.json"):
+        (models / path.name).write_text(path.read_text())
+    return models
+
+
+def test_model_without_matching_data_fails_and_writes_nothing(tmp_path: Path) -> None:
+    models = _models_copy(tmp_path)
+    (models / "aft_Fz.json").write_text(
+        (models / "lox_Fsx.json")
+        .read_text()
+        .replace('"tank": "lox"', '"tank": "aft"')
+        .replace('"channel": "Fsx"', '"channel": "Fz"')
+    )
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["report", "--models", str(models), "--out", str(out)])
+    assert result.exit_code == 1
+    assert "aft_Fz.json: model of aft/Fz has no matching data in cfd_data/appendix_b.csv" in result.stderr
+    assert not out.exists()
+
+
+def test_corrupt_model_json_fails_and_leaves_the_old_report(tmp_path: Path) -> None:
+    models = _models_copy(tmp_path)
+    (models / "lox_Msz.json").write_text("{ not json")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "index.html").write_text("old report")
+    result = runner.invoke(app, ["report", "--models", str(models), "--out", str(out)])
+    assert result.exit_code == 1 and "lox_Msz.json, line 1" in result.stderr and "not valid JSON" in result.stderr
+    assert (out / "index.html").read_text() == "old report"
+    assert [p.name for p in out.iterdir()] == ["index.html"]
