@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ident.data import complex_response, frequency_means
+from ident.data.synthetic import gustavsen_ex2
 from ident.fit import FitOptions, Structure, fit_rational, table2_preset
 from ident.pipeline import load_source
 
@@ -105,25 +106,9 @@ def paper_channels(repeats: int) -> list[str]:
     return rows_out
 
 
-def _ex2(omega: np.ndarray) -> np.ndarray:
-    poles = 2 * np.pi * np.array(
-        [-4500, -41000, -100 + 5e3j, -120 + 15e3j, -3e3 + 35e3j, -200 + 45e3j, -1500 + 45e3j, -500 + 70e3j,
-         -1e3 + 73e3j, -2e3 + 90e3j]
-    )  # fmt: skip
-    residues = 2 * np.pi * np.array(
-        [-3000, -83000, -5 + 7e3j, -20 + 18e3j, 6e3 + 45e3j, 40 + 60e3j, 90 + 10e3j, 5e4 + 8e4j, 1e3 + 45e3j,
-         -5e3 + 92e3j]
-    )  # fmt: skip
-    s = 1j * omega
-    total = 0.2 + 2e-5 * s
-    for pole, residue in zip(poles, residues, strict=True):
-        total = total + residue / (s - pole) + (np.conj(residue) / (s - np.conj(pole)) if pole.imag else 0)
-    return total
-
-
-def gustavsen_ex2(repeats: int) -> list[str]:
+def gustavsen_case(repeats: int) -> list[str]:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
-    g = _ex2(omega)
+    g = gustavsen_ex2(omega)
     options = FitOptions(method="vf")
     elapsed, model = _median_time(lambda: fit_rational(omega, g, Structure(19, 18, "none"), options).model, repeats)
     s_elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, 18, True), repeats)
@@ -197,7 +182,7 @@ def main() -> None:
     print("| " + " | ".join(columns) + " |")
     print("|---|---|---|---|---|---|---|---|")
     sizes = [10, 100, 1000] if args.quick else [10, 100, 1000, 10_000, 100_000]
-    for line in paper_channels(args.repeats) + gustavsen_ex2(args.repeats) + synthetic(sizes, [2, 6, 10, 18, 30], 3):
+    for line in paper_channels(args.repeats) + gustavsen_case(args.repeats) + synthetic(sizes, [2, 6, 10, 18, 30], 3):
         print(line, flush=True)
 
 

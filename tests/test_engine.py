@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from ident.cli.main import app
 from ident.data import complex_response
-from ident.data.synthetic import simulate_harmonic
+from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_poles, simulate_harmonic
 from ident.errors import ModelSpecError
 from ident.fit import FitOptions, Structure, fit_rational
 from ident.fit.selection import candidate_structures, select_structure
@@ -23,30 +23,6 @@ from ident.pipeline import DataSource
 
 runner = CliRunner()
 
-# Gustavsen's 18-pole test function (vectfit3, ex2): poles and residues in rad/s, d = 0.2, h = 2e-5
-EX2_POLES = 2 * np.pi * np.array(
-    [-4500, -41000, -100 + 5e3j, -120 + 15e3j, -3e3 + 35e3j, -200 + 45e3j, -1500 + 45e3j, -500 + 70e3j,
-     -1e3 + 73e3j, -2e3 + 90e3j]
-)  # fmt: skip
-EX2_RESIDUES = 2 * np.pi * np.array(
-    [-3000, -83000, -5 + 7e3j, -20 + 18e3j, 6e3 + 45e3j, 40 + 60e3j, 90 + 10e3j, 5e4 + 8e4j, 1e3 + 45e3j,
-     -5e3 + 92e3j]
-)  # fmt: skip
-
-
-def ex2(omega: np.ndarray) -> np.ndarray:
-    s = 1j * omega
-    total = 0.2 + 2e-5 * s
-    for pole, residue in zip(EX2_POLES, EX2_RESIDUES, strict=True):
-        total = total + residue / (s - pole)
-        if pole.imag:
-            total = total + np.conj(residue) / (s - np.conj(pole))
-    return total
-
-
-def _all_ex2_poles() -> np.ndarray:
-    return np.concatenate([EX2_POLES, np.conj(EX2_POLES[EX2_POLES.imag != 0])])
-
 
 def _pole_error(found: np.ndarray, true: np.ndarray) -> float:
     return max(np.min(np.abs(found - p)) / abs(p) for p in true)
@@ -55,10 +31,10 @@ def _pole_error(found: np.ndarray, true: np.ndarray) -> float:
 @pytest.mark.parametrize("method", ["vf", "sk", "levy"])
 def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) -> None:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
-    g = ex2(omega)
+    g = gustavsen_ex2(omega)
     result = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method=method))
     assert np.linalg.norm(result.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-10
-    assert _pole_error(result.model.poles(), _all_ex2_poles()) < 1e-9
+    assert _pole_error(result.model.poles(), gustavsen_ex2_poles()) < 1e-9
     if method == "vf":  # vector fitting alone, before any refinement
         alone = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method="vf", refine=False))
         assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-8

@@ -15,23 +15,17 @@ from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
 from ident.fit.weighting import WEIGHTINGS, load_user_weights
 from ident.models.document import ModelDocument
-from ident.models.transfer_function import format_transfer_function
+from ident.models.transfer_function import format_transfer_function, natural_frequencies
 from ident.pipeline import FitSettings, fit_channel, load_source, output_path
 
 
 def describe_poles(poles: np.ndarray) -> str:
     """Poles with natural frequency (rad/s) and damping ratio, conjugate pairs once."""
-    if poles.size == 0:
-        return "none"
     parts = []
-    for p in poles:
-        if p.imag < 0:
-            continue
-        wn = abs(p)
-        zeta = -p.real / wn if wn else float("nan")
+    for p, wn, zeta in natural_frequencies(poles):
         value = f"{p.real:.4g} ± {p.imag:.4g}j" if p.imag > 0 else f"{p.real:.4g}"
         parts.append(f"{value} (ωn {wn:.4g} rad/s, ζ {zeta:.3g})")
-    return "; ".join(parts)
+    return "; ".join(parts) or "none"
 
 
 def _percent(value: float | None, digits: int) -> str:

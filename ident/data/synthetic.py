@@ -60,3 +60,35 @@ def simulate_harmonic(
                 }
             )
     return pd.DataFrame.from_records(records, columns=list(COLUMNS))
+
+
+#: Gustavsen's 18-pole test function (vectfit3's ``ex2``): poles and residues in rad/s, the
+#: upper member of each conjugate pair listed once; f(s) = Σ r/(s − p) + 0.2 + 2·10⁻⁵ s.
+EX2_POLES = 2 * np.pi * np.array(
+    [-4500, -41000, -100 + 5e3j, -120 + 15e3j, -3e3 + 35e3j, -200 + 45e3j, -1500 + 45e3j, -500 + 70e3j,
+     -1e3 + 73e3j, -2e3 + 90e3j]
+)  # fmt: skip
+EX2_RESIDUES = 2 * np.pi * np.array(
+    [-3000, -83000, -5 + 7e3j, -20 + 18e3j, 6e3 + 45e3j, 40 + 60e3j, 90 + 10e3j, 5e4 + 8e4j, 1e3 + 45e3j,
+     -5e3 + 92e3j]
+)  # fmt: skip
+
+
+def gustavsen_ex2(omega: ArrayLike) -> np.ndarray:
+    """Gustavsen's 18-pole test response at ``omega`` (rad/s), order 19/18 (improper by one).
+
+    From the vector-fitting package of B. Gustavsen (SINTEF), example ``ex2``; see
+    doi:10.1109/61.772353.
+    """
+    s = 1j * np.asarray(omega, dtype=float)
+    total = 0.2 + 2e-5 * s
+    for pole, residue in zip(EX2_POLES, EX2_RESIDUES, strict=True):
+        total = total + residue / (s - pole)
+        if pole.imag:
+            total = total + np.conj(residue) / (s - np.conj(pole))
+    return total
+
+
+def gustavsen_ex2_poles() -> np.ndarray:
+    """All 18 poles of :func:`gustavsen_ex2`, conjugates included."""
+    return np.concatenate([EX2_POLES, np.conj(EX2_POLES[EX2_POLES.imag != 0])])

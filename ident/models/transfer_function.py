@@ -141,6 +141,21 @@ def _sorted_roots(coefficients: NDArray[np.float64]) -> NDArray[np.complex128]:
     return roots[order]
 
 
+def natural_frequencies(roots: ArrayLike) -> list[tuple[complex, float, float]]:
+    r"""``(root, ωn, ζ)`` for each real root and each conjugate pair (upper member once).
+
+    :math:`\omega_n = |p|` and :math:`\zeta = -\mathrm{Re}\,p/|p|`; ζ < 0 marks a right
+    half-plane root, ζ is NaN for a root at the origin.
+    """
+    table = []
+    for root in np.asarray(roots, dtype=complex):
+        if root.imag < 0:
+            continue
+        natural = float(abs(root))
+        table.append((complex(root), natural, -root.real / natural if natural else float("nan")))
+    return table
+
+
 def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int = 4) -> str:
     """A polynomial as text, highest power first: ``1183 s^2 − 722.3``."""
     coefficients = np.asarray(coefficients, dtype=float)

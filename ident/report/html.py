@@ -14,7 +14,7 @@ from ident._files import write_text_atomic
 from ident.comparison import load_fitted
 from ident.errors import DataError
 from ident.models.document import ModelDocument, load_model
-from ident.models.transfer_function import TransferFunction
+from ident.models.transfer_function import TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, load_source, paper_documents
 from ident.report.plots import bode, nyquist, svg_text
 from ident.version import __version__
@@ -69,15 +69,14 @@ def transfer_function_html(model: TransferFunction) -> str:
 
 
 def _roots(values: np.ndarray) -> list[dict[str, str]]:
-    table = []
-    for root in values:
-        if root.imag < 0:
-            continue
-        natural = abs(root)
-        damping = -root.real / natural if natural else float("nan")
-        text = number_html(root.real) + (f" ± {number_html(root.imag)}j" if root.imag > 0 else "")
-        table.append({"value": text, "natural": number_html(natural), "damping": number_html(damping, 3)})
-    return table
+    return [
+        {
+            "value": number_html(root.real) + (f" ± {number_html(root.imag)}j" if root.imag > 0 else ""),
+            "natural": number_html(natural),
+            "damping": number_html(damping, 3),
+        }
+        for root, natural, damping in natural_frequencies(values)
+    ]
 
 
 def _delay(document: ModelDocument) -> str | None:
