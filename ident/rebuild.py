@@ -15,10 +15,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from ident._files import write_text_atomic
+from ident.data.harmonic import harmonic_csv_text
 from ident.models.document import ModelDocument
 from ident.paper.appendix_b import parse_appendix_b
 from ident.pipeline import DataSource, fit_all, load_source, model_filename, paper_documents
@@ -30,18 +28,9 @@ PAPER_MODELS_DIR = MODELS_DIR / "paper"
 REPORT = Path("reports") / "index.html"
 
 
-def _cell(value: object) -> str:
-    if isinstance(value, float):
-        return np.format_float_positional(value, trim="-")
-    return str(value)
-
-
 def appendix_b_csv_text() -> str:
     """Tables A2–A5 as CSV text, numbers as the paper prints them (2.09, 230, −56.25)."""
-    table: pd.DataFrame = parse_appendix_b()
-    lines = [",".join(table.columns)]
-    lines += [",".join(_cell(v) for v in row) for row in table.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
+    return harmonic_csv_text(parse_appendix_b())
 
 
 def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:

@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from ident.cli.fit import fit
+from ident.cli.ingest import ingest
 from ident.cli.rebuild import rebuild
 from ident.cli.report import plot, report
 from ident.cli.table import table
@@ -20,6 +21,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command()(fit)
+app.command()(ingest)
 app.command()(table)
 app.command()(rebuild)
 app.command()(report)

@@ -146,3 +146,16 @@ def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "com
             mean = np.abs(g).mean() * np.exp(1j * np.angle(np.exp(1j * np.angle(g)).mean()))
         means.append({"omega_rad_s": float(omega), "G": complex(mean), "n": len(g)})
     return pd.DataFrame.from_records(means, columns=["omega_rad_s", "G", "n"])
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, float):
+        return np.format_float_positional(value, trim="-")
+    return str(value)
+
+
+def harmonic_csv_text(table: pd.DataFrame) -> str:
+    """A harmonic table as CSV text: the schema's columns, numbers in their shortest form."""
+    lines = [",".join(COLUMNS)]
+    lines += [",".join(_cell(v) for v in row) for row in table[list(COLUMNS)].itertuples(index=False)]
+    return "\n".join(lines) + "\n"

@@ -92,3 +92,90 @@ def gustavsen_ex2(omega: ArrayLike) -> np.ndarray:
 def gustavsen_ex2_poles() -> np.ndarray:
     """All 18 poles of :func:`gustavsen_ex2`, conjugates included."""
     return np.concatenate([EX2_POLES, np.conj(EX2_POLES[EX2_POLES.imag != 0])])
+
+
+def simulate_history(
+    model: TransferFunction,
+    amplitude_deg: float,
+    omega: float,
+    duration_s: float,
+    *,
+    time_origin_s: float = 0.0,
+    transient_tau_s: float = 2.0,
+    offset: float = 0.0,
+    harmonics: tuple[float, float] = (0.03, 0.015),
+    noise: float = 0.002,
+    samples_per_period: float = 200.0,
+    adaptive: bool = True,
+    growth_tau_s: float | None = None,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A CFD-like history ``(t, θ_deg, F)`` for the motion θ = A sin ω(t − t0).
+
+    F is the steady response of ``model`` (amplitude :math:`A|G|`, phase ∠G) plus: a start-up
+    transient that decays as :math:`e^{-t/\\tau_t}` at a nearby frequency; weak 2nd and 3rd
+    harmonics (fractions of the fundamental); a static offset (the stationary part); Gaussian
+    noise (fraction of the amplitude). With ``adaptive`` the time step varies by ±40 % smoothly,
+    as an adaptive CFD step does. ``growth_tau_s`` makes the amplitude still grow,
+    :math:`1 - e^{-t/\\tau_g}`: a history that is not yet periodic.
+    """
+    rng = np.random.default_rng(seed)
+    period = 2 * np.pi / omega
+    base = period / samples_per_period
+    steps = []
+    total = 0.0
+    while total < duration_s:
+        factor = 1.0 + (0.4 * np.sin(2 * np.pi * total / (3.7 * period)) if adaptive else 0.0)
+        steps.append(base * factor)
+        total += steps[-1]
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    phase = omega * (t - time_origin_s)
+    gain = model.freqresp([omega])[0]
+    amplitude = np.deg2rad(amplitude_deg) * abs(gain)
+    envelope = 1.0 if growth_tau_s is None else 1.0 - np.exp(-t / growth_tau_s)
+    force = amplitude * envelope * np.sin(phase + np.angle(gain))
+    force = force + amplitude * sum(h * np.sin((k + 2) * phase + 0.7 * k) for k, h in enumerate(harmonics))
+    force = force + 0.5 * amplitude * np.exp(-t / transient_tau_s) * np.sin(1.3 * omega * t)
+    force = force + offset + noise * amplitude * rng.standard_normal(t.size)
+    return t, amplitude_deg * np.sin(phase), force
+
+
+def write_starccm_csv(path: str, t: np.ndarray, signals: dict[str, np.ndarray]) -> None:
+    """Write a STAR-CCM+-style monitor export: quoted ``"<monitor>: <quantity> (<unit>)"`` headers."""
+    names = ['"Physical Time: Physical Time (s)"'] + [f'"{name}"' for name in signals]
+    lines = [",".join(names)]
+    for k in range(t.size):
+        lines.append(",".join([f"{t[k]:.9E}"] + [f"{v[k]:.9E}" for v in signals.values()]))
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write("\n".join(lines) + "\n")
+
+
+def write_openfoam_dat(path: str, t: np.ndarray, force_xyz: np.ndarray, kind: str = "Force") -> None:
+    """Write a current OpenFOAM ``force.dat``/``moment.dat`` (total = pressure + viscous)."""
+    pressure, viscous = 0.9 * force_xyz, 0.1 * force_xyz
+    header = ["Time", "total_x", "total_y", "total_z", "pressure_x", "pressure_y", "pressure_z",
+              "viscous_x", "viscous_y", "viscous_z"]  # fmt: skip
+    lines = [f"# {kind}", "# CofR                : (0.000000e+00 0.000000e+00 0.000000e+00)", "#",
+             "# " + "\t".join(header)]  # fmt: skip
+    for k in range(t.size):
+        row = np.concatenate([force_xyz[k], pressure[k], viscous[k]])
+        lines.append(f"{t[k]:.8g}\t" + "\t".join(f"{v:.6e}" for v in row))
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write("\n".join(lines) + "\n")
+
+
+def write_openfoam_forces_dat(path: str, t: np.ndarray, force_xyz: np.ndarray, moment_xyz: np.ndarray) -> None:
+    """Write an old single ``forces.dat``: ``t ((p)(v)(o)) ((p)(v)(o))`` parenthesised vectors."""
+
+    def triple(v: np.ndarray) -> str:
+        return "(" + " ".join(f"{x:.6e}" for x in v) + ")"
+
+    lines = ["# Forces", "# CofR : (0 0 0)", "# Time forces(pressure viscous porous) moment(pressure viscous porous)"]
+    zero = np.zeros(3)
+    for k in range(t.size):
+        f, m = force_xyz[k], moment_xyz[k]
+        forces = f"({triple(0.9 * f)} {triple(0.1 * f)} {triple(zero)})"
+        moments = f"({triple(0.9 * m)} {triple(0.1 * m)} {triple(zero)})"
+        lines.append(f"{t[k]:.8g}\t{forces} {moments}")
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write("\n".join(lines) + "\n")
