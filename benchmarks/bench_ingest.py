@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ident.data.synthetic import simulate_history, write_openfoam_dat, write_starccm_csv
+from ident.data.synthetic import simulate_history, write_openfoam_dat, write_openfoam_forces_dat, write_starccm_csv
 from ident.ingest import Motion, append_row, harmonic_row
 from ident.models.transfer_function import TransferFunction
 
@@ -38,16 +38,20 @@ def main(repeats: int = 3) -> None:
             "csv": (Path(folder) / "h.csv", "F"),
             "starccm": (Path(folder) / "star.csv", "Fz Monitor: Force (N)"),
             "openfoam": (Path(folder) / "force.dat", "total_z"),
+            "openfoam (old forces.dat)": (Path(folder) / "forces.dat", "force.total_z"),
         }
         np.savetxt(files["csv"][0], np.column_stack([t, f]), delimiter=",", header="time,F", comments="", fmt="%.9g")
         write_starccm_csv(str(files["starccm"][0]), t, {"Fz Monitor: Force (N)": f})
-        write_openfoam_dat(str(files["openfoam"][0]), t, np.column_stack([0 * f, 0 * f, f]))
+        vectors = np.column_stack([0 * f, 0 * f, f])
+        write_openfoam_dat(str(files["openfoam"][0]), t, vectors)
+        write_openfoam_forces_dat(str(files["openfoam (old forces.dat)"][0]), t, vectors, vectors)
         for file_format, (path, column) in files.items():
             times = []
             for k in range(repeats):
                 out = Path(folder) / f"out_{file_format}_{k}.csv"
                 start = time.perf_counter()
-                row, _, _ = harmonic_row([path], file_format, column, "lox", "Fsz", "pitch", Motion(omega, 10.0), "N")
+                reader = file_format.split()[0]
+                row, _, _ = harmonic_row([path], reader, column, "lox", "Fsz", "pitch", Motion(omega, 10.0), "N")
                 append_row(out, row)
                 times.append(time.perf_counter() - start)
             print(f"| {file_format} | {statistics.median(times):.2f} |")
