@@ -202,30 +202,39 @@ def _read_new_openfoam_by_line(path: Path, component: str) -> History:
 _VECTOR = re.compile(r"\(\s*([^()\s]+)\s+([^()\s]+)\s+([^()\s]+)\s*\)")
 
 
-def _old_openfoam_table(path: Path) -> NDArray | None:
-    """All numbers of an old ``forces.dat``, one row per time, or None if it is not regular."""
+def _old_openfoam_fast(path: Path, kind: str, name: str, axis: str) -> History | None:
+    """Read only the needed columns of a regular old ``forces.dat`` with pandas, else None."""
+    with open(path, encoding="utf-8") as handle:
+        first = next((line for line in handle if line.strip() and not line.lstrip().startswith("#")), "")
+    width = len(first.replace("(", " ").replace(")", " ").split())
+    if width not in (13, 19):
+        return None
+    per = (width - 1) // 6  # vectors per load: pressure, viscous[, porous]
+    if name == "porous" and per < 3:
+        return None
+    offset = 1 + (0 if kind == "force" else 3 * per) + _AXES.index(axis)
+    vectors = range(per) if name == "total" else [("pressure", "viscous", "porous").index(name)]
+    columns = [offset + 3 * j for j in vectors]
     plain = Path(path).read_text(encoding="utf-8").translate({ord("("): " ", ord(")"): " "})
     try:
-        table = pd.read_csv(io.StringIO(plain), sep=r"\s+", comment="#", header=None, dtype=float).to_numpy()
+        table = pd.read_csv(
+            io.StringIO(plain), sep=r"\s+", comment="#", header=None, usecols=[0, *columns], dtype=float
+        ).to_numpy()
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
         return None
-    return table if table.ndim == 2 and table.shape[1] in (13, 19) else None
+    return _check(table[:, 0], table[:, 1:].sum(axis=1), str(path))
 
 
 def _read_old_openfoam(path: Path, kind: str, component: str) -> History:
-    """Parenthesised vectors; read in one pass by pandas, else line by line to name a bad line."""
+    """Parenthesised vectors; read by pandas, else line by line to name a bad line."""
     name, _, axis = component.rpartition("_")
     if name not in _COMPONENTS or axis not in _AXES:
         raise DataError(
             f"{path}: component must be one of {', '.join(_COMPONENTS)} with _x, _y or _z; got {component!r}"
         )
-    table = _old_openfoam_table(path)
-    per = 0 if table is None else (table.shape[1] - 1) // 6  # vectors per load: pressure, viscous[, porous]
-    if table is not None and (name != "porous" or per == 3):
-        block = table[:, 1 : 1 + 3 * per] if kind == "force" else table[:, 1 + 3 * per :]
-        vectors = block.reshape(-1, per, 3)
-        vector = vectors.sum(axis=1) if name == "total" else vectors[:, ("pressure", "viscous", "porous").index(name)]
-        return _check(table[:, 0], vector[:, _AXES.index(axis)].copy(), str(path))
+    fast = _old_openfoam_fast(path, kind, name, axis)
+    if fast is not None:
+        return fast
     times, values = [], []
     with open(path, encoding="utf-8") as handle:
         for number, line in enumerate(handle, start=1):
