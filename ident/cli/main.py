@@ -6,6 +6,8 @@ from typing import Annotated
 
 import typer
 
+from ident.cli.analysis import fsc, resultant
+from ident.cli.export import export, sample, schema
 from ident.cli.fit import fit
 from ident.cli.ingest import ingest
 from ident.cli.rebuild import rebuild
@@ -26,6 +28,11 @@ app.command()(table)
 app.command()(rebuild)
 app.command()(report)
 app.command()(plot)
+app.command()(export)
+app.command()(schema)
+app.command()(sample)
+app.command()(resultant)
+app.command()(fsc)
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,242 @@
+"""The downstream analyses as library calls, one per command: resultant moments and FSC models."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ident.analysis.fsc import FscFit, fit_fsc
+from ident.analysis.resultant import (
+    Axis,
+    destabilising_bands,
+    load_vehicle,
+    local_maxima,
+    resultant_response,
+    susceptible_frequency,
+)
+from ident.data.harmonic import frequency_means
+from ident.data.schema import COLUMNS
+from ident.errors import DataError
+from ident.fit.optimize import FitOptions, fit_rational
+from ident.fit.structure import FREE, Structure
+from ident.metrics import channel_metrics
+from ident.models.document import (
+    FitInfo,
+    Metrics,
+    ModelDocument,
+    Parameter,
+    Provenance,
+    Signal,
+    load_model,
+)
+from ident.models.transfer_function import TransferFunction
+from ident.pipeline import INPUT_NAME, DataSource
+from ident.version import __version__
+
+RESULTANT_CHANNEL = {"pitch": "G_Ms", "roll": "G_Ls"}
+
+
+def load_models(models_dir: str | os.PathLike[str]) -> dict[tuple[str, str], ModelDocument]:
+    """Every model JSON in a folder, by (tank, channel)."""
+    folder = Path(models_dir)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such folder of models")
+    models = {}
+    for path in sorted(folder.glob("*.json")):
+        document = load_model(path)
+        models[document.tank, document.channel] = document
+    return models
+
+
+def _sha256(path: str | os.PathLike[str]) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def resultant_analysis(
+    vehicle_path: str | os.PathLike[str],
+    models_dir: str | os.PathLike[str],
+    axis: Axis,
+    band: tuple[float, float],
+    modes: list[float] | None,
+    structure: Structure,
+) -> dict[str, Any]:
+    """The resultant moment over the band, its damping, the SSF and a rational fit, as a record."""
+    vehicle = load_vehicle(vehicle_path)
+    models = load_models(models_dir)
+    omega = np.geomspace(band[0], band[1], 200)
+    resultant = resultant_response(vehicle, models, axis, omega)
+    fit = fit_rational(omega, resultant.response, structure, FitOptions(uncertainty=False))
+    fitted = fit.model.freqresp(omega)
+    record: dict[str, Any] = {
+        "schema": "ident.resultant",
+        "schema_version": 1,
+        "axis": axis,
+        "moment": RESULTANT_CHANNEL[axis],
+        "conventions": "body axes x forward, y right, z down, origin at the CG; moments right-handed; "
+        "M_q,eq = Im G(jω)/ω, > 0 destabilising",
+        "vehicle": {
+            "file": Path(vehicle_path).as_posix(),
+            "sha256": _sha256(vehicle_path),
+            "assumptions": vehicle.assumptions,
+        },
+        "models_dir": Path(models_dir).as_posix(),
+        "ident_version": __version__,
+        "omega_rad_s": omega.tolist(),
+        "magnitude_N_m_per_rad": np.abs(resultant.response).tolist(),
+        "phase_deg": np.degrees(np.angle(resultant.response)).tolist(),
+        "damping_N_m_s_per_rad": resultant.damping.tolist(),
+        "destabilising_bands_rad_s": destabilising_bands(omega, resultant.damping),
+        "strongest_adverse_damping_rad_s": local_maxima(omega, resultant.damping),
+        "rational_fit": {
+            "num": fit.model.num.tolist(),
+            "den": fit.model.den.tolist(),
+            "delay_s": fit.model.delay_s,
+            "num_order": structure.num_order,
+            "den_order": structure.den_order,
+            "rel_err_over_band": float(
+                np.linalg.norm(fitted - resultant.response) / np.linalg.norm(resultant.response)
+            ),
+            "stable": fit.model.is_stable(),
+        },
+    }
+    if modes:
+        ssf, table = susceptible_frequency(resultant, modes)
+        record["modes"] = table
+        record["ssf_rad_s"] = ssf
+    return record
+
+
+def _document_from(
+    model: TransferFunction, fit: FscFit, rows: pd.DataFrame, tank: str, channel: str, provenance: Provenance,
+    settings: dict[str, Any],
+) -> ModelDocument:  # fmt: skip
+    motion = str(rows["motion"].iloc[0])
+    structure = fit.result.structure
+    info = FitInfo(
+        method="fsc",
+        refined=True,
+        weighting="unweighted",
+        num_order=structure.num_order,
+        den_order=structure.den_order,
+        settings={
+            **settings,
+            "points_rad_s": fit.points_rad_s.tolist(),
+            "in_band_rel_err": fit.in_band_rel_err,
+            "out_of_band_max_rel_dev": fit.out_of_band_max_rel_dev,
+            "candidates": [
+                {"num_order": s.num_order, "den_order": s.den_order, "delay": s.delay, "rel_err": e}
+                for s, e in fit.candidates
+            ],
+        },
+        success=fit.result.success,
+        nfev=fit.result.nfev,
+        message=fit.result.message,
+        parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in fit.result.parameters],
+    )
+    return ModelDocument(
+        tank=tank,
+        channel=channel,
+        input=Signal(name=INPUT_NAME[motion], unit="rad"),
+        output=Signal(name=channel, unit=str(rows["output_unit"].iloc[0])),
+        num=model.num.tolist(),
+        den=model.den.tolist(),
+        delay_s=model.delay_s,
+        metrics=Metrics(**channel_metrics(model, rows)),
+        fit=info,
+        provenance=provenance,
+    )
+
+
+def _select(available: np.ndarray, points: np.ndarray | None, band: tuple[float, float] | None) -> np.ndarray:
+    if points is not None:
+        chosen = []
+        for p in points:
+            match = available[np.abs(available - p) <= 1e-6 * p]
+            if not match.size:
+                raise DataError(f"--points: the data have no frequency {p} rad/s (they have {available.tolist()})")
+            chosen.append(match[0])
+        return np.array(chosen)
+    low, high = band  # type: ignore[misc]
+    chosen = available[(available >= low) & (available <= high)]
+    if chosen.size < 2:
+        raise DataError(f"--band {low}:{high} holds {chosen.size} data frequencies; FSC needs 2 or more")
+    return chosen
+
+
+def fsc_channel(
+    source: DataSource,
+    tank: str,
+    channel: str,
+    models_dir: str | os.PathLike[str],
+    points: np.ndarray | None,
+    band: tuple[float, float] | None,
+    max_order: int,
+    allow_delay: bool,
+) -> ModelDocument:
+    """FSC model of one channel from the complex means at the chosen data frequencies."""
+    rows = source.rows(tank, channel)
+    means = frequency_means(rows)
+    available = means["omega_rad_s"].to_numpy(float)
+    chosen = _select(available, points, band)
+    g = means.set_index("omega_rad_s").loc[chosen, "G"].to_numpy(complex)
+    full = load_models(models_dir).get((tank, channel))
+    reference = None
+    if full is not None:
+        w_ref = np.geomspace(available.min(), available.max(), 200)
+        reference = (w_ref, full.freqresp(w_ref))
+    fit = fit_fsc(chosen, g, max_order, allow_delay, reference)
+    settings = {"reference_model": None if full is None else f"{Path(models_dir).as_posix()} {tank}/{channel}"}
+    return _document_from(fit.result.model, fit, rows, tank, channel, source.provenance, settings)
+
+
+def _rows_from(omega: np.ndarray, response: np.ndarray, axis: Axis, source: str) -> pd.DataFrame:
+    """Harmonic rows (A = 1°) that hold a computed response, so metrics apply as to data."""
+    amplitude = np.deg2rad(1.0)
+    return pd.DataFrame(
+        {
+            "tank": "vehicle",
+            "motion": axis,
+            "input_amplitude_deg": 1.0,
+            "omega_rad_s": omega,
+            "channel": RESULTANT_CHANNEL[axis],
+            "output_amplitude": np.abs(response) * amplitude,
+            "output_phase_deg": np.degrees(np.angle(response)),
+            "output_unit": "N*m",
+            "source_table": source,
+        },
+        columns=list(COLUMNS),
+    )
+
+
+def fsc_resultant(
+    vehicle_path: str | os.PathLike[str],
+    models_dir: str | os.PathLike[str],
+    axis: Axis,
+    points: np.ndarray | None,
+    band: tuple[float, float] | None,
+    max_order: int,
+    allow_delay: bool,
+) -> ModelDocument:
+    """FSC model of G_Ms or G_Ls from the full models' resultant at the points (or 4 in the band)."""
+    vehicle = load_vehicle(vehicle_path)
+    models = load_models(models_dir)
+    chosen = points if points is not None else np.geomspace(band[0], band[1], 4)  # type: ignore[index]
+    g = resultant_response(vehicle, models, axis, chosen).response
+    w_ref = np.geomspace(chosen.min() / 2, chosen.max() * 2, 200)
+    reference = (w_ref, resultant_response(vehicle, models, axis, w_ref).response)
+    fit = fit_fsc(chosen, g, max_order, allow_delay, reference)
+    rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
+    provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=_sha256(vehicle_path),
+                            ident_version=__version__)  # fmt: skip
+    settings = {"vehicle": Path(vehicle_path).as_posix(), "models_dir": Path(models_dir).as_posix(),
+                "assumptions": vehicle.assumptions}  # fmt: skip
+    return _document_from(fit.result.model, fit, rows, "vehicle", RESULTANT_CHANNEL[axis], provenance, settings)
+
+
+def resultant_structure(num_order: int, den_order: int) -> Structure:
+    return Structure(num_order, den_order, FREE)

@@ -1,0 +1,100 @@
+"""Low-order models for Frequency Shaping Compensation (Section 4.2 of the paper).
+
+FSC needs the sloshing response only around the short-period band, from 3–4 frequency points,
+as a transfer function of order 2 or below. :func:`fit_fsc` tries every structure with
+numerator and denominator orders ≤ ``max_order`` (and, if allowed, a fitted delay) that the
+points can determine (real parameters ≤ 2 × points), and keeps the one closest to the points,
+the fewest parameters breaking ties within 1 %. It reports how well the model matches inside
+the band and how far it departs from a reference response (the full model) outside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ident.errors import FitError, ModelSpecError
+from ident.fit.optimize import FitOptions, FitResult, fit_rational
+from ident.fit.structure import FREE, NONE, Structure
+
+TIE = 0.01
+
+
+@dataclass(frozen=True)
+class FscFit:
+    """The chosen low-order model and how it does in and out of the band."""
+
+    result: FitResult
+    points_rad_s: NDArray[np.float64]
+    in_band_rel_err: float
+    out_of_band_max_rel_dev: float | None
+    candidates: list[tuple[Structure, float]]
+
+
+def parse_points(text: str) -> NDArray[np.float64]:
+    """``"1.57,2.09,2.51"`` → frequencies in rad/s."""
+    try:
+        points = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise ModelSpecError(f"--points must be comma-separated frequencies in rad/s, got {text!r}") from None
+    if points.size < 2 or np.any(~np.isfinite(points)) or np.any(points <= 0):
+        raise ModelSpecError(f"--points needs two or more frequencies > 0 rad/s, got {text!r}")
+    return np.sort(points)
+
+
+def parse_band(text: str) -> tuple[float, float]:
+    """``"1.5:3.2"`` → (1.5, 3.2) rad/s."""
+    try:
+        low, high = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise ModelSpecError(f"--band must be LOW:HIGH in rad/s, got {text!r}") from None
+    if not (0 < low < high and np.isfinite(high)):
+        raise ModelSpecError(f"--band needs 0 < LOW < HIGH, got {text!r}")
+    return low, high
+
+
+def fit_fsc(
+    omega: ArrayLike,
+    response: ArrayLike,
+    max_order: int = 2,
+    allow_delay: bool = True,
+    reference: tuple[ArrayLike, ArrayLike] | None = None,
+) -> FscFit:
+    """The best model of order ≤ ``max_order`` through the points (see the module docstring).
+
+    ``reference`` is ``(omega, response)`` of the full model over a wider range; the departure
+    outside the points' band is measured against it.
+    """
+    w = np.asarray(omega, dtype=float)
+    g = np.asarray(response, dtype=complex)
+    if not 0 <= max_order <= 4:
+        raise ModelSpecError(f"--max-order must be 0…4, got {max_order}")
+    delays = (NONE, FREE) if allow_delay else (NONE,)
+    tried: list[tuple[Structure, float, FitResult]] = []
+    for n in range(max_order + 1):
+        for m in range(max_order + 1):
+            for delay in delays:
+                structure = Structure(m, n, delay)
+                if structure.n_real_parameters > 2 * np.unique(w).size:
+                    continue
+                try:
+                    result = fit_rational(w, g, structure, FitOptions(uncertainty=False))
+                except FitError:
+                    continue
+                error = float(np.linalg.norm(result.model.freqresp(w) - g) / np.linalg.norm(g))
+                tried.append((structure, error, result))
+    if not tried:
+        raise ModelSpecError(f"no structure of order ≤ {max_order} can be fitted to {w.size} points")
+    best = min(error for _, error, _ in tried)
+    close = [t for t in tried if t[1] <= best * (1 + TIE) + 1e-12]
+    structure, error, result = min(close, key=lambda t: (t[0].n_real_parameters, t[1]))
+    departure = None
+    if reference is not None:
+        w_ref, g_ref = np.asarray(reference[0], dtype=float), np.asarray(reference[1], dtype=complex)
+        outside = (w_ref < w.min()) | (w_ref > w.max())
+        if outside.any():
+            fitted = result.model.freqresp(w_ref[outside])
+            departure = float(np.max(np.abs(fitted - g_ref[outside]) / np.abs(g_ref[outside])))
+    return FscFit(result, np.unique(w), error, departure, [(s, e) for s, e, _ in tried])

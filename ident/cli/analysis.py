@@ -1,0 +1,103 @@
+"""``ident resultant`` and ``ident fsc``: moments about the CG, damping, and FSC models."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ident._files import write_text_atomic
+from ident.analysis.commands import fsc_channel, fsc_resultant, resultant_analysis, resultant_structure
+from ident.analysis.fsc import parse_band, parse_points
+from ident.cli.fit import summary
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
+from ident.errors import ModelSpecError
+from ident.pipeline import load_source, output_path
+
+AXES = ("pitch", "roll")
+
+
+def _axis(value: str) -> str:
+    if value not in AXES:
+        raise ModelSpecError(f"--axis must be pitch or roll, got {value!r}")
+    return value
+
+
+def resultant(
+    vehicle: Annotated[Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.")],
+    models: ModelsOption = DEFAULT_MODELS,
+    axis: Annotated[str, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = "pitch",
+    band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s.")] = "1:3.5",
+    modes: Annotated[str | None, typer.Option(help="Closed-loop mode frequencies, rad/s, e.g. 2.55,1.35.")] = None,
+    num_order: Annotated[int, typer.Option(help="Numerator order of the rational fit.")] = 4,
+    den_order: Annotated[int, typer.Option(help="Denominator order of the rational fit.")] = 4,
+    out: Annotated[Path | None, typer.Option(help="Write the full analysis as JSON here.")] = None,
+) -> None:
+    """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF."""
+    with exit_on_error():
+        mode_list = None if modes is None else parse_points(modes).tolist() if "," in modes else [float(modes)]
+        record = resultant_analysis(
+            vehicle, models, _axis(axis), parse_band(band), mode_list, resultant_structure(num_order, den_order)
+        )  # type: ignore[arg-type]
+        bands = ", ".join(f"{low:.3g}–{high:.3g}" for low, high in record["destabilising_bands_rad_s"]) or "none"
+        peaks = ", ".join(f"{w:.3g}" for w in record["strongest_adverse_damping_rad_s"]) or "none"
+        fit = record["rational_fit"]
+        lines = [
+            f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
+            f"  destabilising (M_q,eq = Im G/ω > 0) over {bands} rad/s; strongest adverse damping at {peaks} rad/s",
+            f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
+            f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
+        ]
+        for row in record.get("modes", []):
+            lines.append(
+                f"  mode {row['omega_rad_s']:.3g} rad/s: |G| = {row['magnitude']:.4g} N·m/rad, "
+                f"M_q,eq = {row['damping']:.4g} N·m·s/rad"
+            )
+        if "ssf_rad_s" in record:
+            lines.append(f"  sloshing-susceptible frequency (SSF): {record['ssf_rad_s']:.3g} rad/s")
+        typer.echo("\n".join(lines))
+        if out is not None:
+            typer.echo(f"  wrote {write_text_atomic(out, json.dumps(record, indent=2, ensure_ascii=False) + chr(10))}")
+
+
+def fsc(
+    tank: Annotated[str | None, typer.Option(help="Tank of the channel.")] = None,
+    channel: Annotated[str | None, typer.Option(help="Channel to model.")] = None,
+    resultant_axis: Annotated[
+        str | None, typer.Option("--resultant", help="Model G_Ms (pitch) or G_Ls (roll) instead of a channel.")
+    ] = None,
+    vehicle: Annotated[Path | None, typer.Option(help="Vehicle file, with --resultant.")] = None,
+    points: Annotated[str | None, typer.Option(help="Frequencies to fit, rad/s: 1.57,2.09,2.51.")] = None,
+    band: Annotated[str | None, typer.Option(help="Or a band LOW:HIGH, rad/s.")] = None,
+    max_order: Annotated[int, typer.Option(help="Highest numerator/denominator order.")] = 2,
+    no_delay: Annotated[bool, typer.Option("--no-delay", help="Do not fit a delay.")] = False,
+    data: DataOption = DEFAULT_DATA,
+    models: ModelsOption = DEFAULT_MODELS,
+    out_dir: Annotated[Path, typer.Option(help="Folder for the FSC model JSON.")] = Path("fitted_models") / "fsc",
+) -> None:
+    """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
+    with exit_on_error():
+        if (points is None) == (band is None):
+            raise ModelSpecError("give either --points or --band")
+        chosen = None if points is None else parse_points(points)
+        span = None if band is None else parse_band(band)
+        if resultant_axis is not None:
+            if vehicle is None or tank or channel:
+                raise ModelSpecError("--resultant takes --vehicle, and no --tank/--channel")
+            document = fsc_resultant(vehicle, models, _axis(resultant_axis), chosen, span, max_order, not no_delay)  # type: ignore[arg-type]
+        else:
+            if tank is None or channel is None:
+                raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")
+            document = fsc_channel(load_source(data), tank, channel, models, chosen, span, max_order, not no_delay)
+        settings = document.fit.settings if document.fit else {}
+        typer.echo(summary(document))
+        departure = settings.get("out_of_band_max_rel_dev")
+        outside = "n/a" if departure is None else f"{departure:.3f}"
+        points_text = ", ".join(f"{w:.4g}" for w in settings.get("points_rad_s", []))
+        typer.echo(
+            f"  FSC: fitted to {points_text} rad/s; in-band rel. error {settings.get('in_band_rel_err'):.4f}; "
+            f"largest relative departure from the full model outside the band {outside}"
+        )
+        typer.echo(f"  wrote {write_text_atomic(output_path(out_dir, document), document.dumps())}")

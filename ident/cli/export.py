@@ -1,0 +1,69 @@
+"""``ident export``, ``ident schema`` and ``ident sample``: models for other tools."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from ident._files import sha256_of_file, write_text_atomic
+from ident.analysis.monte_carlo import model_set_document, sample_models
+from ident.cli.options import exit_on_error
+from ident.fit.optimize import band_grid
+from ident.models.document import json_schema, load_model
+from ident.models.export import export_text
+
+
+def _emit(text: str, out: Path | None) -> None:
+    if out is None:
+        typer.echo(text, nl=False)
+    else:
+        typer.echo(f"wrote {write_text_atomic(out, text)}")
+
+
+def export(
+    model: Annotated[Path, typer.Argument(help="Model JSON file.")],
+    file_format: Annotated[str, typer.Option("--format", help="control, scipy, matlab or statespace.")],
+    pade_order: Annotated[
+        int | None, typer.Option(min=1, max=20, help="Padé order for a delay (default: least with error ≤ 1e-3).")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
+) -> None:
+    """Export a model as a python-control/scipy/MATLAB script or a state-space JSON."""
+    with exit_on_error():
+        document = load_model(model)
+        band = document.fit.confidence_band.omega_rad_s if document.fit and document.fit.confidence_band else None
+        omega = np.array(band) if band else band_grid(np.array([0.5, 10.0]))
+        description = f"{document.tank}/{document.channel}: {document.output.name} [{document.output.unit}] per " \
+            f"{document.input.name} [{document.input.unit}], from {model.name}"  # fmt: skip
+        text = export_text(document.transfer_function, file_format, (float(omega.min()), float(omega.max())),  # type: ignore[arg-type]
+                           pade_order, description)  # fmt: skip
+        _emit(text, out)
+
+
+def schema(out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None) -> None:
+    """Print the JSON Schema of the model document (schema version 1)."""
+    with exit_on_error():
+        _emit(json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n", out)
+
+
+def sample(
+    model: Annotated[Path, typer.Argument(help="Model JSON file.")],
+    n: Annotated[int, typer.Option("--n", min=1, help="Number of samples.")] = 200,
+    amplitude_3sigma: Annotated[float, typer.Option(help="3σ of the amplitude deviation Δ (0.5 = 50 %).")] = 0.5,
+    delay_3sigma: Annotated[float, typer.Option(help="3σ of the delay τ in s.")] = 0.7,
+    seed: Annotated[int, typer.Option(help="Seed of the random draws.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
+) -> None:
+    """Write a Monte Carlo model set per Eqs. 15–16 of the paper as JSON."""
+    with exit_on_error():
+        document = load_model(model)
+        samples = sample_models(document.transfer_function, n, amplitude_3sigma, delay_3sigma, seed)
+        base = {"file": model.as_posix(), "sha256": sha256_of_file(model), "tank": document.tank,
+                "channel": document.channel}  # fmt: skip
+        document_set = model_set_document(samples, base, amplitude_3sigma, delay_3sigma, seed)
+        text = json.dumps(document_set, indent=2, ensure_ascii=False) + "\n"
+        _emit(text, out)

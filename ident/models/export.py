@@ -1,0 +1,192 @@
+"""Exports of a model for the tools engineers use: python-control, scipy, MATLAB, state space.
+
+Delays. python-control and scipy have no delay element, so :math:`e^{-\\tau s}` becomes a
+diagonal Padé approximation of a chosen order N, in series with the rational part; the export
+states the largest relative error of the whole response over a frequency range. MATLAB keeps
+the exact delay (``'InputDelay'``).
+
+Improper models. A numerator of higher order than the denominator (Fsz = 1183 s² − 722.3) has
+no state-space realisation: python-control's ``tf2ss`` refuses it. The export splits
+:math:`N/D = E(s) + R(s)/D(s)` by polynomial division. The proper part :math:`R/D` (with its
+feedthrough) gets the realisation (A, B, C, D); the polynomial part
+:math:`E(s) = \\sum_{k \\ge 1} e_k s^k` is returned as *input-derivative gains*, so that
+
+.. math:: y = C x + D u + \\sum_{k\\ge1} e_k\\, u^{(k)}, \\qquad \\dot x = A x + B u .
+
+For an attitude input these derivatives are states the flight model already has (θ̇ = q).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ident.errors import ModelSpecError
+from ident.models.transfer_function import TransferFunction
+
+ExportFormat = Literal["control", "scipy", "matlab", "statespace"]
+EXPORT_FORMATS: tuple[str, ...] = ("control", "scipy", "matlab", "statespace")
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """A realisation of :math:`e^{-\\tau s}N/D` with input-derivative gains (see the module doc)."""
+
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    C: NDArray[np.float64]
+    D: NDArray[np.float64]
+    input_derivative_gains: NDArray[np.float64]  # e_1, e_2, … for u', u'', …
+    delay_s: float
+
+    def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        """Response of the realisation, for round-trip checks."""
+        s = 1j * np.asarray(omega, dtype=float)
+        n = self.A.shape[0]
+        response = np.array(
+            [
+                (self.C @ np.linalg.solve(si * np.eye(n) - self.A, self.B)).item() if n else 0.0
+                for si in np.atleast_1d(s)
+            ],
+            dtype=complex,
+        )
+        response = response + self.D.item()
+        for k, gain in enumerate(self.input_derivative_gains, start=1):
+            response = response + gain * s**k
+        return response * np.exp(-s * self.delay_s)
+
+
+def split_improper(model: TransferFunction) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(E, R)``: polynomial part and remainder of :math:`N/D`, descending powers."""
+    if model.num_order < model.den_order:
+        return np.zeros(1), model.num.copy()
+    quotient, remainder = np.polydiv(model.num, model.den)
+    return np.atleast_1d(quotient), np.atleast_1d(remainder)
+
+
+def state_space(model: TransferFunction) -> StateSpace:
+    """A realisation of any model, proper or not (see the module docstring)."""
+    from scipy import signal
+
+    quotient, remainder = split_improper(model)
+    feedthrough = float(quotient[-1])
+    derivative_gains = quotient[:-1][::-1].copy()  # e_1, e_2, …
+    n = model.den_order
+    if n == 0:
+        empty = np.zeros((0, 0))
+        return StateSpace(empty, np.zeros((0, 1)), np.zeros((1, 0)), np.array([[feedthrough]]), derivative_gains,
+                          model.delay_s)  # fmt: skip
+    a, b, c, d = signal.tf2ss(remainder if remainder.any() else [0.0], model.den)
+    return StateSpace(a, b, c, d + feedthrough, derivative_gains, model.delay_s)
+
+
+def pade_error(model: TransferFunction, order: int, omega: ArrayLike) -> float:
+    """Largest relative error of the Padé-approximated model against the exact one on ``omega``."""
+    import control
+
+    num, den = control.pade(model.delay_s, order)
+    w = np.asarray(omega, dtype=float)
+    exact = model.freqresp(w)
+    approximated = (
+        TransferFunction(model.num, model.den).freqresp(w) * np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    )
+    return float(np.max(np.abs(approximated - exact) / np.abs(exact)))
+
+
+PADE_TARGET = 1e-3
+MAX_PADE_ORDER = 20
+
+
+def pade_order_for(model: TransferFunction, omega: ArrayLike, target: float = PADE_TARGET) -> int:
+    """The least Padé order whose relative error on ``omega`` is at most ``target`` (≤ 20)."""
+    for order in range(1, MAX_PADE_ORDER + 1):
+        if pade_error(model, order, omega) <= target:
+            return order
+    return MAX_PADE_ORDER
+
+
+def _round_up(value: float, digits: int = 3) -> float:
+    """``value`` rounded up to ``digits`` significant figures, so a stated bound stays a bound."""
+    if value <= 0:
+        return 0.0
+    scale = 10.0 ** (np.floor(np.log10(value)) - digits + 1)
+    return float(np.ceil(value / scale) * scale)
+
+
+def _array(values: ArrayLike) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in np.atleast_1d(values)) + "]"
+
+
+def export_text(
+    model: TransferFunction,
+    file_format: ExportFormat,
+    omega_range: tuple[float, float],
+    pade_order: int | None = None,
+    description: str = "",
+) -> str:
+    """The model in ``file_format`` as text: a Python or MATLAB script, or JSON for state space.
+
+    ``pade_order=None`` takes the least order whose error on ``omega_range`` is ≤ 10⁻³.
+    """
+    if file_format not in EXPORT_FORMATS:
+        raise ModelSpecError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {file_format!r}")
+    band = np.geomspace(*omega_range, 200)
+    pade_note = ""
+    if model.delay_s and pade_order is None:
+        pade_order = pade_order_for(model, band)
+    if model.delay_s and file_format in ("control", "scipy"):
+        error = _round_up(pade_error(model, pade_order, band))
+        pade_note = (
+            f"Padé ({pade_order},{pade_order}) of e^(-{model.delay_s:.6g} s): largest relative error of the whole "
+            f"response {error:.2e} on {omega_range[0]:.4g}–{omega_range[1]:.4g} rad/s"
+        )
+    header = f"# {description}\n" if description else ""
+    if file_format == "control":
+        lines = [header + "import control", "", f"G = control.tf({_array(model.num)}, {_array(model.den)})"]
+        if model.delay_s:
+            lines += [f"# {pade_note}", f"G = G * control.tf(*control.pade({model.delay_s!r}, {pade_order}))"]
+        return "\n".join(lines) + "\n"
+    if file_format == "scipy":
+        lines = [header + "import numpy as np", "from scipy import signal", ""]
+        num, den = model.num, model.den
+        if model.delay_s:
+            import control
+
+            p_num, p_den = control.pade(model.delay_s, pade_order)
+            num, den = np.polymul(num, p_num), np.polymul(den, p_den)
+            lines.append(f"# {pade_note} (multiplied into num and den)")
+        if len(num) > len(den):
+            raise ModelSpecError(
+                "scipy.signal.lti cannot hold an improper model; use --format statespace (input-derivative gains)"
+            )
+        lines.append(f"G = signal.lti({_array(num)}, {_array(den)})")
+        return "\n".join(lines) + "\n"
+    if file_format == "matlab":
+        comment = f"% {description}\n" if description else ""
+        return (
+            f"{comment}% coefficients in descending powers of s; input in rad\n"
+            f"G = tf({_array(model.num).replace(',', '')}, {_array(model.den).replace(',', '')}, "
+            f"'InputDelay', {model.delay_s!r});\n"
+        )
+    realisation = state_space(model)
+    return (
+        json.dumps(
+            {
+                "description": description,
+                "convention": "x' = A x + B u; y = C x + D u + sum_k input_derivative_gains[k-1] * d^k u/dt^k; "
+                "u delayed by delay_s",
+                "A": realisation.A.tolist(),
+                "B": realisation.B.tolist(),
+                "C": realisation.C.tolist(),
+                "D": realisation.D.tolist(),
+                "input_derivative_gains": realisation.input_derivative_gains.tolist(),
+                "delay_s": realisation.delay_s,
+            },
+            indent=2,
+        )
+        + "\n"
+    )

@@ -1,0 +1,205 @@
+"""Downstream use: exports and round trips, Monte Carlo sets, resultant moments, damping, FSC."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+from scipy import signal
+from typer.testing import CliRunner
+
+from ident.analysis.commands import load_models
+from ident.analysis.monte_carlo import sample_models
+from ident.analysis.resultant import (
+    destabilising_bands,
+    load_vehicle,
+    resultant_response,
+    susceptible_frequency,
+)
+from ident.cli.main import app
+from ident.errors import DataError, ModelSpecError
+from ident.models import TransferFunction, load_model, save_model
+from ident.models.export import export_text, pade_error, state_space
+
+from .conftest import ROOT
+
+runner = CliRunner()
+VEHICLE = ROOT / "cfd_data" / "example_vehicle.yaml"
+OMEGA = np.geomspace(0.5, 7.0, 60)
+
+
+@pytest.mark.parametrize("name", ["lox_Fsx", "lox_Msz", "kerosene_Msy", "kerosene_Fsx"])
+def test_json_to_control_and_scipy_round_trip_within_1e_12(name: str, tmp_path: Path) -> None:
+    document = load_model(save_model(load_model(ROOT / "fitted_models" / f"{name}.json"), tmp_path / "m.json"))
+    ours = document.freqresp(OMEGA)
+    via_control = document.to_control()(1j * OMEGA)
+    _, via_scipy = signal.freqresp(document.to_scipy(), OMEGA)
+    assert np.max(np.abs(via_control - ours) / np.abs(ours)) < 1e-12
+    assert np.max(np.abs(via_scipy - ours) / np.abs(ours)) < 1e-12
+    realisation = state_space(document.transfer_function)
+    assert np.max(np.abs(realisation.freqresp(OMEGA) - ours) / np.abs(ours)) < 1e-12
+
+
+def test_exported_scripts_rebuild_the_model() -> None:
+    model = load_model(ROOT / "fitted_models" / "lox_Fsx.json").transfer_function
+    namespace: dict = {}
+    exec(export_text(model, "control", (0.5, 7.0)), namespace)
+    assert np.max(np.abs(namespace["G"](1j * OMEGA) - model.freqresp(OMEGA)) / np.abs(model.freqresp(OMEGA))) < 1e-12
+    exec(export_text(model, "scipy", (0.5, 7.0)), namespace)
+    _, h = signal.freqresp(namespace["G"], OMEGA)
+    assert np.max(np.abs(h - model.freqresp(OMEGA)) / np.abs(model.freqresp(OMEGA))) < 1e-12
+    matlab = export_text(TransferFunction([1.0, 2.0], [1.0, 3.0], 0.5), "matlab", (0.5, 7.0))
+    assert "tf([1.0 2.0], [1.0 3.0], 'InputDelay', 0.5);" in matlab
+
+
+def test_pade_export_states_its_error_bound_and_meets_it() -> None:
+    model = load_model(ROOT / "fitted_models" / "lox_Msy.json").transfer_function
+    text = export_text(model, "control", (0.5, 6.28))
+    assert "largest relative error of the whole response" in text
+    stated = float(text.split("largest relative error of the whole response ")[1].split(" ")[0])
+    namespace: dict = {}
+    exec(text, namespace)
+    band = np.geomspace(0.5, 6.28, 200)
+    actual = np.max(np.abs(namespace["G"](1j * band) - model.freqresp(band)) / np.abs(model.freqresp(band)))
+    assert actual <= stated * 1.0001 and stated <= 1e-3
+    assert pade_error(model, 2, band) > pade_error(model, 8, band)
+
+
+def test_improper_model_state_space_with_input_derivative_gains() -> None:
+    fsz = TransferFunction([1183.0, 0.0, -722.3])
+    realisation = state_space(fsz)
+    np.testing.assert_allclose(realisation.input_derivative_gains, [0.0, 1183.0], atol=1e-12)
+    assert realisation.D.item() == pytest.approx(-722.3)
+    improper = TransferFunction([2.0, 30.0, 5.0, 40.0], [1.0, 1.2, 9.0])
+    assert np.max(np.abs(state_space(improper).freqresp(OMEGA) - improper.freqresp(OMEGA))) < 1e-9 * np.max(
+        np.abs(improper.freqresp(OMEGA))
+    )
+    with pytest.raises(ModelSpecError, match="statespace"):
+        export_text(fsz, "scipy", (0.5, 7.0))
+    with pytest.raises(ValueError, match=r"improper|proper"):
+        control.tf2ss(control.tf([1183.0, 0.0, -722.3], [1.0]))  # why the treatment is needed
+
+
+def test_export_and_schema_commands(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["export", str(ROOT / "fitted_models" / "lox_Fsz.json"), "--format", "statespace"])
+    assert result.exit_code == 0 and json.loads(result.stdout)["input_derivative_gains"][1] == pytest.approx(
+        1186, rel=1e-3
+    )
+    schema = runner.invoke(app, ["schema"])
+    assert schema.exit_code == 0 and json.loads(schema.stdout)["title"] == "ModelDocument"
+    bad = runner.invoke(app, ["export", str(ROOT / "fitted_models" / "lox_Fsz.json"), "--format", "excel"])
+    assert bad.exit_code == 1 and "--format must be one of control, scipy, matlab, statespace" in bad.stderr
+
+
+def test_monte_carlo_is_reproducible_and_matches_the_requested_spread(tmp_path: Path) -> None:
+    model = load_model(ROOT / "fitted_models" / "lox_Msy.json").transfer_function
+    first = sample_models(model, 2000, 0.5, 0.7, seed=5)
+    second = sample_models(model, 2000, 0.5, 0.7, seed=5)
+    assert [s.delta for s in first] == [s.delta for s in second]
+    deltas = np.array([s.delta for s in first])
+    taus = np.array([s.tau_s for s in first])
+    n = deltas.size
+    # the sample standard deviation of n normal draws has a relative standard error of 1/sqrt(2(n-1))
+    assert deltas.std(ddof=1) == pytest.approx(0.5 / 3, rel=3 / np.sqrt(2 * (n - 1)))
+    assert taus.std(ddof=1) == pytest.approx(0.7 / 3, rel=3 / np.sqrt(2 * (n - 1)))
+    assert abs(deltas.mean()) < 3 * (0.5 / 3) / np.sqrt(n)
+    late = next(s for s in first if s.tau_s > 0)
+    early = next(s for s in first if s.tau_s < 0)
+    assert late.applies_to == "sloshing" and late.model.delay_s == pytest.approx(model.delay_s + late.tau_s)
+    assert early.applies_to == "compensation" and early.model.delay_s == model.delay_s
+    np.testing.assert_allclose(late.model.num, (1 + late.delta) * model.num)
+    out = tmp_path / "set.json"
+    args = ["sample", str(ROOT / "fitted_models" / "lox_Msy.json"), "--n", "50", "--seed", "3", "--out", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    record = json.loads(out.read_text())
+    assert record["n"] == 50 and record["samples"][0]["applies_to"] in ("sloshing", "compensation")
+
+
+def test_damping_sign_on_an_analytic_case() -> None:
+    """A moment k·q (G = k s, k > 0) is in phase with pitch rate: M_q,eq = +k, destabilising."""
+    from ident.analysis.resultant import Resultant
+
+    omega = np.geomspace(1.0, 3.0, 20)
+    for k, destabilising in ((500.0, True), (-500.0, False)):
+        moment = Resultant("pitch", omega, TransferFunction([k, 0.0]).freqresp(omega), {})
+        np.testing.assert_allclose(moment.damping, k)
+        assert bool(destabilising_bands(omega, moment.damping)) is destabilising
+
+
+def test_lever_arm_sign_a_downward_force_forward_pitches_the_nose_down(tmp_path: Path) -> None:
+    vehicle = load_vehicle(VEHICLE)
+    models = load_models(ROOT / "fitted_models" / "paper")
+    omega = np.array([2.09])
+    total = resultant_response(vehicle, models, "pitch", omega)
+    lox = vehicle.tanks["lox"].position_m[0]
+    parts = models["lox", "Msy"].freqresp(omega) - lox * models["lox", "Fsz"].freqresp(omega)
+    np.testing.assert_allclose(total.contributions["lox"], parts, rtol=1e-12)
+    assert lox > 0 and vehicle.tanks["kerosene"].position_m[0] < 0
+
+
+def test_destabilising_band_of_the_paper_models() -> None:
+    """The paper: adverse over 1–3.5 rad/s, strongest near 1.5 and above 2.5 rad/s. With the assumed
+    tank positions the paper's own Table 2 models are adverse only above about 3 rad/s."""
+    vehicle = load_vehicle(VEHICLE)
+    omega = np.geomspace(1.0, 3.5, 400)
+    moment = resultant_response(vehicle, load_models(ROOT / "fitted_models" / "paper"), "pitch", omega)
+    bands = destabilising_bands(omega, moment.damping)
+    assert len(bands) == 1 and 2.8 < bands[0][0] < 3.2 and bands[0][1] == pytest.approx(3.5)
+    ssf, table = susceptible_frequency(moment, [1.35, 2.55, 3.3])
+    assert ssf == 3.3 and len(table) == 3
+
+
+def test_resultant_and_fsc_commands(tmp_path: Path) -> None:
+    out = tmp_path / "resultant.json"
+    result = runner.invoke(app, ["resultant", "--vehicle", str(VEHICLE), "--modes", "2.55,1.35", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "sloshing-susceptible frequency (SSF)" in result.stdout
+    record = json.loads(out.read_text())
+    assert record["rational_fit"]["stable"] and "assumed" in record["vehicle"]["assumptions"]
+    fsc = runner.invoke(app, ["fsc", "--tank", "lox", "--channel", "Msy", "--points", "1.57,2.09,2.51",
+                              "--out-dir", str(tmp_path / "fsc")])  # fmt: skip
+    assert fsc.exit_code == 0, fsc.output
+    document = load_model(tmp_path / "fsc" / "lox_Msy.json")
+    assert document.fit.method == "fsc" and document.fit.num_order <= 2 and document.fit.den_order <= 2
+    assert document.fit.settings["in_band_rel_err"] < 0.05
+    assert document.fit.settings["out_of_band_max_rel_dev"] is not None
+    ms = runner.invoke(app, ["fsc", "--resultant", "pitch", "--vehicle", str(VEHICLE), "--band", "1.5:3.2",
+                             "--out-dir", str(tmp_path / "fsc")])  # fmt: skip
+    assert ms.exit_code == 0, ms.output
+    assert load_model(tmp_path / "fsc" / "vehicle_G_Ms.json").transfer_function.is_stable()
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        ("name: x\nassumptions: a\nframe: 'body: x forward, y right, z down; origin at the CG'\ntanks: {}\n",
+         "field tanks"),
+        ("name: x\nassumptions: a\nframe: 'body: x forward, y right, z down; origin at the CG'\nlength_unit: ft\n"
+         "tanks: {lox: {position_m: [1, 0, 0]}}\n", "field length_unit"),
+        ("name: x\nassumptions: a\nframe: 'body: x forward, y right, z down; origin at the CG'\n"
+         "tanks: {lox: {position_m: [1, 0]}}\n", "field tanks.lox.position_m"),
+        ("tanks: [unclosed\n", "not valid YAML/JSON"),
+    ],
+)  # fmt: skip
+def test_bad_vehicle_files(tmp_path: Path, content: str, fragment: str) -> None:
+    path = tmp_path / "vehicle.yaml"
+    path.write_text(content)
+    with pytest.raises(DataError, match=fragment):
+        load_vehicle(path)
+
+
+def test_a_tank_with_no_model_or_a_unit_error_is_refused(tmp_path: Path) -> None:
+    vehicle = load_vehicle(VEHICLE)
+    models = load_models(ROOT / "fitted_models")
+    missing = {k: v for k, v in models.items() if k != ("kerosene", "Fsz")}
+    with pytest.raises(ModelSpecError, match="tank 'kerosene' of the vehicle has no model for Fsz"):
+        resultant_response(vehicle, missing, "pitch", OMEGA)
+    wrong = dict(models)
+    wrong["lox", "Msy"] = models["lox", "Fsz"]  # a force where a moment belongs
+    with pytest.raises(ModelSpecError, match="lox/Msy: expected N\\*m per rad"):
+        resultant_response(vehicle, wrong, "pitch", OMEGA)
+    result = runner.invoke(app, ["resultant", "--vehicle", str(tmp_path / "none.yaml")])
+    assert result.exit_code == 1 and "cannot read" in result.stderr
