@@ -5,7 +5,7 @@
 * ``cfd_data/appendix_b.csv`` — Tables A2–A5 parsed from the extracted text;
 * ``fitted_models/paper/<tank>_<channel>.json`` — the paper's 12 models, signs restored;
 * ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``);
-* ``reports/index.html`` — the fit report (``ident report``).
+* ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies differ.
 """
@@ -26,6 +26,7 @@ SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
 MODELS_DIR = Path("fitted_models")
 PAPER_MODELS_DIR = MODELS_DIR / "paper"
 REPORT = Path("reports") / "index.html"
+EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
 
 
 def appendix_b_csv_text() -> str:
@@ -43,17 +44,21 @@ def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
     return outputs
 
 
-def rebuild(root: str | os.PathLike[str] = ".") -> list[Path]:
+def rebuild(root: str | os.PathLike[str] = ".", inputs: str | os.PathLike[str] | None = None) -> list[Path]:
     """Write every shipped output below ``root``; returns the paths written.
 
-    Each file is written atomically; the models are all computed before the first is written.
+    ``inputs`` is the project root holding the input files that are not generated (the example
+    vehicle); by default ``root`` itself. Each file is written atomically; the models are all
+    computed before the first is written.
     """
     root = Path(root)
+    vehicle = Path(inputs or root) / EXAMPLE_VEHICLE
     data_path = write_text_atomic(root / SHIPPED_DATA, appendix_b_csv_text())
     source = load_source(data_path, name=SHIPPED_DATA.as_posix())
     outputs = model_outputs(source)
     written = [data_path]
     for relative, document in outputs.items():
         written.append(write_text_atomic(root / relative, document.dumps()))
-    written.append(write_text_atomic(root / REPORT, render_report(source, root / MODELS_DIR)))
+    page = render_report(source, root / MODELS_DIR, vehicle, vehicle_label=EXAMPLE_VEHICLE.as_posix())
+    written.append(write_text_atomic(root / REPORT, page))
     return written

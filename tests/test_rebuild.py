@@ -21,7 +21,7 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def rebuilt(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("rebuilt")
-    rebuild(root)
+    rebuild(root, inputs=ROOT)
     return root
 
 
@@ -89,7 +89,7 @@ def test_shipped_fitted_models_are_current(rebuilt: Path) -> None:
 def test_shipped_report_is_current(rebuilt: Path) -> None:
     fresh = (rebuilt / "reports" / "index.html").read_text()
     committed = (ROOT / "reports" / "index.html").read_text()
-    assert fresh.count("<svg") == committed.count("<svg") == 24
+    assert fresh.count("<svg") == committed.count("<svg") == 25
     assert _without_figures(fresh) == _without_figures(committed), "reports/index.html is stale: run `ident rebuild`"
 
 

@@ -27,7 +27,8 @@ CHROMIUM_FLAGS = (
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path_factory.mktemp("report"))
+    vehicle = ROOT / "cfd_data" / "example_vehicle.yaml"
+    return build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path_factory.mktemp("report"), vehicle)
 
 
 def _browser(tmp_path: Path):
@@ -59,7 +60,7 @@ def test_report_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
             "return Array.from(document.querySelectorAll('figure svg'))"
             ".map(e => { const r = e.getBoundingClientRect(); return [r.width, r.height]; });"
         )
-        assert len(sizes) == 24  # a Bode and a Nyquist plot for each of the 12 channels
+        assert len(sizes) == 25  # a Bode and a Nyquist plot for each of the 12 channels, and the damping curve
         assert all(width > 100 and height > 100 for width, height in sizes), sizes
         sections = browser.execute_script(
             "return Array.from(document.querySelectorAll('section.channel')).map(s => s.id);"
@@ -80,7 +81,8 @@ def test_report_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
 
 def test_report_content(report: Path) -> None:
     html = report.read_text()
-    assert html.count("<svg") == 24
+    assert html.count("<svg") == 25
+    assert "Tank positions are <b>assumptions</b>" in html and "destabilising band(s)" in html
     for fragment in ("Table 2: the paper's models and ours", "Provenance", "Poles and zeros", "Fitted parameters",
                      load_source(SHIPPED_DATA).sha256, "R printed", "floor"):  # fmt: skip
         assert fragment in html

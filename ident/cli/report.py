@@ -19,10 +19,13 @@ def report(
     models: ModelsOption = DEFAULT_MODELS,
     data: DataOption = DEFAULT_DATA,
     out: Annotated[Path, typer.Option(help="Folder for index.html.")] = DEFAULT_REPORTS,
+    vehicle: Annotated[
+        Path | None, typer.Option(help="Vehicle file: adds the resultant moment, damping and FSC section.")
+    ] = None,
 ) -> None:
     """Write a self-contained HTML fit report (figures inline, no external resources)."""
     with exit_on_error():
-        typer.echo(f"wrote {build_report(data, models, out)}")
+        typer.echo(f"wrote {build_report(data, models, out, vehicle)}")
 
 
 def plot(

@@ -11,12 +11,15 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._files import write_text_atomic
+from ident.analysis.commands import load_models
+from ident.analysis.fsc import fit_fsc
+from ident.analysis.resultant import destabilising_bands, load_vehicle, local_maxima, resultant_response
 from ident.comparison import load_fitted
 from ident.errors import DataError
 from ident.models.document import ModelDocument, load_model
 from ident.models.transfer_function import TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, load_source, paper_documents
-from ident.report.plots import bode, nyquist, svg_text
+from ident.report.plots import bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
 
 #: Coefficients this small against the largest are round-off, left out of the displayed formula.
@@ -135,8 +138,49 @@ def _environment() -> jinja2.Environment:
     return environment
 
 
-def render_report(source: DataSource, models_dir: str | os.PathLike[str]) -> str:
-    """The report page for the data in ``source`` and the fitted models in ``models_dir``."""
+def _vehicle_section(
+    vehicle_path: str | os.PathLike[str], label: str, models_dir: Path, papers: dict[tuple[str, str], ModelDocument]
+) -> dict[str, Any]:
+    """Resultant pitch moment, its damping for our models and the paper's, and FSC models."""
+    vehicle = load_vehicle(vehicle_path)
+    ours = load_models(models_dir)
+    omega = np.geomspace(0.8, 4.0, 300)
+    moment_ours = resultant_response(vehicle, ours, "pitch", omega)
+    moment_paper = resultant_response(vehicle, papers, "pitch", omega)
+    bands_ours = destabilising_bands(omega, moment_ours.damping)
+    bands_paper = destabilising_bands(omega, moment_paper.damping)
+    figure = damping_plot(
+        omega, {"ident models": moment_ours.damping, "paper's Table 2 models": moment_paper.damping}, bands_ours
+    )
+    points = np.array([1.5, 1.93, 2.49, 3.2])
+    fsc = fit_fsc(points, resultant_response(vehicle, ours, "pitch", points).response, 2, True,
+                  (omega, moment_ours.response))  # fmt: skip
+    return {
+        "file": label,
+        "assumptions": vehicle.assumptions,
+        "tanks": {name: tank.position_m for name, tank in vehicle.tanks.items()},
+        "bands_ours": bands_ours,
+        "bands_paper": bands_paper,
+        "peaks_ours": local_maxima(omega, moment_ours.damping),
+        "damping_svg": svg_text(figure, "vehicle-damping"),
+        "fsc_tf": transfer_function_html(fsc.result.model),
+        "fsc_points": points.tolist(),
+        "fsc_in_band": fsc.in_band_rel_err,
+        "fsc_outside": fsc.out_of_band_max_rel_dev,
+    }
+
+
+def render_report(
+    source: DataSource,
+    models_dir: str | os.PathLike[str],
+    vehicle: str | os.PathLike[str] | None = None,
+    vehicle_label: str | None = None,
+) -> str:
+    """The report page for the data in ``source`` and the fitted models in ``models_dir``.
+
+    With a ``vehicle`` file it adds the resultant moment about the CG, the damping curve with
+    its destabilising band shaded, and an FSC model of G_Ms.
+    """
     models_dir = Path(models_dir)
     if not models_dir.is_dir():
         raise DataError(f"{models_dir}: no such folder of models")
@@ -148,10 +192,14 @@ def render_report(source: DataSource, models_dir: str | os.PathLike[str]) -> str
         channels.append(_channel(papers.get((tank, channel)), ours, source.rows(tank, channel)))
     settings = sorted({(c["ours"].fit.method, c["ours"].fit.weighting, str(c["ours"].fit.settings.get("preset")))
                        for c in channels if c["ours"].fit})  # fmt: skip
+    vehicle_section = None
+    if vehicle is not None:
+        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), models_dir, papers)
     return (
         _environment()
         .get_template("report.html.j2")
         .render(
+            vehicle=vehicle_section,
             channels=channels,
             source=source,
             version=__version__,
@@ -162,8 +210,11 @@ def render_report(source: DataSource, models_dir: str | os.PathLike[str]) -> str
 
 
 def build_report(
-    data: str | os.PathLike[str], models_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]
+    data: str | os.PathLike[str],
+    models_dir: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    vehicle: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Write ``<out_dir>/index.html`` atomically; nothing is written if anything fails."""
-    page = render_report(load_source(data), models_dir)
+    page = render_report(load_source(data), models_dir, vehicle)
     return write_text_atomic(Path(out_dir) / "index.html", page)

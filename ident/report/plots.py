@@ -113,7 +113,7 @@ def bode(
     for axis in (ax_mag, ax_phase):
         axis.grid(True, which="both", linewidth=0.4, alpha=0.5)
         axis.xaxis.set_major_formatter(plain)
-        axis.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:g}" if f"{value:g}"[0] in "25" else ""))
+        axis.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:g}" if f"{value:g}"[0] in "235" else ""))
     ax_mag.legend(fontsize=7, ncols=2, loc="best")
     return figure
 
@@ -178,3 +178,35 @@ def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str,
         plt.close(figure)
         temporary.unlink(missing_ok=True)
     return target
+
+
+def damping_plot(
+    omega: np.ndarray,
+    curves: dict[str, np.ndarray],
+    bands: list[tuple[float, float]],
+    ax: Axes | None = None,
+) -> Figure:
+    """Equivalent pitch damping :math:`M_{q,eq}(\\omega)` per model set, the destabilising band shaded.
+
+    ``bands`` are the intervals where the first curve is > 0 (destabilising).
+    """
+    figure, (axis,) = _new_axes(ax, 1, (7.0, 3.4))
+    for low, high in bands:
+        axis.axvspan(low, high, color="#e67e22", alpha=0.18, linewidth=0)
+    styles = [OURS, PAPER]
+    for (label, values), style in zip(curves.items(), styles, strict=False):
+        axis.semilogx(omega, values, **{**style, "label": label})
+    axis.axhline(0.0, color="0.3", linewidth=0.8)
+    axis.set_xlabel("ω (rad/s)")
+    axis.set_ylabel("M_q,eq = Im G_Ms / ω (N·m·s/rad)")
+    axis.grid(True, which="both", linewidth=0.4, alpha=0.5)
+    axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    axis.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:g}" if f"{value:g}"[0] in "235" else ""))
+    handles, labels = axis.get_legend_handles_labels()
+    if bands:
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="#e67e22", alpha=0.18))
+        labels.append(f"destabilising ({labels[0] if labels else 'first'})")
+    axis.legend(handles, labels, fontsize=7, loc="best")
+    return figure
