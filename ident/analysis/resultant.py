@@ -27,7 +27,8 @@ With θ = A sin ωt, the part of the moment in phase with the pitch rate q = θ�
 .. math:: M_{q,eq}(\\omega) = \\mathrm{Im}\\,G_M(j\\omega)/\\omega \\quad [\\mathrm{N\\,m\\,s/rad}].
 
 A stable airframe has :math:`M_q < 0`; sloshing with :math:`M_{q,eq} > 0` adds negative
-damping: it is destabilising there.
+damping: it is destabilising there. For roll the same formula on :math:`G_{Ls}` gives the
+equivalent roll damping :math:`L_{p,eq}`.
 """
 
 from __future__ import annotations

@@ -44,16 +44,17 @@ def resultant(
         bands = ", ".join(f"{low:.3g}–{high:.3g}" for low, high in record["destabilising_bands_rad_s"]) or "none"
         peaks = ", ".join(f"{w:.3g}" for w in record["strongest_adverse_damping_rad_s"]) or "none"
         fit = record["rational_fit"]
+        damping = "M_q,eq" if record["axis"] == "pitch" else "L_p,eq"
         lines = [
             f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
-            f"  destabilising (M_q,eq = Im G/ω > 0) over {bands} rad/s; strongest adverse damping at {peaks} rad/s",
+            f"  destabilising ({damping} = Im G/ω > 0) over {bands} rad/s; strongest adverse damping at {peaks} rad/s",
             f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
             f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
         ]
         for row in record.get("modes", []):
             lines.append(
                 f"  mode {row['omega_rad_s']:.3g} rad/s: |G| = {row['magnitude']:.4g} N·m/rad, "
-                f"M_q,eq = {row['damping']:.4g} N·m·s/rad"
+                f"{damping} = {row['damping']:.4g} N·m·s/rad"
             )
         if "ssf_rad_s" in record:
             lines.append(f"  sloshing-susceptible frequency (SSF): {record['ssf_rad_s']:.3g} rad/s")
