@@ -9,7 +9,9 @@ prints one table:
   target of an unweighted fit to all rows. scikit-rf has no delay and no polynomial part of
   order 2, so it cannot fit the pure polynomials and gains (n/a);
 * Gustavsen's classic 18-pole test function (vectfit3's ex2), 100 frequencies;
-* synthetic stable systems of orders 2–30 (proper, with a constant), N = 10 … 10⁵ points.
+* synthetic stable systems of orders 2–30 (proper, with a constant), N = 10 … 10⁵ points, each
+  also fitted with ``--method vf --no-refine`` (vector fitting alone, like scikit-rf) to show
+  what the refinement and the uncertainty analysis cost.
 
 Accuracy is ‖Ĝ − Ḡ‖/‖Ḡ‖ against the fitted samples (the per-frequency means on paper data);
 time is the median wall time of repeated fits. ``--quick`` drops the two largest N.
@@ -160,7 +162,14 @@ def synthetic(sizes: list[int], orders: list[int], repeats: int) -> list[str]:
             )
             s_elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, order, False), reps)  # noqa: B023
             ident = (elapsed, _relative(model.freqresp(omega), g))
-            rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, (s_elapsed, _relative(fitted, g))))
+            skrf = (s_elapsed, _relative(fitted, g))
+            rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, skrf))
+            quick, start_only = _median_time(
+                lambda: fit_rational(omega, g, structure, FitOptions(method="vf", refine=False)).model,  # noqa: B023
+                reps,
+            )
+            start = (quick, _relative(start_only.freqresp(omega), g))
+            rows_out.append(_row("synthetic, ident --method vf --no-refine", n_points, f"{order}/{order}", start, skrf))
     return rows_out
 
 
