@@ -560,7 +560,7 @@ def fit_rational(
             nfev += used
         cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
     num, den, tau = problem.physical(x)
-    if tau < 1e-9 * problem.max_delay_s:
+    if tau < 1e-5 * problem.max_delay_s:
         tau = 0.0  # the bound: round-off above it is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
