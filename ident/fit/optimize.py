@@ -561,7 +561,7 @@ def fit_rational(
         cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
     num, den, tau = problem.physical(x)
     if tau < 1e-5 * problem.max_delay_s:
-        tau = 0.0  # the bound: round-off above it is not a delay
+        tau = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
     model = TransferFunction(num, den, tau)
