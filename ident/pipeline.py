@@ -82,15 +82,16 @@ def _signals(rows: pd.DataFrame, channel: str) -> tuple[Signal, Signal]:
     return Signal(name=INPUT_NAME[motion], unit="rad"), Signal(name=channel, unit=str(rows["output_unit"].iloc[0]))
 
 
-def _document(
+def model_document(
     model: TransferFunction,
-    source: DataSource,
+    rows: pd.DataFrame,
     tank: str,
     channel: str,
+    provenance: Provenance,
     fit: FitInfo | None = None,
     reference: PaperReference | None = None,
 ) -> ModelDocument:
-    rows = source.rows(tank, channel)
+    """A model document for ``model``, with its metrics on the channel's ``rows``."""
     input_signal, output_signal = _signals(rows, channel)
     return ModelDocument(
         tank=tank,
@@ -103,8 +104,19 @@ def _document(
         metrics=Metrics(**channel_metrics(model, rows)),
         fit=fit,
         reference=reference,
-        provenance=source.provenance,
+        provenance=provenance,
     )
+
+
+def _document(
+    model: TransferFunction,
+    source: DataSource,
+    tank: str,
+    channel: str,
+    fit: FitInfo | None = None,
+    reference: PaperReference | None = None,
+) -> ModelDocument:
+    return model_document(model, source.rows(tank, channel), tank, channel, source.provenance, fit, reference)
 
 
 @dataclass(frozen=True)

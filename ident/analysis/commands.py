@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ident._files import sha256_of_file
 from ident.analysis.fsc import FscFit, fit_fsc
 from ident.analysis.resultant import (
     Axis,
@@ -24,18 +24,15 @@ from ident.data.schema import COLUMNS
 from ident.errors import DataError
 from ident.fit.optimize import FitOptions, fit_rational
 from ident.fit.structure import FREE, Structure
-from ident.metrics import channel_metrics
 from ident.models.document import (
     FitInfo,
-    Metrics,
     ModelDocument,
     Parameter,
     Provenance,
-    Signal,
     load_model,
 )
 from ident.models.transfer_function import TransferFunction
-from ident.pipeline import INPUT_NAME, DataSource
+from ident.pipeline import DataSource, model_document
 from ident.version import __version__
 
 RESULTANT_CHANNEL = {"pitch": "G_Ms", "roll": "G_Ls"}
@@ -51,10 +48,6 @@ def load_models(models_dir: str | os.PathLike[str]) -> dict[tuple[str, str], Mod
         document = load_model(path)
         models[document.tank, document.channel] = document
     return models
-
-
-def _sha256(path: str | os.PathLike[str]) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def resultant_analysis(
@@ -81,7 +74,7 @@ def resultant_analysis(
         "M_q,eq = Im G(jω)/ω, > 0 destabilising",
         "vehicle": {
             "file": Path(vehicle_path).as_posix(),
-            "sha256": _sha256(vehicle_path),
+            "sha256": sha256_of_file(vehicle_path),
             "assumptions": vehicle.assumptions,
         },
         "models_dir": Path(models_dir).as_posix(),
@@ -115,7 +108,6 @@ def _document_from(
     model: TransferFunction, fit: FscFit, rows: pd.DataFrame, tank: str, channel: str, provenance: Provenance,
     settings: dict[str, Any],
 ) -> ModelDocument:  # fmt: skip
-    motion = str(rows["motion"].iloc[0])
     structure = fit.result.structure
     info = FitInfo(
         method="fsc",
@@ -138,18 +130,7 @@ def _document_from(
         message=fit.result.message,
         parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in fit.result.parameters],
     )
-    return ModelDocument(
-        tank=tank,
-        channel=channel,
-        input=Signal(name=INPUT_NAME[motion], unit="rad"),
-        output=Signal(name=channel, unit=str(rows["output_unit"].iloc[0])),
-        num=model.num.tolist(),
-        den=model.den.tolist(),
-        delay_s=model.delay_s,
-        metrics=Metrics(**channel_metrics(model, rows)),
-        fit=info,
-        provenance=provenance,
-    )
+    return model_document(model, rows, tank, channel, provenance, fit=info)
 
 
 def _select(available: np.ndarray, points: np.ndarray | None, band: tuple[float, float] | None) -> np.ndarray:
@@ -231,7 +212,7 @@ def fsc_resultant(
     reference = (w_ref, resultant_response(vehicle, models, axis, w_ref).response)
     fit = fit_fsc(chosen, g, max_order, allow_delay, reference)
     rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
-    provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=_sha256(vehicle_path),
+    provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=sha256_of_file(vehicle_path),
                             ident_version=__version__)  # fmt: skip
     settings = {"vehicle": Path(vehicle_path).as_posix(), "models_dir": Path(models_dir).as_posix(),
                 "assumptions": vehicle.assumptions}  # fmt: skip

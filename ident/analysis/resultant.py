@@ -43,6 +43,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import ModelDocument
 
@@ -95,9 +96,8 @@ def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
     try:
         return Vehicle.model_validate(raw)
     except ValidationError as exc:
-        error = exc.errors()[0]
-        field = ".".join(str(p) for p in error["loc"]) or "(file)"
-        raise DataError(f"{source}, field {field}: {error['msg']}") from None
+        field, message = first_error(exc)
+        raise DataError(f"{source}, field {field}: {message}") from None
 
 
 @dataclass(frozen=True)

@@ -28,16 +28,11 @@ import pandas as pd
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
+from ident._validation import first_error
 from ident.data.schema import COLUMNS, HarmonicRow
 from ident.errors import DataError
 
 KEY = ("tank", "channel", "input_amplitude_deg", "omega_rad_s")
-
-
-def _first_error(exc: ValidationError) -> tuple[str, str]:
-    error = exc.errors()[0]
-    field = ".".join(str(part) for part in error["loc"]) or "(row)"
-    return field, error["msg"]
 
 
 def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
@@ -67,7 +62,7 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
         try:
             records.append(HarmonicRow.model_validate(raw).model_dump())
         except ValidationError as exc:
-            field, message = _first_error(exc)
+            field, message = first_error(exc, "(row)")
             value = raw.get(field, "")
             raise DataError(f"{source}, line {line}, field {field}: {message} (got {value!r})") from None
     data = pd.DataFrame.from_records(records, columns=list(COLUMNS))

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ident._files import write_text_atomic
+from ident._validation import first_error
 from ident.errors import IdentError, SchemaError
 from ident.models.transfer_function import TransferFunction
 
@@ -256,9 +257,8 @@ def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:
     try:
         return ModelDocument.model_validate(raw)
     except ValidationError as exc:
-        error = exc.errors()[0]
-        field = ".".join(str(part) for part in error["loc"]) or "(document)"
-        raise SchemaError(f"{source}, field {field}: {error['msg']}") from None
+        field, message = first_error(exc, "(document)")
+        raise SchemaError(f"{source}, field {field}: {message}") from None
 
 
 def save_model(document: ModelDocument, path: str | os.PathLike[str]) -> Path:
