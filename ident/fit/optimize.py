@@ -305,13 +305,11 @@ def _random_den_params(problem: _Problem, rng: np.random.Generator) -> NDArray:
 
 def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tuple[float, NDArray]]:
     """Scored starting points ``(cost, x)``, best first (see module doc, stage 1)."""
-    den_candidates: list[NDArray] = []
     scored = []
     for tau in delays:
         if problem.n:
             undelayed = problem.target * np.exp(1j * problem.omega * tau)
             den_params = problem.den_params_from(_method_den(problem, options.method, undelayed, problem.weights))
-            den_candidates.append(den_params)
         else:
             den_params = np.zeros(0)
         num, cost = problem.projected(den_params, tau)
