@@ -11,7 +11,6 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._files import write_text_atomic
-from ident.analysis.commands import load_models
 from ident.analysis.fsc import fit_fsc
 from ident.analysis.resultant import destabilising_bands, load_vehicle, local_maxima, resultant_response
 from ident.comparison import load_fitted
@@ -138,12 +137,12 @@ def _environment() -> jinja2.Environment:
     return environment
 
 
-def _vehicle_section(
-    vehicle_path: str | os.PathLike[str], label: str, models_dir: Path, papers: dict[tuple[str, str], ModelDocument]
-) -> dict[str, Any]:
+Models = dict[tuple[str, str], ModelDocument]
+
+
+def _vehicle_section(vehicle_path: str | os.PathLike[str], label: str, ours: Models, papers: Models) -> dict[str, Any]:
     """Resultant pitch moment, its damping for our models and the paper's, and FSC models."""
     vehicle = load_vehicle(vehicle_path)
-    ours = load_models(models_dir)
     omega = np.geomspace(0.8, 4.0, 300)
     moment_ours = resultant_response(vehicle, ours, "pitch", omega)
     moment_paper = resultant_response(vehicle, papers, "pitch", omega)
@@ -186,15 +185,13 @@ def render_report(
         raise DataError(f"{models_dir}: no such folder of models")
     _check_models(models_dir, source)
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
-    channels = []
-    for tank, channel in source.channels():
-        ours = load_fitted(models_dir, tank, channel, source)
-        channels.append(_channel(papers.get((tank, channel)), ours, source.rows(tank, channel)))
+    fitted = {(t, c): load_fitted(models_dir, t, c, source) for t, c in source.channels()}
+    channels = [_channel(papers.get(key), ours, source.rows(*key)) for key, ours in fitted.items()]
     settings = sorted({(c["ours"].fit.method, c["ours"].fit.weighting, str(c["ours"].fit.settings.get("preset")))
                        for c in channels if c["ours"].fit})  # fmt: skip
     vehicle_section = None
     if vehicle is not None:
-        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), models_dir, papers)
+        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers)
     return (
         _environment()
         .get_template("report.html.j2")
