@@ -203,3 +203,21 @@ def test_a_tank_with_no_model_or_a_unit_error_is_refused(tmp_path: Path) -> None
         resultant_response(vehicle, wrong, "pitch", OMEGA)
     result = runner.invoke(app, ["resultant", "--vehicle", str(tmp_path / "none.yaml")])
     assert result.exit_code == 1 and "cannot read" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["resultant", "--vehicle", str(VEHICLE), "--modes", "abc"], "--modes must be comma-separated"),
+        (["resultant", "--vehicle", str(VEHICLE), "--axis", "yaw"], "--axis must be pitch or roll"),
+        (["fsc", "--tank", "lox", "--channel", "Msy", "--points", "1.57"], "--points needs 2 or more"),
+        (["fsc", "--tank", "lox", "--channel", "Msy", "--band", "3:2"], "--band needs 0 < LOW < HIGH"),
+        (["fsc", "--tank", "lox", "--channel", "Msy", "--points", "1.6,2.0"], "the data have no frequency 1.6"),
+        (["fsc", "--tank", "lox", "--channel", "Msy"], "give either --points or --band"),
+        (["sample", str(ROOT / "fitted_models" / "lox_Msy.json"), "--amplitude-3sigma", "-1"], "3σ values"),
+    ],
+)
+def test_bad_downstream_options(args: list[str], fragment: str, tmp_path: Path) -> None:
+    result = runner.invoke(app, [*args, *(["--out-dir", str(tmp_path)] if args[0] == "fsc" else [])])
+    assert result.exit_code == 1, result.output
+    assert fragment in result.stderr and "Traceback" not in result.output

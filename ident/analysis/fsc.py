@@ -33,14 +33,14 @@ class FscFit:
     candidates: list[tuple[Structure, float]]
 
 
-def parse_points(text: str) -> NDArray[np.float64]:
-    """``"1.57,2.09,2.51"`` → frequencies in rad/s."""
+def parse_points(text: str, option: str = "--points", least: int = 2) -> NDArray[np.float64]:
+    """``"1.57,2.09,2.51"`` → sorted frequencies in rad/s (at least ``least`` of them)."""
     try:
         points = np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise ModelSpecError(f"--points must be comma-separated frequencies in rad/s, got {text!r}") from None
-    if points.size < 2 or np.any(~np.isfinite(points)) or np.any(points <= 0):
-        raise ModelSpecError(f"--points needs two or more frequencies > 0 rad/s, got {text!r}")
+        raise ModelSpecError(f"{option} must be comma-separated frequencies in rad/s, got {text!r}") from None
+    if points.size < least or np.any(~np.isfinite(points)) or np.any(points <= 0):
+        raise ModelSpecError(f"{option} needs {least} or more frequencies > 0 rad/s, got {text!r}")
     return np.sort(points)
 
 

@@ -37,7 +37,7 @@ def resultant(
 ) -> None:
     """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF."""
     with exit_on_error():
-        mode_list = None if modes is None else parse_points(modes).tolist() if "," in modes else [float(modes)]
+        mode_list = None if modes is None else parse_points(modes, "--modes", least=1).tolist()
         record = resultant_analysis(
             vehicle, models, _axis(axis), parse_band(band), mode_list, resultant_structure(num_order, den_order)
         )  # type: ignore[arg-type]
