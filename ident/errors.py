@@ -22,6 +22,10 @@ class SchemaError(IdentError, ValueError):
     """A model JSON document does not follow the published schema."""
 
 
+class OutputError(IdentError, OSError):
+    """A file could not be written (the old file, if any, is left as it was)."""
+
+
 class FitError(IdentError, RuntimeError):
     """A fit failed to produce an acceptable model."""
 

@@ -197,12 +197,6 @@ def _weights(rows: pd.DataFrame, settings: FitSettings) -> tuple[np.ndarray, np.
     return omega, response, row_weights(omega, response, settings.weighting, settings.user_weights)
 
 
-def fit_rows(rows: pd.DataFrame, structure: Structure, settings: FitSettings) -> FitResult:
-    """Fit one channel's rows with the weighting and options of ``settings``."""
-    omega, response, weights = _weights(rows, settings)
-    return fit_rational(omega, response, structure, settings.options, weights)
-
-
 def _order_selection(scores: list[CandidateScore], chosen: Structure) -> OrderSelection:
     candidates = [
         Candidate(
@@ -227,22 +221,21 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
     """Fit one channel of ``source``; orders and delay default to the ``table2`` preset."""
     settings = settings or FitSettings()
     rows = source.rows(tank, channel)
+    omega, response, weights = _weights(rows, settings)
     if "auto" in (settings.num_order, settings.den_order):
         preset = table2_preset().get((tank, channel))
         delay = settings.delay if settings.delay is not None else (preset.delay if preset else NONE)
         candidates = candidate_structures(
             int(rows["omega_rad_s"].nunique()), _fixed(settings.num_order), _fixed(settings.den_order), delay
         )
-        omega, response, weights = _weights(rows, settings)
         result, scores = select_structure(omega, response, candidates, settings.options, weights)
         info = fit_info(result, settings, preset_used=False)
         info = info.model_copy(update={"order_selection": _order_selection(scores, result.structure)})
     else:
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
-        result = fit_rows(rows, structure, settings)
+        result = fit_rational(omega, response, structure, settings.options, weights)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
     if settings.bootstrap:
-        omega, response, weights = _weights(rows, settings)
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         block = Bootstrap(
             replicates=summary.replicates,

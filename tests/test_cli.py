@@ -195,3 +195,13 @@ def test_atomic_write_leaves_the_old_file_when_the_rename_fails(tmp_path: Path, 
 def test_version() -> None:
     result = _run("--version")
     assert result.exit_code == 0 and result.stdout.startswith("ident ")
+
+
+def test_an_unwritable_output_is_a_one_line_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    fit = _run("fit", "--tank", "lox", "--channel", "Fsz", "--data", SHIPPED_DATA, "--out-dir", blocker / "models")
+    _assert_clean_failure(fit, "lox_Fsz.json: cannot write")
+    export = _run("export", ROOT / "fitted_models" / "lox_Fsz.json", "--format", "matlab", "--out", blocker / "g.m")
+    _assert_clean_failure(export, "g.m: cannot write")
+    assert blocker.read_text() == "not a folder"

@@ -8,13 +8,12 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from ident._files import write_text_atomic
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error
 from ident.errors import ModelSpecError
 from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
 from ident.fit.weighting import WEIGHTINGS, load_user_weights
-from ident.models.document import ModelDocument
+from ident.models.document import ModelDocument, save_model
 from ident.models.transfer_function import format_transfer_function, natural_frequencies
 from ident.pipeline import FitSettings, fit_channel, load_source, output_path
 
@@ -149,10 +148,6 @@ def fit(
             typer.echo(f"fitting {t}/{c} …", err=True)
             documents.append(fit_channel(source, t, c, settings))
         for document in documents:
-            path = output_path(out_dir, document)
-            try:
-                write_text_atomic(path, document.dumps())
-            except OSError as exc:
-                raise ModelSpecError(f"{path}: cannot write ({exc.strerror or exc})") from None
+            path = save_model(document, output_path(out_dir, document))
             typer.echo(summary(document))
             typer.echo(f"  wrote {path}")

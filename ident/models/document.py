@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ident._files import write_text_atomic
 from ident._validation import first_error
-from ident.errors import IdentError, SchemaError
+from ident.errors import SchemaError
 from ident.models.transfer_function import TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
@@ -263,10 +263,7 @@ def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:
 
 def save_model(document: ModelDocument, path: str | os.PathLike[str]) -> Path:
     """Write a model document atomically (temporary file, then rename)."""
-    try:
-        return write_text_atomic(path, document.dumps())
-    except OSError as exc:
-        raise IdentError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    return write_text_atomic(path, document.dumps())
 
 
 def json_schema() -> dict[str, Any]:
