@@ -107,9 +107,7 @@ def append_row(out: str | os.PathLike[str], row: dict[str, object], replace: boo
     """Add ``row`` to the harmonic CSV ``out`` (created if absent), atomically; see the module doc."""
     out = Path(out)
     existing = load_harmonic_csv(out) if out.exists() else pd.DataFrame(columns=list(COLUMNS))
-    same = np.ones(len(existing), dtype=bool)
-    for field in KEY:
-        same &= (existing[field] == row[field]).to_numpy() if len(existing) else np.zeros(0, dtype=bool)
+    same = np.logical_and.reduce([(existing[field] == row[field]).to_numpy(bool) for field in KEY])
     if same.any():
         if not replace:
             line = int(np.flatnonzero(same)[0]) + 2
