@@ -35,7 +35,7 @@ def _delay_line(document: ModelDocument) -> str | None:
     fit = document.fit
     if fit is None or fit.delay_search is None:
         return None
-    stderr = next((p.stderr for p in fit.parameters if p.name == "delay_s"), None)
+    stderr = document.delay_stderr
     low, high = fit.delay_search.range_s
     spread = "" if stderr is None else f" ± {stderr:.3g}"
     searched = f"searched {low:g}–{high:.3g} s on {fit.delay_search.grid_points} grid points, then refined"

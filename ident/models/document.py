@@ -207,6 +207,13 @@ class ModelDocument(_Strict):
         """The model as a :class:`TransferFunction`."""
         return TransferFunction(self.num, self.den, self.delay_s)
 
+    @property
+    def delay_stderr(self) -> float | None:
+        """Standard error of a fitted delay (s); None for a fixed delay or without covariance."""
+        if self.fit is None:
+            return None
+        return next((p.stderr for p in self.fit.parameters if p.name == "delay_s"), None)
+
     def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
         """Complex response at ``omega`` (rad/s), in ``output.unit`` per rad."""
         return self.transfer_function.freqresp(omega)

@@ -85,7 +85,7 @@ def _delay(document: ModelDocument) -> str | None:
     fit = document.fit
     if fit is None or fit.delay_search is None:
         return f"{number_html(document.delay_s)} s (fixed)" if document.delay_s else None
-    stderr = next((p.stderr for p in fit.parameters if p.name == "delay_s"), None)
+    stderr = document.delay_stderr
     spread = "" if stderr is None else f" ± {number_html(stderr, 2)}"
     low, high = fit.delay_search.range_s
     return f"{number_html(document.delay_s)}{spread} s (searched {number_html(low)}–{number_html(high, 3)} s)"
