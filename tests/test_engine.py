@@ -12,12 +12,13 @@ from typer.testing import CliRunner
 
 from ident.cli.main import app
 from ident.data import complex_response
-from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_poles, simulate_harmonic
+from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model, gustavsen_ex2_poles, simulate_harmonic
 from ident.errors import ModelSpecError
 from ident.fit import FitOptions, Structure, fit_rational
 from ident.fit.selection import candidate_structures, select_structure
 from ident.fit.structure import table2_preset
 from ident.fit.weighting import row_weights
+from ident.models import load_model
 from ident.models.transfer_function import TransferFunction
 from ident.pipeline import DataSource
 
@@ -33,11 +34,54 @@ def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) 
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     g = gustavsen_ex2(omega)
     result = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method=method))
-    assert np.linalg.norm(result.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-10
-    assert _pole_error(result.model.poles(), gustavsen_ex2_poles()) < 1e-9
+    # 1e-13: the response is evaluated from the parallel form; num/den alone give 1e-11 here
+    assert result.model.parallel is not None
+    assert np.linalg.norm(result.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
+    assert _pole_error(result.model.poles(), gustavsen_ex2_poles()) < 1e-12
     if method == "vf":  # vector fitting alone, before any refinement
         alone = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method="vf", refine=False))
-        assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-8
+        assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
+
+
+def test_a_high_order_fit_keeps_machine_precision_through_the_command_line_and_json(tmp_path: Path) -> None:
+    omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
+    exact = gustavsen_ex2_model()
+    np.testing.assert_allclose(exact.freqresp(omega), gustavsen_ex2(omega), rtol=1e-14)
+    data = tmp_path / "ex2.csv"
+    simulate_harmonic(exact, omega, [1.0]).to_csv(data, index=False)
+    args = ["fit", "--data", str(data), "--tank", "sim", "--channel", "F", "--num-order", "19", "--den-order", "18"]
+    result = runner.invoke(app, [*args, "--method", "vf", "--delay", "none", "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    document = load_model(tmp_path / "sim_F.json")
+    assert document.parallel_form is not None and len(document.parallel_form.sections) == 9
+    g = gustavsen_ex2(omega)
+    assert np.linalg.norm(document.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
+    coefficients_only = TransferFunction(document.num, document.den)  # what num/den alone can do
+    assert np.linalg.norm(coefficients_only.freqresp(omega) - g) / np.linalg.norm(g) > 1e-12
+
+
+def test_a_high_order_fit_reports_its_parallel_form_parameters() -> None:
+    omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
+    g = gustavsen_ex2(omega) * (1 + 0.01 * np.random.default_rng(3).standard_normal(100))
+    result = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method="vf"))
+    parallel = result.model.parallel
+    values = {p.name: p.value for p in result.parameters}
+    assert values["sections[0].num[1]"] == parallel.sections[0][0][1]
+    assert values["sections[8].den[2]"] == parallel.sections[8][1][2]
+    assert values["polynomial[0]"] == parallel.polynomial[0]
+    assert len(values) == 19 + 1 + 18
+    assert all(p.stderr is not None and p.stderr > 0 for p in result.parameters)
+
+
+def test_unstable_poles_are_kept_in_the_parallel_form_when_allowed() -> None:
+    poles = np.array([-0.1 + 1j, -0.2 + 3j, 0.3 + 5j, -0.5 + 8j])
+    true = TransferFunction(np.arange(1.0, 9.0), np.real(np.poly(np.concatenate([poles, poles.conj()]))))
+    omega = np.geomspace(0.3, 20.0, 60)
+    free = fit_rational(omega, true.freqresp(omega), Structure(7, 8, "none"), FitOptions(allow_unstable=True))
+    assert free.model.parallel is not None
+    np.testing.assert_allclose(np.sort_complex(free.model.poles()), np.sort_complex(true.poles()), rtol=1e-10)
+    stable = fit_rational(omega, true.freqresp(omega), Structure(7, 8, "none"))
+    assert np.all(stable.model.poles().real < 0)
 
 
 @pytest.mark.parametrize(

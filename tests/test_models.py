@@ -13,6 +13,7 @@ from scipy import signal
 from ident.errors import ModelSpecError, SchemaError
 from ident.models import TransferFunction, format_transfer_function, json_schema, load_model, save_model
 from ident.models.document import parse_model
+from ident.models.transfer_function import ParallelForm
 
 from .conftest import ROOT
 
@@ -64,6 +65,27 @@ def test_bad_coefficients_are_refused(num, den, delay, message) -> None:
         TransferFunction(num, den, delay)
 
 
+def test_parallel_form_expands_to_the_same_num_and_den() -> None:
+    # 1/(s+1) + (s+2)/(s²+s+4) + 3, expanded by hand over D = (s+1)(s²+s+4) = s³ + 2s² + 5s + 4
+    parallel = ParallelForm([([1.0], [1.0, 1.0]), ([1.0, 2.0], [1.0, 1.0, 4.0])], [3.0])
+    model = TransferFunction.from_parallel(parallel, delay_s=0.2)
+    np.testing.assert_array_equal(model.den, [1.0, 2.0, 5.0, 4.0])
+    np.testing.assert_array_equal(model.num, [3.0, 8.0, 19.0, 18.0])
+    s = 1j * np.array([0.1, 2.0, 30.0])
+    by_hand = (1 / (s + 1) + (s + 2) / (s**2 + s + 4) + 3) * np.exp(-0.2 * s)
+    np.testing.assert_allclose(model.freqresp(s.imag), by_hand, rtol=1e-15)
+    np.testing.assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.roots(model.den)), rtol=1e-12)
+
+
+def test_a_parallel_form_that_disagrees_with_num_den_is_refused() -> None:
+    parallel = ParallelForm([([1.0], [1.0, 1.0])])
+    assert TransferFunction([1.0], [1.0, 1.0], parallel=parallel).parallel is parallel
+    with pytest.raises(ModelSpecError, match=r"the parallel form disagrees with num"):
+        TransferFunction([1.0 + 1e-6], [1.0, 1.0], parallel=parallel)
+    with pytest.raises(ModelSpecError, match=r"sections\[0\] must have a denominator of order 1 or 2"):
+        ParallelForm([([1.0], [1.0, 1.0, 1.0, 1.0])])
+
+
 def test_formatting_uses_real_minus_signs() -> None:
     assert format_transfer_function(TransferFunction([1183.0, 0.0, -722.3])) == "1183 s^2 − 722.3"
     text = format_transfer_function(TransferFunction([-577.0, -1931.0], [1.0, 3.519], 0.5))
@@ -78,7 +100,7 @@ def test_json_round_trip(tmp_path: Path) -> None:
     assert path.read_text() == EXAMPLE.read_text()
     assert list(json.loads(path.read_text())) == [
         "schema", "schema_version", "tank", "channel", "input", "output", "num", "den", "delay_s",
-        "metrics", "fit", "reference", "provenance",
+        "parallel_form", "metrics", "fit", "reference", "provenance",
     ]  # fmt: skip
 
 
@@ -106,6 +128,14 @@ def _mutated(change) -> dict:
         (lambda d: d.update(colour="red"), r"field colour: Extra inputs are not permitted"),
         (lambda d: d["provenance"].update(data_sha256="abc"), r"field provenance.data_sha256"),
         (lambda d: d.update(reference=None), r"needs a 'fit' or a 'reference'"),
+        (
+            lambda d: d.update(parallel_form={"sections": [{"num": [1.0], "den": [1.0, 2.0]}], "polynomial": [0.0]}),
+            r"field \(document\): .*parallel form disagrees with num",
+        ),
+        (
+            lambda d: d.update(parallel_form={"sections": [{"num": [1.0, 2.0], "den": [1.0, 2.0]}], "polynomial": [0]}),
+            r"sections\[0\] must have a denominator of order 1 or 2 and a numerator of lower order",
+        ),
     ],
 )
 def test_invalid_documents_are_refused(change, message) -> None:

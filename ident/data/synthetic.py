@@ -7,7 +7,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from ident.data.schema import COLUMNS
-from ident.models.transfer_function import TransferFunction
+from ident.models.transfer_function import ParallelForm, TransferFunction
 
 
 def simulate_harmonic(
@@ -87,6 +87,22 @@ def gustavsen_ex2(omega: ArrayLike) -> np.ndarray:
         if pole.imag:
             total = total + np.conj(residue) / (s - np.conj(pole))
     return total
+
+
+def gustavsen_ex2_model() -> TransferFunction:
+    """:func:`gustavsen_ex2` as a model in parallel form (a section per real pole or pair).
+
+    A pair is :math:`r/(s-p) + \\bar r/(s-\\bar p) = (2 r_r s - 2\\,\\mathrm{Re}(r\\bar p))/(s^2 - 2 p_r s + |p|^2)`
+    (r_r, p_r: real parts).
+    """
+    sections = []
+    for pole, residue in zip(EX2_POLES, EX2_RESIDUES, strict=True):
+        if pole.imag:
+            num = [2 * residue.real, -2 * (residue * np.conj(pole)).real]
+            sections.append((num, [1.0, -2 * pole.real, abs(pole) ** 2]))
+        else:
+            sections.append(([residue.real], [1.0, -pole.real]))
+    return TransferFunction.from_parallel(ParallelForm(sections, [2e-5, 0.2]))
 
 
 def gustavsen_ex2_poles() -> np.ndarray:

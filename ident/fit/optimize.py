@@ -43,10 +43,16 @@ from scipy.optimize import least_squares
 
 from ident.errors import FitError, ModelSpecError
 from ident.fit.linear import levy, sanathanan_koerner, solve_real
-from ident.fit.stable import log_params_from_poles, parameter_names, reflect_unstable, stable_polynomial
+from ident.fit.stable import (
+    log_params_from_poles,
+    parameter_names,
+    reflect_unstable,
+    section_params_from_poles,
+    sections,
+)
 from ident.fit.structure import Structure
-from ident.fit.vector_fitting import residues_and_polynomial, vector_fitting
-from ident.models.transfer_function import TransferFunction
+from ident.fit.vector_fitting import vector_fitting
+from ident.models.transfer_function import ParallelForm, TransferFunction, expand_parallel
 
 Method = Literal["levy", "sk", "vf"]
 METHODS: tuple[str, ...] = ("levy", "sk", "vf")
@@ -56,6 +62,12 @@ LOG_BOUND = float(np.log(1e8))
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
+#: Above this denominator order the parallel form is fitted (when the numerator order allows it):
+#: the coefficients of N and D of an 18-pole model over five decades keep only about 11 digits.
+#: Up to it the coefficient form is exact to round-off on our data, about 1.5× faster here, and its
+#: searches from the same starts reach the global optima of the paper channels (the parallel
+#: form's land in a worse basin on LOX Msz).
+PARALLEL_MIN_ORDER = 6
 #: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
 START_MIN_DAMPING = 1e-3
 #: A delay whose multiple correlation with the rational parameters exceeds this is reported as
@@ -135,7 +147,20 @@ class FitResult:
 
 
 class _Problem:
-    """Scaled data, weights and structure of one fit, with the model and its Jacobian."""
+    """Scaled data, weights and structure of one fit, with the model and its Jacobian.
+
+    The denominator is a product of sections :math:`\\tilde s^2 + a_k\\tilde s + b_k` (and
+    :math:`\\tilde s + c`), parametrised by :func:`ident.fit.stable.sections`. The model is linear
+    in the remaining parameters. When the numerator order *m* is at least *n* − 1 and *n* exceeds
+    :data:`PARALLEL_MIN_ORDER` they are those of the parallel form
+    (:class:`ident.models.transfer_function.ParallelForm`),
+
+    .. math:: \\tilde H = e^{-j\\omega\\tau}\\Big[\\sum_k \\frac{u_k\\tilde s + v_k}{\\tilde s^2 + a_k\\tilde s + b_k}
+              + \\frac{w}{\\tilde s + c} + \\sum_{p=0}^{m-n} e_p \\tilde s^p\\Big],
+
+    whose basis stays well conditioned at high orders; otherwise they are the coefficients of
+    :math:`\\tilde N` in :math:`e^{-j\\omega\\tau}\\tilde N/\\tilde D`.
+    """
 
     def __init__(
         self,
@@ -158,27 +183,37 @@ class _Problem:
         self.allow_unstable = allow_unstable
         self.m1 = structure.num_order + 1
         self.n = structure.den_order
-        self.num_powers = np.arange(structure.num_order, -1, -1)
+        self.parallel = structure.num_order >= structure.den_order - 1 and structure.den_order > PARALLEL_MIN_ORDER
+        low = structure.num_order - structure.den_order if self.parallel else structure.num_order
+        self.powers = np.arange(low, -1, -1)  # of the polynomial part, or of the whole numerator
 
-    # -- parameter vector x = [numerator (m+1), denominator (n), τ if free] -------------------
+    # -- parameter vector x = [linear (m+1), denominator sections (n), τ if free] ------------
     def split(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
         tau = float(x[self.m1 + self.n]) if self.structure.delay_is_free else self.structure.fixed_delay_s
         return x[: self.m1], x[self.m1 : self.m1 + self.n], tau
 
-    def den(self, den_params: NDArray) -> NDArray:
+    def _section_values(self, den_params: NDArray) -> NDArray:
         if self.allow_unstable:
-            return np.concatenate([[1.0], den_params])
-        return stable_polynomial(np.clip(den_params, -LOG_BOUND, LOG_BOUND), self.n)
+            return np.asarray(den_params, dtype=float)
+        return np.exp(np.clip(den_params, -LOG_BOUND, LOG_BOUND))
 
-    def den_params_from(self, den: NDArray) -> NDArray:
+    def sections(self, den_params: NDArray) -> list[NDArray]:
+        """Scaled monic denominator factors."""
+        return sections(self._section_values(den_params), self.n, log=False)
+
+    def den(self, den_params: NDArray) -> NDArray:
+        coefficients = np.ones(1)
+        for factor in self.sections(den_params):
+            coefficients = np.convolve(coefficients, factor)
+        return coefficients
+
+    def den_params_from_poles(self, poles: NDArray) -> NDArray:
         if self.allow_unstable:
-            return np.asarray(den[1:], dtype=float)
-        return np.clip(log_params_from_poles(np.roots(den)), -LOG_BOUND, LOG_BOUND)
+            return section_params_from_poles(poles)
+        return np.clip(log_params_from_poles(poles), -LOG_BOUND, LOG_BOUND)
 
     def den_parameter_names(self) -> list[str]:
-        if self.allow_unstable:
-            return [f"d{k}" for k in range(1, self.n + 1)]
-        return parameter_names(self.n)
+        return parameter_names(self.n, log=not self.allow_unstable)
 
     def bounds(self) -> tuple[NDArray, NDArray]:
         den_bound = np.inf if self.allow_unstable else LOG_BOUND
@@ -190,78 +225,119 @@ class _Problem:
         return np.array(lower), np.array(upper)
 
     # -- model -------------------------------------------------------------------------------
-    def _parts(self, den_params: NDArray, tau: float, s: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
-        """``(e^{-jωτ}/D̃, D̃)`` at ``s``."""
-        den = np.polyval(self.den(den_params), s)
-        return np.exp(-1j * omega * tau) / den, den
+    def linear_basis(self, den_params: NDArray, tau: float, s: NDArray, omega: NDArray) -> NDArray:
+        """Columns (len ω, m + 1) of which the scaled response is a real combination."""
+        delay = np.exp(-1j * omega * tau)
+        polynomial = s[:, None] ** self.powers[None, :]
+        if not self.parallel:
+            return polynomial * (delay / np.polyval(self.den(den_params), s))[:, None]
+        columns = []
+        for factor in self.sections(den_params):
+            q = np.polyval(factor, s)
+            columns += [s / q, 1.0 / q] if factor.size == 3 else [1.0 / q]
+        return np.hstack([np.array(columns).T.reshape(s.size, self.n), polynomial]) * delay[:, None]
 
     def projected(self, den_params: NDArray, tau: float) -> tuple[NDArray, float]:
-        """Least-squares numerator for fixed poles and τ, and the cost ½‖w r‖²."""
-        factor, _ = self._parts(den_params, tau, self.s, self.omega)
-        basis = self.s[:, None] ** self.num_powers[None, :] * (factor * self.weights)[:, None]
-        num = solve_real(basis, self.target * self.weights)
-        residual = basis @ num - self.target * self.weights
-        return num, 0.5 * float(np.vdot(residual, residual).real)
+        """Least-squares linear parameters for fixed poles and τ, and the cost ½‖w r‖²."""
+        basis = self.linear_basis(den_params, tau, self.s, self.omega) * self.weights[:, None]
+        linear = solve_real(basis, self.target * self.weights)
+        residual = basis @ linear - self.target * self.weights
+        return linear, 0.5 * float(np.vdot(residual, residual).real)
 
     def residual(self, x: NDArray) -> NDArray:
-        num, den_params, tau = self.split(x)
-        factor, _ = self._parts(den_params, tau, self.s, self.omega)
-        r = self.weights * (factor * np.polyval(num, self.s) - self.target)
+        linear, den_params, tau = self.split(x)
+        r = self.weights * (self.linear_basis(den_params, tau, self.s, self.omega) @ linear - self.target)
         return np.concatenate([r.real, r.imag])
 
     def model_derivatives(self, x: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
         """Scaled response :math:`\\tilde H(j\\omega)` and its derivatives (len ω, len x)."""
-        num, den_params, tau = self.split(x)
+        linear, den_params, tau = self.split(x)
         s = 1j * omega / self.omega_scale
-        factor, den = self._parts(den_params, tau, s, omega)
-        h = factor * np.polyval(num, s)
-        columns = [s[:, None] ** self.num_powers[None, :] * factor[:, None]]
+        basis = self.linear_basis(den_params, tau, s, omega)
+        h = basis @ linear
+        columns = [basis]
         if self.n:
-            columns.append(-h[:, None] * self._den_derivatives(den_params, s) / den[:, None])
+            columns.append(self._den_derivatives(den_params, linear, basis, h, s))
         if self.structure.delay_is_free:
             columns.append((-1j * omega * h)[:, None])
         return h, np.hstack(columns)
 
-    def _den_derivatives(self, den_params: NDArray, s: NDArray) -> NDArray:
-        """∂D̃/∂θ at ``s`` for each denominator parameter θ."""
-        if self.allow_unstable:
-            return s[:, None] ** np.arange(self.n - 1, -1, -1)[None, :]
-        p = np.exp(np.clip(den_params, -LOG_BOUND, LOG_BOUND))
-        total = np.polyval(self.den(den_params), s)
-        columns = []
-        for k in range(self.n // 2):
-            quadratic = s**2 + p[2 * k] * s + p[2 * k + 1]
-            columns += [p[2 * k] * s * total / quadratic, p[2 * k + 1] * total / quadratic]
-        if self.n % 2:
-            columns.append(p[-1] * total / (s + p[-1]))
-        return np.array(columns).T
+    def _den_derivatives(self, den_params: NDArray, linear: NDArray, basis: NDArray, h: NDArray, s: NDArray) -> NDArray:
+        """∂H̃/∂θ for each section parameter θ.
+
+        A factor q of the denominator enters as y/q, where y is the whole response (coefficient
+        form) or the section's own term (parallel form): ∂(y/q)/∂a = −y s/q per unit of a,
+        ∂/∂b = −y/q; the chain rule adds a (or b) for a log-parameter.
+        """
+        chain = np.ones(self.n) if self.allow_unstable else self._section_values(den_params)
+        columns, k = [], 0
+        for factor in self.sections(den_params):
+            q = np.polyval(factor, s)
+            degree = factor.size - 1
+            y = basis[:, k : k + degree] @ linear[k : k + degree] if self.parallel else h
+            columns += [-y * s / q, -y / q] if degree == 2 else [-y / q]
+            k += degree
+        return np.array(columns).T.reshape(s.size, self.n) * chain[None, :]
 
     def jacobian(self, x: NDArray) -> NDArray:
         _, derivatives = self.model_derivatives(x, self.omega)
         weighted = derivatives * self.weights[:, None]
         return np.vstack([weighted.real, weighted.imag])
 
+    def _parallel_scales(self) -> tuple[NDArray, NDArray]:
+        """Factors from scaled to physical units of the linear and the section parameters.
+
+        A section of order d scales as :math:`a_i \\to a_i\\omega_0^i` and
+        :math:`b_i \\to g_0 b_i \\omega_0^{i+1}`; the polynomial as :math:`e_p \\to g_0 e_p \\omega_0^{-p}`.
+        """
+        degrees = [2] * (self.n // 2) + [1] * (self.n % 2)
+        linear = [self.gain_scale * self.omega_scale ** np.arange(1.0, d + 1) for d in degrees]
+        linear.append(self.gain_scale * self.omega_scale ** (-self.powers.astype(float)))
+        sections = [self.omega_scale ** np.arange(1.0, d + 1) for d in degrees]
+        return np.concatenate(linear), np.concatenate(sections) if sections else np.zeros(0)
+
+    def _unscaled_sections(self, x: NDArray) -> tuple[list[tuple[NDArray, NDArray]], NDArray]:
+        """Sections ``(b_k, a_k)`` and polynomial in physical units, parallel parametrisation."""
+        linear, den_params, _ = self.split(x)
+        linear_scale, section_scale = self._parallel_scales()
+        b_all = linear * linear_scale
+        a_all = self._section_values(den_params) * section_scale
+        pieces, k = [], 0
+        for degree in [2] * (self.n // 2) + [1] * (self.n % 2):
+            pieces.append((b_all[k : k + degree], np.concatenate([[1.0], a_all[k : k + degree]])))
+            k += degree
+        return pieces, b_all[k:]
+
+    def parallel_form(self, x: NDArray) -> ParallelForm | None:
+        """The unscaled parallel form, in the parallel parametrisation (else None)."""
+        return ParallelForm(*self._unscaled_sections(x)) if self.parallel else None
+
     def physical(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
-        """Unscaled ``(num, den, τ)``: coefficient of :math:`s^p` is :math:`g_0 \\tilde n_p \\omega_0^{n-p}`."""
-        num_scaled, den_params, tau = self.split(x)
+        """Unscaled ``(num, den, τ)``; in coefficient form the coefficient of :math:`s^p` is
+        :math:`g_0 \\tilde n_p \\omega_0^{n-p}`."""
+        linear, den_params, tau = self.split(x)
+        if self.parallel:
+            num, den = expand_parallel(*self._unscaled_sections(x))
+            # exactly m + 1 coefficients: the expansion may drop or add exact leading zeros
+            return np.pad(num, (max(self.m1 - num.size, 0), 0))[-self.m1 :], den, tau
         n = self.n
-        num = self.gain_scale * num_scaled * self.omega_scale ** (n - self.num_powers.astype(float))
+        num = self.gain_scale * linear * self.omega_scale ** (n - self.powers.astype(float))
         den = self.den(den_params) * self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
         return num, den, tau
 
     def from_physical(self, model: TransferFunction) -> NDArray:
-        """The parameter vector of a model of this structure (inverse of :meth:`physical`)."""
+        """A parameter vector with the poles and delay of ``model`` (of this structure), and the
+        least-squares linear parameters for them."""
         if (model.num_order, model.den_order) != (self.m1 - 1, self.n):
             raise ModelSpecError("a warm start must have the structure being fitted")
-        n = self.n
-        num = model.num / (self.gain_scale * self.omega_scale ** (n - self.num_powers.astype(float)))
-        den = model.den / self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
-        tau = min(model.delay_s, self.max_delay_s) if self.structure.delay_is_free else 0.0
-        return self.pack(num, self.den_params_from(den) if n else np.zeros(0), tau)
+        tau = min(model.delay_s, self.max_delay_s) if self.structure.delay_is_free else self.structure.fixed_delay_s
+        den_params = self.den_params_from_poles(model.poles() / self.omega_scale) if self.n else np.zeros(0)
+        linear, _ = self.projected(den_params, tau)
+        return self.pack(linear, den_params, tau)
 
-    def pack(self, num: NDArray, den_params: NDArray, tau: float) -> NDArray:
+    def pack(self, linear: NDArray, den_params: NDArray, tau: float) -> NDArray:
         tail = [tau] if self.structure.delay_is_free else []
-        return np.concatenate([num, den_params, tail])
+        return np.concatenate([linear, den_params, tail])
 
 
 def _delay_grid(problem: _Problem) -> NDArray:
@@ -273,20 +349,21 @@ def _delay_grid(problem: _Problem) -> NDArray:
     return np.linspace(0.0, problem.max_delay_s, max(2, int(np.ceil(problem.max_delay_s / step)) + 1))
 
 
-def _method_den(problem: _Problem, method: str, undelayed: NDArray, weights: NDArray) -> NDArray:
-    """Monic scaled denominator from a linear method applied to :math:`G e^{j\\omega\\tau}`."""
+def _method_poles(problem: _Problem, method: str, undelayed: NDArray, weights: NDArray) -> NDArray:
+    """Scaled poles from a linear method applied to :math:`G e^{j\\omega\\tau}`.
+
+    Vector fitting gives the poles themselves; Levy and SK give a denominator, whose roots are
+    taken. Unless unstable poles are allowed they are reflected into the left half-plane.
+    """
     w = problem.omega / problem.omega_scale
     m, n = problem.structure.num_order, problem.n
     if method == "levy":
-        _, den = levy(w, undelayed, m, n, weights)
+        poles = np.roots(levy(w, undelayed, m, n, weights)[1])
     elif method == "sk":
-        _, den, _ = sanathanan_koerner(w, undelayed, m, n, weights=weights)
+        poles = np.roots(sanathanan_koerner(w, undelayed, m, n, weights=weights)[1])
     else:
         poles, _ = vector_fitting(w, undelayed, n, m - n, weights, stable=not problem.allow_unstable)
-        _, den = residues_and_polynomial(w, undelayed, poles, max(m - n, -1), weights)
-    if not problem.allow_unstable:
-        den = np.real(np.poly(reflect_unstable(np.roots(den), START_MIN_DAMPING)))
-    return den
+    return poles if problem.allow_unstable else reflect_unstable(poles, START_MIN_DAMPING)
 
 
 def _random_den_params(problem: _Problem, rng: np.random.Generator) -> NDArray:
@@ -298,9 +375,7 @@ def _random_den_params(problem: _Problem, rng: np.random.Generator) -> NDArray:
         params += [2.0 * damping[k] * natural[k], natural[k] ** 2]
     if problem.n % 2:
         params.append(natural[-1])
-    if problem.allow_unstable:
-        return stable_polynomial(np.log(params), problem.n)[1:]
-    return np.log(params)
+    return np.array(params) if problem.allow_unstable else np.log(params)
 
 
 def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tuple[float, NDArray]]:
@@ -309,7 +384,8 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
     for tau in delays:
         if problem.n:
             undelayed = problem.target * np.exp(1j * problem.omega * tau)
-            den_params = problem.den_params_from(_method_den(problem, options.method, undelayed, problem.weights))
+            poles = _method_poles(problem, options.method, undelayed, problem.weights)
+            den_params = problem.den_params_from_poles(poles)
         else:
             den_params = np.zeros(0)
         num, cost = problem.projected(den_params, tau)
@@ -394,31 +470,51 @@ def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | Non
     return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
 
 
+def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArray | None]:
+    """Names and values of the reported parameters, and their derivatives if diagonal in x.
+
+    In coefficient form they are the coefficients of N and D (a nonlinear map of x); in the
+    parallel form the section coefficients (``sections[k].num[i]``, ``sections[k].den[i]``, as
+    in the JSON), the polynomial and τ, each a function of one element of x alone.
+    """
+    structure = problem.structure
+    tail = ["delay_s"] if structure.delay_is_free else []
+    tau = [problem.split(x)[2]] if structure.delay_is_free else []
+    if not problem.parallel:
+        num, den, _ = problem.physical(x)
+        names = [f"num[{k}]" for k in range(structure.num_order + 1)]
+        names += [f"den[{k}]" for k in range(1, structure.den_order + 1)]
+        return names + tail, np.concatenate([num, den[1:], tau]), None
+    pieces, polynomial = problem._unscaled_sections(x)
+    names = [f"sections[{k}].num[{i}]" for k, (b, _) in enumerate(pieces) for i in range(b.size)]
+    names += [f"polynomial[{i}]" for i in range(polynomial.size)]
+    names += [f"sections[{k}].den[{i}]" for k, (_, a) in enumerate(pieces) for i in range(1, a.size)]
+    den_values = np.concatenate([a[1:] for _, a in pieces])
+    values = np.concatenate([b for b, _ in pieces] + [polynomial, den_values, tau])
+    linear_scale, section_scale = problem._parallel_scales()
+    den_slope = section_scale if problem.allow_unstable else den_values  # d(a ω₀ⁱ e^θ)/dθ = a ω₀ⁱ e^θ
+    return names + tail, values, np.concatenate([linear_scale, den_slope, np.ones(len(tau))])
+
+
 def _physical_covariance(problem: _Problem, x: NDArray, covariance: NDArray) -> NDArray:
-    """Delta method :math:`J C J^T` for the physical coefficients (central differences)."""
-
-    def physical_vector(values: NDArray) -> NDArray:
-        num, den, tau = problem.physical(values)
-        return np.concatenate([num, den[1:], [tau] if problem.structure.delay_is_free else []])
-
+    """Delta method :math:`J C J^T` for the reported parameters (central differences where J
+    is not diagonal)."""
+    _, values, slopes = _reported(problem, x)
+    if slopes is not None:
+        return slopes[:, None] * covariance * slopes[None, :]
     steps = 1e-6 * np.maximum(np.abs(x), 1e-3)
-    jacobian = np.empty((physical_vector(x).size, x.size))
+    jacobian = np.empty((values.size, x.size))
     for k in range(x.size):
         delta = np.zeros_like(x)
         delta[k] = steps[k]
-        jacobian[:, k] = (physical_vector(x + delta) - physical_vector(x - delta)) / (2 * steps[k])
+        jacobian[:, k] = (_reported(problem, x + delta)[1] - _reported(problem, x - delta)[1]) / (2 * steps[k])
     return jacobian @ covariance @ jacobian.T
 
 
 def _parameters(
     problem: _Problem, x: NDArray, covariance: NDArray | None
 ) -> tuple[tuple[FittedParameter, ...], NDArray | None]:
-    structure = problem.structure
-    names = [f"num[{k}]" for k in range(structure.num_order + 1)]
-    names += [f"den[{k}]" for k in range(1, structure.den_order + 1)]
-    names += ["delay_s"] if structure.delay_is_free else []
-    num, den, tau = problem.physical(x)
-    values = np.concatenate([num, den[1:], [tau] if structure.delay_is_free else []])
+    names, values, _ = _reported(problem, x)
     if covariance is None:
         return tuple(FittedParameter(n, float(v), None) for n, v in zip(names, values, strict=True)), None
     physical = _physical_covariance(problem, x, covariance)
@@ -562,7 +658,8 @@ def fit_rational(
         tau = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
-    model = TransferFunction(num, den, tau)
+    parallel = problem.parallel_form(x)
+    model = TransferFunction(num, den, tau) if parallel is None else TransferFunction.from_parallel(parallel, tau)
     if structure.den_order and not options.allow_unstable and not model.is_stable():
         raise FitError(f"the fit of {structure.describe()} produced an unstable denominator")
     parameters, correlation = _parameters(problem, x, covariance)

@@ -17,26 +17,38 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
-def parameter_names(order: int) -> list[str]:
-    """Names of the log-parameters, in the order :func:`stable_polynomial` takes them."""
+def parameter_names(order: int, log: bool = True) -> list[str]:
+    """Names of the section parameters, in the order :func:`sections` takes them."""
+    prefix = "log_" if log else ""
     names = []
     for k in range(1, order // 2 + 1):
-        names += [f"log_a{k}", f"log_b{k}"]
+        names += [f"{prefix}a{k}", f"{prefix}b{k}"]
     if order % 2:
-        names.append("log_c")
+        names.append(f"{prefix}c")
     return names
+
+
+def sections(params: ArrayLike, order: int, log: bool = True) -> list[NDArray[np.float64]]:
+    """The monic factors ``[1, a_k, b_k]`` (and ``[1, c]``) of the polynomial with these parameters.
+
+    With ``log=True`` the parameters are :math:`\\ln a_k, \\ln b_k, \\ln c`: every value gives a
+    stable polynomial. With ``log=False`` they are the coefficients themselves, of any sign.
+    """
+    p = np.asarray(params, dtype=float)
+    if p.size != order:
+        raise ValueError(f"a polynomial of order {order} takes {order} parameters, got {p.size}")
+    p = np.exp(p) if log else p
+    factors = [np.array([1.0, p[2 * k], p[2 * k + 1]]) for k in range(order // 2)]
+    if order % 2:
+        factors.append(np.array([1.0, p[-1]]))
+    return factors
 
 
 def stable_polynomial(log_params: ArrayLike, order: int) -> NDArray[np.float64]:
     """Monic coefficients (descending) of the stable polynomial with these log-parameters."""
-    p = np.exp(np.asarray(log_params, dtype=float))
-    if p.size != order:
-        raise ValueError(f"a stable polynomial of order {order} takes {order} parameters, got {p.size}")
     coefficients = np.ones(1)
-    for k in range(order // 2):
-        coefficients = np.convolve(coefficients, [1.0, p[2 * k], p[2 * k + 1]])
-    if order % 2:
-        coefficients = np.convolve(coefficients, [1.0, p[-1]])
+    for factor in sections(log_params, order):
+        coefficients = np.convolve(coefficients, factor)
     return coefficients
 
 
@@ -54,14 +66,24 @@ def reflect_unstable(poles: ArrayLike, min_damping: float = 1e-9) -> NDArray[np.
 
 
 def log_params_from_poles(poles: ArrayLike) -> NDArray[np.float64]:
-    """Log-parameters of the monic polynomial with these (left half-plane) roots.
+    """Log-parameters of the monic polynomial with these roots, reflected into the left half-plane.
 
     Complex poles are taken in conjugate pairs; real poles are paired in order of magnitude,
     and with an odd count the slowest real pole becomes the first-order factor.
     """
-    p = reflect_unstable(poles)
-    upper = p[p.imag > 1e-12 * np.maximum(np.abs(p), 1.0)]
-    real = np.sort(p[np.abs(p.imag) <= 1e-12 * np.maximum(np.abs(p), 1.0)].real)[::-1]
+    return np.log(section_params_from_poles(reflect_unstable(poles)))
+
+
+def section_params_from_poles(poles: ArrayLike) -> NDArray[np.float64]:
+    """Coefficients ``a_k, b_k`` (and ``c``) of the factors of the monic polynomial with these roots.
+
+    The pairing is that of :func:`log_params_from_poles`; the roots may lie anywhere.
+    """
+    p = np.asarray(poles, dtype=complex)
+    tolerance = 1e-12 * np.maximum(np.abs(p), 1.0)
+    upper = p[p.imag > tolerance]
+    real = p[np.abs(p.imag) <= tolerance].real
+    real = real[np.argsort(np.abs(real), kind="stable")]
     if 2 * upper.size + real.size != p.size:
         raise ValueError("poles must come in conjugate pairs")
     params: list[float] = []
@@ -72,4 +94,4 @@ def log_params_from_poles(poles: ArrayLike) -> NDArray[np.float64]:
         first_order, real = [-real[0]], real[1:]
     for r1, r2 in zip(real[0::2], real[1::2], strict=True):
         params += [-(r1 + r2), r1 * r2]
-    return np.log(np.array(params + first_order, dtype=float))
+    return np.array(params + first_order, dtype=float)

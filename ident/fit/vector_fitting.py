@@ -15,9 +15,9 @@ realisation :math:`\\sigma(s) = \\tilde d + \\tilde c^T (sI - A)^{-1} b`, and un
 reflected into the left half-plane after each iteration.
 
 The classic method carries a polynomial part :math:`d + es` (q ≤ 1). Here *q* is any order ≥ 0,
-so improper models such as Fsz = 1183 s² − 722.3 (n = 0, q = 2) are covered too; for a
-numerator order below n − 1 the caller fits the numerator of the order it wants on the poles
-found (see :mod:`ident.fit.optimize`).
+so improper models such as Fsz = 1183 s² − 722.3 (n = 0, q = 2) are covered too. The caller
+fits the numerator of the order it wants on the poles found, in the same partial-fraction basis
+where it can (see :mod:`ident.fit.optimize`).
 
 Real-valued basis. A real pole contributes :math:`1/(s-a)`; a complex pair
 :math:`a = \\alpha + j\\beta` contributes :math:`1/(s-a) + 1/(s-\\bar a)` and
@@ -152,46 +152,3 @@ def _conjugate_symmetric(poles: NDArray[np.complex128]) -> NDArray[np.complex128
     """Make an eigenvalue set exactly conjugate-symmetric (real ones exactly real)."""
     real, upper = _split(poles)
     return np.concatenate([real.astype(complex), upper, np.conj(upper)])
-
-
-def residues_and_polynomial(
-    omega: ArrayLike,
-    response: ArrayLike,
-    poles: ArrayLike,
-    polynomial_order: int,
-    weights: ArrayLike | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Numerator and monic denominator (descending powers) of the best fit on fixed poles.
-
-    The residues and polynomial part are solved in the well-conditioned partial-fraction
-    basis, then converted: :math:`N = \\sum_k r_k \\prod_{i\\ne k}(s - a_i) + E(s) D(s)`.
-    """
-    s = 1j * np.asarray(omega, dtype=float)
-    f = np.asarray(response, dtype=complex)
-    w = np.ones(s.size) if weights is None else np.asarray(weights, dtype=float)
-    a = _conjugate_symmetric(np.asarray(poles, dtype=complex))
-    phi, _, _ = _basis(s, a)
-    polynomial = s[:, None] ** np.arange(polynomial_order + 1)[None, :]
-    x = solve_real(np.hstack([phi, polynomial]) * w[:, None], f * w)
-    real, upper = _split(a)
-    den = np.real(np.poly(np.concatenate([real.astype(complex), upper, np.conj(upper)])))
-    num = np.zeros(max(den.size - 1, 1))
-    k = 0
-    for pole in real:
-        num = np.polyadd(num, x[k] * np.real(np.poly(a[np.arange(a.size) != _index(a, pole)])))
-        k += 1
-    for pole in upper:
-        c1, c2 = x[k], x[k + 1]
-        residue = c1 + 1j * c2  # c1·φ1 + c2·φ2 = (c1 + j c2)/(s−a) + (c1 − j c2)/(s−ā)
-        others = a[(np.arange(a.size) != _index(a, pole)) & (np.arange(a.size) != _index(a, np.conj(pole)))]
-        pair = residue * np.poly([np.conj(pole)]) + np.conj(residue) * np.poly([pole])
-        num = np.polyadd(num, np.real(np.polymul(pair, np.poly(others))))
-        k += 2
-    e = x[k:][::-1]  # descending
-    if e.size:
-        num = np.polyadd(num, np.polymul(e, den))
-    return np.atleast_1d(num), den
-
-
-def _index(values: NDArray[np.complex128], target: complex) -> int:
-    return int(np.argmin(np.abs(values - target)))

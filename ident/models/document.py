@@ -23,8 +23,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ident._files import write_text_atomic
 from ident._validation import first_error
-from ident.errors import SchemaError
-from ident.models.transfer_function import TransferFunction
+from ident.errors import ModelSpecError, SchemaError
+from ident.models.transfer_function import ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
 SCHEMA_VERSION = 1
@@ -39,6 +39,30 @@ class Signal(_Strict):
 
     name: str = Field(min_length=1)
     unit: str = Field(min_length=1)
+
+
+class Section(_Strict):
+    """One term b(s)/a(s) of a parallel form: a monic of order 1 or 2, b of lower order."""
+
+    num: list[float] = Field(min_length=1, description="b, descending powers of s")
+    den: list[float] = Field(min_length=2, max_length=3, description="a, descending powers of s, monic")
+
+
+class ParallelFormBlock(_Strict):
+    """The rational part as Σ b_k(s)/a_k(s) + E(s); see :class:`ident.models.transfer_function.ParallelForm`."""
+
+    sections: list[Section]
+    polynomial: list[float] = Field(min_length=1, description="E, descending powers of s")
+
+    def parallel_form(self) -> ParallelForm:
+        return ParallelForm([(section.num, section.den) for section in self.sections], self.polynomial)
+
+    @classmethod
+    def of(cls, parallel: ParallelForm) -> ParallelFormBlock:
+        return cls(
+            sections=[Section(num=b.tolist(), den=a.tolist()) for b, a in parallel.sections],
+            polynomial=parallel.polynomial.tolist(),
+        )
 
 
 class Metrics(_Strict):
@@ -180,6 +204,11 @@ class ModelDocument(_Strict):
     num: list[float] = Field(min_length=1, description="numerator, descending powers of s")
     den: list[float] = Field(min_length=1, description="denominator, descending powers of s, monic")
     delay_s: float = Field(ge=0, description="input delay τ in s: G(s) = e^{-τs} N(s)/D(s)")
+    parallel_form: ParallelFormBlock | None = Field(
+        default=None,
+        description="the same N/D as a sum of sections and a polynomial, written by high-order fits: "
+        "the response and poles are computed from it, exact to round-off where num/den lose digits",
+    )
     metrics: Metrics
     fit: FitInfo | None = None
     reference: PaperReference | None = None
@@ -200,12 +229,17 @@ class ModelDocument(_Strict):
             raise ValueError("den must be monic (den[0] == 1)")
         if self.fit is None and self.reference is None:
             raise ValueError("a model needs a 'fit' or a 'reference' block saying where it comes from")
+        try:
+            self.transfer_function  # noqa: B018 - checks that the parallel form agrees with num/den
+        except ModelSpecError as exc:
+            raise ValueError(str(exc)) from None
         return self
 
     @cached_property
     def transfer_function(self) -> TransferFunction:
         """The model as a :class:`TransferFunction`."""
-        return TransferFunction(self.num, self.den, self.delay_s)
+        parallel = None if self.parallel_form is None else self.parallel_form.parallel_form()
+        return TransferFunction(self.num, self.den, self.delay_s, parallel)
 
     @property
     def delay_stderr(self) -> float | None:

@@ -3,10 +3,17 @@
 Coefficients are float arrays in descending powers of s (the scipy.signal and MATLAB
 convention). ``den[0] == 1`` (monic) unless the model is a polynomial, where ``den == [1]``.
 The input is an attitude angle in rad; the output is a force (N) or a moment (N*m).
+
+A fitted model may also carry its rational part in *parallel form* (:class:`ParallelForm`), a
+sum of first- and second-order sections plus a polynomial. It is the same function, but where
+the coefficients of N and D of a high order cannot represent it to round-off (an 18-pole fit
+over five decades loses about four digits in them), the sections can, so the response and the
+poles are computed from them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +36,90 @@ def _clean_part(values: ArrayLike, name: str) -> NDArray[np.float64]:
 
 
 @dataclass(frozen=True, eq=False, init=False)
+class ParallelForm:
+    r"""The rational part as a sum of low-order sections and a polynomial.
+
+    .. math:: \frac{N(s)}{D(s)} = \sum_k \frac{b_k(s)}{a_k(s)} + E(s),
+              \qquad D(s) = \prod_k a_k(s),
+
+    with each :math:`a_k` monic of order 1 or 2 and :math:`b_k` of lower order (a partial
+    fraction expansion in real arithmetic, Gustavsen & Semlyen 1999), all in descending powers
+    of s. It is what the fits of :mod:`ident.fit.optimize` produce when the numerator order is
+    at least the denominator order − 1.
+
+    Parameters
+    ----------
+    sections
+        ``(b_k, a_k)`` pairs of coefficient sequences.
+    polynomial
+        Coefficients of E(s); empty or ``[0.0]`` for a strictly proper model.
+    """
+
+    sections: tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...]
+    polynomial: NDArray[np.float64]
+
+    def __init__(self, sections: Sequence[tuple[ArrayLike, ArrayLike]], polynomial: ArrayLike = (0.0,)) -> None:
+        checked = []
+        for k, (num, den) in enumerate(sections):
+            b, a = _clean_part(num, f"sections[{k}].num"), _clean_part(den, f"sections[{k}].den")
+            if a.size not in (2, 3) or a[0] == 0.0 or b.size >= a.size:
+                raise ModelSpecError(
+                    f"sections[{k}] must have a denominator of order 1 or 2 and a numerator of lower order"
+                )
+            b, a = b / a[0], a / a[0]
+            b.setflags(write=False)
+            a.setflags(write=False)
+            checked.append((b, a))
+        object.__setattr__(self, "sections", tuple(checked))
+        e = _clean_part(polynomial if np.size(polynomial) else [0.0], "polynomial")
+        e.setflags(write=False)
+        object.__setattr__(self, "polynomial", e)
+
+    def evaluate(self, s: ArrayLike) -> NDArray[np.complex128]:
+        """The rational part at complex ``s``, summed section by section."""
+        s = np.asarray(s, dtype=complex)
+        total = np.polyval(self.polynomial, s).astype(complex)
+        with np.errstate(all="ignore"):
+            for b, a in self.sections:
+                total = total + np.polyval(b, s) / np.polyval(a, s)
+        return total
+
+    def num_den(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(num, den)`` of the same rational part; see :func:`expand_parallel`."""
+        return expand_parallel(self.sections, self.polynomial)
+
+    def poles(self) -> NDArray[np.complex128]:
+        """Roots of the sections' denominators."""
+        roots = [np.roots(a).astype(complex) for _, a in self.sections]
+        return np.concatenate(roots) if roots else np.zeros(0, dtype=complex)
+
+
+def expand_parallel(
+    sections: Sequence[tuple[NDArray, NDArray]], polynomial: NDArray
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r""":math:`N = \sum_k b_k \prod_{j \ne k} a_j + E D` and :math:`D = \prod_k a_k` (descending).
+
+    Uses prefix and suffix products of the :math:`a_k`, so the cost grows as the square of
+    the order, not its cube.
+    """
+    factors = [a for _, a in sections]
+    before = [np.ones(1)]  # before[k] = a_0 ⋯ a_{k−1}; after[k] = a_k ⋯ a_{K−1}
+    for a in factors:
+        before.append(np.convolve(before[-1], a))
+    after = [np.ones(1)]
+    for a in reversed(factors):
+        after.append(np.convolve(after[-1], a))
+    after.reverse()
+    den = before[-1]
+    terms = [np.convolve(polynomial, den)] if np.size(polynomial) else []
+    terms += [np.convolve(np.convolve(before[k], b), after[k + 1]) for k, (b, _) in enumerate(sections)]
+    num = np.zeros(max((term.size for term in terms), default=1))
+    for term in terms:
+        num[num.size - term.size :] += term
+    return num, den
+
+
+@dataclass(frozen=True, eq=False, init=False)
 class TransferFunction:
     """A SISO transfer function with an input delay.
 
@@ -39,13 +130,20 @@ class TransferFunction:
         normalised to be monic.
     delay_s
         Input delay τ ≥ 0 in seconds: the model is :math:`e^{-\\tau s} N(s)/D(s)`.
+    parallel
+        The same rational part in parallel form, if known; then the response and the poles
+        are computed from it. It must agree with ``num``/``den`` (see :data:`PARALLEL_RTOL`).
+        Equality and hashing look at ``num``, ``den`` and ``delay_s`` only.
     """
 
     num: NDArray[np.float64]
     den: NDArray[np.float64]
     delay_s: float = 0.0
+    parallel: ParallelForm | None = None
 
-    def __init__(self, num: ArrayLike, den: ArrayLike = (1.0,), delay_s: float = 0.0) -> None:
+    def __init__(
+        self, num: ArrayLike, den: ArrayLike = (1.0,), delay_s: float = 0.0, parallel: ParallelForm | None = None
+    ) -> None:
         numerator = _clean_part(num, "num")
         denominator = _clean_part(den, "den")
         if denominator[0] == 0.0:
@@ -58,6 +156,15 @@ class TransferFunction:
         object.__setattr__(self, "delay_s", float(delay_s))
         self.num.setflags(write=False)
         self.den.setflags(write=False)
+        if parallel is not None:
+            _check_agreement(self.num, self.den, parallel)
+        object.__setattr__(self, "parallel", parallel)
+
+    @classmethod
+    def from_parallel(cls, parallel: ParallelForm, delay_s: float = 0.0) -> TransferFunction:
+        """The model whose rational part is ``parallel``, with its ``num``/``den`` expanded."""
+        num, den = parallel.num_den()
+        return cls(num, den, delay_s, parallel)
 
     @property
     def num_order(self) -> int:
@@ -83,17 +190,21 @@ class TransferFunction:
         """Complex response :math:`G(j\\omega)` at frequencies ``omega`` (rad/s)."""
         w = np.asarray(omega, dtype=float)
         s = 1j * w
-        with np.errstate(all="ignore"):
-            rational = np.polyval(self.num, s) / np.polyval(self.den, s)
+        if self.parallel is not None:
+            rational = self.parallel.evaluate(s)
+        else:
+            with np.errstate(all="ignore"):
+                rational = np.polyval(self.num, s) / np.polyval(self.den, s)
         return rational * np.exp(-s * self.delay_s)
 
     def poles(self) -> NDArray[np.complex128]:
         """Roots of the denominator, sorted by natural frequency then imaginary part."""
-        return _sorted_roots(self.den)
+        roots = self.parallel.poles() if self.parallel is not None else np.roots(self.den)
+        return _sorted(roots)
 
     def zeros(self) -> NDArray[np.complex128]:
         """Roots of the numerator (finite zeros of the rational part)."""
-        return _sorted_roots(self.num)
+        return _sorted(np.roots(self.num))
 
     def is_stable(self) -> bool:
         """True if every pole lies strictly in the left half-plane."""
@@ -135,10 +246,26 @@ class TransferFunction:
         return format_transfer_function(self)
 
 
-def _sorted_roots(coefficients: NDArray[np.float64]) -> NDArray[np.complex128]:
-    roots = np.roots(coefficients).astype(complex)
+def _sorted(roots: NDArray) -> NDArray[np.complex128]:
+    roots = np.asarray(roots).astype(complex)
     order = np.lexsort((roots.imag, np.abs(roots)))
     return roots[order]
+
+
+#: Largest difference allowed between ``num``/``den`` and those expanded from a parallel form,
+#: relative to the largest coefficient of each: the expansion is exact to round-off.
+PARALLEL_RTOL = 1e-9
+
+
+def _check_agreement(num: NDArray, den: NDArray, parallel: ParallelForm) -> None:
+    expanded_num, expanded_den = parallel.num_den()
+    for name, given, expanded in (("num", num, expanded_num), ("den", den, expanded_den)):
+        width = max(given.size, expanded.size)
+        a = np.pad(given, (width - given.size, 0))
+        b = np.pad(expanded, (width - expanded.size, 0))
+        scale = max(np.max(np.abs(a)), np.max(np.abs(b)), np.finfo(float).tiny)
+        if np.max(np.abs(a - b)) > PARALLEL_RTOL * scale:
+            raise ModelSpecError(f"the parallel form disagrees with {name}: it expands to {b.tolist()}")
 
 
 def natural_frequencies(roots: ArrayLike) -> list[tuple[complex, float, float]]:
