@@ -1,19 +1,28 @@
 """Benchmark: ident against scikit-rf's VectorFitting, on the same machine in the same run.
 
 Run ``pip install '.[bench]' && python benchmarks/bench_fit.py`` from the repository root. It
-prints one table:
+prints one table, then the median paper-channel time and how ident's time grows with N.
 
-* the 12 paper channels: ident with the paper's structure and ``--delay auto`` (on every row),
-  scikit-rf with the same number of poles (and a constant, plus a proportional term where the
-  numerator order exceeds the denominator's) on the per-frequency complex means, which is the
-  target of an unweighted fit to all rows. scikit-rf has no delay and no polynomial part of
-  order 2, so it cannot fit the pure polynomials and gains (n/a);
+Three fits per case:
+
+* *ident*: the default fit (``ident fit``): linear start, global search where the data are
+  sparse, refinement, lmfit polish with covariance and confidence band;
+* *VF alone*: ``--method vf --no-refine`` with no delay, which is the job scikit-rf does: vector
+  fitting, then the residues on the final poles;
+* *scikit-rf*: ``VectorFitting.vector_fit`` with the same number of poles, a constant, and a
+  proportional term where the numerator order exceeds the denominator's.
+
+Cases:
+
+* the 12 paper channels: ident with the paper's structure and ``--delay auto`` on every row;
+  VF alone and scikit-rf on the per-frequency complex means (the target of an unweighted fit
+  to all rows), without a delay, which neither has. scikit-rf has no polynomial part of order 2,
+  so it cannot fit the pure polynomials and gains (n/a); VF alone is n/a there too, as there is
+  nothing to relocate;
 * Gustavsen's classic 18-pole test function (vectfit3's ex2), 100 frequencies;
-* synthetic stable systems of orders 2–30 (proper, with a constant), N = 10 … 10⁵ points, each
-  also fitted with ``--method vf --no-refine`` (vector fitting alone, like scikit-rf) to show
-  what the refinement and the uncertainty analysis cost.
+* synthetic stable systems of orders 2–30 (proper, with a constant), N = 10 … 10⁵ points.
 
-Accuracy is ‖Ĝ − Ḡ‖/‖Ḡ‖ against the fitted samples (the per-frequency means on paper data);
+Accuracy is ‖Ĝ − G‖/‖G‖ against the fitted samples (the per-frequency means on paper data);
 time is the median wall time of repeated fits. ``--quick`` drops the two largest N.
 """
 
@@ -71,18 +80,34 @@ def _skrf_fit(omega: np.ndarray, response: np.ndarray, n_poles: int, proportiona
     return fitter.get_model_response(0, 0, omega / (2 * np.pi))
 
 
-def _row(case: str, n: int, order: str, ident: tuple[float, float], skrf: tuple[float, float] | None) -> str:
-    ident_time, ident_error = ident
-    if skrf is None:
-        return f"| {case} | {n} | {order} | {ident_error:.3e} | n/a | {1e3 * ident_time:.1f} | n/a | n/a |"
-    skrf_time, skrf_error = skrf
-    return (
-        f"| {case} | {n} | {order} | {ident_error:.3e} | {skrf_error:.3e} | {1e3 * ident_time:.1f} | "
-        f"{1e3 * skrf_time:.1f} | {ident_time / skrf_time:.2f} |"
-    )
+Result = tuple[float, float]  # (median seconds, relative error)
 
 
-def paper_channels(repeats: int) -> list[str]:
+def _row(case: str, n: int, order: str, ident: Result, alone: Result | None, skrf: Result | None) -> str:
+    cells = [case, str(n), order]
+    results = (ident, alone, skrf)
+    cells += ["n/a" if r is None else f"{r[1]:.2e}" for r in results]
+    cells += ["n/a" if r is None else f"{1e3 * r[0]:.1f}" for r in results]
+    cells += ["n/a" if r is None or skrf is None else f"{r[0] / skrf[0]:.2f}" for r in (ident, alone)]
+    return "| " + " | ".join(cells) + " |"
+
+
+def _fit(omega: np.ndarray, g: np.ndarray, structure: Structure, options: FitOptions, repeats: int) -> Result:
+    elapsed, model = _median_time(lambda: fit_rational(omega, g, structure, options).model, repeats)
+    return elapsed, _relative(model.freqresp(omega), g)
+
+
+def _skrf(omega: np.ndarray, g: np.ndarray, n_poles: int, proportional: bool, repeats: int) -> Result | None:
+    if n_poles == 0:
+        return None
+    elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, n_poles, proportional), repeats)
+    return elapsed, _relative(fitted, g)
+
+
+VF_ALONE = FitOptions(method="vf", refine=False)
+
+
+def paper_channels(repeats: int) -> tuple[list[str], list[float]]:
     source = load_source(ROOT / "cfd_data" / "appendix_b.csv")
     rows_out, times = [], []
     for (tank, channel), preset in table2_preset().items():
@@ -94,35 +119,24 @@ def paper_channels(repeats: int) -> list[str]:
         elapsed, model = _median_time(lambda: fit_rational(omega, g, structure).model, repeats)  # noqa: B023
         times.append(elapsed)
         ident = (elapsed, _relative(model.freqresp(w_means), g_means))
+        # the job scikit-rf does: vector fitting alone, no delay, on the means
+        undelayed = Structure(preset.num_order, preset.den_order, "none")
+        alone = _fit(w_means, g_means, undelayed, VF_ALONE, repeats) if preset.den_order else None
         skrf = None
-        if preset.den_order and preset.num_order <= preset.den_order + 1:
-            proportional = preset.num_order > preset.den_order
-            s_elapsed, fitted = _median_time(
-                lambda: _skrf_fit(w_means, g_means, preset.den_order, proportional),  # noqa: B023
-                repeats,
-            )
-            skrf = (s_elapsed, _relative(fitted, g_means))
+        if preset.num_order <= preset.den_order + 1:
+            skrf = _skrf(w_means, g_means, preset.den_order, preset.num_order > preset.den_order, repeats)
         order = f"{preset.num_order}/{preset.den_order}+τ"
-        rows_out.append(_row(f"paper {tank} {channel}", len(rows), order, ident, skrf))
-    rows_out.append(f"| paper channels, median ident time | | | | | {1e3 * statistics.median(times):.1f} | | |")
-    return rows_out
+        rows_out.append(_row(f"paper {tank} {channel}", len(rows), order, ident, alone, skrf))
+    return rows_out, times
 
 
 def gustavsen_case(repeats: int) -> list[str]:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     g = gustavsen_ex2(omega)
-    options = FitOptions(method="vf")
-    elapsed, model = _median_time(lambda: fit_rational(omega, g, Structure(19, 18, "none"), options).model, repeats)
-    s_elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, 18, True), repeats)
-    return [
-        _row(
-            "Gustavsen ex2",
-            100,
-            "19/18",
-            (elapsed, _relative(model.freqresp(omega), g)),
-            (s_elapsed, _relative(fitted, g)),
-        )
-    ]
+    structure = Structure(19, 18, "none")
+    ident = _fit(omega, g, structure, FitOptions(method="vf"), repeats)
+    alone = _fit(omega, g, structure, VF_ALONE, repeats)
+    return [_row("Gustavsen ex2", 100, "19/18", ident, alone, _skrf(omega, g, 18, True, repeats))]
 
 
 def _synthetic_system(order: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -137,9 +151,9 @@ def _synthetic_system(order: int, rng: np.random.Generator) -> tuple[np.ndarray,
     return np.array(poles), np.array(residues)
 
 
-def synthetic(sizes: list[int], orders: list[int], repeats: int) -> list[str]:
+def synthetic(sizes: list[int], orders: list[int], repeats: int) -> tuple[list[str], dict[int, dict[int, float]]]:
     rng = np.random.default_rng(2026)
-    rows_out = []
+    rows_out, times = [], {order: {} for order in orders}
     for n_points in sizes:
         omega = np.geomspace(0.3, 300.0, n_points)
         for order in orders:
@@ -156,21 +170,23 @@ def synthetic(sizes: list[int], orders: list[int], repeats: int) -> list[str]:
                 )
             structure = Structure(order, order, "none")
             reps = repeats if n_points <= 1000 else 1
-            elapsed, model = _median_time(
-                lambda: fit_rational(omega, g, structure, FitOptions(method="vf")).model,  # noqa: B023
-                reps,
-            )
-            s_elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, order, False), reps)  # noqa: B023
-            ident = (elapsed, _relative(model.freqresp(omega), g))
-            skrf = (s_elapsed, _relative(fitted, g))
-            rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, skrf))
-            quick, start_only = _median_time(
-                lambda: fit_rational(omega, g, structure, FitOptions(method="vf", refine=False)).model,  # noqa: B023
-                reps,
-            )
-            start = (quick, _relative(start_only.freqresp(omega), g))
-            rows_out.append(_row("synthetic, ident --method vf --no-refine", n_points, f"{order}/{order}", start, skrf))
-    return rows_out
+            ident = _fit(omega, g, structure, FitOptions(method="vf"), reps)
+            times[order][n_points] = ident[0]
+            alone = _fit(omega, g, structure, VF_ALONE, reps)
+            skrf = _skrf(omega, g, order, False, reps)
+            rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, alone, skrf))
+    return rows_out, times
+
+
+def _growth(times: dict[int, dict[int, float]]) -> str:
+    """Least-squares slope of log time against log N per order, over N ≥ 10³."""
+    slopes = []
+    for order, by_size in times.items():
+        sizes = sorted(n for n in by_size if n >= 1000)
+        if len(sizes) >= 2:
+            slope = np.polyfit(np.log(sizes), np.log([by_size[n] for n in sizes]), 1)[0]
+            slopes.append(f"order {order}: N^{slope:.2f}")
+    return "ident time growth over N ≥ 10³ (default fit): " + ", ".join(slopes)
 
 
 def main() -> None:
@@ -187,12 +203,19 @@ def main() -> None:
         f"Python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
         f"scikit-rf {skrf.__version__}"
     )
-    columns = ["case", "N", "num/den", "ident rel. error", "scikit-rf rel. error", "ident ms", "scikit-rf ms", "ratio"]
+    columns = ["case", "N", "num/den", "ident rel. error", "VF alone rel. error", "scikit-rf rel. error"]
+    columns += ["ident ms", "VF alone ms", "scikit-rf ms", "ident / scikit-rf", "VF alone / scikit-rf"]
     print("| " + " | ".join(columns) + " |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|" + "---|" * len(columns))
     sizes = [10, 100, 1000] if args.quick else [10, 100, 1000, 10_000, 100_000]
-    for line in paper_channels(args.repeats) + gustavsen_case(args.repeats) + synthetic(sizes, [2, 6, 10, 18, 30], 3):
+    paper, paper_times = paper_channels(args.repeats)
+    for line in paper + gustavsen_case(args.repeats):
         print(line, flush=True)
+    synthetic_rows, times = synthetic(sizes, [2, 6, 10, 18, 30], 3)
+    for line in synthetic_rows:
+        print(line, flush=True)
+    print(f"\npaper channels, median ident time: {1e3 * statistics.median(paper_times):.1f} ms")
+    print(_growth(times))
 
 
 if __name__ == "__main__":

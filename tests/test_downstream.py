@@ -20,6 +20,7 @@ from ident.analysis.resultant import (
     susceptible_frequency,
 )
 from ident.cli.main import app
+from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model
 from ident.errors import DataError, ModelSpecError
 from ident.models import TransferFunction, load_model, save_model
 from ident.models.export import export_text, pade_error, state_space
@@ -81,6 +82,18 @@ def test_improper_model_state_space_with_input_derivative_gains() -> None:
         export_text(fsz, "scipy", (0.5, 7.0))
     with pytest.raises(ValueError, match=r"improper|proper"):
         control.tf2ss(control.tf([1183.0, 0.0, -722.3], [1.0]))  # why the treatment is needed
+
+
+def test_a_parallel_form_exports_as_a_block_diagonal_state_space() -> None:
+    omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
+    exact = gustavsen_ex2(omega)
+    model = gustavsen_ex2_model()
+    modal = state_space(model)
+    assert modal.A.shape == (18, 18) and np.count_nonzero(modal.A) == 2 + 3 * 8
+    np.testing.assert_allclose(modal.input_derivative_gains, [2e-5])
+    assert np.linalg.norm(modal.freqresp(omega) - exact) / np.linalg.norm(exact) < 1e-13
+    companion = state_space(TransferFunction(model.num, model.den))  # from the coefficients alone
+    assert np.linalg.norm(companion.freqresp(omega) - exact) / np.linalg.norm(exact) > 1e-12
 
 
 def test_export_and_schema_commands(tmp_path: Path) -> None:

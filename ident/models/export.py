@@ -68,10 +68,47 @@ def split_improper(model: TransferFunction) -> tuple[NDArray[np.float64], NDArra
     return np.atleast_1d(quotient), np.atleast_1d(remainder)
 
 
+def _modal(model: TransferFunction) -> StateSpace:
+    """Block-diagonal realisation of a parallel form: one companion block per section.
+
+    :math:`(b_1 s + b_0)/(s^2 + a_1 s + a_0)` gets :math:`A = [[0, 1], [-a_0, -a_1]]`,
+    :math:`B = [0, 1]^T`, :math:`C = [b_0, b_1]`; :math:`b_0/(s + c)` gets A = −c, B = 1, C = b₀.
+    Each block is as well conditioned as its section, whatever the order of the model.
+    """
+    parallel = model.parallel
+    blocks, inputs, outputs = [], [], []
+    for b, a in parallel.sections:
+        if a.size == 3:
+            blocks.append(np.array([[0.0, 1.0], [-a[2], -a[1]]]))
+            inputs += [0.0, 1.0]
+            outputs += list(np.pad(b, (2 - b.size, 0))[::-1])
+        else:
+            blocks.append(np.array([[-a[1]]]))
+            inputs.append(1.0)
+            outputs.append(float(b[-1]))
+    size = len(inputs)
+    a_matrix = np.zeros((size, size))
+    k = 0
+    for block in blocks:
+        a_matrix[k : k + block.shape[0], k : k + block.shape[0]] = block
+        k += block.shape[0]
+    polynomial = parallel.polynomial[::-1]  # e_0, e_1, …
+    return StateSpace(
+        a_matrix, np.array(inputs).reshape(-1, 1), np.array(outputs).reshape(1, -1),
+        np.array([[polynomial[0]]]), polynomial[1:].copy(), model.delay_s,
+    )  # fmt: skip
+
+
 def state_space(model: TransferFunction) -> StateSpace:
-    """A realisation of any model, proper or not (see the module docstring)."""
+    """A realisation of any model, proper or not (see the module docstring).
+
+    A model with a parallel form gets the block-diagonal realisation of :func:`_modal`; others
+    the controllable canonical form of ``scipy.signal.tf2ss``.
+    """
     from scipy import signal
 
+    if model.parallel is not None:
+        return _modal(model)
     quotient, remainder = split_improper(model)
     feedthrough = float(quotient[-1])
     derivative_gains = quotient[:-1][::-1].copy()  # e_1, e_2, …
@@ -91,9 +128,8 @@ def pade_error(model: TransferFunction, order: int, omega: ArrayLike) -> float:
     num, den = control.pade(model.delay_s, order)
     w = np.asarray(omega, dtype=float)
     exact = model.freqresp(w)
-    approximated = (
-        TransferFunction(model.num, model.den).freqresp(w) * np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
-    )
+    rational = TransferFunction(model.num, model.den, parallel=model.parallel).freqresp(w)
+    approximated = rational * np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
     return float(np.max(np.abs(approximated - exact) / np.abs(exact)))
 
 

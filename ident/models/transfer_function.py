@@ -90,8 +90,19 @@ class ParallelForm:
 
     def poles(self) -> NDArray[np.complex128]:
         """Roots of the sections' denominators."""
-        roots = [np.roots(a).astype(complex) for _, a in self.sections]
+        roots = [_factor_roots(a) for _, a in self.sections]
         return np.concatenate(roots) if roots else np.zeros(0, dtype=complex)
+
+
+def _factor_roots(a: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """Roots of a monic ``[1, a1]`` or ``[1, a1, a0]``, by the cancellation-free quadratic formula."""
+    if a.size == 2:
+        return np.array([-a[1]], dtype=complex)
+    root = np.sqrt(complex(a[1] ** 2 - 4.0 * a[2]))
+    if root.imag:
+        return np.array([(-a[1] + root) / 2, (-a[1] - root) / 2])
+    big = -(a[1] + np.copysign(root.real, a[1])) / 2  # the root of larger magnitude
+    return np.array([big, a[2] / big if big else 0.0], dtype=complex)
 
 
 def expand_parallel(
