@@ -27,8 +27,12 @@ With ``refine=False`` the result is the best start: the method's poles (reflecte
 left half-plane unless unstable poles are allowed) with its least-squares numerator.
 
 Stability is enforced by the parametrisation of :mod:`ident.fit.stable`: every model tried has
-its poles in the open left half-plane. ``allow_unstable=True`` switches to free denominator
-coefficients.
+its poles in the open left half-plane. ``allow_unstable=True`` lets the coefficients of the
+denominator's factors take any sign.
+
+High orders (denominator order above :data:`PARALLEL_MIN_ORDER`, numerator order at least the
+denominator's − 1) are fitted and returned in parallel form (see :class:`_Problem`), because the
+coefficients of N and D cannot hold them to round-off.
 """
 
 from __future__ import annotations
@@ -186,6 +190,7 @@ class _Problem:
         self.parallel = structure.num_order >= structure.den_order - 1 and structure.den_order > PARALLEL_MIN_ORDER
         low = structure.num_order - structure.den_order if self.parallel else structure.num_order
         self.powers = np.arange(low, -1, -1)  # of the polynomial part, or of the whole numerator
+        self.section_degrees = [2] * (self.n // 2) + [1] * (self.n % 2)
 
     # -- parameter vector x = [linear (m+1), denominator sections (n), τ if free] ------------
     def split(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
@@ -284,40 +289,39 @@ class _Problem:
         weighted = derivatives * self.weights[:, None]
         return np.vstack([weighted.real, weighted.imag])
 
-    def _parallel_scales(self) -> tuple[NDArray, NDArray]:
+    def parallel_scales(self) -> tuple[NDArray, NDArray]:
         """Factors from scaled to physical units of the linear and the section parameters.
 
         A section of order d scales as :math:`a_i \\to a_i\\omega_0^i` and
         :math:`b_i \\to g_0 b_i \\omega_0^{i+1}`; the polynomial as :math:`e_p \\to g_0 e_p \\omega_0^{-p}`.
         """
-        degrees = [2] * (self.n // 2) + [1] * (self.n % 2)
-        linear = [self.gain_scale * self.omega_scale ** np.arange(1.0, d + 1) for d in degrees]
+        linear = [self.gain_scale * self.omega_scale ** np.arange(1.0, d + 1) for d in self.section_degrees]
         linear.append(self.gain_scale * self.omega_scale ** (-self.powers.astype(float)))
-        sections = [self.omega_scale ** np.arange(1.0, d + 1) for d in degrees]
+        sections = [self.omega_scale ** np.arange(1.0, d + 1) for d in self.section_degrees]
         return np.concatenate(linear), np.concatenate(sections) if sections else np.zeros(0)
 
-    def _unscaled_sections(self, x: NDArray) -> tuple[list[tuple[NDArray, NDArray]], NDArray]:
+    def unscaled_sections(self, x: NDArray) -> tuple[list[tuple[NDArray, NDArray]], NDArray]:
         """Sections ``(b_k, a_k)`` and polynomial in physical units, parallel parametrisation."""
         linear, den_params, _ = self.split(x)
-        linear_scale, section_scale = self._parallel_scales()
+        linear_scale, section_scale = self.parallel_scales()
         b_all = linear * linear_scale
         a_all = self._section_values(den_params) * section_scale
         pieces, k = [], 0
-        for degree in [2] * (self.n // 2) + [1] * (self.n % 2):
+        for degree in self.section_degrees:
             pieces.append((b_all[k : k + degree], np.concatenate([[1.0], a_all[k : k + degree]])))
             k += degree
         return pieces, b_all[k:]
 
     def parallel_form(self, x: NDArray) -> ParallelForm | None:
         """The unscaled parallel form, in the parallel parametrisation (else None)."""
-        return ParallelForm(*self._unscaled_sections(x)) if self.parallel else None
+        return ParallelForm(*self.unscaled_sections(x)) if self.parallel else None
 
     def physical(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
         """Unscaled ``(num, den, τ)``; in coefficient form the coefficient of :math:`s^p` is
         :math:`g_0 \\tilde n_p \\omega_0^{n-p}`."""
         linear, den_params, tau = self.split(x)
         if self.parallel:
-            num, den = expand_parallel(*self._unscaled_sections(x))
+            num, den = expand_parallel(*self.unscaled_sections(x))
             # exactly m + 1 coefficients: the expansion may drop or add exact leading zeros
             return np.pad(num, (max(self.m1 - num.size, 0), 0))[-self.m1 :], den, tau
         n = self.n
@@ -485,13 +489,13 @@ def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArra
         names = [f"num[{k}]" for k in range(structure.num_order + 1)]
         names += [f"den[{k}]" for k in range(1, structure.den_order + 1)]
         return names + tail, np.concatenate([num, den[1:], tau]), None
-    pieces, polynomial = problem._unscaled_sections(x)
+    pieces, polynomial = problem.unscaled_sections(x)
     names = [f"sections[{k}].num[{i}]" for k, (b, _) in enumerate(pieces) for i in range(b.size)]
     names += [f"polynomial[{i}]" for i in range(polynomial.size)]
     names += [f"sections[{k}].den[{i}]" for k, (_, a) in enumerate(pieces) for i in range(1, a.size)]
     den_values = np.concatenate([a[1:] for _, a in pieces])
     values = np.concatenate([b for b, _ in pieces] + [polynomial, den_values, tau])
-    linear_scale, section_scale = problem._parallel_scales()
+    linear_scale, section_scale = problem.parallel_scales()
     den_slope = section_scale if problem.allow_unstable else den_values  # d(a ω₀ⁱ e^θ)/dθ = a ω₀ⁱ e^θ
     return names + tail, values, np.concatenate([linear_scale, den_slope, np.ones(len(tau))])
 
@@ -658,8 +662,7 @@ def fit_rational(
         tau = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
-    parallel = problem.parallel_form(x)
-    model = TransferFunction(num, den, tau) if parallel is None else TransferFunction.from_parallel(parallel, tau)
+    model = TransferFunction(num, den, tau, problem.parallel_form(x))
     if structure.den_order and not options.allow_unstable and not model.is_stable():
         raise FitError(f"the fit of {structure.describe()} produced an unstable denominator")
     parameters, correlation = _parameters(problem, x, covariance)

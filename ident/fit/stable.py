@@ -8,7 +8,9 @@ A real monic polynomial of order *n* is stable exactly when it factors as
 (A quadratic with positive coefficients has both roots in the open left half-plane, whether
 they are a complex pair or two real roots.) The free parameters are the logarithms
 :math:`\\ln a_k, \\ln b_k, \\ln c`, so every value an optimiser tries is a stable denominator:
-stability is built in, not repaired by flipping poles afterwards.
+stability is built in, not repaired by flipping poles afterwards. Without the logarithms (the
+coefficients themselves, of any sign) the same factors describe every real monic polynomial;
+that is the parametrisation used when unstable poles are allowed.
 """
 
 from __future__ import annotations
