@@ -30,6 +30,9 @@ B. Gustavsen, A. Semlyen, "Rational approximation of frequency domain responses 
 fitting", IEEE Trans. Power Delivery 14 (1999) 1052–1061, doi:10.1109/61.772353.
 B. Gustavsen, "Improving the pole relocating properties of vector fitting", IEEE Trans. Power
 Delivery 21 (2006) 1587–1592, doi:10.1109/TPWRD.2005.860281.
+D. Deschrijver, M. Mrozowski, T. Dhaene, D. De Zutter, "Macromodeling of multiport systems using
+a fast implementation of the vector fitting method", IEEE Microw. Wireless Compon. Lett. 18 (2008)
+383–385, doi:10.1109/LMWC.2008.922585.
 """
 
 from __future__ import annotations
@@ -120,22 +123,24 @@ def vector_fitting(
     if n_poles == 0:
         return np.zeros(0, dtype=complex), 0
     polynomial = s[:, None] ** np.arange(polynomial_order + 1)[None, :]
-    scale = np.linalg.norm(w * f) / np.sqrt(s.size)
+    # the relaxation row weighs as one sample of mean size (vectfit3's norm(f)/N)
+    scale = np.linalg.norm(w * f) / s.size
     used = 0
     for iteration in range(1, iterations + 1):
         used = iteration
         phi, state, inputs = _basis(s, poles)
-        # unknowns: c (n), e (q+1), d~ (1), c~ (n); rows weighted, plus the relaxation row
-        matrix = np.hstack([phi, polynomial, -f[:, None], -f[:, None] * phi]) * w[:, None]
+        # unknowns: c (n) and e (q+1) of the fit, then c~ (n) and d~ (1) of σ; rows weighted
+        matrix = np.hstack([phi, polynomial, -f[:, None] * phi, -f[:, None]]) * w[:, None]
         n_fit = phi.shape[1] + polynomial.shape[1]
-        constraint = np.zeros(matrix.shape[1], dtype=complex)
-        constraint[n_fit] = s.size
-        constraint[n_fit + 1 :] = phi.real.sum(axis=0)
-        matrix = np.vstack([matrix, scale * constraint[None, :].real])
-        target = np.zeros(matrix.shape[0], dtype=complex)
+        # the fit's unknowns enter only the data rows, whose right side is 0: eliminating them
+        # by QR leaves R22 y ≈ 0 for y = (c~, d~) (Deschrijver et al. 2008)
+        r = np.linalg.qr(np.vstack([matrix.real, matrix.imag]), mode="r")
+        constraint = scale * np.concatenate([phi.real.sum(axis=0), [s.size]])
+        reduced = np.vstack([r[n_fit:, n_fit:], constraint[None, :]])
+        target = np.zeros(reduced.shape[0])
         target[-1] = scale * s.size
-        x = solve_real(matrix, target)
-        d_tilde, c_tilde = x[n_fit], x[n_fit + 1 :]
+        y = solve_real(reduced.astype(complex), target.astype(complex))
+        c_tilde, d_tilde = y[:-1], y[-1]
         if abs(d_tilde) < 1e-8:
             d_tilde = 1e-8 if d_tilde >= 0 else -1e-8
         new_poles = np.linalg.eigvals(state - np.outer(inputs, c_tilde) / d_tilde)
