@@ -43,6 +43,31 @@ def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) 
         assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
 
 
+@pytest.mark.parametrize(
+    ("num_order", "den_order", "delay", "allow_unstable"),
+    [(2, 3, "auto", False), (0, 0, "auto", False), (7, 7, "auto", False), (9, 8, "none", False), (7, 8, "auto", True),
+     (3, 3, 0.2, True)],
+)  # fmt: skip
+def test_the_analytic_jacobian_matches_finite_differences(num_order, den_order, delay, allow_unstable) -> None:
+    from ident.fit.optimize import _Problem
+
+    omega = np.geomspace(0.3, 20.0, 40)
+    rng = np.random.default_rng(num_order * 10 + den_order)
+    g = rng.standard_normal(40) + 1j * rng.standard_normal(40)
+    structure = Structure(num_order, den_order, delay)
+    problem = _Problem(omega, g, rng.uniform(0.5, 2.0, 40), structure, 1.0, allow_unstable)
+    assert problem.parallel == (den_order > 6)
+    x = rng.uniform(-1.0, 1.0, structure.n_real_parameters)
+    if structure.delay_is_free:
+        x[-1] = 0.3
+    numeric = np.empty((2 * omega.size, x.size))
+    for k in range(x.size):
+        step = np.zeros(x.size)
+        step[k] = 1e-6
+        numeric[:, k] = (problem.residual(x + step) - problem.residual(x - step)) / 2e-6
+    np.testing.assert_allclose(problem.jacobian(x), numeric, rtol=1e-6, atol=1e-6 * np.abs(numeric).max())
+
+
 def test_a_high_order_fit_keeps_machine_precision_through_the_command_line_and_json(tmp_path: Path) -> None:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     exact = gustavsen_ex2_model()

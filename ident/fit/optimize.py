@@ -66,6 +66,10 @@ LOG_BOUND = float(np.log(1e8))
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
+#: Relative step (xtol) at which the converging search stops. MINPACK's 1e-8 stops a noise-free
+#: 18-pole fit at a relative error of 1e-13 instead of 2e-14; ftol and gtol keep their 1e-8, which
+#: end the search in the flat valleys of a confounded delay.
+CONVERGED_TOLERANCE = 1e-12
 #: Above this denominator order the parallel form is fitted (when the numerator order allows it):
 #: the coefficients of N and D of an 18-pole model over five decades keep only about 11 digits.
 #: Up to it the coefficient form is exact to round-off on our data, about 1.5× faster here, and its
@@ -182,6 +186,7 @@ class _Problem:
         self.gain_scale = float(np.sqrt(np.mean(np.abs(response) ** 2))) or 1.0
         self.target = response / self.gain_scale
         self.weights = weights
+        self.uniform_weights = bool(np.all(weights == 1.0))
         self.s = 1j * omega / self.omega_scale
         self.max_delay_s = max_delay_s
         self.allow_unstable = allow_unstable
@@ -230,17 +235,40 @@ class _Problem:
         return np.array(lower), np.array(upper)
 
     # -- model -------------------------------------------------------------------------------
+    def inverse_factors(self, den_params: NDArray, s: NDArray) -> list[NDArray]:
+        """:math:`1/q_k(\\tilde s)` for each factor of the denominator."""
+        values = self._section_values(den_params)
+        inverses, k = [], 0
+        for degree in self.section_degrees:
+            q = s * (s + values[k]) + values[k + 1] if degree == 2 else s + values[k]
+            inverses.append(1.0 / q)
+            k += degree
+        return inverses
+
+    def _fill_basis(self, out: NDArray, inverses: list[NDArray], s: NDArray, delay: NDArray | None) -> None:
+        """Write the m + 1 columns of which the scaled response is a real combination into ``out``."""
+        k, common = 0, None
+        if self.parallel:
+            for degree, inverse in zip(self.section_degrees, inverses, strict=True):
+                if degree == 2:
+                    np.multiply(s, inverse, out=out[:, k])
+                out[:, k + degree - 1] = inverse
+                k += degree
+        elif inverses:
+            common = np.prod(inverses, axis=0)  # 1/D̃
+        for j, power in enumerate(self.powers):
+            out[:, k + j] = s**power if common is None else s**power * common
+        if delay is not None:
+            out *= delay[:, None]
+
+    def _delay(self, tau: float, omega: NDArray) -> NDArray | None:
+        return np.exp(-1j * omega * tau) if tau else None
+
     def linear_basis(self, den_params: NDArray, tau: float, s: NDArray, omega: NDArray) -> NDArray:
         """Columns (len ω, m + 1) of which the scaled response is a real combination."""
-        delay = np.exp(-1j * omega * tau)
-        polynomial = s[:, None] ** self.powers[None, :]
-        if not self.parallel:
-            return polynomial * (delay / np.polyval(self.den(den_params), s))[:, None]
-        columns = []
-        for factor in self.sections(den_params):
-            q = np.polyval(factor, s)
-            columns += [s / q, 1.0 / q] if factor.size == 3 else [1.0 / q]
-        return np.hstack([np.array(columns).T.reshape(s.size, self.n), polynomial]) * delay[:, None]
+        basis = np.empty((s.size, self.m1), dtype=complex, order="F")
+        self._fill_basis(basis, self.inverse_factors(den_params, s), s, self._delay(tau, omega))
+        return basis
 
     def projected(self, den_params: NDArray, tau: float) -> tuple[NDArray, float]:
         """Least-squares linear parameters for fixed poles and τ, and the cost ½‖w r‖²."""
@@ -249,45 +277,62 @@ class _Problem:
         residual = basis @ linear - self.target * self.weights
         return linear, 0.5 * float(np.vdot(residual, residual).real)
 
-    def residual(self, x: NDArray) -> NDArray:
+    def response(self, x: NDArray, s: NDArray, omega: NDArray) -> NDArray:
+        """Scaled response :math:`\\tilde H` at ``s``, without forming the basis."""
         linear, den_params, tau = self.split(x)
-        r = self.weights * (self.linear_basis(den_params, tau, self.s, self.omega) @ linear - self.target)
+        inverses = self.inverse_factors(den_params, s)
+        if self.parallel:
+            h = np.polyval(linear[self.n :], s) if self.powers.size else np.zeros(s.size, dtype=complex)
+            k = 0
+            for degree, inverse in zip(self.section_degrees, inverses, strict=True):
+                numerator = linear[k] * s + linear[k + 1] if degree == 2 else linear[k]
+                h = h + numerator * inverse
+                k += degree
+        else:
+            h = np.polyval(linear, s) * (np.prod(inverses, axis=0) if inverses else 1.0)
+        delay = self._delay(tau, omega)
+        return h if delay is None else h * delay
+
+    def residual(self, x: NDArray) -> NDArray:
+        r = self.weights * (self.response(x, self.s, self.omega) - self.target)
         return np.concatenate([r.real, r.imag])
 
     def model_derivatives(self, x: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
-        """Scaled response :math:`\\tilde H(j\\omega)` and its derivatives (len ω, len x)."""
-        linear, den_params, tau = self.split(x)
-        s = 1j * omega / self.omega_scale
-        basis = self.linear_basis(den_params, tau, s, omega)
-        h = basis @ linear
-        columns = [basis]
-        if self.n:
-            columns.append(self._den_derivatives(den_params, linear, basis, h, s))
-        if self.structure.delay_is_free:
-            columns.append((-1j * omega * h)[:, None])
-        return h, np.hstack(columns)
-
-    def _den_derivatives(self, den_params: NDArray, linear: NDArray, basis: NDArray, h: NDArray, s: NDArray) -> NDArray:
-        """∂H̃/∂θ for each section parameter θ.
+        """Scaled response :math:`\\tilde H(j\\omega)` and its derivatives (len ω, len x).
 
         A factor q of the denominator enters as y/q, where y is the whole response (coefficient
         form) or the section's own term (parallel form): ∂(y/q)/∂a = −y s/q per unit of a,
         ∂/∂b = −y/q; the chain rule adds a (or b) for a log-parameter.
         """
+        linear, den_params, tau = self.split(x)
+        s = 1j * omega / self.omega_scale
+        inverses = self.inverse_factors(den_params, s)
+        derivatives = np.empty((s.size, x.size), dtype=complex, order="F")
+        basis = derivatives[:, : self.m1]
+        self._fill_basis(basis, inverses, s, self._delay(tau, omega))
+        h = basis @ linear
         chain = np.ones(self.n) if self.allow_unstable else self._section_values(den_params)
-        columns, k = [], 0
-        for factor in self.sections(den_params):
-            q = np.polyval(factor, s)
-            degree = factor.size - 1
+        k = 0
+        for degree, inverse in zip(self.section_degrees, inverses, strict=True):
             y = basis[:, k : k + degree] @ linear[k : k + degree] if self.parallel else h
-            columns += [-y * s / q, -y / q] if degree == 2 else [-y / q]
+            y_over_q = y * inverse
+            column = self.m1 + k
+            derivatives[:, column + degree - 1] = -chain[k + degree - 1] * y_over_q
+            if degree == 2:
+                derivatives[:, column] = -chain[k] * s * y_over_q
             k += degree
-        return np.array(columns).T.reshape(s.size, self.n) * chain[None, :]
+        if self.structure.delay_is_free:
+            derivatives[:, -1] = -1j * omega * h
+        return h, derivatives
 
     def jacobian(self, x: NDArray) -> NDArray:
         _, derivatives = self.model_derivatives(x, self.omega)
-        weighted = derivatives * self.weights[:, None]
-        return np.vstack([weighted.real, weighted.imag])
+        if not self.uniform_weights:
+            derivatives *= self.weights[:, None]
+        stacked = np.empty((2 * derivatives.shape[0], derivatives.shape[1]), order="F")
+        stacked[: derivatives.shape[0]] = derivatives.real
+        stacked[derivatives.shape[0] :] = derivatives.imag
+        return stacked
 
     def parallel_scales(self) -> tuple[NDArray, NDArray]:
         """Factors from scaled to physical units of the linear and the section parameters.
@@ -409,6 +454,9 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
 def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, float, int]:
     r"""Levenberg–Marquardt (MINPACK) from ``x0`` with the analytic Jacobian.
 
+    With ``max_nfev`` it is a short screening search with MINPACK's tolerances; without, it
+    converges to a relative step of :data:`CONVERGED_TOLERANCE`.
+
     LM takes no bounds, so a free delay is searched as :math:`\tau = \tau_{max}\sin^2 u`,
     which keeps it inside :math:`[0, \tau_{max}]` for every u.
     """
@@ -439,6 +487,7 @@ def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -
         method="lm",
         x_scale="jac",
         max_nfev=max_nfev or 100 * (x0.size + 1),
+        **({} if max_nfev else {"xtol": CONVERGED_TOLERANCE}),
     )
     x = to_x(result.x)
     if not problem.allow_unstable:
@@ -645,7 +694,8 @@ def fit_rational(
     covariance, success, message = None, True, "best linear start, not refined"
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
-        for _, x0 in starts[: options.local_searches]:
+        # (a single start has no basin to pick)
+        for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
             candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
             nfev += used
             if candidate_cost < cost:
