@@ -68,6 +68,26 @@ def test_the_analytic_jacobian_matches_finite_differences(num_order, den_order, 
     np.testing.assert_allclose(problem.jacobian(x), numeric, rtol=1e-6, atol=1e-6 * np.abs(numeric).max())
 
 
+@pytest.mark.parametrize(
+    ("num_order", "den_order", "allow_unstable"),
+    [(2, 3, False), (3, 4, True), (1, 5, False), (7, 8, False), (0, 0, False)],
+)
+def test_the_reported_parameters_jacobian_matches_finite_differences(num_order, den_order, allow_unstable) -> None:
+    from ident.fit.optimize import _Problem, _reported
+
+    omega = np.geomspace(0.3, 20.0, 30)
+    problem = _Problem(omega, np.ones(30, complex), np.ones(30), Structure(num_order, den_order, "auto"), 1.0,
+                       allow_unstable)  # fmt: skip
+    x = np.random.default_rng(den_order).uniform(-1.0, 1.0, num_order + den_order + 2)
+    _, _, analytic = _reported(problem, x)
+    numeric = np.empty_like(analytic)
+    for k in range(x.size):
+        step = np.zeros(x.size)
+        step[k] = 1e-6
+        numeric[:, k] = (_reported(problem, x + step)[1] - _reported(problem, x - step)[1]) / 2e-6
+    np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-8 * np.abs(numeric).max())
+
+
 def test_a_high_order_fit_keeps_machine_precision_through_the_command_line_and_json(tmp_path: Path) -> None:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     exact = gustavsen_ex2_model()

@@ -523,12 +523,12 @@ def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | Non
     return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
 
 
-def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArray | None]:
-    """Names and values of the reported parameters, and their derivatives if diagonal in x.
+def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArray]:
+    """Names and values of the reported parameters, and their Jacobian with respect to x.
 
-    In coefficient form they are the coefficients of N and D (a nonlinear map of x); in the
-    parallel form the section coefficients (``sections[k].num[i]``, ``sections[k].den[i]``, as
-    in the JSON), the polynomial and τ, each a function of one element of x alone.
+    In coefficient form they are the coefficients of N and D; in the parallel form the section
+    coefficients (``sections[k].num[i]``, ``sections[k].den[i]``, as in the JSON) and the
+    polynomial. τ comes last when it is fitted.
     """
     structure = problem.structure
     tail = ["delay_s"] if structure.delay_is_free else []
@@ -537,7 +537,7 @@ def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArra
         num, den, _ = problem.physical(x)
         names = [f"num[{k}]" for k in range(structure.num_order + 1)]
         names += [f"den[{k}]" for k in range(1, structure.den_order + 1)]
-        return names + tail, np.concatenate([num, den[1:], tau]), None
+        return names + tail, np.concatenate([num, den[1:], tau]), _coefficient_jacobian(problem, x)
     pieces, polynomial = problem.unscaled_sections(x)
     names = [f"sections[{k}].num[{i}]" for k, (b, _) in enumerate(pieces) for i in range(b.size)]
     names += [f"polynomial[{i}]" for i in range(polynomial.size)]
@@ -546,31 +546,48 @@ def _reported(problem: _Problem, x: NDArray) -> tuple[list[str], NDArray, NDArra
     values = np.concatenate([b for b, _ in pieces] + [polynomial, den_values, tau])
     linear_scale, section_scale = problem.parallel_scales()
     den_slope = section_scale if problem.allow_unstable else den_values  # d(a ω₀ⁱ e^θ)/dθ = a ω₀ⁱ e^θ
-    return names + tail, values, np.concatenate([linear_scale, den_slope, np.ones(len(tau))])
+    return names + tail, values, np.diag(np.concatenate([linear_scale, den_slope, np.ones(len(tau))]))
 
 
-def _physical_covariance(problem: _Problem, x: NDArray, covariance: NDArray) -> NDArray:
-    """Delta method :math:`J C J^T` for the reported parameters (central differences where J
-    is not diagonal)."""
-    _, values, slopes = _reported(problem, x)
-    if slopes is not None:
-        return slopes[:, None] * covariance * slopes[None, :]
-    steps = 1e-6 * np.maximum(np.abs(x), 1e-3)
-    jacobian = np.empty((values.size, x.size))
-    for k in range(x.size):
-        delta = np.zeros_like(x)
-        delta[k] = steps[k]
-        jacobian[:, k] = (_reported(problem, x + delta)[1] - _reported(problem, x - delta)[1]) / (2 * steps[k])
-    return jacobian @ covariance @ jacobian.T
+def _coefficient_jacobian(problem: _Problem, x: NDArray) -> NDArray:
+    r"""∂(num, den[1:], τ)/∂x in coefficient form.
+
+    :math:`n_p = g_0 \tilde n_p \omega_0^{n-p}` is linear in x. :math:`\tilde D = \prod_k q_k`, so
+    a coefficient c of :math:`s^j` in the factor :math:`q_k` has
+    :math:`\partial\tilde D/\partial c = s^j \prod_{i\ne k} q_i`; the coefficient of
+    :math:`s^{n-i}` in D carries :math:`\omega_0^i`, and a log-parameter adds the chain factor c.
+    """
+    _, den_params, _ = problem.split(x)
+    m1, n = problem.m1, problem.n
+    jacobian = np.zeros((x.size, x.size))
+    jacobian[:m1, :m1] = np.diag(problem.gain_scale * problem.omega_scale ** (n - problem.powers.astype(float)))
+    factors = problem.sections(den_params)
+    chain = np.ones(n) if problem.allow_unstable else problem._section_values(den_params)
+    den_scale = problem.omega_scale ** np.arange(1.0, n + 1)
+    k = 0
+    for index, factor in enumerate(factors):
+        others = np.ones(1)
+        for other in factors[:index] + factors[index + 1 :]:
+            others = np.convolve(others, other)
+        degree = factor.size - 1
+        for j in range(degree):  # factor[j + 1] multiplies s^(degree − 1 − j)
+            partial = np.concatenate([others, np.zeros(degree - 1 - j)])  # of degree n − 1 − j
+            jacobian[m1 + n - partial.size : m1 + n, m1 + k + j] = (
+                partial * den_scale[n - partial.size :] * chain[k + j]
+            )
+        k += degree
+    if problem.structure.delay_is_free:
+        jacobian[-1, -1] = 1.0
+    return jacobian
 
 
 def _parameters(
     problem: _Problem, x: NDArray, covariance: NDArray | None
 ) -> tuple[tuple[FittedParameter, ...], NDArray | None]:
-    names, values, _ = _reported(problem, x)
+    names, values, jacobian = _reported(problem, x)
     if covariance is None:
         return tuple(FittedParameter(n, float(v), None) for n, v in zip(names, values, strict=True)), None
-    physical = _physical_covariance(problem, x, covariance)
+    physical = jacobian @ covariance @ jacobian.T  # the delta method
     stderr = np.sqrt(np.maximum(np.diag(physical), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         correlation = physical / np.outer(stderr, stderr)
