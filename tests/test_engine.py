@@ -116,6 +116,13 @@ def test_a_high_order_fit_reports_its_parallel_form_parameters() -> None:
     assert values["polynomial[0]"] == parallel.polynomial[0]
     assert len(values) == 19 + 1 + 18
     assert all(p.stderr is not None and p.stderr > 0 for p in result.parameters)
+    natural = [a[2] for _, a in parallel.sections]
+    assert natural == sorted(natural)  # sections in order of natural frequency, whatever the start
+    # Levy's start lists its poles in another order and reaches the same optimum; SK alone lands in a
+    # worse basin here (rel. error 0.0112 against 0.0075), and the added vector-fitting start fixes that
+    for method in ("levy", "sk"):
+        other = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method=method))
+        np.testing.assert_allclose([a[2] for _, a in other.model.parallel.sections], natural, rtol=1e-6)
 
 
 def test_unstable_poles_are_kept_in_the_parallel_form_when_allowed() -> None:

@@ -16,6 +16,7 @@ Stages
    :math:`G e^{j\\omega\\tau}` for every τ on a grid over :math:`[0, \\tau_{max}]` (or at the
    fixed τ); for low orders (≤ 6) on sparse data (≤ 50 frequencies), seeded random stable
    denominators spread over the band are added.
+   Above order 6, with a method other than vector fitting, the vector-fitting start is added.
    Each start is scored by its output error with the numerator solved exactly by least squares
    for its poles and τ (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).
 2. *Local searches* (the refinement): from the best few starts, every parameter (numerator,
@@ -384,6 +385,24 @@ class _Problem:
         linear, _ = self.projected(den_params, tau)
         return self.pack(linear, den_params, tau)
 
+    def section_order(self, x: NDArray) -> NDArray:
+        """A permutation of x that puts the quadratic sections in order of natural frequency.
+
+        Only the parallel form's parameters depend on the order (its sections are reported by
+        index), so only there is it changed: the same fit then always reports its sections in
+        the same order, whatever order the start gave them.
+        """
+        order = np.arange(x.size)
+        pairs = self.n // 2
+        if not self.parallel or pairs < 2:
+            return order
+        values = self._section_values(self.split(x)[1])
+        ranked = np.lexsort((values[0 : 2 * pairs : 2], values[1 : 2 * pairs : 2]))  # by b = ωn², then a
+        for offset in (0, self.m1):
+            block = offset + 2 * ranked[:, None] + np.arange(2)[None, :]
+            order[offset : offset + 2 * pairs] = block.ravel()
+        return order
+
     def pack(self, linear: NDArray, den_params: NDArray, tau: float) -> NDArray:
         tail = [tau] if self.structure.delay_is_free else []
         return np.concatenate([linear, den_params, tail])
@@ -429,16 +448,19 @@ def _random_den_params(problem: _Problem, rng: np.random.Generator) -> NDArray:
 
 def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tuple[float, NDArray]]:
     """Scored starting points ``(cost, x)``, best first (see module doc, stage 1)."""
+    methods = [options.method]
+    if options.refine and problem.n > RANDOM_START_MAX_ORDER and options.method != "vf":
+        methods.append("vf")  # no random starts up there; SK alone can land in a worse basin
     scored = []
     for tau in delays:
-        if problem.n:
-            undelayed = problem.target * np.exp(1j * problem.omega * tau)
-            poles = _method_poles(problem, options.method, undelayed, problem.weights)
-            den_params = problem.den_params_from_poles(poles)
-        else:
-            den_params = np.zeros(0)
-        num, cost = problem.projected(den_params, tau)
-        scored.append((cost, problem.pack(num, den_params, tau)))
+        undelayed = problem.target * np.exp(1j * problem.omega * tau)
+        candidates = [
+            problem.den_params_from_poles(_method_poles(problem, method, undelayed, problem.weights))
+            for method in (methods if problem.n else [])
+        ]
+        for den_params in candidates or [np.zeros(0)]:
+            num, cost = problem.projected(den_params, tau)
+            scored.append((cost, problem.pack(num, den_params, tau)))
     sparse = np.unique(problem.omega).size <= SPARSE_MAX_FREQUENCIES
     if options.refine and sparse and 0 < problem.n <= RANDOM_START_MAX_ORDER:
         rng = np.random.default_rng(options.seed)
@@ -724,6 +746,9 @@ def fit_rational(
             x, covariance, success, used, message = _lmfit_polish(problem, x)
             nfev += used
         cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
+    order = problem.section_order(x)
+    x = x[order]
+    covariance = None if covariance is None else covariance[np.ix_(order, order)]
     num, den, tau = problem.physical(x)
     if tau < 1e-5 * problem.max_delay_s:
         tau = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
