@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import block_diag
 
 from ident.fit.linear import solve_real
 from ident.fit.stable import reflect_unstable
@@ -80,12 +81,7 @@ def _basis(s: NDArray[np.complex128], poles: NDArray[np.complex128]) -> tuple[ND
         blocks.append(np.array([[a.real, a.imag], [-a.imag, a.real]]))
         inputs.append([2.0, 0.0])
     size = sum(b.shape[0] for b in blocks)
-    state = np.zeros((size, size))
-    k = 0
-    for block in blocks:
-        m = block.shape[0]
-        state[k : k + m, k : k + m] = block
-        k += m
+    state = block_diag(*blocks) if blocks else np.zeros((0, 0))
     return np.array(columns).T.reshape(s.size, size), state, np.concatenate(inputs) if inputs else np.zeros(0)
 
 

@@ -24,6 +24,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import block_diag
 
 from ident.errors import ModelSpecError
 from ident.models.transfer_function import TransferFunction
@@ -86,12 +87,7 @@ def _modal(model: TransferFunction) -> StateSpace:
             blocks.append(np.array([[-a[1]]]))
             inputs.append(1.0)
             outputs.append(float(b[-1]))
-    size = len(inputs)
-    a_matrix = np.zeros((size, size))
-    k = 0
-    for block in blocks:
-        a_matrix[k : k + block.shape[0], k : k + block.shape[0]] = block
-        k += block.shape[0]
+    a_matrix = block_diag(*blocks) if blocks else np.zeros((0, 0))
     polynomial = parallel.polynomial[::-1]  # e_0, e_1, …
     return StateSpace(
         a_matrix, np.array(inputs).reshape(-1, 1), np.array(outputs).reshape(1, -1),

@@ -6,9 +6,10 @@ The input is an attitude angle in rad; the output is a force (N) or a moment (N*
 
 A fitted model may also carry its rational part in *parallel form* (:class:`ParallelForm`), a
 sum of first- and second-order sections plus a polynomial. It is the same function, but where
-the coefficients of N and D of a high order cannot represent it to round-off (an 18-pole fit
-over five decades loses about four digits in them), the sections can, so the response and the
-poles are computed from them.
+the coefficients of N and D of a high order cannot represent it to round-off, the sections can:
+the response of an 18-pole fit over five decades is good to about 11 digits from its
+coefficients and to about 14 from its sections. So the response and the poles are computed
+from the sections.
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ class ParallelForm:
 
     with each :math:`a_k` monic of order 1 or 2 and :math:`b_k` of lower order (a partial
     fraction expansion in real arithmetic, Gustavsen & Semlyen 1999), all in descending powers
-    of s. It is what the fits of :mod:`ident.fit.optimize` produce when the numerator order is
-    at least the denominator order − 1.
+    of s. It is what the fits of :mod:`ident.fit.optimize` produce above denominator order 6
+    when the numerator order is at least the denominator order − 1.
 
     Parameters
     ----------
