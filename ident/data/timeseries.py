@@ -199,6 +199,7 @@ def _read_new_openfoam_by_line(path: Path, component: str) -> History:
     return _check(table[:, 0], table[:, header.index(component)], str(path))
 
 
+_PARENTHESES_TO_SPACES = bytes.maketrans(b"()", b"  ")
 _VECTOR = re.compile(r"\(\s*([^()\s]+)\s+([^()\s]+)\s+([^()\s]+)\s*\)")
 
 
@@ -215,10 +216,11 @@ def _old_openfoam_fast(path: Path, kind: str, name: str, axis: str) -> History |
     offset = 1 + (0 if kind == "force" else 3 * per) + _AXES.index(axis)
     vectors = range(per) if name == "total" else [("pressure", "viscous", "porous").index(name)]
     columns = [offset + 3 * j for j in vectors]
-    plain = Path(path).read_text(encoding="utf-8").translate({ord("("): " ", ord(")"): " "})
+    # bytes, not text: a 10⁶-sample file is 270 MB, and decoding it into a StringIO cost 2.5 s
+    plain = Path(path).read_bytes().translate(_PARENTHESES_TO_SPACES)
     try:
         table = pd.read_csv(
-            io.StringIO(plain), sep=r"\s+", comment="#", header=None, usecols=[0, *columns], dtype=float
+            io.BytesIO(plain), sep=r"\s+", comment="#", header=None, usecols=[0, *columns], dtype=float
         ).to_numpy()
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
         return None
