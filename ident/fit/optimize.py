@@ -203,14 +203,15 @@ class _Problem:
         tau = float(x[self.m1 + self.n]) if self.structure.delay_is_free else self.structure.fixed_delay_s
         return x[: self.m1], x[self.m1 : self.m1 + self.n], tau
 
-    def _section_values(self, den_params: NDArray) -> NDArray:
+    def section_values(self, den_params: NDArray) -> NDArray:
+        """The factors' coefficients a_k, b_k (and c), in scaled units."""
         if self.allow_unstable:
             return np.asarray(den_params, dtype=float)
         return np.exp(np.clip(den_params, -LOG_BOUND, LOG_BOUND))
 
     def sections(self, den_params: NDArray) -> list[NDArray]:
         """Scaled monic denominator factors."""
-        return sections(self._section_values(den_params), self.n, log=False)
+        return sections(self.section_values(den_params), self.n, log=False)
 
     def den(self, den_params: NDArray) -> NDArray:
         coefficients = np.ones(1)
@@ -238,7 +239,7 @@ class _Problem:
     # -- model -------------------------------------------------------------------------------
     def inverse_factors(self, den_params: NDArray, s: NDArray) -> list[NDArray]:
         """:math:`1/q_k(\\tilde s)` for each factor of the denominator."""
-        values = self._section_values(den_params)
+        values = self.section_values(den_params)
         inverses, k = [], 0
         for degree in self.section_degrees:
             q = s * (s + values[k]) + values[k + 1] if degree == 2 else s + values[k]
@@ -312,7 +313,7 @@ class _Problem:
         basis = derivatives[:, : self.m1]
         self._fill_basis(basis, inverses, s, self._delay(tau, omega))
         h = basis @ linear
-        chain = np.ones(self.n) if self.allow_unstable else self._section_values(den_params)
+        chain = np.ones(self.n) if self.allow_unstable else self.section_values(den_params)
         k = 0
         for degree, inverse in zip(self.section_degrees, inverses, strict=True):
             y = basis[:, k : k + degree] @ linear[k : k + degree] if self.parallel else h
@@ -351,7 +352,7 @@ class _Problem:
         linear, den_params, _ = self.split(x)
         linear_scale, section_scale = self.parallel_scales()
         b_all = linear * linear_scale
-        a_all = self._section_values(den_params) * section_scale
+        a_all = self.section_values(den_params) * section_scale
         pieces, k = [], 0
         for degree in self.section_degrees:
             pieces.append((b_all[k : k + degree], np.concatenate([[1.0], a_all[k : k + degree]])))
@@ -396,7 +397,7 @@ class _Problem:
         pairs = self.n // 2
         if not self.parallel or pairs < 2:
             return order
-        values = self._section_values(self.split(x)[1])
+        values = self.section_values(self.split(x)[1])
         ranked = np.lexsort((values[0 : 2 * pairs : 2], values[1 : 2 * pairs : 2]))  # by b = ωn², then a
         for offset in (0, self.m1):
             block = offset + 2 * ranked[:, None] + np.arange(2)[None, :]
@@ -584,7 +585,7 @@ def _coefficient_jacobian(problem: _Problem, x: NDArray) -> NDArray:
     jacobian = np.zeros((x.size, x.size))
     jacobian[:m1, :m1] = np.diag(problem.gain_scale * problem.omega_scale ** (n - problem.powers.astype(float)))
     factors = problem.sections(den_params)
-    chain = np.ones(n) if problem.allow_unstable else problem._section_values(den_params)
+    chain = np.ones(n) if problem.allow_unstable else problem.section_values(den_params)
     den_scale = problem.omega_scale ** np.arange(1.0, n + 1)
     k = 0
     for index, factor in enumerate(factors):
