@@ -9,8 +9,9 @@ Three fits per case:
   sparse, refinement, lmfit polish with covariance and confidence band;
 * *VF alone*: ``--method vf --no-refine`` with no delay, which is the job scikit-rf does: vector
   fitting, then the residues on the final poles;
-* *scikit-rf*: ``VectorFitting.vector_fit`` with the same number of poles, a constant, and a
-  proportional term where the numerator order exceeds the denominator's.
+* *scikit-rf*: ``VectorFitting.vector_fit`` with the same structure: the same number of poles,
+  a constant where the numerator order is at least the denominator's, and a proportional term
+  where it exceeds it.
 
 Cases:
 
@@ -59,7 +60,7 @@ def _relative(fitted: np.ndarray, target: np.ndarray) -> float:
     return float(np.linalg.norm(fitted - target) / np.linalg.norm(target))
 
 
-def _skrf_fit(omega: np.ndarray, response: np.ndarray, n_poles: int, proportional: bool) -> np.ndarray | None:
+def _skrf_fit(omega: np.ndarray, response: np.ndarray, num_order: int, n_poles: int) -> np.ndarray | None:
     """scikit-rf VectorFitting on (ω, G); the model's response at ω, or None if it cannot fit."""
     import skrf
     from skrf.vectorFitting import VectorFitting
@@ -73,8 +74,8 @@ def _skrf_fit(omega: np.ndarray, response: np.ndarray, n_poles: int, proportiona
         n_poles_real=n_poles % 2,
         n_poles_cmplx=n_poles // 2,
         init_pole_spacing="log",
-        fit_constant=True,
-        fit_proportional=proportional,
+        fit_constant=num_order >= n_poles,
+        fit_proportional=num_order > n_poles,
         enforce_dc=False,
     )
     return fitter.get_model_response(0, 0, omega / (2 * np.pi))
@@ -97,10 +98,10 @@ def _fit(omega: np.ndarray, g: np.ndarray, structure: Structure, options: FitOpt
     return elapsed, _relative(model.freqresp(omega), g)
 
 
-def _skrf(omega: np.ndarray, g: np.ndarray, n_poles: int, proportional: bool, repeats: int) -> Result | None:
+def _skrf(omega: np.ndarray, g: np.ndarray, num_order: int, n_poles: int, repeats: int) -> Result | None:
     if n_poles == 0:
         return None
-    elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, n_poles, proportional), repeats)
+    elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, num_order, n_poles), repeats)
     return elapsed, _relative(fitted, g)
 
 
@@ -124,7 +125,7 @@ def paper_channels(repeats: int) -> tuple[list[str], list[float]]:
         alone = _fit(w_means, g_means, undelayed, VF_ALONE, repeats) if preset.den_order else None
         skrf = None
         if preset.num_order <= preset.den_order + 1:
-            skrf = _skrf(w_means, g_means, preset.den_order, preset.num_order > preset.den_order, repeats)
+            skrf = _skrf(w_means, g_means, preset.num_order, preset.den_order, repeats)
         order = f"{preset.num_order}/{preset.den_order}+τ"
         rows_out.append(_row(f"paper {tank} {channel}", len(rows), order, ident, alone, skrf))
     return rows_out, times
@@ -136,7 +137,7 @@ def gustavsen_case(repeats: int) -> list[str]:
     structure = Structure(19, 18, "none")
     ident = _fit(omega, g, structure, FitOptions(method="vf"), repeats)
     alone = _fit(omega, g, structure, VF_ALONE, repeats)
-    return [_row("Gustavsen ex2", 100, "19/18", ident, alone, _skrf(omega, g, 18, True, repeats))]
+    return [_row("Gustavsen ex2", 100, "19/18", ident, alone, _skrf(omega, g, 19, 18, repeats))]
 
 
 def _synthetic_system(order: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +174,7 @@ def synthetic(sizes: list[int], orders: list[int], repeats: int) -> tuple[list[s
             ident = _fit(omega, g, structure, FitOptions(method="vf"), reps)
             times[order][n_points] = ident[0]
             alone = _fit(omega, g, structure, VF_ALONE, reps)
-            skrf = _skrf(omega, g, order, False, reps)
+            skrf = _skrf(omega, g, order, order, reps)
             rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, alone, skrf))
     return rows_out, times
 

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import block_diag
 
 from ident.fit.linear import solve_real
 from ident.fit.stable import reflect_unstable
@@ -81,7 +80,11 @@ def _basis(s: NDArray[np.complex128], poles: NDArray[np.complex128]) -> tuple[ND
         blocks.append(np.array([[a.real, a.imag], [-a.imag, a.real]]))
         inputs.append([2.0, 0.0])
     size = sum(b.shape[0] for b in blocks)
-    state = block_diag(*blocks) if blocks else np.zeros((0, 0))
+    state = np.zeros((size, size))  # by hand: scipy's block_diag costs 1 ms per small fit here
+    k = 0
+    for block in blocks:
+        state[k : k + block.shape[0], k : k + block.shape[0]] = block
+        k += block.shape[0]
     return np.array(columns).T.reshape(s.size, size), state, np.concatenate(inputs) if inputs else np.zeros(0)
 
 
@@ -94,7 +97,7 @@ def vector_fitting(
     iterations: int = 20,
     initial_poles: ArrayLike | None = None,
     stable: bool = True,
-    tolerance: float = 1e-10,
+    tolerance: float = 1e-6,
 ) -> tuple[NDArray[np.complex128], int]:
     """Relocate ``n_poles`` poles by relaxed vector fitting; returns ``(poles, iterations_used)``.
 
@@ -111,6 +114,10 @@ def vector_fitting(
         Real weights per sample, shape (N,).
     stable
         Reflect unstable poles into the left half-plane after each iteration.
+    tolerance
+        Relative change of the poles at which the iterations stop. On noisy, sparse data the
+        poles wander at about 1e-6 and would use every iteration; noise-free data reach
+        round-off in two iterations, well past it.
     """
     s = 1j * np.asarray(omega, dtype=float)
     f = np.asarray(response, dtype=complex)
