@@ -115,9 +115,10 @@ def vector_fitting(
     stable
         Reflect unstable poles into the left half-plane after each iteration.
     tolerance
-        Relative change of the poles at which the iterations stop. On noisy, sparse data the
-        poles wander at about 1e-6 and would use every iteration; noise-free data reach
-        round-off in two iterations, well past it.
+        Relative change of the poles at which the iterations stop. On the paper's sparse,
+        noisy channels the change shrinks by a factor of only 2–25 per iteration, so a tighter
+        tolerance costs iterations that the refinement makes up anyway; noise-free data of the
+        fitted order reach round-off in two iterations.
     """
     s = 1j * np.asarray(omega, dtype=float)
     f = np.asarray(response, dtype=complex)
