@@ -19,7 +19,7 @@ from ident.fit.selection import candidate_structures, select_structure
 from ident.fit.structure import table2_preset
 from ident.fit.weighting import row_weights
 from ident.models import load_model
-from ident.models.transfer_function import TransferFunction
+from ident.models.transfer_function import ParallelForm, TransferFunction
 from ident.pipeline import DataSource
 
 runner = CliRunner()
@@ -198,6 +198,26 @@ def test_known_systems_are_recovered_from_the_command_line(name: str, tmp_path: 
     delay = next(p for p in document["fit"]["parameters"] if p["name"] == "delay_s")
     assert delay["stderr"] is not None and delay["stderr"] > 0
     assert document["fit"]["delay_search"]["range_s"] == [0.0, pytest.approx(2 * np.pi / 6.0)]
+
+
+def test_a_four_resonance_system_with_delay_is_recovered_in_parallel_form(tmp_path: Path) -> None:
+    """8 poles (ζ 0.05–0.1 over 2–10 rad/s) and τ = 0.15 s, 30 frequencies × 3 amplitudes, the same
+    noise as above: the fit runs in parallel form and gets every pole within 1 % and τ within 0.05 s."""
+    sections = [([2.0, 30.0], [1.0, 0.2, 4.0]), ([-5.0, 60.0], [1.0, 0.5, 16.0]), ([10.0, -40.0], [1.0, 1.2, 36.0]),
+                ([4.0, 300.0], [1.0, 2.0, 100.0])]  # fmt: skip
+    true = TransferFunction.from_parallel(ParallelForm(sections, [1.0]), 0.15)
+    rows = simulate_harmonic(
+        true, np.geomspace(0.8, 15.0, 30), [5, 10, 20], magnitude_noise=0.01, phase_noise_deg=0.7,
+        amplitude_dependence=0.02, seed=11,
+    )  # fmt: skip
+    rows.to_csv(tmp_path / "sim.csv", index=False)
+    args = ["fit", "--data", str(tmp_path / "sim.csv"), "--tank", "sim", "--channel", "F", "--num-order", "8"]
+    result = runner.invoke(app, [*args, "--den-order", "8", "--delay", "auto", "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    document = load_model(tmp_path / "sim_F.json")
+    assert document.parallel_form is not None
+    assert _pole_error(document.poles(), true.poles()) < 0.01
+    assert abs(document.delay_s - 0.15) < 0.05 and document.delay_stderr > 0
 
 
 def test_confounded_delay_is_warned_about(shipped_source: DataSource) -> None:
