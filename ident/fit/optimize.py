@@ -19,8 +19,9 @@ Stages
    Above order 6, with a method other than vector fitting, the vector-fitting start is added.
    Each start is scored by its output error with the numerator solved exactly by least squares
    for its poles and τ (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).
-2. *Local searches* (the refinement): from the best few starts, every parameter (numerator,
-   denominator, τ) is optimised with an analytic Jacobian. The best optimum is kept.
+2. *Local searches* (the refinement): short Levenberg–Marquardt searches from the best few
+   starts pick the basin, and the best of them is converged (a single start is converged
+   directly). Every parameter (numerator, denominator, τ) moves, with an analytic Jacobian.
 3. *lmfit* polishes that optimum and supplies the covariance behind the standard errors, the
    correlations and the confidence band.
 
