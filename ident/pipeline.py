@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePath
 from typing import Literal
 
@@ -239,15 +239,7 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
     if settings.bootstrap:
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
-        block = Bootstrap(
-            replicates=summary.replicates,
-            seed=summary.seed,
-            scheme=SCHEME,
-            stderr=summary.stderr,
-            percentile_2_5=summary.percentile_2_5,
-            percentile_97_5=summary.percentile_97_5,
-        )
-        info = info.model_copy(update={"bootstrap": block})
+        info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})
     return _document(result.model, source, tank, channel, fit=info)
 
 

@@ -39,7 +39,7 @@ coefficients of N and D cannot hold them to round-off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Literal
 
 import lmfit
@@ -52,6 +52,7 @@ from ident.fit.linear import levy, sanathanan_koerner, solve_real
 from ident.fit.stable import (
     log_params_from_poles,
     parameter_names,
+    product,
     reflect_unstable,
     section_params_from_poles,
     sections,
@@ -105,16 +106,7 @@ class FitOptions:
             raise ModelSpecError(f"max_delay_s must be a finite number > 0, got {self.max_delay_s!r}")
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "method": self.method,
-            "refine": self.refine,
-            "allow_unstable": self.allow_unstable,
-            "random_starts": self.random_starts,
-            "local_searches": self.local_searches,
-            "seed": self.seed,
-            "max_delay_s": self.max_delay_s,
-            "uncertainty": self.uncertainty,
-        }
+        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -215,10 +207,7 @@ class _Problem:
         return sections(self.section_values(den_params), self.n, log=False)
 
     def den(self, den_params: NDArray) -> NDArray:
-        coefficients = np.ones(1)
-        for factor in self.sections(den_params):
-            coefficients = np.convolve(coefficients, factor)
-        return coefficients
+        return product(self.sections(den_params))
 
     def den_params_from_poles(self, poles: NDArray) -> NDArray:
         if self.allow_unstable:
@@ -372,10 +361,13 @@ class _Problem:
             num, den = expand_parallel(*self.unscaled_sections(x))
             # exactly m + 1 coefficients: the expansion may drop or add exact leading zeros
             return np.pad(num, (max(self.m1 - num.size, 0), 0))[-self.m1 :], den, tau
-        n = self.n
-        num = self.gain_scale * linear * self.omega_scale ** (n - self.powers.astype(float))
-        den = self.den(den_params) * self.omega_scale ** (n - np.arange(n, -1, -1, dtype=float))
-        return num, den, tau
+        num_powers, den_powers = self.coefficient_powers()
+        return self.gain_scale * linear * num_powers, self.den(den_params) * den_powers, tau
+
+    def coefficient_powers(self) -> tuple[NDArray, NDArray]:
+        """Powers of ω₀ that take N's and D's coefficients to physical units (coefficient form):
+        the coefficient of :math:`s^p` carries :math:`\\omega_0^{n-p}` (times :math:`g_0` in N)."""
+        return self.omega_scale ** (self.n - self.powers.astype(float)), self.omega_scale ** np.arange(self.n + 1.0)
 
     def from_physical(self, model: TransferFunction) -> NDArray:
         """A parameter vector with the poles and delay of ``model`` (of this structure), and the
@@ -584,15 +576,14 @@ def _coefficient_jacobian(problem: _Problem, x: NDArray) -> NDArray:
     _, den_params, _ = problem.split(x)
     m1, n = problem.m1, problem.n
     jacobian = np.zeros((x.size, x.size))
-    jacobian[:m1, :m1] = np.diag(problem.gain_scale * problem.omega_scale ** (n - problem.powers.astype(float)))
+    num_powers, den_powers = problem.coefficient_powers()
+    jacobian[:m1, :m1] = np.diag(problem.gain_scale * num_powers)
+    den_scale = den_powers[1:]
     factors = problem.sections(den_params)
     chain = np.ones(n) if problem.allow_unstable else problem.section_values(den_params)
-    den_scale = problem.omega_scale ** np.arange(1.0, n + 1)
     k = 0
     for index, factor in enumerate(factors):
-        others = np.ones(1)
-        for other in factors[:index] + factors[index + 1 :]:
-            others = np.convolve(others, other)
+        others = product(factors[:index] + factors[index + 1 :])
         degree = factor.size - 1
         for j in range(degree):  # factor[j + 1] multiplies s^(degree − 1 − j)
             partial = np.concatenate([others, np.zeros(degree - 1 - j)])  # of degree n − 1 − j

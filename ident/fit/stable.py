@@ -46,12 +46,17 @@ def sections(params: ArrayLike, order: int, log: bool = True) -> list[NDArray[np
     return factors
 
 
-def stable_polynomial(log_params: ArrayLike, order: int) -> NDArray[np.float64]:
-    """Monic coefficients (descending) of the stable polynomial with these log-parameters."""
+def product(factors: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """Coefficients (descending) of the product of polynomials; ``[1]`` for none."""
     coefficients = np.ones(1)
-    for factor in sections(log_params, order):
+    for factor in factors:
         coefficients = np.convolve(coefficients, factor)
     return coefficients
+
+
+def stable_polynomial(log_params: ArrayLike, order: int) -> NDArray[np.float64]:
+    """Monic coefficients (descending) of the stable polynomial with these log-parameters."""
+    return product(sections(log_params, order))
 
 
 def reflect_unstable(poles: ArrayLike, min_damping: float = 1e-9) -> NDArray[np.complex128]:
