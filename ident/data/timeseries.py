@@ -205,9 +205,7 @@ _VECTOR = re.compile(r"\(\s*([^()\s]+)\s+([^()\s]+)\s+([^()\s]+)\s*\)")
 
 def _old_openfoam_fast(path: Path, kind: str, name: str, axis: str) -> History | None:
     """Read only the needed columns of a regular old ``forces.dat`` with pandas, else None."""
-    with open(path, encoding="utf-8") as handle:
-        first = next((line for line in handle if line.strip() and not line.lstrip().startswith("#")), "")
-    width = len(first.replace("(", " ").replace(")", " ").split())
+    width = len(_first_data_line(path).replace("(", " ").replace(")", " ").split())
     if width not in (13, 19):
         return None
     per = (width - 1) // 6  # vectors per load: pressure, viscous[, porous]
@@ -261,14 +259,15 @@ def _read_old_openfoam(path: Path, kind: str, component: str) -> History:
     return _check(np.array(times), np.array(values), str(path))
 
 
+def _first_data_line(path: Path) -> str:
+    """The first line that is neither blank nor a ``#`` comment, stripped ("" if none)."""
+    with open(path, encoding="utf-8") as handle:
+        return next((text for text in map(str.strip, handle) if text and not text.startswith("#")), "")
+
+
 def _is_parenthesised(path: Path) -> bool:
     """Whether a ``.dat`` file is the old format, with vectors in parentheses."""
-    with open(path, encoding="utf-8") as handle:
-        for line in handle:
-            text = line.strip()
-            if text and not text.startswith("#"):
-                return "(" in text
-    return False
+    return "(" in _first_data_line(path)
 
 
 def read_openfoam(path: str | os.PathLike[str], column: str) -> History:
