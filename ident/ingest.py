@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ident._files import write_text_atomic
-from ident.data.extraction import HarmonicEstimate, Thresholds, extract_harmonic
+from ident.data.extraction import HarmonicEstimate, Thresholds, extract_harmonic, wrap_degrees
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
 from ident.data.schema import COLUMNS
 from ident.data.timeseries import History, read_history
@@ -88,7 +88,6 @@ def harmonic_row(
     output_unit = unit or history.unit
     if output_unit not in ("N", "N*m"):
         raise DataError(f"the output unit must be N or N*m (give --unit); the file says {history.unit!r}")
-    phase = (estimate.phase_deg - motion_phase + 180.0) % 360.0 - 180.0
     row = {
         "tank": tank,
         "motion": motion_name,
@@ -96,7 +95,7 @@ def harmonic_row(
         "omega_rad_s": float(motion.omega_rad_s),
         "channel": channel,
         "output_amplitude": float(estimate.amplitude),
-        "output_phase_deg": float(180.0 if phase == -180.0 else phase),
+        "output_phase_deg": float(wrap_degrees(estimate.phase_deg - motion_phase)),
         "output_unit": output_unit,
         "source_table": _source_label(files),
     }

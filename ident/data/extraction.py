@@ -34,7 +34,7 @@ Quality figures (each warns past its threshold, :class:`Thresholds`)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -112,7 +112,8 @@ def _polar(a: float, b: float) -> tuple[float, float]:
     return float(np.hypot(a, b)), float(np.degrees(np.arctan2(b, a)))
 
 
-def _wrap(degrees: float) -> float:
+def wrap_degrees(degrees: float) -> float:
+    """An angle in (−180°, 180°]."""
     wrapped = (degrees + 180.0) % 360.0 - 180.0
     return 180.0 if wrapped == -180.0 else wrapped
 
@@ -231,14 +232,14 @@ def extract_harmonic(
     if harmonics > 1:  # the fundamental stays the whole window's; over whole periods they are orthogonal
         coefficients, rms = _fit(ts, vs, omega, time_origin, harmonics)
     amplitude_drift = 100.0 * abs(amplitudes1[2] / amplitudes1[1] - 1) if amplitudes1[1] else 0.0
-    phase_drift = abs(_wrap(phases1[2] - phases1[1]))
+    phase_drift = abs(wrap_degrees(phases1[2] - phases1[1]))
     below_nyquist = max(1, min(THD_HARMONICS, int(np.floor(samples_per_period / 2)) - 1))
     thd_fit, _ = _fit(ts, vs, omega, time_origin, below_nyquist)
     levels = [np.hypot(thd_fit[2 * k - 1], thd_fit[2 * k]) for k in range(1, below_nyquist + 1)]
     thd = 100.0 * float(np.sqrt(np.sum(np.square(levels[1:])))) / levels[0] if levels[0] else np.inf
     estimate = HarmonicEstimate(
         amplitude=amplitude,
-        phase_deg=_wrap(phase),
+        phase_deg=wrap_degrees(phase),
         mean=mean,
         window_s=(float(window[0]), float(window[1])),
         periods=periods,
@@ -249,7 +250,7 @@ def extract_harmonic(
         samples_per_period=samples_per_period,
         harmonics=tuple((k, *_polar(coefficients[2 * k - 1], coefficients[2 * k])) for k in range(2, harmonics + 1)),
     )
-    return HarmonicEstimate(**{**estimate.__dict__, "warnings": tuple(quality_warnings(estimate, thresholds))})
+    return replace(estimate, warnings=tuple(quality_warnings(estimate, thresholds)))
 
 
 def quality_warnings(estimate: HarmonicEstimate, thresholds: Thresholds) -> list[str]:
