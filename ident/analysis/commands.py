@@ -24,6 +24,7 @@ from ident.data.schema import COLUMNS
 from ident.errors import DataError
 from ident.fit.optimize import FitOptions, fit_rational
 from ident.fit.structure import FREE, Structure
+from ident.metrics import relative_error
 from ident.models.document import (
     FitInfo,
     ModelDocument,
@@ -91,9 +92,7 @@ def resultant_analysis(
             "delay_s": fit.model.delay_s,
             "num_order": structure.num_order,
             "den_order": structure.den_order,
-            "rel_err_over_band": float(
-                np.linalg.norm(fitted - resultant.response) / np.linalg.norm(resultant.response)
-            ),
+            "rel_err_over_band": relative_error(resultant.response, fitted),
             "stable": fit.model.is_stable(),
         },
     }

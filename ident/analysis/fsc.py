@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from ident.errors import FitError, ModelSpecError
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import FREE, NONE, Structure
+from ident.metrics import relative_error
 
 TIE = 0.01
 
@@ -83,7 +84,7 @@ def fit_fsc(
                     result = fit_rational(w, g, structure, FitOptions(uncertainty=False))
                 except FitError:
                     continue
-                error = float(np.linalg.norm(result.model.freqresp(w) - g) / np.linalg.norm(g))
+                error = relative_error(g, result.model.freqresp(w))
                 tried.append((structure, error, result))
     if not tried:
         raise ModelSpecError(f"no structure of order ≤ {max_order} can be fitted to {w.size} points")

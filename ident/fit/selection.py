@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike
 from ident.errors import FitError, ModelSpecError
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import Structure
+from ident.metrics import relative_error
 
 MAX_DEN_ORDER = 4
 MAX_EXCESS_NUM_ORDER = 2
@@ -130,7 +131,7 @@ def select_structure(
             continue
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
-        rel_err = float(np.linalg.norm(result.model.freqresp(w) - g) / np.linalg.norm(g))
+        rel_err = relative_error(g, result.model.freqresp(w))
         cv = _cross_validation(w, g, row_weights, result, options)
         fits.append(result)
         scores.append(CandidateScore(structure, k, rel_err, aicc, bic, *(cv or (None, None))))
