@@ -77,12 +77,14 @@ def bode(
             return phase
         return _near(phase, np.interp(np.log(omega), np.log(grid), reference_phase))
 
+    def draw(omega: np.ndarray, g: np.ndarray, label: str | None = None, **style: object) -> None:
+        """One series on both axes: |G| in dB (with the label, for the legend) and its phase."""
+        ax_mag.semilogx(omega, 20 * np.log10(np.abs(g)), label=label, **style)
+        ax_phase.semilogx(omega, phase_of(omega, g), **style)
+
     for model, style in ((paper, PAPER), (ours, OURS)):
-        if model is None:
-            continue
-        g = model.freqresp(grid)
-        ax_mag.semilogx(grid, 20 * np.log10(np.abs(g)), **style)
-        ax_phase.semilogx(grid, phase_of(grid, g), **style)
+        if model is not None:
+            draw(grid, model.freqresp(grid), **style)
     band = ours.fit.confidence_band if ours is not None and ours.fit is not None else None
     if band is not None:
         w = np.array(band.omega_rad_s)
@@ -96,13 +98,10 @@ def bode(
         w, g = group["omega_rad_s"].to_numpy(float), complex_response(group)
         marker = MARKERS[k % len(MARKERS)]
         style = {"marker": marker, "linestyle": "none", "markersize": 6, "markerfacecolor": "none", "color": "0.25"}
-        ax_mag.semilogx(w, 20 * np.log10(np.abs(g)), label=f"CFD A = {amplitude:g}°", **style)
-        ax_phase.semilogx(w, phase_of(w, g), **style)
+        draw(w, g, label=f"CFD A = {amplitude:g}°", **style)
     means = frequency_means(rows)
-    w, g = means["omega_rad_s"].to_numpy(float), means["G"].to_numpy(complex)
     mean_style = {"marker": "x", "linestyle": "none", "markersize": 8, "color": "black"}
-    ax_mag.semilogx(w, 20 * np.log10(np.abs(g)), label="complex mean", **mean_style)
-    ax_phase.semilogx(w, phase_of(w, g), **mean_style)
+    draw(means["omega_rad_s"].to_numpy(float), means["G"].to_numpy(complex), label="complex mean", **mean_style)
     _limit_to_curves(ax_mag, margin=5.0)
     _limit_to_curves(ax_phase, margin=30.0)
     unit = str(rows["output_unit"].iloc[0]).replace("*", "·")
