@@ -25,6 +25,12 @@ Cases:
 
 Accuracy is ‖Ĝ − G‖/‖G‖ against the fitted samples (the per-frequency means on paper data);
 time is the median wall time of repeated fits. ``--quick`` drops the two largest N.
+
+The column *lmfit floor* is what lmfit alone costs at the case's size: ``lmfit.minimize``
+(MINPACK, analytic Jacobian) on a linear least-squares problem with the fit's number of real
+parameters and rows, started at its solution. The default fit runs lmfit once for its
+covariance, so it cannot take less than this; where the floor exceeds scikit-rf's whole fit, no
+default fit can be faster than scikit-rf.
 """
 
 from __future__ import annotations
@@ -81,14 +87,38 @@ def _skrf_fit(omega: np.ndarray, response: np.ndarray, num_order: int, n_poles: 
     return fitter.get_model_response(0, 0, omega / (2 * np.pi))
 
 
+def _lmfit_floor(rows: int, n_parameters: int, repeats: int) -> float:
+    """Median seconds of lmfit on a linear problem (``rows`` real residuals) started at its solution."""
+    import lmfit
+
+    matrix = np.random.default_rng(0).standard_normal((rows, n_parameters))
+    target = matrix.sum(axis=1)
+    names = [f"p{k}" for k in range(n_parameters)]
+
+    def values(params: lmfit.Parameters) -> np.ndarray:
+        return np.array([params[name].value for name in names])
+
+    def run() -> None:
+        params = lmfit.Parameters()
+        for name in names:
+            params.add(name, value=1.0)
+        lmfit.minimize(lambda p: matrix @ values(p) - target, params, method="leastsq", Dfun=lambda p: matrix)
+
+    return _median_time(run, repeats)[0]
+
+
 Result = tuple[float, float]  # (median seconds, relative error)
 
 
-def _row(case: str, n: int, order: str, ident: Result, alone: Result | None, skrf: Result | None) -> str:
-    cells = [case, str(n), order]
+def _row(
+    case: str, n: int, structure: Structure, ident: Result, alone: Result | None, skrf: Result | None, repeats: int
+) -> str:
+    delay = "+τ" if structure.delay_is_free else ""
+    cells = [case, str(n), f"{structure.num_order}/{structure.den_order}{delay}"]
     results = (ident, alone, skrf)
     cells += ["n/a" if r is None else f"{r[1]:.2e}" for r in results]
     cells += ["n/a" if r is None else f"{1e3 * r[0]:.1f}" for r in results]
+    cells.append(f"{1e3 * _lmfit_floor(2 * n, structure.n_real_parameters, repeats):.1f}")
     cells += ["n/a" if r is None or skrf is None else f"{r[0] / skrf[0]:.2f}" for r in (ident, alone)]
     return "| " + " | ".join(cells) + " |"
 
@@ -126,8 +156,7 @@ def paper_channels(repeats: int) -> tuple[list[str], list[float]]:
         skrf = None
         if preset.num_order <= preset.den_order + 1:
             skrf = _skrf(w_means, g_means, preset.num_order, preset.den_order, repeats)
-        order = f"{preset.num_order}/{preset.den_order}+τ"
-        rows_out.append(_row(f"paper {tank} {channel}", len(rows), order, ident, alone, skrf))
+        rows_out.append(_row(f"paper {tank} {channel}", len(rows), structure, ident, alone, skrf, repeats))
     return rows_out, times
 
 
@@ -137,7 +166,7 @@ def gustavsen_case(repeats: int) -> list[str]:
     structure = Structure(19, 18, "none")
     ident = _fit(omega, g, structure, FitOptions(method="vf"), repeats)
     alone = _fit(omega, g, structure, VF_ALONE, repeats)
-    return [_row("Gustavsen ex2", 100, "19/18", ident, alone, _skrf(omega, g, 19, 18, repeats))]
+    return [_row("Gustavsen ex2", 100, structure, ident, alone, _skrf(omega, g, 19, 18, repeats), repeats)]
 
 
 def _synthetic_system(order: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -175,7 +204,7 @@ def synthetic(sizes: list[int], orders: list[int], repeats: int) -> tuple[list[s
             times[order][n_points] = ident[0]
             alone = _fit(omega, g, structure, VF_ALONE, reps)
             skrf = _skrf(omega, g, order, order, reps)
-            rows_out.append(_row("synthetic", n_points, f"{order}/{order}", ident, alone, skrf))
+            rows_out.append(_row("synthetic", n_points, structure, ident, alone, skrf, reps))
     return rows_out, times
 
 
@@ -205,7 +234,8 @@ def main() -> None:
         f"scikit-rf {skrf.__version__}"
     )
     columns = ["case", "N", "num/den", "ident rel. error", "VF alone rel. error", "scikit-rf rel. error"]
-    columns += ["ident ms", "VF alone ms", "scikit-rf ms", "ident / scikit-rf", "VF alone / scikit-rf"]
+    columns += ["ident ms", "VF alone ms", "scikit-rf ms", "lmfit floor ms", "ident / scikit-rf"]
+    columns += ["VF alone / scikit-rf"]
     print("| " + " | ".join(columns) + " |")
     print("|" + "---|" * len(columns))
     sizes = [10, 100, 1000] if args.quick else [10, 100, 1000, 10_000, 100_000]

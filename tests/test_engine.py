@@ -166,6 +166,22 @@ def test_unstable_poles_are_reflected_by_default_and_kept_when_allowed() -> None
     np.testing.assert_allclose(np.sort_complex(free.model.poles()), np.sort_complex(unstable.poles()), rtol=1e-8)
 
 
+def test_a_start_that_fits_to_round_off_skips_the_global_search() -> None:
+    """Sparse data get random starts and screening searches, unless a linear start is already
+    exact: then no fit can be better by more than its error, and it is the only start."""
+    true = TransferFunction([300.0, 2000.0], [1.0, 0.3, 9.0])
+    omega = np.geomspace(0.6, 6.0, 10)
+    structure = Structure(1, 2, "none")
+    exact = fit_rational(omega, true.freqresp(omega), structure)
+    assert exact.starts == 1
+    np.testing.assert_allclose(exact.model.freqresp(omega), true.freqresp(omega), rtol=1e-12)
+    assert all(p.stderr is not None for p in exact.parameters)
+    rng = np.random.default_rng(3)
+    noisy = true.freqresp(omega) * (1 + 1e-3 * rng.standard_normal(omega.size))
+    searched = fit_rational(omega, noisy, structure)
+    assert searched.starts == 1 + FitOptions().random_starts
+
+
 RECOVERY = {
     "resonance-with-delay": (TransferFunction([300.0, 2000.0], [1.0, 0.3, 9.0], 0.4), 1, 2),
     "third-order-real-pole-delay": (TransferFunction([50.0, 400.0, 900.0], [1.0, 2.6, 7.0, 6.5], 0.25), 2, 3),

@@ -19,11 +19,14 @@ Stages
    Above order 6, with a method other than vector fitting, the vector-fitting start is added.
    Each start is scored by its output error with the numerator solved exactly by least squares
    for its poles and τ (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).
+   A start that already fits the data to a relative error of :data:`EXACT_START_ERROR` is
+   kept alone: no fit has a negative cost, so no other start can improve on it by more.
 2. *Local searches* (the refinement): short Levenberg–Marquardt searches from the best few
    starts pick the basin, and the best of them is converged (a single start is converged
-   directly). Every parameter (numerator, denominator, τ) moves, with an analytic Jacobian.
-3. *lmfit* polishes that optimum and supplies the covariance behind the standard errors, the
-   correlations and the confidence band.
+   directly; an exact one is left to stage 3). Every parameter (numerator, denominator, τ)
+   moves, with an analytic Jacobian.
+3. *lmfit* (its MINPACK Levenberg–Marquardt, with the same Jacobian) polishes that optimum and
+   supplies the covariance behind the standard errors, the correlations and the confidence band.
 
 With ``refine=False`` the result is the best start: the method's poles (reflected into the
 left half-plane unless unstable poles are allowed) with its least-squares numerator.
@@ -69,6 +72,9 @@ LOG_BOUND = float(np.log(1e8))
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
+#: A start whose weighted relative error is below this fits the data to round-off: the global
+#: optimum (its cost is ≥ 0) can improve on it by no more, so the global search is skipped.
+EXACT_START_ERROR = 1e-8
 #: Relative step (xtol) at which the converging search stops. MINPACK's 1e-8 stops a noise-free
 #: 18-pole fit at a relative error of 1e-13 instead of 2e-14; ftol and gtol keep their 1e-8, which
 #: end the search in the flat valleys of a confounded delay.
@@ -285,6 +291,10 @@ class _Problem:
         delay = self._delay(tau, omega)
         return h if delay is None else h * delay
 
+    def is_exact(self, cost: float) -> bool:
+        """Whether a cost ½‖w r‖² is within :data:`EXACT_START_ERROR` (relative) of the data."""
+        return cost <= 0.5 * EXACT_START_ERROR**2 * float(np.sum(np.abs(self.weights * self.target) ** 2))
+
     def residual(self, x: NDArray) -> NDArray:
         r = self.weights * (self.response(x, self.s, self.omega) - self.target)
         return np.concatenate([r.real, r.imag])
@@ -455,6 +465,9 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
         for den_params in candidates or [np.zeros(0)]:
             num, cost = problem.projected(den_params, tau)
             scored.append((cost, problem.pack(num, den_params, tau)))
+    scored.sort(key=lambda item: item[0])
+    if problem.is_exact(scored[0][0]):
+        return scored[:1]  # no fit has a negative cost: none can beat this start by more than its error
     sparse = np.unique(problem.omega).size <= SPARSE_MAX_FREQUENCIES
     if options.refine and sparse and 0 < problem.n <= RANDOM_START_MAX_ORDER:
         rng = np.random.default_rng(options.seed)
@@ -512,29 +525,35 @@ def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -
 
 
 def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
+    """lmfit's Levenberg–Marquardt (MINPACK) from the converged search, for its covariance.
+
+    The parameters are given to lmfit without bounds: a bound makes lmfit search a sine-transformed
+    parameter whose derivative is zero at the bound, so a delay at 0 would get no standard error.
+    A polish that leaves the delay's range, or makes the fit worse, is not taken.
+    """
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
     names += ["tau"] if problem.structure.delay_is_free else []
-    lower, upper = problem.bounds()
+    if not names:
+        return x, None, True, 1, "no free parameters"
     params = lmfit.Parameters()
-    for name, value, lo, hi in zip(names, x, lower, upper, strict=True):
-        params.add(name, value=float(np.clip(value, lo, hi)), min=lo, max=hi)
+    for name, value in zip(names, x, strict=True):
+        params.add(name, value=float(value))
 
     def values(p: lmfit.Parameters) -> NDArray:
         return np.array([p[name].value for name in names])
 
-    if not names:
-        return x, None, True, 1, "no free parameters"
-    with np.errstate(invalid="ignore"):  # lmfit takes sqrt of a singular covariance's negative diagonal
-        result = lmfit.minimize(
-            lambda p: problem.residual(values(p)),
-            params,
-            method="least_squares",
-            jac=lambda p: problem.jacobian(values(p)),
-            max_nfev=20 * (len(names) + 1),
-        )
-    polished = np.array([result.params[name].value for name in names])
-    if np.sum(problem.residual(polished) ** 2) > np.sum(problem.residual(x) ** 2):
-        polished = x  # the polish never makes the fit worse than the search found
+    result = lmfit.minimize(
+        lambda p: problem.residual(values(p)),
+        params,
+        method="leastsq",
+        Dfun=lambda p: problem.jacobian(values(p)),
+        max_nfev=20 * (len(names) + 1),
+    )
+    polished = values(result.params)
+    lower, upper = problem.bounds()
+    inside = bool(np.all(polished >= lower) and np.all(polished <= upper))
+    if not inside or np.sum(problem.residual(polished) ** 2) > np.sum(problem.residual(x) ** 2):
+        polished = x
     covariance = getattr(result, "covar", None)
     return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
 
@@ -726,14 +745,15 @@ def fit_rational(
     covariance, success, message = None, True, "best linear start, not refined"
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
-        # (a single start has no basin to pick)
-        for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
-            candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
+        # (a single start has no basin to pick; an exact one is converged by lmfit's polish)
+        if not (options.uncertainty and problem.is_exact(cost)):
+            for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
+                candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
+                nfev += used
+                if candidate_cost < cost:
+                    x, cost = candidate, candidate_cost
+            x, cost, used = _local_search(problem, x)
             nfev += used
-            if candidate_cost < cost:
-                x, cost = candidate, candidate_cost
-        x, cost, used = _local_search(problem, x)
-        nfev += used
         message = "converged local search, no covariance asked for"
         if options.uncertainty:
             x, covariance, success, used, message = _lmfit_polish(problem, x)
