@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,7 +81,10 @@ def harmonic_row(
 ) -> tuple[dict[str, object], HarmonicEstimate, History]:
     """The harmonic row of one run, its estimate (with quality warnings) and the history read."""
     files = [Path(p) for p in paths]
-    history = read_history(list(files), file_format, column, time_column)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        label = pool.submit(_source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
+        history = read_history(list(files), file_format, column, time_column)
+        source_table = label.result()
     estimate = extract_harmonic(
         history.time, history.value, motion.omega_rad_s, motion.time_origin_s, transient_s, harmonics, thresholds
     )
@@ -97,7 +101,7 @@ def harmonic_row(
         "output_amplitude": float(estimate.amplitude),
         "output_phase_deg": float(wrap_degrees(estimate.phase_deg - motion_phase)),
         "output_unit": output_unit,
-        "source_table": _source_label(files),
+        "source_table": source_table,
     }
     return row, estimate, history
 
