@@ -27,10 +27,10 @@ Accuracy is ‖Ĝ − G‖/‖G‖ against the fitted samples (the per-frequency
 time is the median wall time of repeated fits. ``--quick`` drops the two largest N.
 
 The column *lmfit floor* is what lmfit alone costs at the case's size: ``lmfit.minimize``
-(MINPACK, analytic Jacobian) on a linear least-squares problem with the fit's number of real
-parameters and rows, started at its solution. The default fit runs lmfit once for its
-covariance, so it cannot take less than this; where the floor exceeds scikit-rf's whole fit, no
-default fit can be faster than scikit-rf.
+(``least_squares`` with an analytic Jacobian, as in the polish) on a linear least-squares
+problem with the fit's number of real parameters and rows, started at its solution. The default
+fit runs lmfit once for its covariance, so it cannot take less than this; where the floor
+exceeds scikit-rf's whole fit, no default fit can be faster than scikit-rf.
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def _lmfit_floor(rows: int, n_parameters: int, repeats: int) -> float:
         params = lmfit.Parameters()
         for name in names:
             params.add(name, value=1.0)
-        lmfit.minimize(lambda p: matrix @ values(p) - target, params, method="leastsq", Dfun=lambda p: matrix)
+        lmfit.minimize(lambda p: matrix @ values(p) - target, params, method="least_squares", jac=lambda p: matrix)
 
     return _median_time(run, repeats)[0]
 
@@ -164,7 +164,7 @@ def gustavsen_case(repeats: int) -> list[str]:
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     g = gustavsen_ex2(omega)
     structure = Structure(19, 18, "none")
-    ident = _fit(omega, g, structure, FitOptions(method="vf"), repeats)
+    ident = _fit(omega, g, structure, FitOptions(), repeats)
     alone = _fit(omega, g, structure, VF_ALONE, repeats)
     return [_row("Gustavsen ex2", 100, structure, ident, alone, _skrf(omega, g, 19, 18, repeats), repeats)]
 
@@ -200,7 +200,7 @@ def synthetic(sizes: list[int], orders: list[int], repeats: int) -> tuple[list[s
                 )
             structure = Structure(order, order, "none")
             reps = repeats if n_points <= 1000 else 1
-            ident = _fit(omega, g, structure, FitOptions(method="vf"), reps)
+            ident = _fit(omega, g, structure, FitOptions(), reps)
             times[order][n_points] = ident[0]
             alone = _fit(omega, g, structure, VF_ALONE, reps)
             skrf = _skrf(omega, g, order, order, reps)

@@ -103,7 +103,7 @@ def fit(
     delay: Annotated[
         str | None, typer.Option(help="'auto' (fit τ ≥ 0), 'none', or seconds; default: the preset's.")
     ] = None,
-    method: Annotated[str, typer.Option(help="Linear start: levy, sk or vf.")] = "sk",
+    method: Annotated[str, typer.Option(help="Linear start: levy, sk or vf.")] = "vf",
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Keep the linear start; no lmfit refinement.")] = False,
     weighting: Annotated[
         str, typer.Option(help="unweighted, relative, inverse-variance or user (with --weights).")

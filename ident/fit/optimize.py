@@ -25,8 +25,8 @@ Stages
    starts pick the basin, and the best of them is converged (a single start is converged
    directly; an exact one is left to stage 3). Every parameter (numerator, denominator, τ)
    moves, with an analytic Jacobian.
-3. *lmfit* (its MINPACK Levenberg–Marquardt, with the same Jacobian) polishes that optimum and
-   supplies the covariance behind the standard errors, the correlations and the confidence band.
+3. *lmfit* (scipy's trust-region least squares, with the same Jacobian) polishes that optimum
+   and supplies the covariance behind the standard errors, the correlations and the confidence band.
 
 With ``refine=False`` the result is the best start: the method's poles (reflected into the
 left half-plane unless unstable poles are allowed) with its least-squares numerator.
@@ -96,7 +96,7 @@ CONFOUNDED_DELAY_R2 = 0.99
 class FitOptions:
     """How to fit; every field is recorded in the model's JSON."""
 
-    method: Method = "sk"
+    method: Method = "vf"
     refine: bool = True
     allow_unstable: bool = False
     random_starts: int = 8
@@ -525,30 +525,35 @@ def _local_search(problem: _Problem, x0: NDArray, max_nfev: int | None = None) -
 
 
 def _lmfit_polish(problem: _Problem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
-    """lmfit's Levenberg–Marquardt (MINPACK) from the converged search, for its covariance.
+    """lmfit's trust-region least squares from the converged search, for its covariance.
 
-    The parameters are given to lmfit without bounds: a bound makes lmfit search a sine-transformed
-    parameter whose derivative is zero at the bound, so a delay at 0 would get no standard error.
-    A polish that leaves the delay's range, or makes the fit worse, is not taken.
+    Only the delay is bounded (to its search range, which lmfit hands to scipy as it is; a delay
+    at 0 keeps its standard error). Without a delay scipy runs its unbounded trust-region solver,
+    about 1.5× faster than the bounded one here, and unlike MINPACK through lmfit it gives a
+    covariance at every exit. A polish that takes a denominator parameter out of its range, or
+    makes the fit worse, is not taken.
     """
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
-    names += ["tau"] if problem.structure.delay_is_free else []
-    if not names:
+    if not names and not problem.structure.delay_is_free:
         return x, None, True, 1, "no free parameters"
     params = lmfit.Parameters()
-    for name, value in zip(names, x, strict=True):
+    for name, value in zip(names, x[: len(names)], strict=True):
         params.add(name, value=float(value))
+    if problem.structure.delay_is_free:
+        names.append("tau")
+        params.add("tau", value=float(np.clip(x[-1], 0.0, problem.max_delay_s)), min=0.0, max=problem.max_delay_s)
 
     def values(p: lmfit.Parameters) -> NDArray:
         return np.array([p[name].value for name in names])
 
-    result = lmfit.minimize(
-        lambda p: problem.residual(values(p)),
-        params,
-        method="leastsq",
-        Dfun=lambda p: problem.jacobian(values(p)),
-        max_nfev=20 * (len(names) + 1),
-    )
+    with np.errstate(invalid="ignore"):  # lmfit takes sqrt of a singular covariance's negative diagonal
+        result = lmfit.minimize(
+            lambda p: problem.residual(values(p)),
+            params,
+            method="least_squares",
+            jac=lambda p: problem.jacobian(values(p)),
+            max_nfev=20 * (len(names) + 1),
+        )
     polished = values(result.params)
     lower, upper = problem.bounds()
     inside = bool(np.all(polished >= lower) and np.all(polished <= upper))
@@ -663,9 +668,12 @@ def _delay_warnings(problem: _Problem, covariance: NDArray | None, tau: float) -
         precision = np.linalg.inv(covariance)
     except np.linalg.LinAlgError:
         return ["the delay is not identifiable: the covariance is singular"]
-    r_squared = 1.0 - 1.0 / (covariance[index, index] * precision[index, index])
+    with np.errstate(divide="ignore", invalid="ignore"):  # a degenerate covariance gives 0 or inf here
+        r_squared = 1.0 - 1.0 / (covariance[index, index] * precision[index, index])
     messages = []
-    if r_squared > CONFOUNDED_DELAY_R2:
+    if not np.isfinite(r_squared) or r_squared > 1.0:
+        messages.append("the delay is not identifiable: its covariance is degenerate")
+    elif r_squared > CONFOUNDED_DELAY_R2:
         messages.append(
             f"the delay ({tau:.3g} s) and the phase of the rational part cannot be told apart on these data: "
             f"τ is {100 * r_squared:.2f} % explained by the other parameters (multiple correlation R² > "
