@@ -213,6 +213,7 @@ def test_known_systems_are_recovered_from_the_command_line(name: str, tmp_path: 
     assert abs(model.delay_s - true.delay_s) < 0.05
     delay = next(p for p in document["fit"]["parameters"] if p["name"] == "delay_s")
     assert delay["stderr"] is not None and delay["stderr"] > 0
+    assert delay["value"] == document["delay_s"]
     assert document["fit"]["delay_search"]["range_s"] == [0.0, pytest.approx(2 * np.pi / 6.0)]
 
 

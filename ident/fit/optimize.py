@@ -770,9 +770,9 @@ def fit_rational(
     order = problem.section_order(x)
     x = x[order]
     covariance = None if covariance is None else covariance[np.ix_(order, order)]
+    if structure.delay_is_free and x[-1] < 1e-5 * problem.max_delay_s:
+        x[-1] = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     num, den, tau = problem.physical(x)
-    if tau < 1e-5 * problem.max_delay_s:
-        tau = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
     model = TransferFunction(num, den, tau, problem.parallel_form(x))
