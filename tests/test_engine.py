@@ -182,6 +182,26 @@ def test_a_start_that_fits_to_round_off_skips_the_global_search() -> None:
     assert searched.starts == 1 + FitOptions().random_starts
 
 
+@pytest.mark.parametrize(("order", "n_points"), [(6, 10), (6, 100), (10, 100), (18, 100), (10, 1000)])
+def test_the_refined_fit_is_more_accurate_than_vector_fitting_alone(order: int, n_points: int) -> None:
+    """Noise-free data: vector fitting alone ends at a few 1e-15, the default fit (which refines
+    it) at the round-off of the data, below 1e-15, several times closer."""
+    natural = np.geomspace(1.0, 100.0, order // 2)
+    poles = natural * (-0.1 + 1j * np.sqrt(0.99))
+    omega = np.geomspace(0.3, 300.0, n_points)
+    s = 1j * omega
+    g = 0.5 + sum(
+        w * (0.5 + 0.3j) / (s - p) + w * (0.5 - 0.3j) / (s - np.conj(p)) for w, p in zip(natural, poles, strict=True)
+    )
+    structure = Structure(order, order, "none")
+    default = fit_rational(omega, g, structure).model.freqresp(omega)
+    alone = fit_rational(omega, g, structure, FitOptions(method="vf", refine=False)).model.freqresp(omega)
+    error_default = np.linalg.norm(default - g) / np.linalg.norm(g)
+    error_alone = np.linalg.norm(alone - g) / np.linalg.norm(g)
+    assert error_default < 1e-15
+    assert error_default < 0.5 * error_alone
+
+
 RECOVERY = {
     "resonance-with-delay": (TransferFunction([300.0, 2000.0], [1.0, 0.3, 9.0], 0.4), 1, 2),
     "third-order-real-pole-delay": (TransferFunction([50.0, 400.0, 900.0], [1.0, 2.6, 7.0, 6.5], 0.25), 2, 3),

@@ -23,8 +23,7 @@ Stages
    kept alone: no fit has a negative cost, so no other start can improve on it by more.
 2. *Local searches* (the refinement): short Levenberg–Marquardt searches from the best few
    starts pick the basin, and the best of them is converged (a single start is converged
-   directly; an exact one is left to stage 3). Every parameter (numerator, denominator, τ)
-   moves, with an analytic Jacobian.
+   directly). Every parameter (numerator, denominator, τ) moves, with an analytic Jacobian.
 3. *lmfit* (scipy's trust-region least squares, with the same Jacobian) polishes that optimum
    and supplies the covariance behind the standard errors, the correlations and the confidence band.
 
@@ -753,15 +752,14 @@ def fit_rational(
     covariance, success, message = None, True, "best linear start, not refined"
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
-        # (a single start has no basin to pick; an exact one is converged by lmfit's polish)
-        if not (options.uncertainty and problem.is_exact(cost)):
-            for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
-                candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
-                nfev += used
-                if candidate_cost < cost:
-                    x, cost = candidate, candidate_cost
-            x, cost, used = _local_search(problem, x)
+        # (a single start has no basin to pick)
+        for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
+            candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
             nfev += used
+            if candidate_cost < cost:
+                x, cost = candidate, candidate_cost
+        x, cost, used = _local_search(problem, x)
+        nfev += used
         message = "converged local search, no covariance asked for"
         if options.uncertainty:
             x, covariance, success, used, message = _lmfit_polish(problem, x)
