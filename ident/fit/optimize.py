@@ -71,6 +71,13 @@ LOG_BOUND = float(np.log(1e8))
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
+#: Vector-fitting iterations: alone (or at high order), and as one start among the random ones of
+#: the global search. On the paper's sparse, noisy channels the poles wander on through all 20
+#: iterations without settling, and the global search does not need them settled; noise-free
+#: data converge in 2–6 (Gustavsen's ex2: 6). Without random starts (above order 6) the basin is
+#: the start's own: ex2 with 1 % noise needs more than 8 iterations to reach the right one.
+VF_ITERATIONS = 20
+VF_START_ITERATIONS = 8
 #: A start whose weighted relative error is below this fits the data to round-off: the global
 #: optimum (its cost is ≥ 0) can improve on it by no more, so the global search is skipped.
 EXACT_START_ERROR = 1e-8
@@ -420,11 +427,13 @@ def _delay_grid(problem: _Problem) -> NDArray:
     return np.linspace(0.0, problem.max_delay_s, max(2, int(np.ceil(problem.max_delay_s / step)) + 1))
 
 
-def _method_poles(problem: _Problem, method: str, undelayed: NDArray, weights: NDArray) -> NDArray:
+def _method_poles(problem: _Problem, method: str, undelayed: NDArray, weights: NDArray, searched: bool) -> NDArray:
     """Scaled poles from a linear method applied to :math:`G e^{j\\omega\\tau}`.
 
     Vector fitting gives the poles themselves; Levy and SK give a denominator, whose roots are
-    taken. Unless unstable poles are allowed they are reflected into the left half-plane.
+    taken. Unless unstable poles are allowed they are reflected into the left half-plane. A start
+    for the global search (``searched``) gets at most :data:`VF_START_ITERATIONS` vector-fitting
+    iterations.
     """
     w = problem.omega / problem.omega_scale
     m, n = problem.structure.num_order, problem.n
@@ -433,7 +442,8 @@ def _method_poles(problem: _Problem, method: str, undelayed: NDArray, weights: N
     elif method == "sk":
         poles = np.roots(sanathanan_koerner(w, undelayed, m, n, weights=weights)[1])
     else:
-        poles, _ = vector_fitting(w, undelayed, n, m - n, weights, stable=not problem.allow_unstable)
+        iterations = VF_START_ITERATIONS if searched else VF_ITERATIONS
+        poles, _ = vector_fitting(w, undelayed, n, m - n, weights, iterations, stable=not problem.allow_unstable)
     return poles if problem.allow_unstable else reflect_unstable(poles, START_MIN_DAMPING)
 
 
@@ -454,11 +464,13 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
     methods = [options.method]
     if options.refine and problem.n > RANDOM_START_MAX_ORDER and options.method != "vf":
         methods.append("vf")  # no random starts up there; SK alone can land in a worse basin
+    sparse = np.unique(problem.omega).size <= SPARSE_MAX_FREQUENCIES
+    searched = options.refine and options.random_starts > 0 and sparse and 0 < problem.n <= RANDOM_START_MAX_ORDER
     scored = []
     for tau in delays:
         undelayed = problem.target * np.exp(1j * problem.omega * tau)
         candidates = [
-            problem.den_params_from_poles(_method_poles(problem, method, undelayed, problem.weights))
+            problem.den_params_from_poles(_method_poles(problem, method, undelayed, problem.weights, searched))
             for method in (methods if problem.n else [])
         ]
         for den_params in candidates or [np.zeros(0)]:
@@ -467,8 +479,7 @@ def _starts(problem: _Problem, options: FitOptions, delays: NDArray) -> list[tup
     scored.sort(key=lambda item: item[0])
     if problem.is_exact(scored[0][0]):
         return scored[:1]  # no fit has a negative cost: none can beat this start by more than its error
-    sparse = np.unique(problem.omega).size <= SPARSE_MAX_FREQUENCIES
-    if options.refine and sparse and 0 < problem.n <= RANDOM_START_MAX_ORDER:
+    if searched:
         rng = np.random.default_rng(options.seed)
         for _ in range(options.random_starts):
             den_params = _random_den_params(problem, rng)
