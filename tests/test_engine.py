@@ -269,6 +269,21 @@ def test_confounded_delay_is_warned_about(shipped_source: DataSource) -> None:
     assert abs(clear.model.delay_s - 0.5) < 0.02
 
 
+def test_poles_the_data_cannot_place_are_warned_about(shipped_source: DataSource) -> None:
+    """Kerosene Msy as 2/3 with a free delay: the real pole runs off to −534 rad/s (170× above
+    the data) and trades with τ; the paper's own poles (1.6–2.9 rad/s) are inside the band."""
+    rows = shipped_source.rows("kerosene", "Msy")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    free = fit_rational(omega, g, Structure(2, 3, "auto"))
+    [message] = [w for w in free.warnings if "the data cannot place it" in w]
+    assert "× above the highest data frequency (1.05–3.14 rad/s)" in message
+    paper = fit_rational(omega, g, table2_preset()["kerosene", "Msy"])
+    assert not any("the data cannot place it" in w for w in paper.warnings)
+    slow = TransferFunction([10.0], [1.0, 0.05])  # a pole at 0.05 rad/s under data from 1 rad/s
+    sim = fit_rational(np.geomspace(1.0, 10.0, 8), slow.freqresp(np.geomspace(1.0, 10.0, 8)), Structure(0, 1, "none"))
+    assert any("20× below the lowest" in w for w in sim.warnings)
+
+
 def test_weighting_schemes(shipped_source: DataSource, tmp_path: Path) -> None:
     rows = shipped_source.rows("lox", "Fsz")
     omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)

@@ -61,7 +61,7 @@ from ident.fit.stable import (
 )
 from ident.fit.structure import Structure
 from ident.fit.vector_fitting import vector_fitting
-from ident.models.transfer_function import ParallelForm, TransferFunction, expand_parallel
+from ident.models.transfer_function import ParallelForm, TransferFunction, expand_parallel, natural_frequencies
 
 Method = Literal["levy", "sk", "vf"]
 METHODS: tuple[str, ...] = ("levy", "sk", "vf")
@@ -93,6 +93,9 @@ CONVERGED_TOLERANCE = 1e-12
 PARALLEL_MIN_ORDER = 6
 #: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
 START_MIN_DAMPING = 1e-3
+#: A pole whose natural frequency is this many times above the highest data frequency (or below
+#: the lowest) is reported as not located by the data: a decade out, its phase is ≤ 0.1 rad.
+OUT_OF_BAND = 10.0
 #: A delay whose multiple correlation with the rational parameters exceeds this is reported as
 #: not separable from the phase of the rational part.
 CONFOUNDED_DELAY_R2 = 0.99
@@ -699,6 +702,27 @@ def _delay_warnings(problem: _Problem, covariance: NDArray | None, tau: float) -
     return messages
 
 
+def _pole_warnings(omega: NDArray, model: TransferFunction) -> list[str]:
+    """Say which poles lie more than :data:`OUT_OF_BAND` times outside the data's frequencies.
+
+    Above the band such a pole only adds a small phase lag (≈ ω/|p|), which trades with the delay
+    and the gain; below it, the data see only its asymptote. Either way the data cannot place it.
+    """
+    low, high = float(omega.min()), float(omega.max())
+    messages = []
+    for pole, natural, _ in natural_frequencies(model.poles()):
+        if low / OUT_OF_BAND <= natural <= OUT_OF_BAND * high:
+            continue
+        above = natural > high
+        where = f"{natural / high:.3g}× above the highest" if above else f"{low / natural:.3g}× below the lowest"
+        name = f"{pole.real:.4g} ± {pole.imag:.4g}j" if pole.imag else f"{pole.real:.4g}"
+        messages.append(
+            f"the pole {name} (ωn {natural:.4g} rad/s) lies {where} data frequency ({low:.3g}–{high:.3g} rad/s): "
+            "the data cannot place it, and a structure with fewer poles may fit as well"
+        )
+    return messages
+
+
 def default_max_delay(omega: ArrayLike) -> float:
     """Upper end of the delay search: one full period of phase at the highest frequency, 2π/ω_max."""
     return float(2.0 * np.pi / np.max(omega))
@@ -801,5 +825,5 @@ def fit_rational(
         starts=len(starts),
         delay_grid_s=delays if structure.delay_is_free else None,
         cost=cost * problem.gain_scale**2,
-        warnings=tuple(_delay_warnings(problem, covariance, tau)),
+        warnings=tuple(_delay_warnings(problem, covariance, tau) + _pole_warnings(w, model)),
     )
