@@ -375,6 +375,21 @@ def test_order_selection_from_the_command_line(tmp_path: Path) -> None:
     assert "fewest parameters" in selection["rule"]
 
 
+def test_cross_validation_scores_do_not_depend_on_the_method(shipped_source: DataSource) -> None:
+    """Kerosene Fsx: the three methods reach the same full fits, and the folds are refitted from
+    those alone. When the folds could also start from the method's poles, the CV error of 4/3 + τ
+    was 0.188 with SK and 0.245 with vector fitting."""
+    rows = shipped_source.rows("kerosene", "Fsx")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    candidates = [Structure(2, 2, "auto"), Structure(4, 3, "auto")]
+    scores = {
+        method: [s.cv_rel_err for s in select_structure(omega, g, candidates, FitOptions(method=method))[1]]
+        for method in ("vf", "sk", "levy")
+    }
+    np.testing.assert_allclose(scores["sk"], scores["vf"], rtol=1e-6)
+    np.testing.assert_allclose(scores["levy"], scores["vf"], rtol=1e-6)
+
+
 def test_impossible_structures_are_refused() -> None:
     with pytest.raises(ModelSpecError, match="no structure can be chosen automatically from 1 frequencies"):
         candidate_structures(1, None, None, "none")

@@ -751,8 +751,10 @@ def fit_rational(
     weights
         Real weights :math:`w_i > 0` per sample, shape (N,); default 1.
     initial
-        A model of the same structure to start from as well (a warm start), e.g. a fit to
-        nearly the same data.
+        A model of the same structure to start from instead of the linear and random starts: a
+        local refit, e.g. of a fit to nearly the same data. Leave-one-frequency-out
+        cross-validation refits so, which keeps each fold in the full fit's basin and makes the
+        scores independent of the method.
 
     Raises
     ------
@@ -777,11 +779,11 @@ def fit_rational(
     max_delay = options.max_delay_s if options.max_delay_s is not None else default_max_delay(w)
     problem = _Problem(w, g, row_weights, structure, max_delay, options.allow_unstable)
     delays = _delay_grid(problem)
-    starts = _starts(problem, options, delays)
-    if initial is not None:
+    if initial is None:
+        starts = _starts(problem, options, delays)
+    else:
         x0 = problem.from_physical(initial)
-        starts.insert(0, (0.5 * float(np.sum(problem.residual(x0) ** 2)), x0))
-        starts.sort(key=lambda item: item[0])
+        starts = [(0.5 * float(np.sum(problem.residual(x0) ** 2)), x0)]
     nfev = len(starts)
     x, cost = starts[0][1], starts[0][0]
     covariance, success, message = None, True, "best linear start, not refined"

@@ -22,8 +22,11 @@ structure is eligible when its :math:`\\sum_j L_j` is within one standard error,
 parameters wins, and BIC breaks ties. With a handful of frequencies CV is noisy, and the rule
 keeps it from rewarding a structure that got one lucky fold.
 
-The LOFO refits start from the full-data fit of the same structure, so each costs one local
-search rather than a global one.
+The LOFO refits start from the full-data fit of the same structure, and from nothing else: each
+costs one local search rather than a global one, each fold stays in the full fit's basin, and
+the scores do not depend on the linear method (which only finds the full fit's optimum). Refits
+that may also start from the method's own poles land in other basins fold by fold: on kerosene
+Fsx that moved the CV error of 4/3 + τ from 0.188 (SK) to 0.245 (vector fitting).
 """
 
 from __future__ import annotations
@@ -97,7 +100,7 @@ def _cross_validation(
 ) -> tuple[float, float] | None:
     """CV error and its one-standard-error upper end, or None if a fold cannot be fitted."""
     losses = []
-    warm = replace(options, random_starts=0, local_searches=1, uncertainty=False)
+    warm = replace(options, uncertainty=False)
     for w in np.unique(omega):
         train = omega != w
         try:
