@@ -24,9 +24,9 @@ keeps it from rewarding a structure that got one lucky fold.
 
 The LOFO refits start from the full-data fit of the same structure, and from nothing else: each
 costs one local search rather than a global one, each fold stays in the full fit's basin, and
-the scores do not depend on the linear method (which only finds the full fit's optimum). Refits
-that may also start from the method's own poles land in other basins fold by fold: on kerosene
-Fsx that moved the CV error of 4/3 + τ from 0.188 (SK) to 0.245 (vector fitting).
+the linear method enters the scores only through the full fit. Refits that may also start from
+the method's own poles land in other basins fold by fold: on kerosene Fsx that moved the CV
+error of 4/3 + τ from 0.188 (SK) to 0.245 (vector fitting).
 """
 
 from __future__ import annotations
