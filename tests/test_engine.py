@@ -15,8 +15,10 @@ from ident.data import complex_response
 from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model, gustavsen_ex2_poles, simulate_harmonic
 from ident.errors import ModelSpecError
 from ident.fit import FitOptions, Structure, fit_rational
+from ident.fit.problem import FitProblem
 from ident.fit.selection import candidate_structures, select_structure
 from ident.fit.structure import table2_preset
+from ident.fit.uncertainty import reported_parameters
 from ident.fit.weighting import row_weights
 from ident.models import load_model
 from ident.models.transfer_function import ParallelForm, TransferFunction
@@ -49,13 +51,11 @@ def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) 
      (3, 3, 0.2, True)],
 )  # fmt: skip
 def test_the_analytic_jacobian_matches_finite_differences(num_order, den_order, delay, allow_unstable) -> None:
-    from ident.fit.optimize import _Problem
-
     omega = np.geomspace(0.3, 20.0, 40)
     rng = np.random.default_rng(num_order * 10 + den_order)
     g = rng.standard_normal(40) + 1j * rng.standard_normal(40)
     structure = Structure(num_order, den_order, delay)
-    problem = _Problem(omega, g, rng.uniform(0.5, 2.0, 40), structure, 1.0, allow_unstable)
+    problem = FitProblem(omega, g, rng.uniform(0.5, 2.0, 40), structure, 1.0, allow_unstable)
     assert problem.parallel == (den_order > 6)
     x = rng.uniform(-1.0, 1.0, structure.n_real_parameters)
     if structure.delay_is_free:
@@ -73,18 +73,16 @@ def test_the_analytic_jacobian_matches_finite_differences(num_order, den_order, 
     [(2, 3, False), (3, 4, True), (1, 5, False), (7, 8, False), (0, 0, False)],
 )
 def test_the_reported_parameters_jacobian_matches_finite_differences(num_order, den_order, allow_unstable) -> None:
-    from ident.fit.optimize import _Problem, _reported
-
     omega = np.geomspace(0.3, 20.0, 30)
-    problem = _Problem(omega, np.ones(30, complex), np.ones(30), Structure(num_order, den_order, "auto"), 1.0,
-                       allow_unstable)  # fmt: skip
+    structure = Structure(num_order, den_order, "auto")
+    problem = FitProblem(omega, np.ones(30, complex), np.ones(30), structure, 1.0, allow_unstable)
     x = np.random.default_rng(den_order).uniform(-1.0, 1.0, num_order + den_order + 2)
-    _, _, analytic = _reported(problem, x)
+    _, _, analytic = reported_parameters(problem, x)
     numeric = np.empty_like(analytic)
     for k in range(x.size):
         step = np.zeros(x.size)
         step[k] = 1e-6
-        numeric[:, k] = (_reported(problem, x + step)[1] - _reported(problem, x - step)[1]) / 2e-6
+        numeric[:, k] = (reported_parameters(problem, x + step)[1] - reported_parameters(problem, x - step)[1]) / 2e-6
     np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-8 * np.abs(numeric).max())
 
 

@@ -12,7 +12,7 @@ import typer
 from ident._files import sha256_of_file, write_text_atomic
 from ident.analysis.monte_carlo import model_set_document, sample_models
 from ident.cli.options import exit_on_error
-from ident.fit.optimize import band_grid
+from ident.fit.uncertainty import band_grid
 from ident.models.document import json_schema, load_model
 from ident.models.export import export_text
 

@@ -1,8 +1,9 @@
 """Fitting transfer functions to harmonic data."""
 
 from ident.fit.linear import levy, sanathanan_koerner
-from ident.fit.optimize import FitOptions, FitResult, FittedParameter, default_max_delay, fit_rational
+from ident.fit.optimize import FitOptions, FitResult, default_max_delay, fit_rational
 from ident.fit.structure import Structure, parse_delay, resolve_structure, table2_preset
+from ident.fit.uncertainty import FittedParameter
 
 __all__ = [
     "FitOptions",

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
 from ident.data.harmonic import complex_response, frequency_means
-from ident.fit.optimize import band_grid
+from ident.fit.uncertainty import band_grid
 from ident.models.document import ModelDocument
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X")
