@@ -24,6 +24,7 @@ from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model
 from ident.errors import DataError, ModelSpecError
 from ident.models import TransferFunction, load_model, save_model
 from ident.models.export import export_text, pade_error, state_space
+from ident.models.transfer_function import ParallelForm
 
 from .conftest import ROOT
 
@@ -94,6 +95,29 @@ def test_a_parallel_form_exports_as_a_block_diagonal_state_space() -> None:
     assert np.linalg.norm(modal.freqresp(omega) - exact) / np.linalg.norm(exact) < 1e-13
     companion = state_space(TransferFunction(model.num, model.den))  # from the coefficients alone
     assert np.linalg.norm(companion.freqresp(omega) - exact) / np.linalg.norm(exact) > 1e-12
+
+
+def test_a_proper_parallel_form_exports_to_control_and_matlab_as_its_state_space() -> None:
+    """Gustavsen's ex2 without its s term: python-control and MATLAB get the block-diagonal
+    realisation, exact to round-off, where a tf from num/den loses three digits more."""
+    omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
+    proper = TransferFunction.from_parallel(ParallelForm(gustavsen_ex2_model().parallel.sections, [0.2]))
+    exact = proper.freqresp(omega)
+
+    def error(response: np.ndarray) -> float:
+        return float(np.linalg.norm(response - exact) / np.linalg.norm(exact))
+
+    assert error(proper.to_control()(1j * omega)) < 1e-13
+    assert error(control.tf(proper.num.tolist(), proper.den.tolist())(1j * omega)) > 1e-12
+    namespace: dict = {}
+    exec(export_text(proper, "control", (omega.min(), omega.max())), namespace)
+    assert error(namespace["G"](1j * omega)) < 1e-13
+    delayed = TransferFunction(proper.num, proper.den, 0.5, proper.parallel)
+    matlab = export_text(delayed, "matlab", (omega.min(), omega.max()))
+    assert matlab.endswith("G = ss(A, B, C, D, 'InputDelay', 0.5);\n")
+    a_text = matlab.split("A = [")[1].split("];")[0]
+    a_matrix = np.array([[float(v) for v in row.split()] for row in a_text.split(";")])
+    np.testing.assert_array_equal(a_matrix, state_space(delayed).A)
 
 
 def test_export_and_schema_commands(tmp_path: Path) -> None:

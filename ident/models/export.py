@@ -14,6 +14,11 @@ feedthrough) gets the realisation (A, B, C, D); the polynomial part
 .. math:: y = C x + D u + \\sum_{k\\ge1} e_k\\, u^{(k)}, \\qquad \\dot x = A x + B u .
 
 For an attitude input these derivatives are states the flight model already has (θ̇ = q).
+
+High orders. A model with a parallel form gets the block-diagonal realisation of its sections,
+which keeps every digit where num/den of an 18-pole model keep about 11. A proper one is
+exported to python-control and MATLAB in that form too; python-control and MATLAB ``tf`` hold
+an improper one only as num/den.
 """
 
 from __future__ import annotations
@@ -153,6 +158,17 @@ def _array(values: ArrayLike) -> str:
     return "[" + ", ".join(repr(float(v)) for v in np.atleast_1d(values)) + "]"
 
 
+def _matlab_matrix(matrix: NDArray[np.float64]) -> str:
+    return "[" + "; ".join(" ".join(repr(float(v)) for v in row) for row in np.atleast_2d(matrix)) + "]"
+
+
+#: A proper model in parallel form is exported as its block-diagonal state space, not as num/den.
+MODAL_NOTE = (
+    "block-diagonal state space of the parallel form, one block per section: it keeps every digit, "
+    "where num/den of a high-order model keep about 11"
+)
+
+
 def export_text(
     model: TransferFunction,
     file_format: ExportFormat,
@@ -177,8 +193,14 @@ def export_text(
             f"response {error:.2e} on {omega_range[0]:.4g}–{omega_range[1]:.4g} rad/s"
         )
     header = f"# {description}\n" if description else ""
+    modal = model.parallel is not None and model.num_order <= model.den_order
     if file_format == "control":
         lines = [header + "import control", "", f"G = control.tf({_array(model.num)}, {_array(model.den)})"]
+        if modal:
+            realisation = state_space(model)
+            lines = [header + "import control", "", f"# {MODAL_NOTE}"]
+            lines += [f"{name} = {json.dumps(getattr(realisation, name).tolist())}" for name in "ABCD"]
+            lines.append("G = control.ss(A, B, C, D)")
         if model.delay_s:
             lines += [f"# {pade_note}", f"G = G * control.tf(*control.pade({model.delay_s!r}, {pade_order}))"]
         return "\n".join(lines) + "\n"
@@ -199,6 +221,13 @@ def export_text(
         return "\n".join(lines) + "\n"
     if file_format == "matlab":
         comment = f"% {description}\n" if description else ""
+        if modal:
+            realisation = state_space(model)
+            matrices = "".join(f"{name} = {_matlab_matrix(getattr(realisation, name))};\n" for name in "ABCD")
+            return (
+                f"{comment}% {MODAL_NOTE}; input in rad\n{matrices}"
+                f"G = ss(A, B, C, D, 'InputDelay', {model.delay_s!r});\n"
+            )
         return (
             f"{comment}% coefficients in descending powers of s; input in rad\n"
             f"G = tf({_array(model.num).replace(',', '')}, {_array(model.den).replace(',', '')}, "

@@ -238,15 +238,23 @@ class TransferFunction:
         return signal.TransferFunction(self.num, self.den)
 
     def to_control(self, pade_order: int | None = None) -> Any:
-        """The model as a python-control ``TransferFunction``.
+        """The model as a python-control ``TransferFunction``, or ``StateSpace`` in parallel form.
 
-        python-control has no delay element. With ``pade_order=None`` a model with a delay is
-        refused; otherwise the delay becomes a Padé approximation of that order
-        (``control.pade``), multiplied in series.
+        A proper model with a parallel form becomes the block-diagonal realisation of its
+        sections (:func:`ident.models.export.state_space`), which keeps every digit; num/den of
+        an 18-pole model keep about 11. python-control has no delay element. With
+        ``pade_order=None`` a model with a delay is refused; otherwise the delay becomes a Padé
+        approximation of that order (``control.pade``), multiplied in series.
         """
         import control
 
-        rational = control.tf(self.num.tolist(), self.den.tolist())
+        if self.parallel is not None and self.num_order <= self.den_order:
+            from ident.models.export import state_space
+
+            realisation = state_space(self)
+            rational = control.ss(realisation.A, realisation.B, realisation.C, realisation.D)
+        else:
+            rational = control.tf(self.num.tolist(), self.den.tolist())
         if self.delay_s == 0.0:
             return rational
         if pade_order is None:
