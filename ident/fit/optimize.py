@@ -319,8 +319,8 @@ def fit_rational(
     initial
         A model of the same structure to start from instead of the linear and random starts: a
         local refit, e.g. of a fit to nearly the same data. Leave-one-frequency-out
-        cross-validation refits so, which keeps each fold in the full fit's basin and makes the
-        scores independent of the method.
+        cross-validation refits so: each fold stays in the full fit's basin, and the method
+        enters the scores only through the full fit.
 
     Raises
     ------
