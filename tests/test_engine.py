@@ -388,6 +388,21 @@ def test_cross_validation_scores_do_not_depend_on_the_method(shipped_source: Dat
     np.testing.assert_allclose(scores["levy"], scores["vf"], rtol=1e-6)
 
 
+def test_a_candidate_structure_never_fits_worse_than_one_nested_in_it(shipped_source: DataSource) -> None:
+    """LOX Fsy, every candidate of `--num-order auto --den-order auto --delay auto`: one more
+    coefficient never raises the error. The global search alone left 0/4 + τ 17 % above 0/3 + τ
+    in cost; the refits from the nested fits close that."""
+    rows = shipped_source.rows("lox", "Fsy")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    _, scores = select_structure(omega, g, candidate_structures(np.unique(omega).size, None, None, "auto"))
+    error = {(s.structure.num_order, s.structure.den_order): s.rel_err for s in scores}
+    assert len(error) >= 15
+    for (m, n), value in error.items():
+        for nested in ((m - 1, n), (m, n - 1)):
+            if nested in error:
+                assert value <= error[nested] * (1 + 1e-4), ((m, n), nested)
+
+
 def test_impossible_structures_are_refused() -> None:
     with pytest.raises(ModelSpecError, match="no structure can be chosen automatically from 1 frequencies"):
         candidate_structures(1, None, None, "none")

@@ -256,10 +256,11 @@ class FitProblem:
         return self.omega_scale ** (self.n - self.powers.astype(float)), self.omega_scale ** np.arange(self.n + 1.0)
 
     def from_physical(self, model: TransferFunction) -> NDArray:
-        """A parameter vector with the poles and delay of ``model`` (of this structure), and the
-        least-squares linear parameters for them."""
-        if (model.num_order, model.den_order) != (self.m1 - 1, self.n):
-            raise ModelSpecError("a warm start must have the structure being fitted")
+        """A parameter vector with the poles and delay of ``model``, and the least-squares linear
+        parameters for them; ``model``'s own numerator is not used, so only its denominator order
+        must be the one fitted."""
+        if model.den_order != self.n:
+            raise ModelSpecError(f"a warm start must have denominator order {self.n}, not {model.den_order}")
         tau = min(model.delay_s, self.max_delay_s) if self.structure.delay_is_free else self.structure.fixed_delay_s
         den_params = self.den_params_from_poles(model.poles() / self.omega_scale) if self.n else np.zeros(0)
         linear, _ = self.projected(den_params, tau)

@@ -22,6 +22,13 @@ structure is eligible when its :math:`\\sum_j L_j` is within one standard error,
 parameters wins, and BIC breaks ties. With a handful of frequencies CV is noisy, and the rule
 keeps it from rewarding a structure that got one lucky fold.
 
+Each candidate is fitted from the data (the global search of :func:`ident.fit.optimize.fit_rational`)
+and also refitted from the fits of the candidates nested in it, and the better fit is kept. One
+more numerator coefficient keeps the smaller fit's poles, whose least-squares numerator can
+only fit better; one more pole is started far above the data, where it hardly changes the
+response. So a structure never scores worse than one it contains; the global search alone had
+kerosene Msx as 0/4 + τ at 120× the cost of its 0/2 + τ.
+
 The LOFO refits start from the full-data fit of the same structure, and from nothing else: each
 costs one local search rather than a global one, each fold stays in the full fit's basin, and
 the linear method enters the scores only through the full fit. Refits that may also start from
@@ -40,6 +47,7 @@ from ident.errors import FitError, ModelSpecError
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import Structure
 from ident.metrics import relative_error
+from ident.models.transfer_function import TransferFunction
 
 MAX_DEN_ORDER = 4
 MAX_EXCESS_NUM_ORDER = 2
@@ -47,6 +55,8 @@ RULE = (
     "leave-one-frequency-out CV with the one-standard-error rule: among structures whose CV error is within "
     "one standard error of the least, the one with the fewest parameters, then the least BIC"
 )
+#: The extra pole of a nested start sits this many times above the highest data frequency.
+NESTED_POLE_FACTOR = 1e4
 
 
 @dataclass(frozen=True)
@@ -113,6 +123,25 @@ def _cross_validation(
     return float(np.sqrt(total / scale)), float(np.sqrt((total + spread) / scale))
 
 
+def _nested_starts(
+    structure: Structure, fitted: dict[tuple[int, int], TransferFunction], omega_max: float
+) -> list[TransferFunction]:
+    """Starts for ``structure`` from the fits of the structures with one coefficient fewer.
+
+    (m − 1, n) gives its own poles and delay (the numerator is re-solved); (m, n − 1) gives its
+    poles plus a real pole at :data:`NESTED_POLE_FACTOR` × ω_max.
+    """
+    m, n = structure.num_order, structure.den_order
+    starts = []
+    if (m - 1, n) in fitted:
+        starts.append(fitted[m - 1, n])
+    if (m, n - 1) in fitted:
+        smaller = fitted[m, n - 1]
+        far = np.polymul(smaller.den, [1.0, NESTED_POLE_FACTOR * omega_max])
+        starts.append(TransferFunction(smaller.num, far, smaller.delay_s))
+    return starts
+
+
 def select_structure(
     omega: ArrayLike,
     response: ArrayLike,
@@ -127,11 +156,18 @@ def select_structure(
     row_weights = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float)
     fits: list[FitResult] = []
     scores: list[CandidateScore] = []
+    fitted: dict[tuple[int, int], TransferFunction] = {}
     for structure in candidates:
-        try:
-            result = fit_rational(w, g, structure, options, row_weights)
-        except FitError:
+        results = []
+        for start in [None, *_nested_starts(structure, fitted, float(w.max()))]:
+            try:
+                results.append(fit_rational(w, g, structure, options, row_weights, initial=start))
+            except FitError:
+                continue
+        if not results:
             continue
+        result = min(results, key=lambda r: r.cost)
+        fitted[structure.num_order, structure.den_order] = result.model
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
         rel_err = relative_error(g, result.model.freqresp(w))
