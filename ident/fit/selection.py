@@ -22,12 +22,12 @@ structure is eligible when its :math:`\\sum_j L_j` is within one standard error,
 parameters wins, and BIC breaks ties. With a handful of frequencies CV is noisy, and the rule
 keeps it from rewarding a structure that got one lucky fold.
 
-Each candidate is fitted from the data (the global search of :func:`ident.fit.optimize.fit_rational`)
-and also refitted from the fits of the candidates nested in it, and the better fit is kept. One
-more numerator coefficient keeps the smaller fit's poles, whose least-squares numerator can
-only fit better; one more pole is started far above the data, where it hardly changes the
-response. So a structure never scores worse than one it contains; the global search alone had
-kerosene Msx as 0/4 + τ at 120× the cost of its 0/2 + τ.
+Each candidate is fitted from the data (the global search of
+:func:`ident.fit.optimize.fit_rational`) and also refitted from the fits of the candidates nested
+in it, and the better fit is kept. One more numerator coefficient keeps the smaller fit's poles,
+whose least-squares numerator can only fit better; one more pole is started far above the data,
+where it hardly changes the response. So a structure never scores worse than one it contains;
+the global search alone had kerosene Msx as 0/4 + τ at 120× the cost of its 0/2 + τ.
 
 The LOFO refits start from the full-data fit of the same structure, and from nothing else: each
 costs one local search rather than a global one, each fold stays in the full fit's basin, and
