@@ -143,7 +143,7 @@ def _delay_grid(problem: FitProblem) -> NDArray:
     return np.linspace(0.0, problem.max_delay_s, max(2, int(np.ceil(problem.max_delay_s / step)) + 1))
 
 
-def _method_poles(problem: FitProblem, method: str, undelayed: NDArray, weights: NDArray, searched: bool) -> NDArray:
+def _method_poles(problem: FitProblem, method: str, undelayed: NDArray, searched: bool) -> NDArray:
     """Scaled poles from a linear method applied to :math:`G e^{j\\omega\\tau}`.
 
     Vector fitting gives the poles themselves; Levy and SK give a denominator, whose roots are
@@ -151,7 +151,7 @@ def _method_poles(problem: FitProblem, method: str, undelayed: NDArray, weights:
     for the global search (``searched``) gets at most :data:`VF_START_ITERATIONS` vector-fitting
     iterations.
     """
-    w = problem.omega / problem.omega_scale
+    w, weights = problem.omega / problem.omega_scale, problem.weights
     m, n = problem.structure.num_order, problem.n
     if method == "levy":
         poles = np.roots(levy(w, undelayed, m, n, weights)[1])
@@ -186,7 +186,7 @@ def _starts(problem: FitProblem, options: FitOptions, delays: NDArray) -> list[t
     for tau in delays:
         undelayed = problem.target * np.exp(1j * problem.omega * tau)
         candidates = [
-            problem.den_params_from_poles(_method_poles(problem, method, undelayed, problem.weights, searched))
+            problem.den_params_from_poles(_method_poles(problem, method, undelayed, searched))
             for method in (methods if problem.n else [])
         ]
         for den_params in candidates or [np.zeros(0)]:
@@ -216,7 +216,7 @@ def _local_search(problem: FitProblem, x0: NDArray, max_nfev: int | None = None)
     which keeps it inside :math:`[0, \tau_{max}]` for every u.
     """
     if x0.size == 0:
-        return x0, 0.5 * float(np.sum(problem.residual(x0) ** 2)), 1
+        return x0, problem.cost(x0), 1
     free = problem.structure.delay_is_free
     tau_max = problem.max_delay_s
 
@@ -247,7 +247,7 @@ def _local_search(problem: FitProblem, x0: NDArray, max_nfev: int | None = None)
     x = to_x(result.x)
     if not problem.allow_unstable:
         x[problem.m1 : problem.m1 + problem.n] = np.clip(x[problem.m1 : problem.m1 + problem.n], -LOG_BOUND, LOG_BOUND)
-    return x, 0.5 * float(np.sum(problem.residual(x) ** 2)), int(result.nfev)
+    return x, problem.cost(x), int(result.nfev)
 
 
 def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
@@ -283,7 +283,7 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
     polished = values(result.params)
     lower, upper = problem.bounds()
     inside = bool(np.all(polished >= lower) and np.all(polished <= upper))
-    if not inside or np.sum(problem.residual(polished) ** 2) > np.sum(problem.residual(x) ** 2):
+    if not inside or problem.cost(polished) > problem.cost(x):
         polished = x
     covariance = getattr(result, "covar", None)
     return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
@@ -317,8 +317,9 @@ def fit_rational(
     weights
         Real weights :math:`w_i > 0` per sample, shape (N,); default 1.
     initial
-        A model of the same structure to start from instead of the linear and random starts: a
-        local refit, e.g. of a fit to nearly the same data. Leave-one-frequency-out
+        A model to start from instead of the linear and random starts: a local refit, e.g. of a
+        fit to nearly the same data. Only its poles and delay are used (the numerator is
+        re-solved), so it needs the denominator order being fitted, not the numerator's. Leave-one-frequency-out
         cross-validation refits so: each fold stays in the full fit's basin, and the method
         enters the scores only through the full fit.
 
@@ -349,7 +350,7 @@ def fit_rational(
         starts = _starts(problem, options, delays)
     else:
         x0 = problem.from_physical(initial)
-        starts = [(0.5 * float(np.sum(problem.residual(x0) ** 2)), x0)]
+        starts = [(problem.cost(x0), x0)]
     nfev = len(starts)
     x, cost = starts[0][1], starts[0][0]
     covariance, success, message = None, True, "best linear start, not refined"
@@ -367,7 +368,7 @@ def fit_rational(
         if options.uncertainty:
             x, covariance, success, used, message = _lmfit_polish(problem, x)
             nfev += used
-        cost = 0.5 * float(np.sum(problem.residual(x) ** 2))
+        cost = problem.cost(x)
     order = problem.section_order(x)
     x = x[order]
     covariance = None if covariance is None else covariance[np.ix_(order, order)]

@@ -175,6 +175,10 @@ class FitProblem:
         r = self.weights * (self.response(x, self.s, self.omega) - self.target)
         return np.concatenate([r.real, r.imag])
 
+    def cost(self, x: NDArray) -> float:
+        """½‖w r‖², the quantity every search minimises (scaled units)."""
+        return 0.5 * float(np.sum(self.residual(x) ** 2))
+
     def model_derivatives(self, x: NDArray, omega: NDArray) -> tuple[NDArray, NDArray]:
         """Scaled response :math:`\\tilde H(j\\omega)` and its derivatives (len ω, len x).
 
