@@ -14,7 +14,7 @@ from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
 from ident.fit.weighting import WEIGHTINGS, load_user_weights
 from ident.models.document import ModelDocument, save_model
-from ident.models.transfer_function import format_transfer_function, natural_frequencies
+from ident.models.transfer_function import format_root, format_transfer_function, natural_frequencies
 from ident.pipeline import FitSettings, fit_channel, load_source, output_path
 
 
@@ -22,8 +22,7 @@ def describe_poles(poles: np.ndarray) -> str:
     """Poles with natural frequency (rad/s) and damping ratio, conjugate pairs once."""
     parts = []
     for p, wn, zeta in natural_frequencies(poles):
-        value = f"{p.real:.4g} ± {p.imag:.4g}j" if p.imag > 0 else f"{p.real:.4g}"
-        parts.append(f"{value} (ωn {wn:.4g} rad/s, ζ {zeta:.3g})")
+        parts.append(f"{format_root(p)} (ωn {wn:.4g} rad/s, ζ {zeta:.3g})")
     return "; ".join(parts) or "none"
 
 

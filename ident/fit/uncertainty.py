@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ident.fit.problem import FitProblem
 from ident.fit.stable import product
-from ident.models.transfer_function import TransferFunction, natural_frequencies
+from ident.models.transfer_function import TransferFunction, format_root, natural_frequencies
 
 #: A pole whose natural frequency is this many times above the highest data frequency (or below
 #: the lowest) is reported as not located by the data: a decade out, its phase is ≤ 0.1 rad.
@@ -205,9 +205,8 @@ def pole_warnings(omega: NDArray, model: TransferFunction) -> list[str]:
             continue
         above = natural > high
         where = f"{natural / high:.3g}× above the highest" if above else f"{low / natural:.3g}× below the lowest"
-        name = f"{pole.real:.4g} ± {pole.imag:.4g}j" if pole.imag else f"{pole.real:.4g}"
         messages.append(
-            f"the pole {name} (ωn {natural:.4g} rad/s) lies {where} data frequency ({low:.3g}–{high:.3g} rad/s): "
-            "the data cannot place it, and a structure with fewer poles may fit as well"
+            f"the pole {format_root(pole)} (ωn {natural:.4g} rad/s) lies {where} data frequency "
+            f"({low:.3g}–{high:.3g} rad/s): the data cannot place it, and a structure with fewer poles may fit as well"
         )
     return messages

@@ -303,6 +303,12 @@ def natural_frequencies(roots: ArrayLike) -> list[tuple[complex, float, float]]:
     return table
 
 
+def format_root(root: complex, digits: int = 4) -> str:
+    """A real root, or the upper member of a conjugate pair as ``re ± imj``: ``-0.2 ± 3.46j``."""
+    root = complex(root)
+    return f"{root.real:.{digits}g} ± {abs(root.imag):.{digits}g}j" if root.imag else f"{root.real:.{digits}g}"
+
+
 def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int = 4) -> str:
     """A polynomial as text, highest power first: ``1183 s^2 − 722.3``."""
     coefficients = np.asarray(coefficients, dtype=float)
