@@ -100,6 +100,12 @@ def _modal(model: TransferFunction) -> StateSpace:
     )  # fmt: skip
 
 
+def exports_as_state_space(model: TransferFunction) -> bool:
+    """Whether python-control and MATLAB get the block-diagonal state space of ``model`` rather
+    than num/den: a proper model with a parallel form (see the module doc)."""
+    return model.parallel is not None and model.num_order <= model.den_order
+
+
 def state_space(model: TransferFunction) -> StateSpace:
     """A realisation of any model, proper or not (see the module docstring).
 
@@ -193,14 +199,16 @@ def export_text(
             f"response {error:.2e} on {omega_range[0]:.4g}–{omega_range[1]:.4g} rad/s"
         )
     header = f"# {description}\n" if description else ""
-    modal = model.parallel is not None and model.num_order <= model.den_order
+    modal = exports_as_state_space(model)
     if file_format == "control":
-        lines = [header + "import control", "", f"G = control.tf({_array(model.num)}, {_array(model.den)})"]
+        lines = [header + "import control", ""]
         if modal:
             realisation = state_space(model)
-            lines = [header + "import control", "", f"# {MODAL_NOTE}"]
+            lines.append(f"# {MODAL_NOTE}")
             lines += [f"{name} = {json.dumps(getattr(realisation, name).tolist())}" for name in "ABCD"]
             lines.append("G = control.ss(A, B, C, D)")
+        else:
+            lines.append(f"G = control.tf({_array(model.num)}, {_array(model.den)})")
         if model.delay_s:
             lines += [f"# {pade_note}", f"G = G * control.tf(*control.pade({model.delay_s!r}, {pade_order}))"]
         return "\n".join(lines) + "\n"

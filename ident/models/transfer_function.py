@@ -248,9 +248,9 @@ class TransferFunction:
         """
         import control
 
-        if self.parallel is not None and self.num_order <= self.den_order:
-            from ident.models.export import state_space
+        from ident.models.export import exports_as_state_space, state_space  # export builds on this module
 
+        if exports_as_state_space(self):
             realisation = state_space(self)
             rational = control.ss(realisation.A, realisation.B, realisation.C, realisation.D)
         else:
