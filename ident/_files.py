@@ -1,4 +1,4 @@
-"""Atomic file output and content hashes.
+"""Atomic file output, CSV input with one clear error, and content hashes.
 
 Every file ident writes goes through :func:`write_text_atomic`: the text lands in a temporary
 file in the target folder, which is then renamed over the target. A crash or an error half way
@@ -12,7 +12,9 @@ import os
 import tempfile
 from pathlib import Path
 
-from ident.errors import OutputError
+import pandas as pd
+
+from ident.errors import DataError, OutputError
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
@@ -47,6 +49,17 @@ def _umask() -> int:
     current = os.umask(0)
     os.umask(current)
     return current
+
+
+def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
+    """``pandas.read_csv(path, **options)``, with a missing or unparsable file as one
+    :class:`ident.errors.DataError` that names the file."""
+    if not Path(path).is_file():
+        raise DataError(f"{path}: no such file")
+    try:
+        return pd.read_csv(path, **options)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a readable CSV ({' '.join(str(exc).split())})") from None
 
 
 def sha256_of_file(path: str | os.PathLike[str]) -> str:

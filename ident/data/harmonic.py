@@ -20,7 +20,6 @@ shrinks it by the phase scatter; it is kept for r̄σ-style magnitude statistics
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -28,6 +27,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
+from ident._files import load_csv
 from ident._validation import first_error
 from ident.data.schema import COLUMNS, HarmonicRow
 from ident.errors import DataError
@@ -96,13 +96,7 @@ def load_harmonic_csv(path: str | os.PathLike[str]) -> pd.DataFrame:
         One validated row per (tank, channel, input amplitude, ω), in file order.
     """
     source = str(path)
-    if not Path(path).is_file():
-        raise DataError(f"{source}: no such file")
-    try:
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        reason = " ".join(str(exc).split())
-        raise DataError(f"{source}: not a readable CSV ({reason})") from None
+    raw = load_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
     return validate_frame(raw, source)
 
 

@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from ident._files import load_csv
 from ident.errors import DataError
 
 FORMATS = ("starccm", "openfoam", "csv")
@@ -82,13 +83,6 @@ def join_segments(segments: list[History]) -> History:
     return History(joined.time, joined.value, joined.source, ordered[0].unit)
 
 
-def _read_csv(path: Path) -> pd.DataFrame:
-    try:
-        return pd.read_csv(path, skipinitialspace=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable CSV ({' '.join(str(exc).split())})") from None
-
-
 def _pick(columns: list[str], wanted: str, source: str, what: str) -> str:
     if wanted in columns:
         return wanted
@@ -113,7 +107,7 @@ def _numeric(frame: pd.DataFrame, column: str, source: str) -> NDArray:
 def read_starccm(path: str | os.PathLike[str], column: str) -> History:
     """A STAR-CCM+ monitor/plot CSV export (see the module docstring)."""
     path = Path(path)
-    frame = _read_csv(path)
+    frame = load_csv(path, skipinitialspace=True)
     columns = [str(c) for c in frame.columns]
     time_column = _pick(columns, "Physical Time", str(path), "time")
     signal = _pick(columns, column, str(path), "signal")
@@ -126,7 +120,7 @@ def read_starccm(path: str | os.PathLike[str], column: str) -> History:
 def read_csv(path: str | os.PathLike[str], column: str, time_column: str = "time") -> History:
     """A generic CSV with a time column and named signal columns."""
     path = Path(path)
-    frame = _read_csv(path)
+    frame = load_csv(path, skipinitialspace=True)
     columns = [str(c) for c in frame.columns]
     if time_column not in columns:
         raise DataError(f"{path}: no time column {time_column!r}; columns are {', '.join(map(repr, columns))}")

@@ -23,13 +23,12 @@ Schemes
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from ident._files import load_csv
 from ident.errors import DataError, ModelSpecError
 
 Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
@@ -51,12 +50,7 @@ def spread_by_frequency(omega: NDArray, response: NDArray) -> NDArray:
 def load_user_weights(path: str | os.PathLike[str]) -> dict[float, float]:
     """Read a weights CSV: columns ``omega_rad_s`` and ``weight`` (> 0), one row per ω."""
     source = str(path)
-    if not Path(path).is_file():
-        raise DataError(f"{source}: no such file")
-    try:
-        table = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(f"{source}: not a readable CSV ({' '.join(str(exc).split())})") from None
+    table = load_csv(path)
     for column in ("omega_rad_s", "weight"):
         if column not in table.columns:
             raise DataError(f"{source}: missing column {column}")
