@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import asdict, dataclass, field
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path, PurePath
 from typing import Literal
 
@@ -13,19 +14,37 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
+from ident.errors import FitError, ModelSpecError
 from ident.fit.bootstrap import SCHEME, bootstrap
+from ident.fit.group import (
+    ChannelData,
+    ChannelPart,
+    GroupFit,
+    GroupStructure,
+    default_max_delay,
+    delay_grid,
+    fit_group,
+    forbidden_poles,
+)
+from ident.fit.group_selection import RULE as GROUP_RULE
+from ident.fit.group_selection import GroupScore, cross_validate, select_group
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
-from ident.fit.structure import NONE, Structure, resolve_structure, table2_preset
+from ident.fit.structure import FREE, NONE, Structure, resolve_structure, table2_preset
 from ident.fit.weighting import Weighting, row_weights
-from ident.metrics import channel_metrics
+from ident.metrics import channel_metrics, relative_error
 from ident.models.document import (
     Bootstrap,
     Candidate,
+    ChannelPartBlock,
     ConfidenceBand,
     Correlation,
     DelaySearch,
     FitInfo,
+    GroupBlock,
+    GroupCandidate,
+    GroupMode,
+    GroupSelectionBlock,
     Metrics,
     ModelDocument,
     OrderSelection,
@@ -35,11 +54,12 @@ from ident.models.document import (
     Provenance,
     Signal,
 )
-from ident.models.transfer_function import TransferFunction
+from ident.models.transfer_function import TransferFunction, format_root
 from ident.paper.table2 import CITATION, PaperFormula, paper_formulas
 from ident.version import __version__
 
 INPUT_NAME = {"pitch": "theta", "roll": "phi", "yaw": "psi"}
+POLE_MODES = ("shared", "independent")
 STABILITY = "enforced: denominator parametrised as positive quadratic and linear factors"
 
 
@@ -59,6 +79,11 @@ class DataSource:
         """(tank, channel) pairs in file order."""
         pairs = self.table[["tank", "channel"]].drop_duplicates()
         return [(str(t), str(c)) for t, c in pairs.itertuples(index=False)]
+
+    def groups(self) -> list[tuple[str, str]]:
+        """(tank, motion) pairs in file order."""
+        pairs = self.table[["tank", "motion"]].drop_duplicates()
+        return [(str(t), str(m)) for t, m in pairs.itertuples(index=False)]
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
         return select_channel(self.table, tank, channel, self.path)
@@ -91,6 +116,8 @@ def model_document(
     provenance: Provenance,
     fit: FitInfo | None = None,
     reference: PaperReference | None = None,
+    cv_rel_err: float | None = None,
+    group: GroupBlock | None = None,
 ) -> ModelDocument:
     """A model document for ``model``, with its metrics on the channel's ``rows``."""
     input_signal, output_signal = _signals(rows, channel)
@@ -103,8 +130,9 @@ def model_document(
         den=model.den.tolist(),
         delay_s=model.delay_s,
         parallel_form=None if model.parallel is None else ParallelFormBlock.of(model.parallel),
-        metrics=Metrics(**channel_metrics(model, rows)),
+        metrics=Metrics(**channel_metrics(model, rows), cv_rel_err=cv_rel_err),
         fit=fit,
+        group=group,
         reference=reference,
         provenance=provenance,
     )
@@ -117,8 +145,11 @@ def _document(
     channel: str,
     fit: FitInfo | None = None,
     reference: PaperReference | None = None,
+    cv_rel_err: float | None = None,
+    group: GroupBlock | None = None,
 ) -> ModelDocument:
-    return model_document(model, source.rows(tank, channel), tank, channel, source.provenance, fit, reference)
+    rows = source.rows(tank, channel)
+    return model_document(model, rows, tank, channel, source.provenance, fit, reference, cv_rel_err, group)
 
 
 @dataclass(frozen=True)
@@ -136,6 +167,22 @@ class FitSettings:
     user_weights: dict[float, float] | None = None
     options: FitOptions = field(default_factory=FitOptions)
     bootstrap: int = 0
+    poles: Literal["shared", "independent"] = "shared"
+    allow_out_of_band: bool = False
+
+    def __post_init__(self) -> None:
+        if self.poles not in POLE_MODES:
+            raise ModelSpecError(f"poles must be one of {', '.join(POLE_MODES)}, got {self.poles!r}")
+        if self.poles == "shared":
+            if self.num_order is not None or self.den_order is not None:
+                raise ModelSpecError(
+                    "--num-order and --den-order set one channel's own structure: add --poles independent "
+                    "(shared-mode fits choose their modes and each channel's part by cross-validation)"
+                )
+            if self.delay not in (None, FREE, NONE):
+                raise ModelSpecError("a fixed --delay needs --poles independent; shared fits take 'auto' or 'none'")
+            if self.bootstrap:
+                raise ModelSpecError("--bootstrap needs --poles independent")
 
 
 CONFIDENCE = 0.95
@@ -220,9 +267,19 @@ def _fixed(value: int | str | None) -> int | None:
 
 
 def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettings | None = None) -> ModelDocument:
-    """Fit one channel of ``source``; orders and delay default to the ``table2`` preset."""
+    """Fit one channel of ``source``.
+
+    With ``poles="shared"`` (the default) the channel's whole group, its tank under its motion,
+    is fitted (:func:`fit_group_documents`) and this channel's model is returned: it has the
+    group's shared modes. With ``"independent"`` the channel is fitted alone, its orders and
+    delay defaulting to the ``table2`` preset.
+    """
     settings = settings or FitSettings()
     rows = source.rows(tank, channel)
+    if settings.poles == "shared":
+        motion = str(rows["motion"].iloc[0])
+        documents = fit_group_documents(source, tank, motion, settings)
+        return next(d for d in documents if d.channel == channel)
     omega, response, weights = _weights(rows, settings)
     if "auto" in (settings.num_order, settings.den_order):
         preset = table2_preset().get((tank, channel))
@@ -230,7 +287,9 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         candidates = candidate_structures(
             int(rows["omega_rad_s"].nunique()), _fixed(settings.num_order), _fixed(settings.den_order), delay
         )
-        result, scores = select_structure(omega, response, candidates, settings.options, weights)
+        result, scores = select_structure(
+            omega, response, candidates, settings.options, weights, allow_out_of_band=settings.allow_out_of_band
+        )
         info = fit_info(result, settings, preset_used=False)
         info = info.model_copy(update={"order_selection": _order_selection(scores, result.structure)})
     else:
@@ -240,12 +299,191 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
     if settings.bootstrap:
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})
-    return _document(result.model, source, tank, channel, fit=info)
+    cv = independent_cv(omega, response, result.structure, settings.options, weights)
+    return _document(result.model, source, tank, channel, fit=info, cv_rel_err=cv)
 
 
-def fit_all(source: DataSource, settings: FitSettings | None = None) -> list[ModelDocument]:
-    """Fit every channel of ``source``, in file order; nothing is written."""
-    return [fit_channel(source, t, c, settings) for t, c in source.channels()]
+def independent_cv(
+    omega: np.ndarray, response: np.ndarray, structure: Structure, options: FitOptions, weights: np.ndarray
+) -> float | None:
+    """Held-out error of one channel's structure: each interior frequency left out in turn and the
+    structure refitted from scratch (the same starts and search), predicting the complex mean
+    there; None where a fold cannot determine the structure."""
+    folds = np.unique(omega)[1:-1]
+    predicted, measured = [], []
+    for w in folds:
+        keep = omega != w
+        try:
+            fold = fit_rational(
+                omega[keep], response[keep], structure, replace(options, uncertainty=False), weights[keep]
+            )
+        except (ModelSpecError, FitError):
+            return None
+        predicted.append(fold.model.freqresp(np.array([w]))[0])
+        measured.append(response[~keep].mean())
+    return relative_error(np.array(measured), np.array(predicted)) if folds.size else None
+
+
+def group_channel_names(source: DataSource, tank: str, motion: str) -> list[str]:
+    """The channels of ``tank`` under ``motion``, in file order."""
+    table = source.table
+    rows = table[(table["tank"] == tank) & (table["motion"] == motion)]
+    if rows.empty:
+        motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
+        raise ModelSpecError(
+            f"{source.path}: no rows for tank {tank!r} under motion {motion!r} "
+            f"(its motions: {', '.join(motions) or 'none; no such tank'})"
+        )
+    return [str(c) for c in dict.fromkeys(rows["channel"])]
+
+
+def _channel_data(rows: pd.DataFrame, settings: FitSettings) -> ChannelData:
+    omega, response, weights = _weights(rows, settings)
+    return ChannelData(omega, response, weights)
+
+
+def _part_block(part: ChannelPart) -> ChannelPartBlock:
+    return ChannelPartBlock(carries_modes=part.dynamic, poly_order=part.poly_order, delay=part.delay)
+
+
+def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
+    structure = score.structure
+    return GroupCandidate(
+        modes=structure.pairs,
+        real_poles=structure.reals,
+        parts={n: _part_block(p) for n, p in zip(names, structure.parts, strict=True)},
+        pole_parts={n: _part_block(p) for n, p in zip(names, structure.pole_parts, strict=True)},
+        n_parameters=structure.n_parameters(),
+        cv_rel_err={n: e for n, e in zip(names, score.cv_rel_errors, strict=True)},
+        score=score.score,
+    )
+
+
+def _group_fit_info(
+    fit: GroupFit, index: int, settings: FitSettings, max_delay_s: float, data_omega: np.ndarray
+) -> FitInfo:
+    model = fit.models[index]
+    part = fit.structure.parts[index]
+    parameters = [Parameter(name=f"mode{k + 1}.omega_n_rad_s", value=m.omega_n) for k, m in enumerate(fit.modes)]
+    parameters += [Parameter(name=f"mode{k + 1}.zeta", value=m.zeta) for k, m in enumerate(fit.modes)]
+    parameters += [Parameter(name=f"real{k + 1}.rad_s", value=p) for k, p in enumerate(fit.real_poles)]
+    parameters += [Parameter(name=f"num[{i}]", value=v) for i, v in enumerate(model.num)]
+    if part.delay:
+        parameters.append(Parameter(name="delay_s", value=model.delay_s))
+    warnings = [
+        f"pole {format_root(p)} lies where the data cannot place it (allowed by --allow-out-of-band)"
+        for p in forbidden_poles(model.poles(), data_omega)
+    ]
+    return FitInfo(
+        method="shared",
+        refined=True,
+        weighting=settings.weighting,
+        num_order=model.num_order,
+        den_order=model.den_order,
+        settings={
+            "poles": "shared",
+            "stages": "poles fitted jointly (variable projection, grid starts, Levenberg–Marquardt), "
+            "then each channel's part to them",
+            "stability": "enforced: poles parametrised by ωn > 0, ζ > 0 and real p > 0",
+            "credible_poles": "off (--allow-out-of-band)" if settings.allow_out_of_band else "enforced",
+            "max_delay_s": max_delay_s,
+            "starts": fit.poles.starts,
+        },
+        success=True,
+        nfev=fit.poles.nfev,
+        message="converged local search",
+        parameters=parameters,
+        delay_search=(
+            DelaySearch(range_s=[0.0, max_delay_s], grid_points=delay_grid(max_delay_s, data_omega.max()).size)
+            if part.delay
+            else None
+        ),
+        warnings=warnings,
+    )
+
+
+def fit_group_documents(
+    source: DataSource,
+    tank: str,
+    motion: str,
+    settings: FitSettings | None = None,
+    structure: GroupStructure | None = None,
+) -> list[ModelDocument]:
+    """Fit the channels of ``tank`` under ``motion`` with shared poles; one document each.
+
+    The structure (modes, real poles, each channel's part) is chosen by honest cross-validation
+    (:func:`ident.fit.group_selection.select_group`) unless ``structure`` is given, in channel
+    order; each document records the group, its modes, the candidates and its ``cv_rel_err``.
+    """
+    settings = settings or FitSettings()
+    names = group_channel_names(source, tank, motion)
+    channels = [_channel_data(source.rows(tank, name), settings) for name in names]
+    data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    max_delay = settings.options.max_delay_s or default_max_delay(channels)
+    allow_delay = settings.delay != NONE
+    selection_block = None
+    if structure is None:
+        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay)
+        fit, chosen = selection.fit, selection.chosen
+        selection_block = GroupSelectionBlock(
+            rule=GROUP_RULE,
+            folds_omega_rad_s=list(selection.folds_omega),
+            candidates=[_group_candidate(c, names) for c in selection.candidates],
+            chosen=selection.candidates.index(chosen),
+        )
+    else:
+        fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band)
+        chosen = cross_validate(channels, structure, max_delay, settings.allow_out_of_band)
+    carriers = [n for n, p in zip(names, fit.structure.parts, strict=True) if p.dynamic]
+    documents = []
+    for index, name in enumerate(names):
+        group = GroupBlock(
+            tank=tank,
+            motion=motion,
+            channels=names,
+            modes=[GroupMode(omega_n_rad_s=m.omega_n, zeta=m.zeta, channels=carriers) for m in fit.modes],
+            real_poles_rad_s=list(fit.real_poles),
+            real_pole_channels=carriers if fit.real_poles else [],
+            part=_part_block(fit.structure.parts[index]),
+            pole_parts={n: _part_block(p) for n, p in zip(names, fit.structure.pole_parts, strict=True)},
+            selection=selection_block,
+        )
+        info = _group_fit_info(fit, index, settings, max_delay, data_omega)
+        documents.append(
+            _document(
+                fit.models[index], source, tank, name, fit=info, cv_rel_err=chosen.cv_rel_errors[index], group=group
+            )
+        )
+    return documents
+
+
+def _fit_group_task(task: tuple[DataSource, str, str, FitSettings]) -> list[ModelDocument]:
+    return fit_group_documents(*task)
+
+
+def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int = 1) -> list[ModelDocument]:
+    """Fit every channel of ``source``, in file order; nothing is written.
+
+    Shared-mode fits run group by group (each tank under each motion), on ``jobs`` worker
+    processes when ``jobs`` > 1: the groups are independent, and each fit is deterministic, so
+    the documents do not depend on ``jobs``. Independent fits run channel by channel.
+    """
+    settings = settings or FitSettings()
+    if settings.poles == "independent":
+        return [fit_channel(source, t, c, settings) for t, c in source.channels()]
+    tasks = [(source, tank, motion, settings) for tank, motion in source.groups()]
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            results = list(pool.map(_fit_group_task, tasks))
+    else:
+        results = [_fit_group_task(task) for task in tasks]
+    by_channel = {(d.tank, d.channel): d for documents in results for d in documents}
+    return [by_channel[key] for key in source.channels()]
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def paper_model(formula: PaperFormula) -> TransferFunction:

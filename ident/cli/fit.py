@@ -13,9 +13,17 @@ from ident.errors import ModelSpecError
 from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
 from ident.fit.weighting import WEIGHTINGS, load_user_weights
-from ident.models.document import ModelDocument, save_model
+from ident.models.document import ChannelPartBlock, ModelDocument, save_model
 from ident.models.transfer_function import format_root, format_transfer_function, natural_frequencies
-from ident.pipeline import FitSettings, fit_channel, load_source, output_path
+from ident.pipeline import (
+    FitSettings,
+    available_cores,
+    fit_all,
+    fit_channel,
+    fit_group_documents,
+    load_source,
+    output_path,
+)
 
 
 def describe_poles(poles: np.ndarray) -> str:
@@ -73,9 +81,34 @@ def summary(document: ModelDocument) -> str:
         f"  R = {_percent(m.R_pct, 1)}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
         f"rel. error = {m.rel_err:.4f} (all rows; floor {m.nonlinearity_floor:.4f}{floor})"
     )
+    if document.metrics.cv_rel_err is not None:
+        lines.append(
+            f"  held-out error (cv_rel_err) = {document.metrics.cv_rel_err:.4f} "
+            "(each interior frequency left out of the whole fit, refitted from scratch)"
+        )
+    lines += _group_lines(document)
     for warning in document.fit.warnings if document.fit else []:
         lines.append(f"  warning: {warning}")
     return "\n".join(lines)
+
+
+def _part(block: ChannelPartBlock) -> str:
+    poly = "no polynomial" if block.poly_order < 0 else f"polynomial order {block.poly_order}"
+    return ("modes + " if block.carries_modes else "quasi-static, ") + poly + (" + τ" if block.delay else "")
+
+
+def _group_lines(document: ModelDocument) -> list[str]:
+    group = document.group
+    if group is None:
+        return []
+    modes = "; ".join(f"ωn {m.omega_n_rad_s:.4g} rad/s, ζ {m.zeta:.3g}" for m in group.modes) or "none"
+    reals = ", ".join(f"{p:.4g}" for p in group.real_poles_rad_s)
+    lines = [
+        f"  group {group.tank}/{group.motion} ({', '.join(group.channels)}): shared modes {modes}"
+        + (f"; real poles at −{reals} rad/s" if reals else ""),
+        f"  this channel: {_part(group.part)}",
+    ]
+    return lines
 
 
 def _order(text: str | None, name: str) -> int | str | None:
@@ -90,6 +123,9 @@ def _order(text: str | None, name: str) -> int | str | None:
 def fit(
     tank: Annotated[str | None, typer.Option(help="Tank name as it appears in the data (e.g. lox).")] = None,
     channel: Annotated[str | None, typer.Option(help="Channel name as it appears in the data (e.g. Fsz).")] = None,
+    motion: Annotated[
+        str | None, typer.Option(help="Fit every channel of --tank under this motion (pitch or roll) jointly.")
+    ] = None,
     all_channels: Annotated[bool, typer.Option("--all", help="Fit every channel in the data file.")] = False,
     data: DataOption = DEFAULT_DATA,
     out_dir: Annotated[Path, typer.Option(help="Folder for the JSON models.")] = DEFAULT_MODELS,
@@ -115,13 +151,25 @@ def fit(
         float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")
     ] = None,
     bootstrap: Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")] = 0,
+    poles: Annotated[
+        str,
+        typer.Option(help="shared: the channels of a tank under a motion share their poles; independent: each alone."),
+    ] = "shared",
+    allow_out_of_band: Annotated[
+        bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
+    ] = False,
+    jobs: Annotated[
+        int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
+    ] = None,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
     with exit_on_error():
-        if all_channels == (tank is not None or channel is not None):
-            raise ModelSpecError("give either --all, or both --tank and --channel")
-        if not all_channels and (tank is None or channel is None):
-            raise ModelSpecError("give both --tank and --channel (or --all)")
+        if all_channels == (tank is not None or channel is not None or motion is not None):
+            raise ModelSpecError("give either --all, or --tank with --channel or --motion")
+        if not all_channels and (tank is None or (channel is None) == (motion is None)):
+            raise ModelSpecError("give --tank with one of --channel and --motion (or --all)")
+        if motion is not None and poles != "shared":
+            raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
         if weighting not in WEIGHTINGS:
             raise ModelSpecError(f"--weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
         if (weights is not None) != (weighting == "user"):
@@ -139,13 +187,19 @@ def fit(
                 max_delay_s=max_delay,
             ),
             bootstrap=bootstrap,
+            poles=poles,  # type: ignore[arg-type]
+            allow_out_of_band=allow_out_of_band,
         )
         source = load_source(data)
-        targets = source.channels() if all_channels else [(tank, channel)]
-        documents = []
-        for t, c in targets:
-            typer.echo(f"fitting {t}/{c} …", err=True)
-            documents.append(fit_channel(source, t, c, settings))
+        if all_channels:
+            typer.echo(f"fitting {len(source.channels())} channels ({settings.poles} poles) …", err=True)
+            documents = fit_all(source, settings, jobs or available_cores())
+        elif motion is not None:
+            typer.echo(f"fitting {tank}/{motion} …", err=True)
+            documents = fit_group_documents(source, tank, motion, settings)
+        else:
+            typer.echo(f"fitting {tank}/{channel} …", err=True)
+            documents = [fit_channel(source, tank, channel, settings)]
         for document in documents:
             path = save_model(document, output_path(out_dir, document))
             typer.echo(summary(document))

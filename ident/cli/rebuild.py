@@ -8,13 +8,14 @@ from typing import Annotated
 import typer
 
 from ident.cli.options import exit_on_error
-from ident.rebuild import rebuild as rebuild_outputs
 
 
 def rebuild(
     root: Annotated[Path, typer.Option(help="Project root to write below.")] = Path("."),
 ) -> None:
     """Rebuild cfd_data/appendix_b.csv and fitted_models/ (paper and ours) from the paper's text."""
+    from ident.rebuild import rebuild as rebuild_outputs  # matplotlib: only for the commands that draw
+
     with exit_on_error():
         for path in rebuild_outputs(root):
             typer.echo(f"wrote {path}")

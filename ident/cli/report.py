@@ -9,8 +9,6 @@ import typer
 
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
 from ident.errors import ModelSpecError
-from ident.report.html import build_report
-from ident.report.plots import save_bode
 
 DEFAULT_REPORTS = Path("reports")
 
@@ -24,6 +22,8 @@ def report(
     ] = None,
 ) -> None:
     """Write a self-contained HTML fit report (figures inline, no external resources)."""
+    from ident.report.html import build_report  # matplotlib: only for the commands that draw
+
     with exit_on_error():
         typer.echo(f"wrote {build_report(data, models, out, vehicle)}")
 
@@ -36,6 +36,8 @@ def plot(
     out: Annotated[Path | None, typer.Option(help="Output file, .svg or .png (default <tank>_<channel>.svg).")] = None,
 ) -> None:
     """Save the Bode figure of one channel: CFD points, the paper's model and ours."""
+    from ident.report.plots import save_bode  # matplotlib: only for the commands that draw
+
     with exit_on_error():
         target = out or Path(f"{tank}_{channel}.svg")
         if target.suffix.lower() not in (".svg", ".png"):

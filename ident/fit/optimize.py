@@ -44,9 +44,8 @@ the band and the warnings in :mod:`ident.fit.uncertainty`.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import Any, Literal
 
-import lmfit
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
@@ -259,6 +258,8 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
     covariance at every exit. A polish that takes a denominator parameter out of its range, or
     makes the fit worse, is not taken.
     """
+    import lmfit  # here, not at the top: it costs 0.7 s, which every command would pay at start-up
+
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
     if not names and not problem.structure.delay_is_free:
         return x, None, True, 1, "no free parameters"
@@ -269,7 +270,7 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
         names.append("tau")
         params.add("tau", value=float(np.clip(x[-1], 0.0, problem.max_delay_s)), min=0.0, max=problem.max_delay_s)
 
-    def values(p: lmfit.Parameters) -> NDArray:
+    def values(p: Any) -> NDArray:
         return np.array([p[name].value for name in names])
 
     with np.errstate(invalid="ignore"):  # lmfit takes sqrt of a singular covariance's negative diagonal

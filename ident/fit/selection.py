@@ -7,11 +7,12 @@ Every candidate structure is fitted and scored three ways. With :math:`N_r` real
           \\qquad
           \\mathrm{BIC} = N_r \\ln\\frac{S}{N_r} + k \\ln N_r,
 
-and the leave-one-frequency-out prediction error: each frequency in turn is left out, the
-structure is refitted on the others, and the rows at the left-out frequency are predicted,
+and the leave-one-frequency-out prediction error: each interior frequency in turn is left
+out, the structure is refitted on the others, and the complex mean at the left-out frequency
+is predicted,
 
-.. math:: \\mathrm{CV} = \\sqrt{\\sum_j \\sum_{i \\in j} |G_i - \\hat G_{-j}(\\omega_j)|^2
-                              \\Big/ \\sum_i |G_i|^2 } .
+.. math:: \\mathrm{CV} = \\sqrt{\\sum_j |\\bar G_j - \\hat G_{-j}(\\omega_j)|^2
+                              \\Big/ \\sum_j |\\bar G_j|^2 } .
 
 AICc and BIC assume independent residuals, which rows at several amplitudes of one frequency
 are not (their scatter is the nonlinearity floor), so the choice rests on CV, with the
@@ -29,11 +30,13 @@ whose least-squares numerator can only fit better; one more pole is started far 
 where it hardly changes the response. So a structure never scores worse than one it contains;
 the global search alone had kerosene Msx as 0/4 + τ at 120× the cost of its 0/2 + τ.
 
-The LOFO refits start from the full-data fit of the same structure, and from nothing else: each
-costs one local search rather than a global one, each fold stays in the full fit's basin, and
-the linear method enters the scores only through the full fit. Refits that may also start from
-the method's own poles land in other basins fold by fold: on kerosene Fsx that moved the CV
-error of 4/3 + τ from 0.188 (SK) to 0.245 (vector fitting).
+Each fold leaves out one interior frequency (not the lowest or highest, which would test
+extrapolation) and refits the structure from scratch, with the same starts and search as the
+full fit, never from the full fit's parameters: a refit started from the full fit stays in its
+basin, so the full fit's shape leaks into every fold and the CV error falls far below what a
+user gets by deleting that frequency and refitting. The fold predicts the complex mean of the
+left-out rows. A candidate with a pole that the data cannot place
+(:func:`ident.fit.group.forbidden_poles`) is not eligible.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ident.errors import FitError, ModelSpecError
+from ident.fit.group import forbidden_poles
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import Structure
 from ident.metrics import relative_error
@@ -105,20 +109,28 @@ def _cross_validation(
     omega: np.ndarray,
     response: np.ndarray,
     weights: np.ndarray,
-    full: FitResult,
+    structure: Structure,
     options: FitOptions,
 ) -> tuple[float, float] | None:
-    """CV error and its one-standard-error upper end, or None if a fold cannot be fitted."""
-    losses = []
-    warm = replace(options, uncertainty=False)
-    for w in np.unique(omega):
+    """CV error and its one-standard-error upper end, or None if a fold cannot be fitted.
+
+    Each interior frequency is left out in turn and the structure refitted from scratch, with
+    the same starts and search as the full fit; it predicts the complex mean there.
+    """
+    losses, scale = [], 0.0
+    quiet = replace(options, uncertainty=False)
+    for w in np.unique(omega)[1:-1]:
         train = omega != w
         try:
-            result = fit_rational(omega[train], response[train], full.structure, warm, weights[train], full.model)
+            result = fit_rational(omega[train], response[train], structure, quiet, weights[train])
         except (FitError, ModelSpecError):
             return None
-        losses.append(float(np.sum(np.abs(result.model.freqresp(omega[~train]) - response[~train]) ** 2)))
-    total, scale = float(np.sum(losses)), float(np.sum(np.abs(response) ** 2))
+        mean = response[~train].mean()
+        losses.append(float(abs(result.model.freqresp(np.array([w]))[0] - mean) ** 2))
+        scale += float(abs(mean) ** 2)
+    if not losses:
+        return None
+    total = float(np.sum(losses))
     spread = float(np.sqrt(len(losses)) * np.std(losses, ddof=1)) if len(losses) > 1 else 0.0
     return float(np.sqrt(total / scale)), float(np.sqrt((total + spread) / scale))
 
@@ -148,8 +160,13 @@ def select_structure(
     candidates: list[Structure],
     options: FitOptions | None = None,
     weights: ArrayLike | None = None,
+    allow_out_of_band: bool = False,
 ) -> tuple[FitResult, list[CandidateScore]]:
-    """Fit every candidate, score it, and return the chosen fit with all the scores."""
+    """Fit every candidate, score it, and return the chosen fit with all the scores.
+
+    A candidate whose fit has a pole that :func:`ident.fit.group.forbidden_poles` names is not
+    cross-validated, and so never chosen, unless ``allow_out_of_band``.
+    """
     options = options or FitOptions()
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
@@ -171,7 +188,9 @@ def select_structure(
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
         rel_err = relative_error(g, result.model.freqresp(w))
-        cv = _cross_validation(w, g, row_weights, result, options)
+        cv = _cross_validation(w, g, row_weights, structure, options)
+        if not allow_out_of_band and forbidden_poles(result.model.poles(), w):
+            cv = None  # a pole that the data cannot place: not a candidate (item 3 of the credible poles)
         fits.append(result)
         scores.append(CandidateScore(structure, k, rel_err, aicc, bic, *(cv or (None, None))))
     scored = [(s, f) for s, f in zip(scores, fits, strict=True) if s.cv_rel_err is not None]

@@ -84,6 +84,12 @@ class Metrics(_Strict):
     rel_err_over_floor: float | None = Field(description="rel_err / nonlinearity_floor (1 is the best possible)")
     n_rows: int = Field(ge=1)
     n_frequencies: int = Field(ge=1)
+    cv_rel_err: float | None = Field(
+        default=None,
+        description="held-out prediction error ‖Ĝ₋f − Ḡ‖/‖Ḡ‖ over the channel's interior frequencies: each "
+        "left out of its whole group in turn and the model refitted from scratch, with its structure held; "
+        "None where not computed",
+    )
 
 
 class Parameter(_Strict):
@@ -173,6 +179,57 @@ class FitInfo(_Strict):
     bootstrap: Bootstrap | None = None
 
 
+class ChannelPartBlock(_Strict):
+    """A channel's share of a shared-mode group model (see :mod:`ident.fit.group`)."""
+
+    carries_modes: bool = Field(description="the channel has residues on the group's poles")
+    poly_order: int = Field(ge=-1, description="order of its polynomial part in s, −1 for none")
+    delay: bool = Field(description="a delay τ ≥ 0 is fitted")
+
+
+class GroupMode(_Strict):
+    """A pole pair shared by the channels of a group: s² + 2ζωn s + ωn²."""
+
+    omega_n_rad_s: float = Field(gt=0)
+    zeta: float = Field(gt=0, description="damping ratio (> 1: two real poles)")
+    channels: list[str] = Field(description="the channels that carry it")
+
+
+class GroupCandidate(_Strict):
+    """One group structure tried, with each channel's held-out prediction error."""
+
+    modes: int = Field(ge=0)
+    real_poles: int = Field(ge=0)
+    parts: dict[str, ChannelPartBlock]
+    pole_parts: dict[str, ChannelPartBlock] = Field(description="each channel's part while the poles are fitted")
+    n_parameters: int = Field(ge=0)
+    cv_rel_err: dict[str, float]
+    score: float = Field(ge=0, description="Σ over channels of cv_rel_err")
+
+
+class GroupSelectionBlock(_Strict):
+    """Why the group's structure was chosen."""
+
+    rule: str
+    folds_omega_rad_s: list[float] = Field(description="the frequencies left out, one per fold")
+    candidates: list[GroupCandidate]
+    chosen: int = Field(ge=0, description="index into candidates")
+
+
+class GroupBlock(_Strict):
+    """The shared-mode group a model belongs to: one tank under one motion, fitted jointly."""
+
+    tank: str
+    motion: str
+    channels: list[str]
+    modes: list[GroupMode]
+    real_poles_rad_s: list[float] = Field(description="shared real poles at s = −p")
+    real_pole_channels: list[str] = Field(description="the channels that carry the real poles")
+    part: ChannelPartBlock = Field(description="this channel's part")
+    pole_parts: dict[str, ChannelPartBlock] = Field(description="each channel's part while the poles were fitted")
+    selection: GroupSelectionBlock | None = None
+
+
 class PaperReference(_Strict):
     """Where a model printed in the paper comes from and how its text was read."""
 
@@ -211,6 +268,9 @@ class ModelDocument(_Strict):
     )
     metrics: Metrics
     fit: FitInfo | None = None
+    group: GroupBlock | None = Field(
+        default=None, description="the shared-mode group of a model fitted with --poles shared"
+    )
     reference: PaperReference | None = None
     provenance: Provenance
 

@@ -1,0 +1,239 @@
+"""Choosing a group's shared structure by honest leave-one-frequency-out cross-validation.
+
+A *fold* leaves out every row of the group at one interior frequency (all but the lowest and
+the highest: leaving out an end would test extrapolation, and would move the band in which
+:mod:`ident.fit.group` lets the poles lie). The group is refitted from scratch on the other
+rows, with the same starts and search as the full fit (:func:`ident.fit.group.fit_group`),
+never from the full fit's parameters, and each channel's model predicts the complex mean of
+the left-out rows. Per channel,
+
+.. math:: \\mathrm{CV}_c = \\sqrt{\\sum_f |\\hat G_{c,-f}(\\omega_f) - \\bar G_c(\\omega_f)|^2
+                               \\Big/ \\sum_f |\\bar G_c(\\omega_f)|^2 },
+
+which is what a user gets by deleting that frequency from the CSV and refitting the same
+structure (:func:`cross_validate` does exactly that). A structure is scored by
+:math:`\\sum_c \\mathrm{CV}_c`, each channel counting alike.
+
+The search:
+
+1. Each channel's best polynomial (order 0–2, no poles) and its CV. A channel whose
+   polynomial predicts to within :data:`QUASI_STATIC_CV` is quasi-static: it takes no part in
+   estimating the poles (Fsz = m x s² + …, the roll moments Msx).
+2. For each shared denominator of :data:`DENOMINATORS` and each pole-estimation part of
+   :data:`POLE_PARTS`, the poles are fitted in every fold (stage 1 of
+   :func:`ident.fit.group.fit_group`). Stage 2 fits each channel to the poles on its own, so
+   the CV of every part of every channel follows from those fold poles at the cost of a linear
+   solve and a delay search: each channel takes its part of least CV among
+   :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, and a
+   delay or not). That CV is the honest CV of the structure, not an approximation of it.
+   Of the parts within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of a channel's least CV, the one
+   with the fewest parameters.
+3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
+   the fewest parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ident.errors import ModelSpecError
+from ident.fit.group import (
+    ChannelData,
+    ChannelPart,
+    GroupFit,
+    GroupStructure,
+    PoleFit,
+    default_max_delay,
+    fit_group,
+    fit_poles,
+    fit_to_poles,
+    group_scale,
+)
+
+#: Shared denominators tried: (modes, real poles).
+DENOMINATORS = ((1, 0), (1, 1), (2, 0))
+#: The part of every non-quasi-static channel while the poles are estimated.
+POLE_PARTS = (ChannelPart(True, 0), ChannelPart(True, 0, delay=True), ChannelPart(True, 1))
+#: A channel whose best polynomial predicts its left-out frequencies to within this relative
+#: error is quasi-static (on the paper's data: Fsz 0.05–0.09, Msx 0.02–0.03; the next, 0.58).
+QUASI_STATIC_CV = 0.2
+#: Scores within this fraction of the least count as ties, which the fewest parameters break.
+TIE = 0.02
+#: A channel's parts also tie within this absolute CV error (1 % of its load): below what CFD
+#: runs at three amplitudes resolve (the nonlinearity floors of the paper's channels are 1–68 %).
+TIE_ABSOLUTE = 0.01
+RULE = (
+    "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
+    f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters"
+)
+
+
+@dataclass(frozen=True)
+class GroupScore:
+    """One structure's honest CV error per channel (in channel order)."""
+
+    structure: GroupStructure
+    cv_rel_errors: tuple[float, ...]
+
+    @property
+    def score(self) -> float:
+        r""":math:`\sum_c \mathrm{CV}_c`."""
+        return float(sum(self.cv_rel_errors))
+
+
+@dataclass(frozen=True)
+class GroupSelection:
+    """The chosen structure fitted to all rows, its honest CV, and every candidate scored."""
+
+    fit: GroupFit
+    chosen: GroupScore
+    candidates: tuple[GroupScore, ...]
+    folds_omega: tuple[float, ...]
+
+
+def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
+    """The group's frequencies without its lowest and highest."""
+    omega = np.unique(np.concatenate([c.omega for c in channels]))
+    return omega[1:-1]
+
+
+def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:
+    """The channels with every row at ``omega`` removed."""
+    return [
+        ChannelData(c.omega[c.omega != omega], c.response[c.omega != omega], c.weights[c.omega != omega])
+        for c in channels
+    ]
+
+
+def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
+    """A channel's CV error from its predictions at the left-out frequencies ``folds``."""
+    measured = np.array([np.mean(channel.response[channel.omega == w]) for w in folds])
+    return float(np.linalg.norm(predicted - measured) / (np.linalg.norm(measured) or 1.0))
+
+
+def _channel_cv(
+    channel: ChannelData,
+    part: ChannelPart,
+    folds: NDArray,
+    fold_poles: Sequence[PoleFit],
+    scale: float,
+    max_delay_s: float,
+) -> float:
+    """CV of one channel's part with each fold's poles (stage 2 of the fold refits)."""
+    predicted = np.array(
+        [
+            fit_to_poles(
+                without_frequency([channel], omega)[0], part, poles.modes, poles.real_poles, scale, max_delay_s
+            ).freqresp(np.array([omega]))[0]
+            for omega, poles in zip(folds, fold_poles, strict=True)
+        ]
+    )
+    return _cv_error(channel, folds, predicted)
+
+
+def _fold_poles(
+    channels: Sequence[ChannelData], structure: GroupStructure, max_delay_s: float, allow_out_of_band: bool
+) -> list[PoleFit]:
+    return [
+        fit_poles(
+            without_frequency(channels, omega),
+            structure.pairs,
+            structure.reals,
+            structure.pole_parts,
+            max_delay_s,
+            allow_out_of_band,
+        )
+        for omega in interior_frequencies(channels)
+    ]
+
+
+def cross_validate(
+    channels: Sequence[ChannelData],
+    structure: GroupStructure,
+    max_delay_s: float | None = None,
+    allow_out_of_band: bool = False,
+) -> GroupScore:
+    """Honest CV of ``structure``: each fold refitted with :func:`fit_group`, from scratch."""
+    folds = interior_frequencies(channels)
+    if folds.size == 0:
+        raise ModelSpecError("cross-validation needs at least 3 frequencies in the group")
+    max_delay_s = default_max_delay(channels) if max_delay_s is None else max_delay_s
+    predicted = np.zeros((len(channels), folds.size), dtype=complex)
+    for f, omega in enumerate(folds):
+        fit = fit_group(without_frequency(channels, omega), structure, max_delay_s, allow_out_of_band)
+        predicted[:, f] = [model.freqresp(np.array([omega]))[0] for model in fit.models]
+    return GroupScore(structure, tuple(_cv_error(channel, folds, predicted[c]) for c, channel in enumerate(channels)))
+
+
+def channel_options(n_frequencies: int, pairs: int, reals: int, allow_delay: bool) -> list[ChannelPart]:
+    """Every channel part that a fold, with ``n_frequencies − 1`` frequencies, still determines."""
+    options = [ChannelPart(False, p) for p in range(3)]
+    if pairs + reals:
+        delays = (False, True) if allow_delay else (False,)
+        options += [ChannelPart(True, p, d) for p in (-1, 0, 1) for d in delays]
+    budget = 2 * (n_frequencies - 1) - 1
+    return [o for o in options if o.n_linear(pairs, reals) + int(o.delay) <= budget]
+
+
+def _best_parts(
+    channels: Sequence[ChannelData],
+    options: Sequence[ChannelPart],
+    fold_poles: Sequence[PoleFit],
+    max_delay_s: float,
+) -> tuple[tuple[ChannelPart, ...], tuple[float, ...]]:
+    """Each channel's part with the folds' poles: of the parts whose CV is within :data:`TIE`
+    (or :data:`TIE_ABSOLUTE`) of the least, the one with the fewest parameters; and its CV."""
+    folds, scale = interior_frequencies(channels), group_scale(channels)
+    pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
+    parts, errors = [], []
+    for channel in channels:
+        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in options]
+        least = min(scores)
+        tied = [k for k, cv in enumerate(scores) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
+        best = min(tied, key=lambda k: (options[k].n_linear(pairs, reals) + int(options[k].delay), scores[k]))
+        parts.append(options[best])
+        errors.append(scores[best])
+    return tuple(parts), tuple(errors)
+
+
+def select_group(
+    channels: Sequence[ChannelData],
+    allow_delay: bool = True,
+    allow_out_of_band: bool = False,
+    max_delay_s: float | None = None,
+) -> GroupSelection:
+    """Choose and fit a group's shared structure (see the module docstring).
+
+    Raises
+    ------
+    ModelSpecError
+        if the group has fewer than 3 frequencies, so that no fold can be left out.
+    """
+    folds = interior_frequencies(channels)
+    if folds.size == 0:
+        raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
+    max_delay_s = default_max_delay(channels) if max_delay_s is None else max_delay_s
+    n_frequencies = min(np.unique(c.omega).size for c in channels)
+    no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
+    static, static_cv = _best_parts(channels, channel_options(n_frequencies, 0, 0, False), no_poles, max_delay_s)
+    candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv)]
+    carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
+    for pairs, reals in DENOMINATORS if any(carriers) else ():
+        options = channel_options(n_frequencies, pairs, reals, allow_delay)
+        for base in POLE_PARTS:
+            if base not in options:
+                continue
+            pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
+            structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
+            fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band)
+            parts, errors = _best_parts(channels, options, fold_poles, max_delay_s)
+            candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
+    least = min(c.score for c in candidates)
+    tied = [c for c in candidates if c.score <= least * (1 + TIE)]
+    chosen = min(tied, key=lambda c: (c.structure.n_parameters(), c.score))
+    fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
+    return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
