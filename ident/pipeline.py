@@ -156,8 +156,11 @@ def _document(
 class FitSettings:
     """Everything ``ident fit`` lets a user choose, with the library's defaults.
 
-    ``num_order``/``den_order``/``delay`` of None take the ``table2`` preset; an order of
-    ``"auto"`` is chosen by :mod:`ident.fit.selection`.
+    ``poles``: ``"shared"`` fits each tank under each motion jointly, with shared poles
+    (:mod:`ident.fit.group`); ``"independent"`` fits each channel alone. None (the default) is
+    ``"shared"`` unless an order, a fixed delay or a bootstrap describes one channel's own fit.
+    In independent fits ``num_order``/``den_order``/``delay`` of None take the ``table2``
+    preset; an order of ``"auto"`` is chosen by :mod:`ident.fit.selection`.
     """
 
     num_order: int | Literal["auto"] | None = None
@@ -167,17 +170,20 @@ class FitSettings:
     user_weights: dict[float, float] | None = None
     options: FitOptions = field(default_factory=FitOptions)
     bootstrap: int = 0
-    poles: Literal["shared", "independent"] = "shared"
+    poles: Literal["shared", "independent"] | None = None
     allow_out_of_band: bool = False
 
     def __post_init__(self) -> None:
+        if self.poles is None:  # orders or a fixed delay describe one channel's own structure
+            own = self.num_order is not None or self.den_order is not None or self.delay not in (None, FREE, NONE)
+            object.__setattr__(self, "poles", "independent" if own or self.bootstrap else "shared")
         if self.poles not in POLE_MODES:
             raise ModelSpecError(f"poles must be one of {', '.join(POLE_MODES)}, got {self.poles!r}")
         if self.poles == "shared":
             if self.num_order is not None or self.den_order is not None:
                 raise ModelSpecError(
-                    "--num-order and --den-order set one channel's own structure: add --poles independent "
-                    "(shared-mode fits choose their modes and each channel's part by cross-validation)"
+                    "--num-order and --den-order set one channel's own structure, which --poles shared does not "
+                    "take: shared-mode fits choose their modes and each channel's part by cross-validation"
                 )
             if self.delay not in (None, FREE, NONE):
                 raise ModelSpecError("a fixed --delay needs --poles independent; shared fits take 'auto' or 'none'")

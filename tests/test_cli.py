@@ -44,12 +44,13 @@ def test_fit_one_channel_writes_json_and_prints_the_model(tmp_path: Path) -> Non
 
 
 def test_fit_prints_poles_with_frequency_and_damping(tmp_path: Path) -> None:
-    result = _run("fit", "--tank", "lox", "--channel", "Fsx", "--data", SHIPPED_DATA, "--out-dir", tmp_path)
+    args = ["fit", "--tank", "lox", "--channel", "Fsx", "--poles", "independent"]
+    result = _run(*args, "--data", SHIPPED_DATA, "--out-dir", tmp_path)
     assert result.exit_code == 0, result.output
     assert "± " in result.stdout and "ωn 1.8" in result.stdout and "ζ 0.26" in result.stdout
 
 
-def test_user_channels_are_free_text_and_need_orders(tmp_path: Path) -> None:
+def test_user_channels_are_free_text_and_need_orders_only_when_fitted_alone(tmp_path: Path) -> None:
     data = tmp_path / "mine.csv"
     lines = [",".join(COLUMNS)]
     for amplitude in (4, 8):
@@ -57,9 +58,17 @@ def test_user_channels_are_free_text_and_need_orders(tmp_path: Path) -> None:
             lines.append(f"aft tank,pitch,{amplitude},{omega},Fz body,{amp * amplitude / 4},{phase},N,run-{amplitude}")
     data.write_text("\n".join(lines) + "\n")
     out = tmp_path / "out"
-    result = _run("fit", "--tank", "aft tank", "--channel", "Fz body", "--data", data, "--out-dir", out)
+    args = ["fit", "--tank", "aft tank", "--channel", "Fz body", "--data", data, "--out-dir", out]
+    result = _run(*args, "--poles", "independent")
     _assert_clean_failure(result, "not one of the paper's 12 channels", "--num-order and --den-order")
     assert not out.exists()
+    result = _run(*args)  # shared poles, the default: the structure is chosen by cross-validation
+    assert result.exit_code == 0, result.output
+    group = json.loads((out / "aft_tank_Fz_body.json").read_text())["group"]
+    assert group["channels"] == ["Fz body"] and group["selection"]["candidates"]
+    # 4 frequencies: a fold has 3, 6 real numbers, and determines at most 5 parameters, so one mode
+    # with its residues (4 or 5) is the most it can place; two modes or a mode and a real pole, never
+    assert {(c["modes"], c["real_poles"]) for c in group["selection"]["candidates"]} == {(0, 0), (1, 0)}
     result = _run(
         "fit", "--tank", "aft tank", "--channel", "Fz body", "--data", data, "--out-dir", out,
         "--num-order", "0", "--den-order", "1",

@@ -33,9 +33,12 @@ VEHICLE = ROOT / "cfd_data" / "example_vehicle.yaml"
 OMEGA = np.geomspace(0.5, 7.0, 60)
 
 
+PAPER_MODELS = ROOT / "fitted_models" / "paper"  # proper models of fixed structure, without a delay but LOX Msy
+
+
 @pytest.mark.parametrize("name", ["lox_Fsx", "lox_Msz", "kerosene_Msy", "kerosene_Fsx"])
 def test_json_to_control_and_scipy_round_trip_within_1e_12(name: str, tmp_path: Path) -> None:
-    document = load_model(save_model(load_model(ROOT / "fitted_models" / f"{name}.json"), tmp_path / "m.json"))
+    document = load_model(save_model(load_model(PAPER_MODELS / f"{name}.json"), tmp_path / "m.json"))
     ours = document.freqresp(OMEGA)
     via_control = document.to_control()(1j * OMEGA)
     _, via_scipy = signal.freqresp(document.to_scipy(), OMEGA)
@@ -46,7 +49,7 @@ def test_json_to_control_and_scipy_round_trip_within_1e_12(name: str, tmp_path: 
 
 
 def test_exported_scripts_rebuild_the_model() -> None:
-    model = load_model(ROOT / "fitted_models" / "lox_Fsx.json").transfer_function
+    model = load_model(PAPER_MODELS / "lox_Fsx.json").transfer_function
     namespace: dict = {}
     exec(export_text(model, "control", (0.5, 7.0)), namespace)
     assert np.max(np.abs(namespace["G"](1j * OMEGA) - model.freqresp(OMEGA)) / np.abs(model.freqresp(OMEGA))) < 1e-12
@@ -58,7 +61,7 @@ def test_exported_scripts_rebuild_the_model() -> None:
 
 
 def test_pade_export_states_its_error_bound_and_meets_it() -> None:
-    model = load_model(ROOT / "fitted_models" / "lox_Msy.json").transfer_function
+    model = load_model(PAPER_MODELS / "lox_Msy.json").transfer_function
     text = export_text(model, "control", (0.5, 6.28))
     assert "largest relative error of the whole response" in text
     stated = float(text.split("largest relative error of the whole response ")[1].split(" ")[0])

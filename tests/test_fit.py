@@ -95,7 +95,10 @@ def test_fits_are_deterministic() -> None:
 
 @pytest.fixture(scope="module")
 def our_fits(shipped_source: DataSource) -> dict[tuple[str, str], object]:
-    return {(d.tank, d.channel): d for d in fit_all(shipped_source)}
+    """The paper's structures fitted alone (``--poles independent``), as ``ident table`` shows them."""
+    from ident.pipeline import FitSettings
+
+    return {(d.tank, d.channel): d for d in fit_all(shipped_source, FitSettings(poles="independent"))}
 
 
 @pytest.mark.parametrize("key", PAPER_CHANNELS, ids="/".join)
@@ -129,7 +132,7 @@ def test_with_a_free_delay_on_every_channel_no_channel_is_worse_than_the_paper(s
     from ident.pipeline import FitSettings
 
     formulas = {(f.tank, f.channel): f for f in paper_formulas()}
-    for document in fit_all(shipped_source, FitSettings(delay="auto")):
+    for document in fit_all(shipped_source, FitSettings(delay="auto", poles="independent")):
         formula = formulas[document.tank, document.channel]
         paper = channel_metrics(paper_model(formula), shipped_source.rows(document.tank, document.channel))
         assert document.metrics.rel_err <= paper["rel_err"] * (1 + 1e-9), (document.tank, document.channel)

@@ -100,7 +100,7 @@ def test_json_round_trip(tmp_path: Path) -> None:
     assert path.read_text() == EXAMPLE.read_text()
     assert list(json.loads(path.read_text())) == [
         "schema", "schema_version", "tank", "channel", "input", "output", "num", "den", "delay_s",
-        "parallel_form", "metrics", "fit", "reference", "provenance",
+        "parallel_form", "metrics", "fit", "group", "reference", "provenance",
     ]  # fmt: skip
 
 

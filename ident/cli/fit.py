@@ -152,9 +152,12 @@ def fit(
     ] = None,
     bootstrap: Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")] = 0,
     poles: Annotated[
-        str,
-        typer.Option(help="shared: the channels of a tank under a motion share their poles; independent: each alone."),
-    ] = "shared",
+        str | None,
+        typer.Option(
+            help="shared: the channels of a tank under a motion share their poles (the default); independent: each "
+            "channel alone (the default when --num-order, --den-order, a fixed --delay or --bootstrap is given)."
+        ),
+    ] = None,
     allow_out_of_band: Annotated[
         bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
     ] = False,
@@ -165,10 +168,10 @@ def fit(
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
     with exit_on_error():
         if all_channels == (tank is not None or channel is not None or motion is not None):
-            raise ModelSpecError("give either --all, or --tank with --channel or --motion")
+            raise ModelSpecError("give either --all, or both --tank and --channel (or --tank and --motion)")
         if not all_channels and (tank is None or (channel is None) == (motion is None)):
-            raise ModelSpecError("give --tank with one of --channel and --motion (or --all)")
-        if motion is not None and poles != "shared":
+            raise ModelSpecError("give both --tank and --channel, or --tank and --motion (or --all)")
+        if motion is not None and poles == "independent":
             raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
         if weighting not in WEIGHTINGS:
             raise ModelSpecError(f"--weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")

@@ -548,6 +548,13 @@ def fit_poles(
     carriers = [k for k, part in enumerate(parts) if part.dynamic]
     if not pairs + reals or not carriers:
         return PoleFit((), (), 0.0, 0, 0)
+    unknowns = 2 * pairs + reals + sum(parts[k].n_linear(pairs, reals) + int(parts[k].delay) for k in carriers)
+    known = sum(2 * np.unique(channels[k].omega).size - 1 for k in carriers)
+    if unknowns > known:
+        raise ModelSpecError(
+            f"too few points for {pairs} mode(s) and {reals} real pole(s): the channels that carry them have "
+            f"{unknowns} parameters, but their frequencies determine at most {known}"
+        )
     data_omega = np.unique(np.concatenate([c.omega for c in channels]))
     problem = GroupProblem(
         [channels[k] for k in carriers],

@@ -229,7 +229,10 @@ def select_group(
                 continue
             pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
             structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
-            fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band)
+            try:
+                fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band)
+            except ModelSpecError:
+                continue  # more parameters than a fold's data determine
             parts, errors = _best_parts(channels, options, fold_poles, max_delay_s)
             candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
     least = min(c.score for c in candidates)
