@@ -12,10 +12,15 @@ import pandas as pd
 from ident._files import sha256_of_file
 from ident.analysis.fsc import FscFit, fit_fsc
 from ident.analysis.resultant import (
+    CHANNELS,
     Axis,
+    MeasuredChannel,
+    Vehicle,
     destabilising_bands,
+    implied_lever_arm,
     load_vehicle,
     local_maxima,
+    measured_resultant,
     resultant_response,
     susceptible_frequency,
 )
@@ -51,6 +56,86 @@ def load_models(models_dir: str | os.PathLike[str]) -> dict[tuple[str, str], Mod
     return models
 
 
+#: Where the CFD means' Im G is below this fraction of |G|, its sign is not a finding.
+CLEAR_IMAGINARY = 0.05
+#: A vehicle position further than this from the lever arm implied by Fsz is warned about.
+LEVER_ARM_TOLERANCE = 0.10
+
+
+def _split_bands(
+    bands: list[tuple[float, float]], data_band: tuple[float, float]
+) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """The parts of ``bands`` inside the data band, and those outside it (extrapolated)."""
+    inside, outside = [], []
+    low, high = data_band
+    for a, b in bands:
+        if min(b, high) > max(a, low):
+            inside.append((max(a, low), min(b, high)))
+        outside += [(a, min(b, low))] if a < low else []
+        outside += [(max(a, high), b)] if b > high else []
+    return inside, outside
+
+
+def data_checks(
+    vehicle: Vehicle, models: dict[tuple[str, str], ModelDocument], source: DataSource, axis: Axis
+) -> dict[str, Any]:
+    """What the CFD data themselves say, beside the models: the data band of the contributing
+    channels, the damping from the per-frequency means with the same geometry, and the lever arms
+    implied by Fsz (pitch), each with its warnings."""
+    measured, lows, highs = {}, [], []
+    for name in vehicle.tanks:
+        for channel in CHANNELS[axis]:
+            if (name, channel) not in source.channels():
+                continue
+            means = frequency_means(source.rows(name, channel))
+            omega = means["omega_rad_s"].to_numpy(float)
+            unit = str(source.rows(name, channel)["output_unit"].iloc[0])
+            measured[name, channel] = MeasuredChannel(channel, omega, means["G"].to_numpy(complex), unit)
+            lows.append(float(omega.min()))
+            highs.append(float(omega.max()))
+    warnings = []
+    rows = []
+    data = measured_resultant(vehicle, measured, axis) if len(measured) == len(vehicle.tanks) * 3 else None
+    if data is not None:
+        model = resultant_response(vehicle, models, axis, data.omega)
+        for k, w in enumerate(data.omega):
+            ratio = abs(data.response[k].imag) / (abs(data.response[k]) or 1.0)
+            clear = ratio > CLEAR_IMAGINARY
+            # phases of exactly 0° or 180° give Im G = 0 to round-off: no sign to compare
+            agree = bool(ratio < 1e-9 or np.sign(data.damping[k]) == np.sign(model.damping[k]))
+            rows.append(
+                {
+                    "omega_rad_s": float(w),
+                    "damping_model": float(model.damping[k]),
+                    "damping_data": float(data.damping[k]),
+                    "data_im_over_abs": float(ratio),
+                    "signs_agree": agree,
+                }
+            )
+            if not agree:
+                clarity = "" if clear else f" (the data's Im G is below {CLEAR_IMAGINARY:.0%} of |G| there)"
+                warnings.append(
+                    f"at {w:.3g} rad/s the model's damping is {model.damping[k]:+.4g} but the CFD means give "
+                    f"{data.damping[k]:+.4g} N·m·s/rad{clarity}"
+                )
+    lever_arms = []
+    for name, tank in vehicle.tanks.items():
+        fsz = models.get((name, "Fsz"))
+        implied = None if fsz is None or axis != "pitch" else implied_lever_arm(tank, fsz)
+        if implied is None:
+            continue
+        deviation = (tank.position_m[0] - implied) / abs(implied)
+        lever_arms.append({"tank": name, "position_x_m": tank.position_m[0], "implied_x_m": implied,
+                           "deviation": deviation})  # fmt: skip
+        if abs(deviation) > LEVER_ARM_TOLERANCE:
+            warnings.append(
+                f"tank {name}: the vehicle file puts it at x = {tank.position_m[0]:.3g} m, but the inertia term of its "
+                f"Fsz model with {tank.propellant_mass_kg:g} kg gives x = {implied:.3g} m ({deviation:+.0%})"
+            )
+    data_band = (max(lows), min(highs)) if lows else None
+    return {"data_band_rad_s": data_band, "damping_check": rows, "lever_arms": lever_arms, "warnings": warnings}
+
+
 def resultant_analysis(
     vehicle_path: str | os.PathLike[str],
     models_dir: str | os.PathLike[str],
@@ -58,8 +143,14 @@ def resultant_analysis(
     band: tuple[float, float],
     modes: list[float] | None,
     structure: Structure,
+    source: DataSource | None = None,
 ) -> dict[str, Any]:
-    """The resultant moment over the band, its damping, the SSF and a rational fit, as a record."""
+    """The resultant moment over the band, its damping, the SSF and a rational fit, as a record.
+
+    With the harmonic ``source`` the models were fitted to, the record also says what the data
+    support (:func:`data_checks`): every band found outside the data band of the contributing
+    channels is listed as extrapolated, never as a finding.
+    """
     vehicle = load_vehicle(vehicle_path)
     models = load_models(models_dir)
     omega = np.geomspace(band[0], band[1], 200)
@@ -96,6 +187,13 @@ def resultant_analysis(
             "stable": fit.model.is_stable(),
         },
     }
+    if source is not None:
+        checks = data_checks(vehicle, models, source, axis)
+        record.update(checks)
+        if checks["data_band_rad_s"] is not None:
+            inside, outside = _split_bands(record["destabilising_bands_rad_s"], checks["data_band_rad_s"])
+            record["destabilising_bands_in_data_rad_s"] = inside
+            record["destabilising_bands_extrapolated_rad_s"] = outside
     if modes:
         ssf, table = susceptible_frequency(resultant, modes)
         record["modes"] = table
@@ -118,6 +216,8 @@ def _document_from(
             **settings,
             "points_rad_s": fit.points_rad_s.tolist(),
             "in_band_rel_err": fit.in_band_rel_err,
+            "interpolates": fit.interpolates,
+            "unseen_rel_err": fit.unseen_rel_err,
             "out_of_band_max_rel_dev": fit.out_of_band_max_rel_dev,
             "candidates": [
                 {"num_order": s.num_order, "den_order": s.den_order, "delay": s.delay, "rel_err": e}
@@ -169,7 +269,9 @@ def fsc_channel(
     if full is not None:
         w_ref = np.geomspace(available.min(), available.max(), 200)
         reference = (w_ref, full.freqresp(w_ref))
-    fit = fit_fsc(chosen, g, max_order, allow_delay, reference)
+    left = ~np.isin(available, chosen)
+    unseen = (available[left], means["G"].to_numpy(complex)[left])
+    fit = fit_fsc(chosen, g, max_order, allow_delay, reference, unseen)
     settings = {"reference_model": None if full is None else f"{Path(models_dir).as_posix()} {tank}/{channel}"}
     return _document_from(fit.result.model, fit, rows, tank, channel, source.provenance, settings)
 

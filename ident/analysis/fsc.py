@@ -32,6 +32,12 @@ class FscFit:
     in_band_rel_err: float
     out_of_band_max_rel_dev: float | None
     candidates: list[tuple[Structure, float]]
+    unseen_rel_err: float | None = None
+
+    @property
+    def interpolates(self) -> bool:
+        """As many real parameters as points or more: the in-band error then checks nothing."""
+        return self.result.structure.n_real_parameters >= self.points_rad_s.size
 
 
 def parse_points(text: str, option: str = "--points", least: int = 2) -> NDArray[np.float64]:
@@ -62,11 +68,14 @@ def fit_fsc(
     max_order: int = 2,
     allow_delay: bool = True,
     reference: tuple[ArrayLike, ArrayLike] | None = None,
+    unseen: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> FscFit:
     """The best model of order ≤ ``max_order`` through the points (see the module docstring).
 
     ``reference`` is ``(omega, response)`` of the full model over a wider range; the departure
-    outside the points' band is measured against it.
+    outside the points' band is measured against it. ``unseen`` is ``(omega, response)`` of data
+    the fit did not see; its relative error there is the score that means something when the
+    model interpolates its points.
     """
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
@@ -98,4 +107,8 @@ def fit_fsc(
         if outside.any():
             fitted = result.model.freqresp(w_ref[outside])
             departure = float(np.max(np.abs(fitted - g_ref[outside]) / np.abs(g_ref[outside])))
-    return FscFit(result, np.unique(w), error, departure, [(s, e) for s, e, _ in tried])
+    unseen_error = None
+    if unseen is not None and np.size(unseen[0]):
+        w_new, g_new = np.asarray(unseen[0], dtype=float), np.asarray(unseen[1], dtype=complex)
+        unseen_error = relative_error(g_new, result.model.freqresp(w_new))
+    return FscFit(result, np.unique(w), error, departure, [(s, e) for s, e, _ in tried], unseen_error)

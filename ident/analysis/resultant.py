@@ -45,7 +45,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError
-from ident.models.document import ModelDocument
+from ident.models.document import ModelDocument, Signal
 
 Axis = Literal["pitch", "roll"]
 CHANNELS = {"pitch": ("Fsx", "Fsz", "Msy"), "roll": ("Fsy", "Msx", "Msz")}
@@ -59,6 +59,9 @@ class Tank(BaseModel):
 
     position_m: list[float] = Field(min_length=3, max_length=3, description="tank-frame origin from the CG, body axes")
     rotation_to_body: list[list[float]] = Field(default=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    propellant_mass_kg: float | None = Field(
+        default=None, gt=0, description="liquid mass; with it the Fsz model's inertia term gives the lever arm"
+    )
     note: str = ""
 
     @field_validator("rotation_to_body")
@@ -148,6 +151,49 @@ def resultant_response(
         contributions[name] = about_cg[OUTPUT[axis]]
         total = total + contributions[name]
     return Resultant(axis=axis, omega=w, response=total, contributions=contributions)
+
+
+class MeasuredChannel:
+    """The per-frequency complex means of one channel's CFD rows, in the place of a model: its
+    response exists at those frequencies only (:func:`measured_resultant`)."""
+
+    def __init__(self, channel: str, omega: ArrayLike, means: ArrayLike, unit: str) -> None:
+        self.values = dict(zip(np.asarray(omega, dtype=float).tolist(), np.asarray(means, dtype=complex), strict=True))
+        self.output = Signal(name=channel, unit=unit)
+        self.input = Signal(name="attitude", unit="rad")
+
+    def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        return np.array([self.values[w] for w in np.asarray(omega, dtype=float).tolist()])
+
+
+def measured_resultant(
+    vehicle: Vehicle, measured: dict[tuple[str, str], MeasuredChannel], axis: Axis
+) -> Resultant | None:
+    """The resultant moment from the CFD means themselves, at every frequency where each channel
+    of each tank has data; None where they share none."""
+    common: set[float] | None = None
+    for name in vehicle.tanks:
+        for channel in CHANNELS[axis]:
+            found = measured.get((name, channel))
+            frequencies = set(found.values) if found else set()
+            common = frequencies if common is None else common & frequencies
+    if not common:
+        return None
+    return resultant_response(vehicle, measured, axis, np.array(sorted(common)))  # type: ignore[arg-type]
+
+
+def implied_lever_arm(tank: Tank, fsz: ModelDocument) -> float | None:
+    """The x position (m, forward of the CG) implied by the rigid inertia term of Fsz.
+
+    A tank of liquid mass m at x on the body axis, rocked in pitch, feels the inertial load
+    :math:`F_{sz} = m x \\ddot\theta`, so :math:`G_{F_{sz}} \approx m x s^2 + \\dots` and
+    :math:`x = c_2/m`, :math:`c_2` the coefficient of :math:`s^2` of a quasi-static (polynomial)
+    Fsz model. None without a propellant mass, or where Fsz is not a polynomial of order ≥ 2.
+    """
+    model = fsz.transfer_function
+    if tank.propellant_mass_kg is None or model.den_order != 0 or model.num_order < 2:
+        return None
+    return float(model.num[-3] / tank.propellant_mass_kg)
 
 
 def destabilising_bands(omega: NDArray, damping: NDArray) -> list[tuple[float, float]]:

@@ -25,6 +25,30 @@ def _axis(value: str) -> str:
     return value
 
 
+def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
+    """What the CFD data say beside the models (see :func:`ident.analysis.commands.data_checks`)."""
+    lines = []
+    if record.get("data_band_rad_s"):
+        low, high = record["data_band_rad_s"]
+        note = f" (destabilising there: {extrapolated} rad/s, not a finding)" if extrapolated else ""
+        lines.append(f"  data band of the contributing channels: {low:.3g}–{high:.3g} rad/s; outside it the models "
+                     f"extrapolate{note}")  # fmt: skip
+    if record.get("damping_check"):
+        lines.append(f"  {damping} at the data frequencies, model | CFD means (same geometry), N·m·s/rad:")
+        for row in record["damping_check"]:
+            mark = "" if row["signs_agree"] else "  <- signs differ"
+            lines.append(
+                f"    {row['omega_rad_s']:6.3g} rad/s  {row['damping_model']:+11.4g} | {row['damping_data']:+11.4g}"
+                f"  (data Im/|G| {row['data_im_over_abs']:.2f}){mark}"
+            )
+    for arm in record.get("lever_arms", []):
+        lines.append(
+            f"  {arm['tank']}: x = {arm['position_x_m']:.3g} m in the vehicle file, {arm['implied_x_m']:.3g} m "
+            "implied by the inertia term of Fsz"
+        )
+    return lines + [f"  warning: {w}" for w in record.get("warnings", [])]
+
+
 def resultant(
     vehicle: Annotated[Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.")],
     models: ModelsOption = DEFAULT_MODELS,
@@ -34,20 +58,33 @@ def resultant(
     num_order: Annotated[int, typer.Option(help="Numerator order of the rational fit.")] = 4,
     den_order: Annotated[int, typer.Option(help="Denominator order of the rational fit.")] = 4,
     out: Annotated[Path | None, typer.Option(help="Write the full analysis as JSON here.")] = None,
+    data: DataOption = DEFAULT_DATA,
 ) -> None:
-    """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF."""
+    """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF, beside what the
+    CFD means themselves give."""
     with exit_on_error():
         mode_list = None if modes is None else parse_points(modes, "--modes", least=1).tolist()
         record = resultant_analysis(
-            vehicle, models, _axis(axis), parse_band(band), mode_list, resultant_structure(num_order, den_order)
-        )  # type: ignore[arg-type]
-        bands = ", ".join(f"{low:.3g}–{high:.3g}" for low, high in record["destabilising_bands_rad_s"]) or "none"
+            vehicle,
+            models,
+            _axis(axis),  # type: ignore[arg-type]
+            parse_band(band),
+            mode_list,
+            resultant_structure(num_order, den_order),
+            load_source(data),
+        )
+        inside = record.get("destabilising_bands_in_data_rad_s", record["destabilising_bands_rad_s"])
+        bands = ", ".join(f"{low:.3g}–{high:.3g}" for low, high in inside) or "none"
+        extrapolated = ", ".join(
+            f"{a:.3g}–{b:.3g}" for a, b in record.get("destabilising_bands_extrapolated_rad_s", [])
+        )
         peaks = ", ".join(f"{w:.3g}" for w in record["strongest_adverse_damping_rad_s"]) or "none"
         fit = record["rational_fit"]
         damping = "M_q,eq" if record["axis"] == "pitch" else "L_p,eq"
         lines = [
             f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
-            f"  destabilising ({damping} = Im G/ω > 0) over {bands} rad/s; strongest adverse damping at {peaks} rad/s",
+            f"  destabilising ({damping} = Im G/ω > 0) over {bands} rad/s within the data; strongest adverse "
+            f"damping at {peaks} rad/s",
             f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
             f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
         ]
@@ -58,6 +95,7 @@ def resultant(
             )
         if "ssf_rad_s" in record:
             lines.append(f"  sloshing-susceptible frequency (SSF): {record['ssf_rad_s']:.3g} rad/s")
+        lines += _data_lines(record, damping, extrapolated)
         typer.echo("\n".join(lines))
         if out is not None:
             typer.echo(f"  wrote {write_text_atomic(out, json.dumps(record, indent=2, ensure_ascii=False) + chr(10))}")
@@ -97,8 +135,13 @@ def fsc(
         departure = settings.get("out_of_band_max_rel_dev")
         outside = "n/a" if departure is None else f"{departure:.3f}"
         points_text = ", ".join(f"{w:.4g}" for w in settings.get("points_rad_s", []))
+        in_band = f"in-band rel. error {settings.get('in_band_rel_err'):.4f}"
+        if settings.get("interpolates"):
+            in_band += " (as many parameters as points: it interpolates them, so this checks nothing)"
+        unseen = settings.get("unseen_rel_err")
+        unseen_text = "" if unseen is None else f"; rel. error at the data frequencies it did not see {unseen:.4f}"
         typer.echo(
-            f"  FSC: fitted to {points_text} rad/s; in-band rel. error {settings.get('in_band_rel_err'):.4f}; "
+            f"  FSC: fitted to {points_text} rad/s; {in_band}{unseen_text}; "
             f"largest relative departure from the full model outside the band {outside}"
         )
         typer.echo(f"  wrote {write_text_atomic(output_path(out_dir, document), document.dumps())}")
