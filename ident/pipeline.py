@@ -430,16 +430,21 @@ def fit_group_documents(
     selection_block = None
     if structure is None:
         selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay)
-        fit, chosen = selection.fit, selection.chosen
+        fit, cv_errors = selection.fit, selection.chosen.cv_rel_errors
         selection_block = GroupSelectionBlock(
             rule=GROUP_RULE,
             folds_omega_rad_s=list(selection.folds_omega),
             candidates=[_group_candidate(c, names) for c in selection.candidates],
-            chosen=selection.candidates.index(chosen),
+            chosen=selection.candidates.index(selection.chosen),
         )
     else:
         fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band)
-        chosen = cross_validate(channels, structure, max_delay, settings.allow_out_of_band)
+        try:
+            cv_errors: tuple[float | None, ...] = cross_validate(
+                channels, structure, max_delay, settings.allow_out_of_band
+            ).cv_rel_errors
+        except ModelSpecError:  # a fold has too few frequencies for the structure
+            cv_errors = (None,) * len(names)
     carriers = [n for n, p in zip(names, fit.structure.parts, strict=True) if p.dynamic]
     documents = []
     for index, name in enumerate(names):
@@ -451,20 +456,36 @@ def fit_group_documents(
             real_poles_rad_s=list(fit.real_poles),
             real_pole_channels=carriers if fit.real_poles else [],
             part=_part_block(fit.structure.parts[index]),
+            parts={n: _part_block(p) for n, p in zip(names, fit.structure.parts, strict=True)},
             pole_parts={n: _part_block(p) for n, p in zip(names, fit.structure.pole_parts, strict=True)},
             selection=selection_block,
         )
         info = _group_fit_info(fit, index, settings, max_delay, data_omega)
         documents.append(
-            _document(
-                fit.models[index], source, tank, name, fit=info, cv_rel_err=chosen.cv_rel_errors[index], group=group
-            )
+            _document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )
     return documents
 
 
 def _fit_group_task(task: tuple[DataSource, str, str, FitSettings]) -> list[ModelDocument]:
     return fit_group_documents(*task)
+
+
+def _part(block: ChannelPartBlock) -> ChannelPart:
+    return ChannelPart(block.carries_modes, block.poly_order, block.delay)
+
+
+def group_structure(document: ModelDocument) -> GroupStructure:
+    """The group structure a shared-mode model was fitted with, to refit it to other data."""
+    group = document.group
+    if group is None:
+        raise ModelSpecError(f"{document.tank}/{document.channel} was not fitted with shared poles: it has no group")
+    return GroupStructure(
+        pairs=len(group.modes),
+        reals=len(group.real_poles_rad_s),
+        parts=tuple(_part(group.parts[n]) for n in group.channels),
+        pole_parts=tuple(_part(group.pole_parts[n]) for n in group.channels),
+    )
 
 
 def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int = 1) -> list[ModelDocument]:

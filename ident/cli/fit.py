@@ -13,7 +13,7 @@ from ident.errors import ModelSpecError
 from ident.fit.optimize import FitOptions
 from ident.fit.structure import parse_delay
 from ident.fit.weighting import WEIGHTINGS, load_user_weights
-from ident.models.document import ChannelPartBlock, ModelDocument, save_model
+from ident.models.document import ChannelPartBlock, ModelDocument, load_model, save_model
 from ident.models.transfer_function import format_root, format_transfer_function, natural_frequencies
 from ident.pipeline import (
     FitSettings,
@@ -21,6 +21,7 @@ from ident.pipeline import (
     fit_all,
     fit_channel,
     fit_group_documents,
+    group_structure,
     load_source,
     output_path,
 )
@@ -161,6 +162,13 @@ def fit(
     allow_out_of_band: Annotated[
         bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
     ] = False,
+    structure_of: Annotated[
+        Path | None,
+        typer.Option(
+            help="Refit the group structure of this shared-mode model (with --tank and --motion), e.g. to data "
+            "with a run removed."
+        ),
+    ] = None,
     jobs: Annotated[
         int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
     ] = None,
@@ -171,6 +179,8 @@ def fit(
             raise ModelSpecError("give either --all, or both --tank and --channel (or --tank and --motion)")
         if not all_channels and (tank is None or (channel is None) == (motion is None)):
             raise ModelSpecError("give both --tank and --channel, or --tank and --motion (or --all)")
+        if structure_of is not None and motion is None:
+            raise ModelSpecError("--structure-of refits a group: give it with --tank and --motion")
         if motion is not None and poles == "independent":
             raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
         if weighting not in WEIGHTINGS:
@@ -199,7 +209,8 @@ def fit(
             documents = fit_all(source, settings, jobs or available_cores())
         elif motion is not None:
             typer.echo(f"fitting {tank}/{motion} …", err=True)
-            documents = fit_group_documents(source, tank, motion, settings)
+            structure = None if structure_of is None else group_structure(load_model(structure_of))
+            documents = fit_group_documents(source, tank, motion, settings, structure)
         else:
             typer.echo(f"fitting {tank}/{channel} …", err=True)
             documents = [fit_channel(source, tank, channel, settings)]

@@ -226,6 +226,7 @@ class GroupBlock(_Strict):
     real_poles_rad_s: list[float] = Field(description="shared real poles at s = −p")
     real_pole_channels: list[str] = Field(description="the channels that carry the real poles")
     part: ChannelPartBlock = Field(description="this channel's part")
+    parts: dict[str, ChannelPartBlock] = Field(description="each channel's part in the final models")
     pole_parts: dict[str, ChannelPartBlock] = Field(description="each channel's part while the poles were fitted")
     selection: GroupSelectionBlock | None = None
 

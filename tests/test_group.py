@@ -1,0 +1,218 @@
+"""Shared-mode group fits: held-out prediction, credible poles, shared modes, known systems."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from ident.analysis.commands import resultant_analysis, resultant_structure
+from ident.cli.main import app
+from ident.data.harmonic import complex_response, load_harmonic_csv
+from ident.data.synthetic import simulate_harmonic
+from ident.fit.group import (
+    ChannelData,
+    ChannelPart,
+    GroupProblem,
+    GroupStructure,
+    fit_group,
+    forbidden_poles,
+    minimum_damping,
+)
+from ident.fit.group_selection import cross_validate
+from ident.models import load_model
+from ident.models.transfer_function import TransferFunction
+from ident.pipeline import DataSource, model_filename
+
+from .conftest import ROOT
+
+runner = CliRunner()
+SHIPPED = ROOT / "cfd_data" / "appendix_b.csv"
+MODELS = ROOT / "fitted_models"
+GROUPS = {("lox", "pitch"), ("kerosene", "pitch"), ("lox", "roll"), ("kerosene", "roll")}
+
+
+def _shipped_documents(shipped_source: DataSource) -> dict[tuple[str, str], object]:
+    return {(t, c): load_model(MODELS / model_filename(t, c)) for t, c in shipped_source.channels()}
+
+
+def test_cv_rel_err_is_what_deleting_a_frequency_from_the_csv_and_refitting_gives(tmp_path: Path) -> None:
+    """LOX roll: every interior frequency deleted from the CSV in turn, the group refitted through
+    the CLI with the shipped structure (``--structure-of``), the deleted runs predicted: the
+    held-out errors equal the ``cv_rel_err`` of the shipped models."""
+    table = load_harmonic_csv(SHIPPED)
+    group = table[(table["tank"] == "lox") & (table["motion"] == "roll")]
+    channels = list(dict.fromkeys(group["channel"]))
+    shipped = {c: load_model(MODELS / f"lox_{c}.json") for c in channels}
+    errors: dict[str, list[tuple[complex, complex]]] = {c: [] for c in channels}
+    interior = sorted(group["omega_rad_s"].unique())[1:-1]
+    assert interior == [2.09, 3.14, 3.7]
+    for omega in interior:
+        drop = (table["tank"] == "lox") & (table["motion"] == "roll") & (table["omega_rad_s"] == omega)
+        reduced = tmp_path / f"without_{omega}.csv"
+        table.loc[~drop].to_csv(reduced, index=False)
+        out = tmp_path / f"out_{omega}"
+        args = ["fit", "--tank", "lox", "--motion", "roll", "--data", str(reduced), "--out-dir", str(out)]
+        result = runner.invoke(app, [*args, "--structure-of", str(MODELS / "lox_Fsy.json")])
+        assert result.exit_code == 0, result.output
+        for c in channels:
+            predicted = load_model(out / f"lox_{c}.json").freqresp(np.array([omega]))[0]
+            rows = table.loc[drop & (table["channel"] == c)]
+            errors[c].append((predicted, complex(complex_response(rows).mean())))
+    for c in channels:
+        predicted, measured = np.array(errors[c]).T
+        held_out = np.linalg.norm(predicted - measured) / np.linalg.norm(measured)
+        assert shipped[c].metrics.cv_rel_err == pytest.approx(held_out, rel=1e-9, abs=1e-12), c
+
+
+def test_folds_are_refitted_from_scratch_not_from_the_full_fit() -> None:
+    """A fold's poles do not depend on the full fit: cross_validate takes only the data."""
+    rows = pd.concat(
+        simulate_harmonic(
+            TransferFunction([100.0, 900.0], [1.0, 0.8, 4.0]),
+            np.geomspace(0.8, 5.0, 7),
+            [5, 10],
+            channel=c,
+            magnitude_noise=0.02,
+            seed=k,
+        )
+        for k, c in enumerate(("F", "M"))
+    )
+    channels = [ChannelData(r.omega_rad_s.to_numpy(), complex_response(r), np.ones(len(r))) for _, r in
+                rows.groupby("channel", sort=False)]  # fmt: skip
+    part = ChannelPart(True, 0)
+    structure = GroupStructure(1, 0, (part, part), (part, part))
+    first = cross_validate(channels, structure)
+    fit_group(channels, structure)  # a full fit in between changes nothing
+    assert cross_validate(channels, structure) == first
+
+
+def test_shipped_models_share_their_modes_within_each_group(shipped_source: DataSource) -> None:
+    documents = _shipped_documents(shipped_source)
+    seen = set()
+    for document in documents.values():
+        group = document.group
+        assert group is not None, (document.tank, document.channel)
+        seen.add((group.tank, group.motion))
+        carriers = [documents[group.tank, c] for c in group.channels if group.parts[c].carries_modes]
+        for other in carriers:
+            assert other.den == carriers[0].den  # the same numbers, not merely close ones
+            for mode in group.modes:
+                pair = -mode.zeta * mode.omega_n_rad_s + 1j * mode.omega_n_rad_s * np.sqrt(complex(1 - mode.zeta**2))
+                assert np.min(np.abs(other.poles() - pair)) < 1e-6 * mode.omega_n_rad_s
+    assert seen == GROUPS
+
+
+def test_quasi_static_channels_stay_polynomials(shipped_source: DataSource) -> None:
+    """Fsz (the rigid inertia m x s² + …) and the roll moments Msx carry no modes."""
+    documents = _shipped_documents(shipped_source)
+    for tank in ("lox", "kerosene"):
+        for channel in ("Fsz", "Msx"):
+            assert documents[tank, channel].den == [1.0], (tank, channel)
+        # the paper's Fsz is an inertia polynomial of order 2: ours too
+        assert len(documents[tank, "Fsz"].num) == 3
+
+
+def test_no_shipped_model_has_a_pole_the_data_cannot_place(shipped_source: DataSource) -> None:
+    for (tank, channel), document in _shipped_documents(shipped_source).items():
+        omega = shipped_source.rows(tank, channel)["omega_rad_s"].to_numpy(float)
+        assert forbidden_poles(document.poles(), omega) == [], (tank, channel, document.poles())
+
+
+def test_forbidden_poles_follow_the_two_rules() -> None:
+    data = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+
+    def pair(omega_n: float, zeta: float) -> list[complex]:
+        return [complex(-zeta * omega_n, omega_n * np.sqrt(1 - zeta**2))]
+
+    # the automatic LOX Fsx structure of the landed code: ζ = 1.3e-7 at 4.79 rad/s, past 1.25 ω_max
+    assert forbidden_poles(pair(4.79, 1.3e-7), data)
+    assert not forbidden_poles(pair(4.79, 0.6), data)  # ζ ≥ 0.5 may lie outside the band
+    # 1.82 rad/s is 13 % from the nearest data frequency: a resonance there needs 2ζ ≥ 0.13
+    assert forbidden_poles(pair(1.82, 0.05), data)
+    assert not forbidden_poles(pair(1.82, 0.07), data)
+    assert not forbidden_poles(pair(2.0, 0.01), data)  # 4 % from 2.09
+    assert not forbidden_poles([complex(-50.0, 0.0)], data)  # a real pole: ζ = 1
+
+
+def test_the_parametrisation_cannot_express_a_forbidden_mode() -> None:
+    """Any search vector within the bounds gives modes that forbidden_poles accepts."""
+    rng = np.random.default_rng(7)
+    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    channel = ChannelData(omega, np.ones(omega.size, dtype=complex), np.ones(omega.size))
+    problem = GroupProblem([channel], 2, 0, [ChannelPart(True, 0)], 2.0, False, omega)
+    for _ in range(2000):
+        z = rng.uniform(problem.lower, problem.upper)
+        omega_n, zeta, _ = problem.modes(z)
+        poles = [complex(-d * w, w * np.sqrt(complex(1 - d * d)).real) for w, d in zip(omega_n, zeta, strict=True)]
+        assert forbidden_poles([p for p in poles if p.imag > 0], omega) == [], (omega_n, zeta)
+    assert np.all(minimum_damping(np.array([1.82, 2.0, 3.9]), omega) >= [0.065, 0.005, 0.097])
+
+
+def test_a_known_shared_system_is_recovered_with_no_orders_given(tmp_path: Path) -> None:
+    """Two channels with one resonance and one real pole shared, different numerators and a delay
+    on one; 9 frequencies × 3 amplitudes, 1 % / 0.5° noise; `ident fit --all`, nothing else."""
+    omega_n, zeta, real = 2.0, 0.15, 0.8
+    den = np.polymul([1.0, 2 * zeta * omega_n, omega_n**2], [1.0, real])
+    force = TransferFunction([300.0, 500.0, 2000.0], den, 0.0)
+    moment = TransferFunction([-4000.0, 1500.0], den, 0.3)
+    w = np.geomspace(0.8, 4.0, 9)
+    rows = pd.concat(
+        simulate_harmonic(
+            model, w, [5, 10, 20], channel=name, output_unit=unit, magnitude_noise=0.01, phase_noise_deg=0.5, seed=k
+        )
+        for k, (model, name, unit) in enumerate([(force, "F", "N"), (moment, "M", "N*m")])
+    )
+    data = tmp_path / "sim.csv"
+    rows.to_csv(data, index=False)
+    result = runner.invoke(app, ["fit", "--all", "--data", str(data), "--out-dir", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    f, m = (load_model(tmp_path / "out" / f"sim_{c}.json") for c in ("F", "M"))
+    assert f.den == m.den  # shared
+    (mode,) = f.group.modes
+    assert abs(mode.omega_n_rad_s - omega_n) < 0.03 * omega_n and abs(mode.zeta - zeta) < 0.03 * zeta
+    assert f.group.real_poles_rad_s == pytest.approx([real], rel=0.03)
+    assert abs(m.delay_s - 0.3) < 0.05 and abs(f.delay_s) < 0.05
+
+
+def test_group_fits_do_not_depend_on_the_worker_count(tmp_path: Path) -> None:
+    for jobs in ("1", "2"):
+        args = ["fit", "--all", "--jobs", jobs, "--data", str(SHIPPED), "--out-dir", str(tmp_path / jobs)]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+    for path in sorted((tmp_path / "1").iterdir()):
+        assert path.read_bytes() == (tmp_path / "2" / path.name).read_bytes(), path.name
+
+
+def test_the_damping_sign_agrees_with_the_cfd_means_where_they_are_clear(shipped_source: DataSource) -> None:
+    """With the example vehicle: wherever the means' Im G_Ms exceeds 5 % of |G_Ms|, the model's
+    M_q,eq has their sign; the landed per-channel models had +75 against −254 N·m·s/rad at 2.51."""
+    record = resultant_analysis(
+        ROOT / "cfd_data" / "example_vehicle.yaml", MODELS, "pitch", (1.0, 3.5), None,
+        resultant_structure(4, 4), shipped_source,
+    )  # fmt: skip
+    checks = record["damping_check"]
+    assert [row["omega_rad_s"] for row in checks] == [1.05, 1.26, 1.57, 2.09, 2.51, 3.14]
+    assert all(row["signs_agree"] for row in checks if row["data_im_over_abs"] > 0.05)
+    at_251 = next(row for row in checks if row["omega_rad_s"] == 2.51)
+    assert at_251["damping_data"] < 0 and at_251["damping_model"] < 0
+    # the positions of the example vehicle are those the Fsz inertia terms imply
+    assert [arm["tank"] for arm in record["lever_arms"]] == ["lox", "kerosene"]
+    assert all(abs(arm["deviation"]) < 0.01 for arm in record["lever_arms"])
+    assert record["data_band_rad_s"] == (1.05, 3.14)
+    for low, high in record["destabilising_bands_extrapolated_rad_s"]:
+        assert high <= 1.05 or low >= 3.14
+
+
+def test_independent_fits_keep_the_paper_structures(shipped_source: DataSource, tmp_path: Path) -> None:
+    """--poles independent is the per-channel fit of the table2 preset, with its CV recorded."""
+    args = ["fit", "--tank", "lox", "--channel", "Msy", "--poles", "independent", "--out-dir", str(tmp_path)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    document = json.loads((tmp_path / "lox_Msy.json").read_text())
+    assert (document["fit"]["num_order"], document["fit"]["den_order"]) == (3, 3)
+    assert document["group"] is None and document["metrics"]["cv_rel_err"] > 0
