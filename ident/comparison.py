@@ -9,7 +9,7 @@ from typing import Any
 from ident.errors import DataError
 from ident.models.document import ModelDocument, load_model
 from ident.models.transfer_function import format_transfer_function
-from ident.pipeline import DataSource, model_filename, paper_documents
+from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename, paper_documents
 
 
 def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
@@ -27,14 +27,21 @@ def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, sou
 
 
 def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """One record per paper channel: both transfer functions and their metrics.
+    """One record per paper channel: the paper's model, ours of the same structure, and the shipped one.
 
-    The paper's printed R and r̄σ stand beside ours, computed on ``source`` (see
-    :mod:`ident.metrics` for which of them are reproduced).
+    "ours" is the paper's structure (the ``table2`` preset) fitted to ``source`` channel by
+    channel, at its optimum (``--poles independent``): the in-sample comparison with the paper.
+    "shipped" is the model in ``models_dir``, by default the shared-mode fit chosen for how well
+    it predicts left-out runs. The paper's printed R and r̄σ stand beside ours, computed on
+    ``source`` (see :mod:`ident.metrics` for which of them are reproduced).
     """
+    papers = [p for p in paper_documents(source) if (p.tank, p.channel) in source.channels()]
+    shipped = {(p.tank, p.channel): load_fitted(models_dir, p.tank, p.channel, source) for p in papers}
+    settings = FitSettings(poles="independent")
     records = []
-    for paper in paper_documents(source):
-        ours = load_fitted(models_dir, paper.tank, paper.channel, source)
+    for paper in papers:
+        ours = fit_channel(source, paper.tank, paper.channel, settings)
+        kept = shipped[paper.tank, paper.channel]
         reference = paper.reference
         assert reference is not None
         records.append(
@@ -57,9 +64,19 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
                     "delay_s": ours.delay_s,
                     "metrics": ours.metrics.model_dump(),
                 },
+                "shipped": {
+                    "transfer_function": format_transfer_function(kept.transfer_function),
+                    "file": str(Path(models_dir) / model_filename(paper.tank, paper.channel)),
+                    "poles": "shared" if kept.group is not None else "independent",
+                    "metrics": kept.metrics.model_dump(),
+                },
             }
         )
     return records
+
+
+def _cv(metrics: dict[str, Any]) -> str:
+    return "n/a" if metrics.get("cv_rel_err") is None else f"{metrics['cv_rel_err']:.4f}"
 
 
 def format_comparison(records: list[dict[str, Any]]) -> str:
@@ -67,7 +84,7 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
     header = (
         f"{'tank':9} {'chan':4} | {'R printed':>9} {'R paper':>8} {'R ours':>7} | "
         f"{'r̄σ printed':>10} {'r̄σ data':>8} | {'err paper':>9} {'err ours':>8} {'floor':>6} | "
-        f"{'dist paper':>10} {'dist ours':>9}"
+        f"{'dist paper':>10} {'dist ours':>9} | {'cv ours':>7} | {'err shipped':>11} {'cv shipped':>10}"
     )
     lines = [header, "-" * len(header)]
     for r in records:
@@ -77,7 +94,8 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
             f"{r['tank']:9} {r['channel']:4} | {printed_R:9.1f} {p['R_pct']:8.1f} {o['R_pct']:7.1f} | "
             f"{printed_r_sigma:10.2f} {p['r_sigma_pct']:8.2f} | "
             f"{p['rel_err']:9.4f} {o['rel_err']:8.4f} {p['nonlinearity_floor']:6.3f} | "
-            f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f}"
+            f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f} | {_cv(o):>7} | "
+            f"{r['shipped']['metrics']['rel_err']:11.4f} {_cv(r['shipped']['metrics']):>10}"
         )
     lines += [
         "",
@@ -85,10 +103,15 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
         "pitch channels only (roll: the paper probably used CFD time histories). r̄σ: Appendix C in the",
         "convention that reproduces Tables A6/A7 (dB magnitudes, sample deviation). err: ‖G−Ĝ‖/‖G‖ over",
         "all rows; floor: err of the per-frequency means themselves; dist: ‖Ḡ−Ĝ‖/‖Ḡ‖ over the means.",
+        "ours: the paper's structure fitted to the same data at its optimum (--poles independent). shipped: the",
+        "model in the models folder, by default the shared-mode fit, chosen for its held-out error. cv: the",
+        "held-out error ‖Ĝ−Ḡ‖/‖Ḡ‖ with each interior frequency left out and the model refitted from scratch;",
+        "a model 2× closer to its own data can predict the runs it has not seen worse (see the cv columns).",
         "",
     ]
     for r in records:
         lines.append(f"{r['tank']}/{r['channel']}")
         lines.append(f"  paper: {r['paper']['transfer_function']}")
         lines.append(f"  ours:  {r['ours']['transfer_function']}")
+        lines.append(f"  shipped ({r['shipped']['poles']} poles): {r['shipped']['transfer_function']}")
     return "\n".join(lines)

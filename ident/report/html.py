@@ -17,7 +17,7 @@ from ident.comparison import load_fitted
 from ident.errors import DataError
 from ident.models.document import ModelDocument, load_model
 from ident.models.transfer_function import TransferFunction, natural_frequencies
-from ident.pipeline import DataSource, load_source, paper_documents
+from ident.pipeline import DataSource, FitSettings, fit_all, load_source, paper_documents
 from ident.report.plots import bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
 
@@ -169,6 +169,30 @@ def _vehicle_section(vehicle_path: str | os.PathLike[str], label: str, ours: Mod
     }
 
 
+def _groups(fitted: Models, independent: Models) -> list[dict[str, Any]]:
+    """Per shared-mode group: its modes and which channels carry them, and per channel the fit
+    error and the held-out error of the shipped model beside those of the independent fit."""
+    groups: dict[tuple[str, str], dict[str, Any]] = {}
+    for (tank, channel), document in fitted.items():
+        group = document.group
+        if group is None:
+            continue
+        entry = groups.setdefault((group.tank, group.motion), {
+            "tank": group.tank, "motion": group.motion, "modes": group.modes,
+            "real_poles": group.real_poles_rad_s, "real_pole_channels": group.real_pole_channels, "rows": [],
+        })  # fmt: skip
+        alone = independent.get((tank, channel))
+        entry["rows"].append({
+            "channel": channel,
+            "part": group.part,
+            "rel_err": document.metrics.rel_err,
+            "cv_rel_err": document.metrics.cv_rel_err,
+            "independent_rel_err": None if alone is None else alone.metrics.rel_err,
+            "independent_cv_rel_err": None if alone is None else alone.metrics.cv_rel_err,
+        })  # fmt: skip
+    return list(groups.values())
+
+
 def render_report(
     source: DataSource,
     models_dir: str | os.PathLike[str],
@@ -192,10 +216,15 @@ def render_report(
     vehicle_section = None
     if vehicle is not None:
         vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers)
+    groups = []
+    if any(d.group is not None for d in fitted.values()):
+        alone = fit_all(source, FitSettings(poles="independent"))
+        groups = _groups(fitted, {(d.tank, d.channel): d for d in alone})
     return (
         _environment()
         .get_template("report.html.j2")
         .render(
+            groups=groups,
             vehicle=vehicle_section,
             channels=channels,
             source=source,
