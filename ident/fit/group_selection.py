@@ -24,8 +24,9 @@ The search:
    :func:`ident.fit.group.fit_group`). Stage 2 fits each channel to the poles on its own, so
    the CV of every part of every channel follows from those fold poles at the cost of a linear
    solve and a delay search: each channel takes its part of least CV among
-   :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, and a
-   delay or not). That CV is the honest CV of the structure, not an approximation of it.
+   :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, with a
+   delay where the poles were estimated with one). That CV is the honest CV of the structure,
+   not an approximation of it.
    Of the parts within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of a channel's least CV, the one
    with the fewest parameters.
 3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
@@ -233,7 +234,11 @@ def select_group(
                 fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band)
             except ModelSpecError:
                 continue  # more parameters than a fold's data determine
-            parts, errors = _best_parts(channels, options, fold_poles, max_delay_s)
+            # a channel with modes keeps the delay choice its poles were placed with: a delay added
+            # to poles placed without one trades with their phase (kerosene roll, held-out Fsy
+            # 0.55 with the choice free, 0.47 kept)
+            kept = [o for o in options if not o.dynamic or o.delay == base.delay]
+            parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
             candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
     least = min(c.score for c in candidates)
     tied = [c for c in candidates if c.score <= least * (1 + TIE)]
