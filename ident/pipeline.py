@@ -28,9 +28,11 @@ from ident.fit.group import (
 )
 from ident.fit.group_selection import RULE as GROUP_RULE
 from ident.fit.group_selection import GroupScore, cross_validate, select_group
+from ident.fit.group_uncertainty import GroupUncertainty, group_uncertainty
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
 from ident.fit.structure import FREE, NONE, Structure, resolve_structure, table2_preset
+from ident.fit.uncertainty import ResponseBand
 from ident.fit.weighting import Weighting, row_weights
 from ident.metrics import channel_metrics, relative_error
 from ident.models.document import (
@@ -195,8 +197,7 @@ CONFIDENCE = 0.95
 _Z = 1.959963984540054  # two-sided 95 % normal quantile
 
 
-def _band_block(result: FitResult) -> ConfidenceBand | None:
-    band = result.band
+def _band_block(band: ResponseBand | None) -> ConfidenceBand | None:
     if band is None:
         return None
     return ConfidenceBand(
@@ -240,7 +241,7 @@ def fit_info(result: FitResult, settings: FitSettings, preset_used: bool) -> Fit
         message=result.message,
         parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in result.parameters],
         correlation=correlation,
-        confidence_band=_band_block(result),
+        confidence_band=_band_block(result.band),
         delay_search=delay_search,
         warnings=list(result.warnings),
     )
@@ -366,16 +367,17 @@ def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
 
 
 def _group_fit_info(
-    fit: GroupFit, index: int, settings: FitSettings, max_delay_s: float, data_omega: np.ndarray
+    fit: GroupFit,
+    index: int,
+    settings: FitSettings,
+    max_delay_s: float,
+    data_omega: np.ndarray,
+    uncertainty: GroupUncertainty,
 ) -> FitInfo:
     model = fit.models[index]
     part = fit.structure.parts[index]
-    parameters = [Parameter(name=f"mode{k + 1}.omega_n_rad_s", value=m.omega_n) for k, m in enumerate(fit.modes)]
-    parameters += [Parameter(name=f"mode{k + 1}.zeta", value=m.zeta) for k, m in enumerate(fit.modes)]
-    parameters += [Parameter(name=f"real{k + 1}.rad_s", value=p) for k, p in enumerate(fit.real_poles)]
-    parameters += [Parameter(name=f"num[{i}]", value=v) for i, v in enumerate(model.num)]
-    if part.delay:
-        parameters.append(Parameter(name="delay_s", value=model.delay_s))
+    shared = uncertainty.shared if part.dynamic else ()
+    parameters = [Parameter(name=n, value=v, stderr=e) for n, v, e in (*shared, *uncertainty.own[index])]
     warnings = [
         f"pole {format_root(p)} lies where the data cannot place it (allowed by --allow-out-of-band)"
         for p in forbidden_poles(model.poles(), data_omega)
@@ -399,6 +401,7 @@ def _group_fit_info(
         nfev=fit.poles.nfev,
         message="converged local search",
         parameters=parameters,
+        confidence_band=_band_block(uncertainty.bands[index]),
         delay_search=(
             DelaySearch(range_s=[0.0, max_delay_s], grid_points=delay_grid(max_delay_s, data_omega.max()).size)
             if part.delay
@@ -446,6 +449,7 @@ def fit_group_documents(
         except ModelSpecError:  # a fold has too few frequencies for the structure
             cv_errors = (None,) * len(names)
     carriers = [n for n, p in zip(names, fit.structure.parts, strict=True) if p.dynamic]
+    uncertainty = group_uncertainty(fit, channels)
     documents = []
     for index, name in enumerate(names):
         group = GroupBlock(
@@ -460,7 +464,7 @@ def fit_group_documents(
             pole_parts={n: _part_block(p) for n, p in zip(names, fit.structure.pole_parts, strict=True)},
             selection=selection_block,
         )
-        info = _group_fit_info(fit, index, settings, max_delay, data_omega)
+        info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
         documents.append(
             _document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )

@@ -148,6 +148,14 @@ def response_band(problem: FitProblem, x: NDArray, covariance: NDArray) -> Respo
     """
     omega = band_grid(problem.omega)
     h, derivatives = problem.model_derivatives(x, omega)
+    return band_from_derivatives(omega, h, derivatives, covariance, problem.gain_scale)
+
+
+def band_from_derivatives(
+    omega: NDArray, h: NDArray, derivatives: NDArray, covariance: NDArray, gain: float = 1.0
+) -> ResponseBand:
+    """The band of a response ``h`` (len ω) whose derivatives (len ω, len x) are known, for a
+    parameter covariance ``covariance``; ``gain`` rescales h to physical units."""
     magnitude = np.abs(h)
     d_magnitude = (np.conj(h)[:, None] * derivatives).real / magnitude[:, None]
     d_phase = (derivatives / h[:, None]).imag
@@ -155,8 +163,8 @@ def response_band(problem: FitProblem, x: NDArray, covariance: NDArray) -> Respo
     phase_var = np.einsum("ij,jk,ik->i", d_phase, covariance, d_phase)
     return ResponseBand(
         omega=omega,
-        magnitude=problem.gain_scale * magnitude,
-        magnitude_stderr=problem.gain_scale * np.sqrt(np.maximum(magnitude_var, 0.0)),
+        magnitude=gain * magnitude,
+        magnitude_stderr=gain * np.sqrt(np.maximum(magnitude_var, 0.0)),
         phase_deg=np.degrees(np.unwrap(np.angle(h))),
         phase_stderr_deg=np.degrees(np.sqrt(np.maximum(phase_var, 0.0))),
     )

@@ -1,0 +1,145 @@
+"""Standard errors and confidence bands of a shared-mode group fit.
+
+The group model is written in physical parameters,
+
+.. math:: \\theta = [\\omega_k, \\zeta_k \\text{ per mode};\\ p_j \\text{ per real pole};\\
+          N_c \\text{ coefficients and } \\tau_c \\text{ per channel}],
+          \\qquad \\hat G_c = e^{-\\tau_c s} N_c(s)/D(s), \\quad D = \\prod_k (s^2 + 2\\zeta_k\\omega_k s
+          + \\omega_k^2) \\prod_j (s + p_j)
+
+(D = 1 for a quasi-static channel), and its covariance is the Gauss–Newton one of the joint
+residual the fit minimises, each channel's rows weighted by :math:`w/\\lVert wG_c\\rVert`:
+
+.. math:: \\mathrm{cov}(\\theta) = s^2 (J^T J)^{-1}, \\qquad s^2 = \\lVert r\\rVert^2/(n - k),
+
+with J by central differences, n the real residuals and k the parameters. Every parameter moves
+together, so a channel's standard errors include what the other channels leave uncertain in
+the shared poles. The pooled :math:`s^2` assumes the channels scatter alike relative to their
+size. The band of :math:`|\\hat G_c|` and :math:`\\angle\\hat G_c` follows by the delta method,
+as for the independent fits (:func:`ident.fit.uncertainty.response_band`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ident.fit.group import ChannelData, GroupFit
+from ident.fit.uncertainty import ResponseBand, band_from_derivatives, band_grid
+
+#: Relative step of the central differences.
+STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class GroupUncertainty:
+    """Names, values and standard errors of the shared parameters and of each channel's own, and
+    each channel's response band."""
+
+    shared: tuple[tuple[str, float, float | None], ...]
+    own: tuple[tuple[tuple[str, float, float | None], ...], ...]
+    bands: tuple[ResponseBand | None, ...]
+
+
+class _Parameters:
+    """θ ↔ the group's models (see the module docstring)."""
+
+    def __init__(self, fit: GroupFit) -> None:
+        self.structure = fit.structure
+        shared = []
+        for m in fit.modes:
+            shared += [m.omega_n, m.zeta]
+        shared += list(fit.real_poles)
+        self.n_shared = len(shared)
+        self.shared_names = [f"mode{k + 1}.{n}" for k in range(len(fit.modes)) for n in ("omega_n_rad_s", "zeta")]
+        self.shared_names += [f"real{j + 1}.rad_s" for j in range(len(fit.real_poles))]
+        values = list(shared)
+        self.slices = []
+        for model, part in zip(fit.models, self.structure.parts, strict=True):
+            size = part.n_linear(self.structure.pairs, self.structure.reals)
+            num = np.pad(model.num, (max(size - model.num.size, 0), 0))[-size:]
+            start = len(values)
+            values += list(num) + ([model.delay_s] if part.delay else [])
+            self.slices.append(slice(start, len(values)))
+        self.values = np.array(values, dtype=float)
+
+    def own_names(self, channel: int) -> list[str]:
+        part = self.structure.parts[channel]
+        size = part.n_linear(self.structure.pairs, self.structure.reals)
+        return [f"num[{i}]" for i in range(size)] + (["delay_s"] if part.delay else [])
+
+    def response(self, theta: NDArray, channel: int, omega: NDArray) -> NDArray:
+        s = 1j * omega
+        part = self.structure.parts[channel]
+        own = theta[self.slices[channel]]
+        size = part.n_linear(self.structure.pairs, self.structure.reals)
+        num, tau = own[:size], (own[size] if part.delay else 0.0)
+        den = np.ones(s.size, dtype=complex)
+        if part.dynamic:
+            pairs = self.structure.pairs
+            for k in range(pairs):
+                wn, zeta = theta[2 * k], theta[2 * k + 1]
+                den = den * (s * s + 2 * zeta * wn * s + wn * wn)
+            for p in theta[2 * pairs : self.n_shared]:
+                den = den * (s + p)
+        return np.polyval(num, s) / den * np.exp(-s * tau)
+
+
+def _central_differences(function: Callable[[NDArray], NDArray], theta: NDArray) -> NDArray:
+    """∂f/∂θ (len f, len θ) by central differences, a step of :data:`STEP` relative to each θ."""
+    columns = []
+    for i, step in enumerate(STEP * np.maximum(np.abs(theta), STEP)):
+        up, down = theta.copy(), theta.copy()
+        up[i] += step
+        down[i] -= step
+        columns.append((function(up) - function(down)) / (2 * step))
+    return np.stack(columns, axis=-1)
+
+
+def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
+    """The covariance of the joint parameters at ``fit`` (see the module docstring), as standard
+    errors, and each channel's delta-method band on :func:`ident.fit.uncertainty.band_grid`."""
+    parameters = _Parameters(fit)
+    theta = parameters.values
+    scales = [c.weights / (np.linalg.norm(c.weights * c.response) or 1.0) for c in channels]
+
+    def residual(t: NDArray) -> NDArray:
+        parts = []
+        for k, (c, scale) in enumerate(zip(channels, scales, strict=True)):
+            r = scale * (parameters.response(t, k, c.omega) - c.response)
+            parts += [r.real, r.imag]
+        return np.concatenate(parts)
+
+    jacobian = _central_differences(residual, theta)
+    r = residual(theta)
+    dof = r.size - theta.size
+    covariance = None
+    if dof > 0:
+        with np.errstate(all="ignore"):
+            covariance = float(r @ r / dof) * np.linalg.pinv(jacobian.T @ jacobian)
+    stderr = None if covariance is None else np.sqrt(np.maximum(np.diag(covariance), 0.0))
+
+    def named(names: list[str], indices: range | list[int]) -> tuple[tuple[str, float, float | None], ...]:
+        return tuple(
+            (n, float(theta[i]), None if stderr is None else float(stderr[i]))
+            for n, i in zip(names, indices, strict=True)
+        )
+
+    shared = named(parameters.shared_names, range(parameters.n_shared))
+    own, bands = [], []
+    for k, c in enumerate(channels):
+        indices = list(range(parameters.n_shared)) + list(range(theta.size))[parameters.slices[k]]
+        own.append(named(parameters.own_names(k), indices[parameters.n_shared :]))
+        bands.append(None if covariance is None else _band(parameters, theta, k, c, covariance))
+    return GroupUncertainty(shared, tuple(own), tuple(bands))
+
+
+def _band(
+    parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, covariance: NDArray
+) -> ResponseBand:
+    omega = band_grid(data.omega)
+    derivatives = _central_differences(lambda t: parameters.response(t, channel, omega), theta)
+    return band_from_derivatives(omega, parameters.response(theta, channel, omega), derivatives, covariance)
