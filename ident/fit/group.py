@@ -182,12 +182,17 @@ class GroupFit:
         return self.poles.real_poles
 
 
-def minimum_damping(omega_n: NDArray, data_omega: NDArray) -> NDArray:
+def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
     """ζ_min of a mode at ``omega_n`` given the data frequencies (see the module docstring)."""
-    omega_n = np.atleast_1d(np.asarray(omega_n, dtype=float))
-    d = np.min(np.abs(data_omega[None, :] - omega_n[:, None]), axis=1) / omega_n
-    ramp = ZETA_FLOOR + (0.05 - ZETA_FLOOR) * np.clip((d - 0.08) / 0.02, 0.0, 1.0)
-    return np.where(d <= 0.1, ramp, np.minimum(d / 2, RESONANCE_ZETA))
+    data = np.asarray(data_omega, dtype=float).tolist()
+    floors = []
+    for wn in np.atleast_1d(np.asarray(omega_n, dtype=float)).tolist():  # a mode or two: plain floats are faster
+        d = min(abs(w - wn) for w in data) / wn
+        if d <= 0.1:
+            floors.append(ZETA_FLOOR + (0.05 - ZETA_FLOOR) * min(max((d - 0.08) / 0.02, 0.0), 1.0))
+        else:
+            floors.append(min(d / 2, RESONANCE_ZETA))
+    return np.array(floors)
 
 
 def forbidden_poles(poles: ArrayLike, data_omega: ArrayLike) -> list[complex]:
