@@ -1,0 +1,65 @@
+"""Benchmark: wall time of ``ident fit --all`` on the shipped data, from the command line.
+
+Run from the repository root::
+
+    python benchmarks/bench_fit_all.py                         # this checkout
+    python benchmarks/bench_fit_all.py --tree ../old-checkout  # another checkout, same way
+
+Each case runs ``ident fit --all`` in a fresh interpreter (start-up included, as a user pays
+it) ``--repeats`` times, alternating the cases so that a slow spell of the machine hits each
+alike, and prints the median and the range. Cases: the default (shared modes), and
+``--poles independent`` (each channel alone, as before shared modes were the default; it now
+also refits every fold from scratch for its held-out error). With ``--tree`` the same command
+runs in that checkout, with its own ``ident`` package, to compare against a landed version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
+
+
+def run(tree: Path, options: list[str]) -> float:
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-c", COMMAND, "fit", "--all", "--out-dir", out, *options],
+            cwd=tree,
+            env={**os.environ, "PYTHONPATH": str(tree)},
+            check=True,
+            capture_output=True,
+        )
+        return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--tree", type=Path, action="append", default=[], help="another checkout to time")
+    args = parser.parse_args()
+    cases = [("this checkout, default (shared)", ROOT, []), ("this checkout, --poles independent", ROOT,
+             ["--poles", "independent"])]  # fmt: skip
+    cases += [(f"{tree}, default", tree.resolve(), []) for tree in args.tree]
+    times: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    for _ in range(args.repeats):
+        for name, tree, options in cases:
+            times[name].append(run(tree, options))
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print("| case | median s | min s | max s |")
+    print("|---|---|---|---|")
+    for name, values in times.items():
+        print(f"| {name} | {statistics.median(values):.2f} | {min(values):.2f} | {max(values):.2f} |")
+
+
+if __name__ == "__main__":
+    main()
