@@ -12,11 +12,15 @@ channels that carry them (a channel may carry none: a quasi-static load is the p
 alone, e.g. Fsz = m x s² + …), and each channel has its own residues, polynomial part of
 order :math:`m_c` (−1 for none) and delay :math:`\\tau_c \\ge 0` where it needs one.
 
-The fit minimises :math:`\\sum_c \\lVert w (G_c - \\hat G_c)\\rVert^2 / \\lVert w G_c\\rVert^2`:
-each channel normalised by its own norm, so channels in N and N·m weigh alike and the cost is
-the sum of the channels' squared relative errors. The residues and polynomial coefficients
-enter linearly and are solved for at every step (variable projection, Golub & Pereyra 1973,
-doi:10.1137/0710036); the search moves only the poles and the delays.
+The fit has two stages, as multi-output vector fitting has. Stage 1 (:func:`fit_poles`) fits
+the poles jointly to the channels that carry them, minimising
+:math:`\\sum_c \\lVert w (G_c - \\hat G_c)\\rVert^2 / \\lVert w G_c\\rVert^2`: each channel
+normalised by its own norm, so channels in N and N·m weigh alike and the cost is the sum of the
+channels' squared relative errors. The residues and polynomial coefficients enter linearly and
+are solved for at every step (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036);
+the search moves only the poles and the delays. Stage 2 (:func:`fit_to_poles`) fits each
+channel's own part to those poles: its residues and polynomial by least squares, its delay by
+a one-dimensional search.
 
 Credible poles are built into the parametrisation (unless ``allow_out_of_band``):
 
@@ -468,7 +472,7 @@ def fit_to_poles(
     max_delay_s: float,
 ) -> TransferFunction:
     """One channel's part fitted with the poles held: its linear parameters by least squares and,
-    for a delayed part, τ on the grid of :func:`fit_group` and then refined between the grid
+    for a delayed part, τ on :func:`delay_grid` and then refined between the grid
     points beside the best one."""
     omega_n = np.array([m.omega_n for m in modes])
     zeta = np.array([m.zeta for m in modes])
