@@ -303,6 +303,13 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
         result = fit_rational(omega, response, structure, settings.options, weights)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
+    forbidden = [
+        f"pole {format_root(p)} lies where the data cannot place it (ζ < 0.5 outside [ω_min/1.5, 1.25 ω_max], "
+        "or ζ < 0.3 with no data frequency within max(2ζ, 10 %) of ωn)"
+        for p in forbidden_poles(result.model.poles(), omega)
+    ]
+    if forbidden:
+        info = info.model_copy(update={"warnings": [*info.warnings, *forbidden]})
     if settings.bootstrap:
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})

@@ -216,3 +216,24 @@ def test_independent_fits_keep_the_paper_structures(shipped_source: DataSource, 
     document = json.loads((tmp_path / "lox_Msy.json").read_text())
     assert (document["fit"]["num_order"], document["fit"]["den_order"]) == (3, 3)
     assert document["group"] is None and document["metrics"]["cv_rel_err"] > 0
+
+
+def test_a_fixed_structure_with_a_pole_the_data_cannot_place_warns(tmp_path: Path) -> None:
+    """LOX Fsx as 2/4 alone: the landed automatic choice, with a pair at ζ ≈ 0 and 4.79 rad/s."""
+    args = ["fit", "--tank", "lox", "--channel", "Fsx", "--num-order", "2", "--den-order", "4"]
+    result = runner.invoke(app, [*args, "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    warnings = json.loads((tmp_path / "lox_Fsx.json").read_text())["fit"]["warnings"]
+    assert any("where the data cannot place it" in w and "4.79" in w for w in warnings), warnings
+
+
+def test_allow_out_of_band_widens_the_band_of_the_poles() -> None:
+    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    channel = ChannelData(omega, np.ones(omega.size, dtype=complex), np.ones(omega.size))
+    strict = GroupProblem([channel], 1, 1, [ChannelPart(True, 0)], 2.0, False, omega)
+    loose = GroupProblem([channel], 1, 1, [ChannelPart(True, 0)], 2.0, True, omega)
+    assert strict.mode_band == pytest.approx((1.05 / 1.5, 1.25 * 3.14))
+    assert strict.real_band == pytest.approx((0.105, 31.4))
+    assert loose.mode_band == pytest.approx((0.0105, 314.0)) and loose.real_band == loose.mode_band
+    _, zeta, _ = loose.modes(np.array([np.log(5.0 / loose.omega_scale), 0.0, 0.0]))
+    assert zeta[0] < 0.01  # no damping floor either

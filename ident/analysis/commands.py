@@ -62,7 +62,7 @@ CLEAR_IMAGINARY = 0.05
 LEVER_ARM_TOLERANCE = 0.10
 
 
-def _split_bands(
+def split_bands(
     bands: list[tuple[float, float]], data_band: tuple[float, float]
 ) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
     """The parts of ``bands`` inside the data band, and those outside it (extrapolated)."""
@@ -76,23 +76,33 @@ def _split_bands(
     return inside, outside
 
 
+def means_by_channel(vehicle: Vehicle, source: DataSource, axis: Axis) -> dict[tuple[str, str], MeasuredChannel]:
+    """The per-frequency complex means of every channel of ``axis`` of the vehicle's tanks that
+    ``source`` has."""
+    measured = {}
+    available = set(source.channels())
+    for name in vehicle.tanks:
+        for channel in CHANNELS[axis]:
+            if (name, channel) not in available:
+                continue
+            rows = source.rows(name, channel)
+            means = frequency_means(rows)
+            unit = str(rows["output_unit"].iloc[0])
+            measured[name, channel] = MeasuredChannel(
+                channel, means["omega_rad_s"].to_numpy(float), means["G"].to_numpy(complex), unit
+            )
+    return measured
+
+
 def data_checks(
     vehicle: Vehicle, models: dict[tuple[str, str], ModelDocument], source: DataSource, axis: Axis
 ) -> dict[str, Any]:
     """What the CFD data themselves say, beside the models: the data band of the contributing
     channels, the damping from the per-frequency means with the same geometry, and the lever arms
     implied by Fsz (pitch), each with its warnings."""
-    measured, lows, highs = {}, [], []
-    for name in vehicle.tanks:
-        for channel in CHANNELS[axis]:
-            if (name, channel) not in source.channels():
-                continue
-            means = frequency_means(source.rows(name, channel))
-            omega = means["omega_rad_s"].to_numpy(float)
-            unit = str(source.rows(name, channel)["output_unit"].iloc[0])
-            measured[name, channel] = MeasuredChannel(channel, omega, means["G"].to_numpy(complex), unit)
-            lows.append(float(omega.min()))
-            highs.append(float(omega.max()))
+    measured = means_by_channel(vehicle, source, axis)
+    lows = [min(m.values) for m in measured.values()]
+    highs = [max(m.values) for m in measured.values()]
     warnings = []
     rows = []
     data = measured_resultant(vehicle, measured, axis) if len(measured) == len(vehicle.tanks) * 3 else None
@@ -191,7 +201,7 @@ def resultant_analysis(
         checks = data_checks(vehicle, models, source, axis)
         record.update(checks)
         if checks["data_band_rad_s"] is not None:
-            inside, outside = _split_bands(record["destabilising_bands_rad_s"], checks["data_band_rad_s"])
+            inside, outside = split_bands(record["destabilising_bands_rad_s"], checks["data_band_rad_s"])
             record["destabilising_bands_in_data_rad_s"] = inside
             record["destabilising_bands_extrapolated_rad_s"] = outside
     if modes:

@@ -36,7 +36,8 @@ class FscFit:
 
     @property
     def interpolates(self) -> bool:
-        """As many real parameters as points or more: the in-band error then checks nothing."""
+        """As many real parameters as points or more: the model (nearly) interpolates them, and its
+        in-band error then checks little."""
         return self.result.structure.n_real_parameters >= self.points_rad_s.size
 
 

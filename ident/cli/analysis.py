@@ -137,7 +137,7 @@ def fsc(
         points_text = ", ".join(f"{w:.4g}" for w in settings.get("points_rad_s", []))
         in_band = f"in-band rel. error {settings.get('in_band_rel_err'):.4f}"
         if settings.get("interpolates"):
-            in_band += " (as many parameters as points: it interpolates them, so this checks nothing)"
+            in_band += " (as many parameters as points or more: it nearly interpolates them, so this checks little)"
         unseen = settings.get("unseen_rel_err")
         unseen_text = "" if unseen is None else f"; rel. error at the data frequencies it did not see {unseen:.4f}"
         typer.echo(

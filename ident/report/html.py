@@ -11,8 +11,15 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._files import write_text_atomic
+from ident.analysis.commands import CLEAR_IMAGINARY, data_checks, means_by_channel, split_bands
 from ident.analysis.fsc import fit_fsc
-from ident.analysis.resultant import destabilising_bands, load_vehicle, local_maxima, resultant_response
+from ident.analysis.resultant import (
+    destabilising_bands,
+    load_vehicle,
+    local_maxima,
+    measured_resultant,
+    resultant_response,
+)
 from ident.comparison import load_fitted
 from ident.errors import DataError
 from ident.models.document import ModelDocument, load_model
@@ -140,21 +147,42 @@ def _environment() -> jinja2.Environment:
 Models = dict[tuple[str, str], ModelDocument]
 
 
-def _vehicle_section(vehicle_path: str | os.PathLike[str], label: str, ours: Models, papers: Models) -> dict[str, Any]:
-    """Resultant pitch moment, its damping for our models and the paper's, and FSC models."""
+def _vehicle_section(
+    vehicle_path: str | os.PathLike[str], label: str, ours: Models, papers: Models, source: DataSource
+) -> dict[str, Any]:
+    """Resultant pitch moment, its damping for our models and the paper's beside the CFD means',
+    and an FSC model scored where it was not fitted."""
     vehicle = load_vehicle(vehicle_path)
     omega = np.geomspace(0.8, 4.0, 300)
     moment_ours = resultant_response(vehicle, ours, "pitch", omega)
     moment_paper = resultant_response(vehicle, papers, "pitch", omega)
     bands_ours = destabilising_bands(omega, moment_ours.damping)
     bands_paper = destabilising_bands(omega, moment_paper.damping)
+    checks = data_checks(vehicle, ours, source, "pitch")
+    rows = checks["damping_check"]
+    measured = (np.array([r["omega_rad_s"] for r in rows]), np.array([r["damping_data"] for r in rows]))
     figure = damping_plot(
-        omega, {"ident models": moment_ours.damping, "paper's Table 2 models": moment_paper.damping}, bands_ours
+        omega,
+        {"ident models": moment_ours.damping, "paper's Table 2 models": moment_paper.damping},
+        bands_ours,
+        measured=measured if rows else None,
+        data_band=checks["data_band_rad_s"],
     )
     points = np.array([1.5, 1.93, 2.49, 3.2])
+    data = measured_resultant(vehicle, means_by_channel(vehicle, source, "pitch"), "pitch")
     fsc = fit_fsc(points, resultant_response(vehicle, ours, "pitch", points).response, 2, True,
-                  (omega, moment_ours.response))  # fmt: skip
+                  (omega, moment_ours.response), None if data is None else (data.omega, data.response))  # fmt: skip
+    inside, outside = split_bands(bands_ours, checks["data_band_rad_s"]) if checks["data_band_rad_s"] else (
+        bands_ours, [])  # fmt: skip
+    clear = [r for r in rows if r["data_im_over_abs"] > CLEAR_IMAGINARY]
     return {
+        "checks": checks,
+        "data_stabilising": bool(clear) and all(r["damping_data"] < 0 for r in clear),
+        "clear_share": CLEAR_IMAGINARY,
+        "bands_ours_in_data": inside,
+        "bands_ours_extrapolated": outside,
+        "fsc_interpolates": fsc.interpolates,
+        "fsc_unseen": fsc.unseen_rel_err,
         "file": label,
         "assumptions": vehicle.assumptions,
         "tanks": {name: tank.position_m for name, tank in vehicle.tanks.items()},
@@ -215,7 +243,7 @@ def render_report(
                        for c in channels if c["ours"].fit})  # fmt: skip
     vehicle_section = None
     if vehicle is not None:
-        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers)
+        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers, source)
     groups = []
     if any(d.group is not None for d in fitted.values()):
         alone = fit_all(source, FitSettings(poles="independent"))

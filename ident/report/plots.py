@@ -184,17 +184,27 @@ def damping_plot(
     curves: dict[str, np.ndarray],
     bands: list[tuple[float, float]],
     ax: Axes | None = None,
+    measured: tuple[np.ndarray, np.ndarray] | None = None,
+    data_band: tuple[float, float] | None = None,
 ) -> Figure:
     """Equivalent pitch damping :math:`M_{q,eq}(\\omega)` per model set, the destabilising band shaded.
 
-    ``bands`` are the intervals where the first curve is > 0 (destabilising).
+    ``bands`` are the intervals where the first curve is > 0 (destabilising). ``measured`` is
+    ``(omega, damping)`` from the CFD means, drawn as points; outside ``data_band`` the models
+    extrapolate, and that part of the axis is greyed.
     """
     figure, (axis,) = _new_axes(ax, 1, (7.0, 3.4))
     for low, high in bands:
         axis.axvspan(low, high, color="#e67e22", alpha=0.18, linewidth=0)
+    if data_band is not None:
+        for low, high in ((omega.min(), data_band[0]), (data_band[1], omega.max())):
+            if high > low:
+                axis.axvspan(low, high, facecolor="none", edgecolor="0.6", hatch="///", linewidth=0)
     styles = [OURS, PAPER]
     for (label, values), style in zip(curves.items(), styles, strict=False):
         axis.semilogx(omega, values, **{**style, "label": label})
+    if measured is not None:
+        axis.semilogx(*measured, "o", color="black", markersize=4, label="CFD means (same geometry)")
     axis.axhline(0.0, color="0.3", linewidth=0.8)
     axis.set_xlabel("ω (rad/s)")
     axis.set_ylabel("M_q,eq = Im G_Ms / ω (N·m·s/rad)")
@@ -202,10 +212,13 @@ def damping_plot(
     axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
     axis.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:g}" if f"{value:g}"[0] in "235" else ""))
     handles, labels = axis.get_legend_handles_labels()
-    if bands:
-        from matplotlib.patches import Patch
+    from matplotlib.patches import Patch
 
+    if bands:
         handles.append(Patch(color="#e67e22", alpha=0.18))
         labels.append(f"destabilising ({labels[0] if labels else 'first'})")
+    if data_band is not None:
+        handles.append(Patch(facecolor="none", edgecolor="0.6", hatch="///"))
+        labels.append("outside the data: extrapolated")
     axis.legend(handles, labels, fontsize=7, loc="best")
     return figure
