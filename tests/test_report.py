@@ -90,7 +90,8 @@ def test_report_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
 def test_report_content(report: Path) -> None:
     html = report.read_text()
     assert html.count("<svg") == 25
-    assert "Tank positions are <b>assumptions</b>" in html and "destabilising band(s)" in html
+    assert "Tank positions are <b>not the paper's</b>" in html and "destabilising band(s)" in html
+    assert "are assumed" in html and "CFD means (same geometry)" in html
     for fragment in ("Table 2: the paper's models and ours", "Provenance", "Poles and zeros", "Fitted parameters",
                      load_source(SHIPPED_DATA).sha256, "R printed", "floor"):  # fmt: skip
         assert fragment in html
