@@ -171,6 +171,7 @@ def test_a_known_shared_system_is_recovered_with_no_orders_given(tmp_path: Path)
     rows.to_csv(data, index=False)
     result = runner.invoke(app, ["fit", "--all", "--data", str(data), "--out-dir", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
+    assert "sim/pitch: structure selection" in result.stdout and result.stdout.count(" <\n") == 1
     f, m = (load_model(tmp_path / "out" / f"sim_{c}.json") for c in ("F", "M"))
     assert f.den == m.den  # shared
     (mode,) = f.group.modes

@@ -112,6 +112,29 @@ def _group_lines(document: ModelDocument) -> list[str]:
     return lines
 
 
+def _short(block: ChannelPartBlock) -> str:
+    """A channel part in a few characters: M (modes) or P (polynomial), its order, τ."""
+    return ("M" if block.carries_modes else "P") + str(block.poly_order) + ("τ" if block.delay else "")
+
+
+def group_candidate_table(document: ModelDocument) -> list[str]:
+    """The structures the group's selection tried, with each channel's held-out error."""
+    group = document.group
+    if group is None or group.selection is None:
+        return []
+    selection = group.selection
+    names = group.channels
+    header = "    modes real  parts (poles fitted with)          " + " ".join(f"{n:>8}" for n in names) + "     sum"
+    lines = [f"  {group.tank}/{group.motion}: structure selection ({selection.rule}):", header]
+    for k, c in enumerate(selection.candidates):
+        parts = " ".join(_short(c.parts[n]) for n in names) + " (" + " ".join(_short(c.pole_parts[n]) for n in names)
+        errors = " ".join(f"{c.cv_rel_err[n]:8.4f}" for n in names)
+        mark = " <" if k == selection.chosen else ""
+        lines.append(f"    {c.modes:5d} {c.real_poles:4d}  {parts + ')':34} {errors} {c.score:7.4f}{mark}")
+    lines.append("    parts: M = modes + polynomial of that order (−1: none), P = polynomial alone, τ = delay")
+    return lines
+
+
 def _order(text: str | None, name: str) -> int | str | None:
     if text is None or text.strip().lower() == "auto":
         return None if text is None else "auto"
@@ -214,7 +237,16 @@ def fit(
         else:
             typer.echo(f"fitting {tank}/{channel} …", err=True)
             documents = [fit_channel(source, tank, channel, settings)]
+        tables = {}
+        for document in documents:  # each group's candidates once, before its channels
+            if document.group is not None:
+                tables.setdefault((document.group.tank, document.group.motion), group_candidate_table(document))
+        shown = set()
         for document in documents:
+            key = None if document.group is None else (document.group.tank, document.group.motion)
+            if key is not None and key not in shown:
+                shown.add(key)
+                typer.echo("\n".join(tables[key]))
             path = save_model(document, output_path(out_dir, document))
             typer.echo(summary(document))
             typer.echo(f"  wrote {path}")

@@ -239,7 +239,9 @@ def select_group(
             # 0.55 with the choice free, 0.47 kept)
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
-            candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
+            if any(p.dynamic for p in parts):
+                candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
+            # else no channel took the poles: the quasi-static candidate, already scored
     least = min(c.score for c in candidates)
     tied = [c for c in candidates if c.score <= least * (1 + TIE)]
     chosen = min(tied, key=lambda c: (c.structure.n_parameters(), c.score))
