@@ -3,38 +3,66 @@
 Public API::
 
     from ident import load_harmonic_csv, fit_rational, load_model, TransferFunction
+
+The names are imported when first used (PEP 562), so that ``import ident`` and the command
+line start without loading the numerical libraries that a command does not need.
 """
 
-from ident.data import complex_response, frequency_means, load_harmonic_csv, select_channel
-from ident.errors import ConvergenceWarning, DataError, FitError, IdentError, ModelSpecError, SchemaError
-from ident.fit import FitOptions, FitResult, Structure, fit_rational, levy, sanathanan_koerner
-from ident.models import ModelDocument, TransferFunction, load_model, save_model
-from ident.pipeline import fit_channel, load_source, paper_documents
-from ident.version import __version__
+from __future__ import annotations
 
-__all__ = [
-    "ConvergenceWarning",
-    "DataError",
-    "FitError",
-    "FitOptions",
-    "FitResult",
-    "IdentError",
-    "ModelDocument",
-    "ModelSpecError",
-    "SchemaError",
-    "Structure",
-    "TransferFunction",
-    "__version__",
-    "complex_response",
-    "fit_channel",
-    "fit_rational",
-    "frequency_means",
-    "levy",
-    "load_harmonic_csv",
-    "load_model",
-    "load_source",
-    "paper_documents",
-    "sanathanan_koerner",
-    "save_model",
-    "select_channel",
-]
+import importlib
+from typing import Any
+
+from ident.errors import ConvergenceWarning as ConvergenceWarning
+from ident.errors import DataError as DataError
+from ident.errors import FitError as FitError
+from ident.errors import IdentError as IdentError
+from ident.errors import ModelSpecError as ModelSpecError
+from ident.errors import SchemaError as SchemaError
+from ident.version import __version__ as __version__
+
+#: Public name → the module that defines it.
+_LAZY = {
+    "complex_response": "ident.data",
+    "frequency_means": "ident.data",
+    "load_harmonic_csv": "ident.data",
+    "select_channel": "ident.data",
+    "FitOptions": "ident.fit",
+    "FitResult": "ident.fit",
+    "Structure": "ident.fit",
+    "fit_rational": "ident.fit",
+    "levy": "ident.fit",
+    "sanathanan_koerner": "ident.fit",
+    "ModelDocument": "ident.models",
+    "TransferFunction": "ident.models",
+    "load_model": "ident.models",
+    "save_model": "ident.models",
+    "fit_channel": "ident.pipeline",
+    "load_source": "ident.pipeline",
+    "paper_documents": "ident.pipeline",
+}
+
+__all__ = sorted(
+    [
+        *_LAZY,
+        "ConvergenceWarning",
+        "DataError",
+        "FitError",
+        "IdentError",
+        "ModelSpecError",
+        "SchemaError",
+        "__version__",
+    ]
+)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'ident' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

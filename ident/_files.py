@@ -11,10 +11,12 @@ import hashlib
 import os
 import tempfile
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from ident.errors import DataError, OutputError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
@@ -56,6 +58,8 @@ def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
     :class:`ident.errors.DataError` that names the file."""
     if not Path(path).is_file():
         raise DataError(f"{path}: no such file")
+    import pandas as pd  # here: only the commands that read CSV pay for it
+
     try:
         return pd.read_csv(path, **options)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

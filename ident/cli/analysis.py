@@ -9,12 +9,9 @@ from typing import Annotated
 import typer
 
 from ident._files import write_text_atomic
-from ident.analysis.commands import fsc_channel, fsc_resultant, resultant_analysis, resultant_structure
-from ident.analysis.fsc import parse_band, parse_points
 from ident.cli.fit import summary
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
 from ident.errors import ModelSpecError
-from ident.pipeline import load_source, output_path
 
 AXES = ("pitch", "roll")
 
@@ -62,6 +59,10 @@ def resultant(
 ) -> None:
     """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF, beside what the
     CFD means themselves give."""
+    from ident.analysis.commands import resultant_analysis, resultant_structure
+    from ident.analysis.fsc import parse_band, parse_points
+    from ident.pipeline import load_source
+
     with exit_on_error():
         mode_list = None if modes is None else parse_points(modes, "--modes", least=1).tolist()
         record = resultant_analysis(
@@ -117,6 +118,10 @@ def fsc(
     out_dir: Annotated[Path, typer.Option(help="Folder for the FSC model JSON.")] = Path("fitted_models") / "fsc",
 ) -> None:
     """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
+    from ident.analysis.commands import fsc_channel, fsc_resultant
+    from ident.analysis.fsc import parse_band, parse_points
+    from ident.pipeline import load_source, output_path
+
     with exit_on_error():
         if (points is None) == (band is None):
             raise ModelSpecError("give either --points or --band")

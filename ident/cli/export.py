@@ -6,15 +6,10 @@ import json
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 
-from ident._files import sha256_of_file, write_text_atomic
-from ident.analysis.monte_carlo import model_set_document, sample_models
+from ident._files import write_text_atomic
 from ident.cli.options import exit_on_error
-from ident.fit.uncertainty import band_grid
-from ident.models.document import json_schema, load_model
-from ident.models.export import export_text
 
 
 def _emit(text: str, out: Path | None) -> None:
@@ -33,6 +28,12 @@ def export(
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
     """Export a model as a python-control/scipy/MATLAB script or a state-space JSON."""
+    import numpy as np
+
+    from ident.fit.uncertainty import band_grid
+    from ident.models.document import load_model
+    from ident.models.export import export_text
+
     with exit_on_error():
         document = load_model(model)
         band = document.fit.confidence_band.omega_rad_s if document.fit and document.fit.confidence_band else None
@@ -46,6 +47,8 @@ def export(
 
 def schema(out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None) -> None:
     """Print the JSON Schema of the model document (schema version 1)."""
+    from ident.models.document import json_schema
+
     with exit_on_error():
         _emit(json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n", out)
 
@@ -59,6 +62,10 @@ def sample(
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
     """Write a Monte Carlo model set per Eqs. 15–16 of the paper as JSON."""
+    from ident._files import sha256_of_file
+    from ident.analysis.monte_carlo import model_set_document, sample_models
+    from ident.models.document import load_model
+
     with exit_on_error():
         document = load_model(model)
         samples = sample_models(document.transfer_function, n, amplitude_3sigma, delay_3sigma, seed)

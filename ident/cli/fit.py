@@ -3,32 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error
 from ident.errors import ModelSpecError
-from ident.fit.optimize import FitOptions
-from ident.fit.structure import parse_delay
-from ident.fit.weighting import WEIGHTINGS, load_user_weights
-from ident.models.document import ChannelPartBlock, ModelDocument, load_model, save_model
-from ident.models.transfer_function import format_root, format_transfer_function, natural_frequencies
-from ident.pipeline import (
-    FitSettings,
-    available_cores,
-    fit_all,
-    fit_channel,
-    fit_group_documents,
-    group_structure,
-    load_source,
-    output_path,
-)
+
+if TYPE_CHECKING:  # the library is imported where a command runs, so that start-up stays short
+    import numpy as np
+
+    from ident.models.document import ChannelPartBlock, ModelDocument
 
 
 def describe_poles(poles: np.ndarray) -> str:
     """Poles with natural frequency (rad/s) and damping ratio, conjugate pairs once."""
+    from ident.models.transfer_function import format_root, natural_frequencies
+
     parts = []
     for p, wn, zeta in natural_frequencies(poles):
         parts.append(f"{format_root(p)} (ωn {wn:.4g} rad/s, ζ {zeta:.3g})")
@@ -66,6 +57,8 @@ def _candidate_table(document: ModelDocument) -> list[str]:
 
 
 def summary(document: ModelDocument) -> str:
+    from ident.models.transfer_function import format_transfer_function
+
     m = document.metrics
     model = document.transfer_function
     lines = [
@@ -197,6 +190,21 @@ def fit(
     ] = None,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
+    from ident.fit.optimize import FitOptions
+    from ident.fit.structure import parse_delay
+    from ident.fit.weighting import WEIGHTINGS, load_user_weights
+    from ident.models.document import load_model, save_model
+    from ident.pipeline import (
+        FitSettings,
+        available_cores,
+        fit_all,
+        fit_channel,
+        fit_group_documents,
+        group_structure,
+        load_source,
+        output_path,
+    )
+
     with exit_on_error():
         if all_channels == (tank is not None or channel is not None or motion is not None):
             raise ModelSpecError("give either --all, or both --tank and --channel (or --tank and --motion)")

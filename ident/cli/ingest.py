@@ -8,9 +8,7 @@ from typing import Annotated
 import typer
 
 from ident.cli.options import exit_on_error
-from ident.data.timeseries import FORMATS
 from ident.errors import DataError
-from ident.ingest import Motion, append_row, harmonic_row
 
 
 def ingest(
@@ -39,6 +37,9 @@ def ingest(
     replace: Annotated[bool, typer.Option("--replace", help="Replace a row already in the CSV.")] = False,
 ) -> None:
     """Extract amplitude and phase at ω from CFD histories and append one row to a harmonic CSV."""
+    from ident.data.timeseries import FORMATS
+    from ident.ingest import Motion, append_row, harmonic_row
+
     with exit_on_error():
         if file_format not in FORMATS:
             raise DataError(f"--format must be one of {', '.join(FORMATS)}, got {file_format!r}")

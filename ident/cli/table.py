@@ -8,8 +8,6 @@ from typing import Annotated
 import typer
 
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
-from ident.comparison import format_comparison, table2_comparison
-from ident.pipeline import load_source
 
 
 def table(
@@ -18,6 +16,9 @@ def table(
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Print the paper's Table 2 models beside ours, with R, r̄σ and errors on the same data."""
+    from ident.comparison import format_comparison, table2_comparison
+    from ident.pipeline import load_source
+
     with exit_on_error():
         records = table2_comparison(load_source(data), models)
         if as_json:

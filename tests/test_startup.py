@@ -1,0 +1,43 @@
+"""Start-up stays short: importing ident, or asking the command for help, loads no heavy library."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from .conftest import ROOT
+
+HEAVY = ("lmfit", "matplotlib", "pandas", "scipy.stats")
+PROBE = "import sys; {code}\nprint('loaded:' + ','.join(m for m in {heavy!r} if m in sys.modules))"
+
+
+def _loaded(code: str) -> list[str]:
+    script = PROBE.format(code=code, heavy=HEAVY)
+    result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, check=True)
+    line = next(line for line in result.stdout.splitlines() if line.startswith("loaded:"))
+    return [m for m in line.removeprefix("loaded:").split(",") if m]
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import ident",
+        "import ident.cli.main",
+        "from ident.cli.main import app; sys.argv = ['ident', '--help']\ntry:\n    app()\nexcept SystemExit:\n    pass",
+    ],
+    ids=["import ident", "import the CLI", "ident --help"],
+)
+def test_start_up_loads_no_heavy_library(code: str) -> None:
+    assert _loaded(code) == []
+
+
+def test_the_public_names_load_when_used() -> None:
+    assert _loaded("import ident; ident.TransferFunction") == []
+    assert "lmfit" in _loaded("import ident; ident.fit_rational([1.0, 2.0], [1.0, 2.0], ident.Structure(0, 0))")
+
+
+def test_python_dash_m_ident_is_the_command() -> None:
+    result = subprocess.run([sys.executable, "-m", "ident", "--version"], cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0 and result.stdout.startswith("ident "), result.stderr
