@@ -135,9 +135,6 @@ class GroupStructure:
         linear ones and delay."""
         return self.n_poles + sum(p.n_linear(self.pairs, self.reals) + int(p.delay) for p in self.parts)
 
-    def describe(self) -> str:
-        return f"{self.pairs} mode(s), {self.reals} real pole(s)"
-
 
 @dataclass(frozen=True)
 class ChannelData:
@@ -294,19 +291,12 @@ class GroupProblem:
 
     def _weighted_data(self, channel: int, tau: float) -> NDArray:
         c = self.channels[channel]
-        return self.row_weights[channel] * c.response * np.exp(1j * c.omega * tau)  # the delay moved onto the data
+        # the delay is moved onto the data: |e^{-jωτ} B x − y| = |B x − e^{jωτ} y|, as |e^{-jωτ}| = 1
+        return self.row_weights[channel] * c.response * np.exp(1j * c.omega * tau)
 
     def _target(self, channel: int, tau: float) -> NDArray:
         y = self._weighted_data(channel, tau)
         return np.concatenate([y.real, y.imag])
-
-    def solve(self, z: NDArray, channel: int, tau: float) -> tuple[NDArray, NDArray]:
-        """Least-squares linear parameters of one channel, and its weighted residual.
-
-        The delay is moved onto the data: :math:`\\lVert e^{-j\\omega\tau}Bx - y\rVert =
-        \\lVert Bx - e^{j\\omega\tau}y\rVert`, since :math:`|e^{-j\\omega\tau}| = 1`.
-        """
-        return solve_stacked(self._weighted_stack(z, channel), self._target(channel, tau))
 
     def _damping_slope(self, omega_n: NDArray) -> NDArray:
         """dζ/d(log ωn) of the damping floor, by central differences (it is piecewise linear)."""

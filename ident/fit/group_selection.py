@@ -26,9 +26,9 @@ The search:
    solve and a delay search: each channel takes its part of least CV among
    :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, with a
    delay where the poles were estimated with one). That CV is the honest CV of the structure,
-   not an approximation of it.
-   Of the parts within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of a channel's least CV, the one
-   with the fewest parameters.
+   not an approximation of it. Of the parts within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of a
+   channel's least CV, the one with the fewest parameters. A denominator with more parameters
+   than a fold's frequencies determine is not tried.
 3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
    the fewest parameters.
 """
