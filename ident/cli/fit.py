@@ -155,7 +155,9 @@ def fit(
     delay: Annotated[
         str | None, typer.Option(help="'auto' (fit τ ≥ 0), 'none', or seconds; default: the preset's.")
     ] = None,
-    method: Annotated[str, typer.Option(help="Linear start: levy, sk or vf.")] = "vf",
+    method: Annotated[
+        str | None, typer.Option(help="Linear start of an independent fit: levy, sk or vf (default).")
+    ] = None,
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Keep the linear start; no lmfit refinement.")] = False,
     weighting: Annotated[
         str, typer.Option(help="unweighted, relative, inverse-variance or user (with --weights).")
@@ -225,7 +227,7 @@ def fit(
             weighting=weighting,  # type: ignore[arg-type]
             user_weights=None if weights is None else load_user_weights(weights),
             options=FitOptions(
-                method=method,  # type: ignore[arg-type]
+                method=method or "vf",  # type: ignore[arg-type]
                 refine=not no_refine,
                 allow_unstable=allow_unstable,
                 max_delay_s=max_delay,
@@ -234,6 +236,10 @@ def fit(
             poles=poles,  # type: ignore[arg-type]
             allow_out_of_band=allow_out_of_band,
         )
+        alone = [name for name, given in (("--method", method), ("--no-refine", no_refine),
+                                          ("--allow-unstable", allow_unstable)) if given]  # fmt: skip
+        if settings.poles == "shared" and alone:
+            raise ModelSpecError(f"{', '.join(alone)} set how one channel is fitted alone: add --poles independent")
         source = load_source(data)
         if all_channels:
             typer.echo(f"fitting {len(source.channels())} channels ({settings.poles} poles) …", err=True)
