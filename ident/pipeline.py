@@ -25,6 +25,7 @@ from ident.fit.group import (
     delay_grid,
     fit_group,
     forbidden_poles,
+    poles_on_bounds,
 )
 from ident.fit.group_selection import RULE as GROUP_RULE
 from ident.fit.group_selection import GroupScore, cross_validate, select_group
@@ -389,6 +390,8 @@ def _group_fit_info(
         f"pole {format_root(p)} lies where the data cannot place it (allowed by --allow-out-of-band)"
         for p in forbidden_poles(model.poles(), data_omega)
     ]
+    if part.dynamic:
+        warnings += poles_on_bounds(fit.poles, data_omega, settings.allow_out_of_band)
     return FitInfo(
         method="shared",
         refined=True,

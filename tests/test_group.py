@@ -245,3 +245,21 @@ def test_options_of_a_fit_alone_are_refused_with_shared_poles(option: list[str],
     result = runner.invoke(app, ["fit", "--tank", "lox", "--motion", "roll", *option, "--out-dir", str(tmp_path)])
     assert result.exit_code == 1 and "add --poles independent" in result.output and option[0] in result.output
     assert not any(tmp_path.iterdir())
+
+
+def test_a_pole_held_by_a_bound_of_the_search_is_named() -> None:
+    from ident.fit.group import Mode, PoleFit, poles_on_bounds
+
+    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    inside = PoleFit((Mode(1.94, 0.30),), (0.9,), 0.0, 0, 0)
+    assert poles_on_bounds(inside, omega) == []
+    held = PoleFit((Mode(3.9249, 2.0999), Mode(1.94, 0.3)), (31.39,), 0.0, 0, 0)
+    notes = poles_on_bounds(held, omega)
+    assert len(notes) == 2 and "ωn = 3.925 rad/s, ζ = 2.1" in notes[0] and "−31.39" in notes[1]
+
+
+def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSource) -> None:
+    documents = _shipped_documents(shipped_source)
+    fsx = documents["lox", "Fsx"]
+    assert any("sits on a bound of the search" in w for w in fsx.fit.warnings)
+    assert not any("bound" in w for w in documents["lox", "Fsz"].fit.warnings)  # it carries no poles

@@ -62,6 +62,9 @@ OUT_OF_BAND_FACTOR = 100.0
 RESONANCE_ZETA = 0.3
 #: Modes with ζ below this and ωn outside the band are not credible.
 OUT_OF_BAND_ZETA = 0.5
+#: A pole within this fraction of a bound of the search sits on it (the sin² map of the bounds
+#: approaches them without reaching them: 1e-6 to 1e-4 on the paper's groups).
+BOUND_TOLERANCE = 1e-3
 #: Starting grid of the global search: natural frequencies per mode, damping excesses.
 START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
@@ -214,6 +217,41 @@ def forbidden_poles(poles: ArrayLike, data_omega: ArrayLike) -> list[complex]:
     return bad
 
 
+def search_bands(data_omega: ArrayLike, allow_out_of_band: bool) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The ranges (rad/s) in which the search keeps the modes' ωn and the real poles."""
+    w = np.asarray(data_omega, dtype=float)
+    lo, hi = float(w.min()), float(w.max())
+    if allow_out_of_band:
+        return (lo / OUT_OF_BAND_FACTOR, hi * OUT_OF_BAND_FACTOR), (lo / OUT_OF_BAND_FACTOR, hi * OUT_OF_BAND_FACTOR)
+    return (lo * MODE_BAND[0], hi * MODE_BAND[1]), (lo / REAL_POLE_BAND, hi * REAL_POLE_BAND)
+
+
+def poles_on_bounds(poles: PoleFit, data_omega: ArrayLike, allow_out_of_band: bool = False) -> list[str]:
+    """The shared poles that sit on a bound of the search: the data do not place them there, and
+    a pole held by a bound is a roll-off the data barely see, not a finding."""
+    mode_band, real_band = search_bands(data_omega, allow_out_of_band)
+
+    def on(value: float, bounds: Sequence[float]) -> bool:
+        return any(abs(value - bound) <= BOUND_TOLERANCE * abs(bound) for bound in bounds)
+
+    notes = []
+    for mode in poles.modes:
+        floor = 1e-3 if allow_out_of_band else float(minimum_damping(mode.omega_n, data_omega)[0])
+        held = [f"ωn = {mode.omega_n:.4g} rad/s"] if on(mode.omega_n, mode_band) else []
+        held += [f"ζ = {mode.zeta:.3g}"] if on(mode.zeta - floor, [ZETA_EXCESS_MAX]) else []
+        if held:
+            notes.append(
+                f"the mode at ωn {mode.omega_n:.4g} rad/s, ζ {mode.zeta:.3g} sits on a bound of the search "
+                f"({', '.join(held)}): the data do not place it there"
+            )
+    for p in poles.real_poles:
+        if on(p, real_band):
+            notes.append(
+                f"the real pole at −{p:.4g} rad/s sits on a bound of the search: the data do not place it there"
+            )
+    return notes
+
+
 class GroupProblem:
     """The scaled data, structure and parametrisation of one group fit.
 
@@ -242,13 +280,7 @@ class GroupProblem:
         norms = [np.linalg.norm(c.weights * c.response) or 1.0 for c in channels]
         self.row_weights = [c.weights / n for c, n in zip(channels, norms, strict=True)]
         self.delayed = [k for k, part in enumerate(self.parts) if part.delay]
-        lo, hi = self.data_omega.min(), self.data_omega.max()
-        if allow_out_of_band:
-            mode_band = (lo / OUT_OF_BAND_FACTOR, hi * OUT_OF_BAND_FACTOR)
-            real_band = mode_band
-        else:
-            mode_band = (lo * MODE_BAND[0], hi * MODE_BAND[1])
-            real_band = (lo / REAL_POLE_BAND, hi * REAL_POLE_BAND)
+        mode_band, real_band = search_bands(data_omega, allow_out_of_band)
         self.mode_band = mode_band
         self.real_band = real_band
         log = np.log
