@@ -313,15 +313,25 @@ def fsc_resultant(
     band: tuple[float, float] | None,
     max_order: int,
     allow_delay: bool,
+    source: DataSource | None = None,
 ) -> ModelDocument:
-    """FSC model of G_Ms or G_Ls from the full models' resultant at the points (or 4 in the band)."""
+    """FSC model of G_Ms or G_Ls from the full models' resultant at the points (or 4 in the band).
+
+    With the harmonic ``source``, it is also scored against the resultant of the CFD means at the
+    data frequencies that are not among its points.
+    """
     vehicle = load_vehicle(vehicle_path)
     models = load_models(models_dir)
     chosen = points if points is not None else np.geomspace(band[0], band[1], 4)  # type: ignore[index]
     g = resultant_response(vehicle, models, axis, chosen).response
     w_ref = np.geomspace(chosen.min() / 2, chosen.max() * 2, 200)
     reference = (w_ref, resultant_response(vehicle, models, axis, w_ref).response)
-    fit = fit_fsc(chosen, g, max_order, allow_delay, reference)
+    unseen = None
+    data = None if source is None else measured_resultant(vehicle, means_by_channel(vehicle, source, axis), axis)
+    if data is not None:
+        left = ~np.isin(data.omega, chosen)
+        unseen = (data.omega[left], data.response[left])
+    fit = fit_fsc(chosen, g, max_order, allow_delay, reference, unseen)
     rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
     provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=sha256_of_file(vehicle_path),
                             ident_version=__version__)  # fmt: skip

@@ -130,7 +130,16 @@ def fsc(
         if resultant_axis is not None:
             if vehicle is None or tank or channel:
                 raise ModelSpecError("--resultant takes --vehicle, and no --tank/--channel")
-            document = fsc_resultant(vehicle, models, _axis(resultant_axis), chosen, span, max_order, not no_delay)  # type: ignore[arg-type]
+            document = fsc_resultant(
+                vehicle,
+                models,
+                _axis(resultant_axis),  # type: ignore[arg-type]
+                chosen,
+                span,
+                max_order,
+                not no_delay,
+                load_source(data),
+            )
         else:
             if tank is None or channel is None:
                 raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")
