@@ -16,6 +16,7 @@ from ident._files import sha256_of_file
 from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
 from ident.errors import FitError, ModelSpecError
 from ident.fit.bootstrap import SCHEME, bootstrap
+from ident.fit.folds import held_out_frequencies
 from ident.fit.group import (
     ChannelData,
     ChannelPart,
@@ -30,7 +31,7 @@ from ident.fit.group import (
 from ident.fit.group_selection import RULE as GROUP_RULE
 from ident.fit.group_selection import GroupScore, cross_validate, select_group
 from ident.fit.group_uncertainty import GroupUncertainty, group_uncertainty
-from ident.fit.optimize import FitOptions, FitResult, fit_rational
+from ident.fit.optimize import SPARSE_MAX_FREQUENCIES, FitOptions, FitResult, fit_rational
 from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
 from ident.fit.structure import FREE, NONE, Structure, resolve_structure, table2_preset
 from ident.fit.uncertainty import ResponseBand
@@ -321,10 +322,14 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
 def independent_cv(
     omega: np.ndarray, response: np.ndarray, structure: Structure, options: FitOptions, weights: np.ndarray
 ) -> float | None:
-    """Held-out error of one channel's structure: each interior frequency left out in turn and the
-    structure refitted from scratch (the same starts and search), predicting the complex mean
-    there; None where a fold cannot determine the structure."""
-    folds = np.unique(omega)[1:-1]
+    """Held-out error of one channel's structure: each held-out frequency
+    (:func:`ident.fit.folds.held_out_frequencies`) left out in turn and the structure refitted
+    from scratch (the same starts and search), predicting the complex mean there; None where a
+    fold cannot determine the structure, or for dense data (more than
+    :data:`ident.fit.optimize.SPARSE_MAX_FREQUENCIES` frequencies)."""
+    if np.unique(omega).size > SPARSE_MAX_FREQUENCIES:
+        return None  # dense data: a frequency's neighbours already check it, and 12 refits cost 12 fits
+    folds = held_out_frequencies(omega)
     predicted, measured = [], []
     for w in folds:
         keep = omega != w

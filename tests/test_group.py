@@ -263,3 +263,14 @@ def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSo
     fsx = documents["lox", "Fsx"]
     assert any("sits on a bound of the search" in w for w in fsx.fit.warnings)
     assert not any("bound" in w for w in documents["lox", "Fsz"].fit.warnings)  # it carries no poles
+
+
+def test_dense_data_are_cross_validated_on_a_bounded_number_of_folds() -> None:
+    from ident.fit.folds import MAX_FOLDS, held_out_frequencies
+
+    sparse = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    assert held_out_frequencies(np.repeat(sparse, 3)).tolist() == [1.26, 1.57, 2.09, 2.51]
+    dense = np.linspace(0.5, 10.0, 10_000)
+    folds = held_out_frequencies(dense)
+    assert folds.size == MAX_FOLDS and np.all(np.diff(folds) > 0)
+    assert folds[0] > dense[0] and folds[-1] < dense[-1] and set(folds) <= set(dense)

@@ -125,16 +125,20 @@ def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "com
     """
     if kind not in ("complex", "polar"):
         raise ValueError(f"kind must be 'complex' or 'polar', got {kind!r}")
-    frame = pd.DataFrame({"omega_rad_s": rows["omega_rad_s"].to_numpy(float), "G": complex_response(rows)})
-    means = []
-    for omega, group in frame.groupby("omega_rad_s", sort=True):
-        g = group["G"].to_numpy()
-        if kind == "complex":
-            mean = g.mean()
-        else:
-            mean = np.abs(g).mean() * np.exp(1j * np.angle(np.exp(1j * np.angle(g)).mean()))
-        means.append({"omega_rad_s": float(omega), "G": complex(mean), "n": len(g)})
-    return pd.DataFrame.from_records(means, columns=["omega_rad_s", "G", "n"])
+    omega = rows["omega_rad_s"].to_numpy(float)
+    g = complex_response(rows)
+    distinct, index, counts = np.unique(omega, return_inverse=True, return_counts=True)
+
+    def mean_of(values: NDArray) -> NDArray:
+        return (np.bincount(index, weights=values.real) + 1j * np.bincount(index, weights=values.imag)) / counts
+
+    if kind == "complex":
+        mean = mean_of(g)
+    else:
+        mean = (np.bincount(index, weights=np.abs(g)) / counts) * np.exp(
+            1j * np.angle(mean_of(np.exp(1j * np.angle(g))))
+        )
+    return pd.DataFrame({"omega_rad_s": distinct, "G": mean.astype(complex), "n": counts})
 
 
 def _cell(value: object) -> str:

@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.errors import ModelSpecError
+from ident.fit.folds import held_out_frequencies
 from ident.fit.group import (
     ChannelData,
     ChannelPart,
@@ -97,9 +98,8 @@ class GroupSelection:
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
-    """The group's frequencies without its lowest and highest."""
-    omega = np.unique(np.concatenate([c.omega for c in channels]))
-    return omega[1:-1]
+    """The group's frequencies that the folds leave out (:func:`ident.fit.folds.held_out_frequencies`)."""
+    return held_out_frequencies(np.concatenate([c.omega for c in channels]))
 
 
 def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ident.errors import FitError, ModelSpecError
+from ident.fit.folds import held_out_frequencies
 from ident.fit.group import forbidden_poles
 from ident.fit.optimize import FitOptions, FitResult, fit_rational
 from ident.fit.structure import Structure
@@ -119,7 +120,7 @@ def _cross_validation(
     """
     losses, scale = [], 0.0
     quiet = replace(options, uncertainty=False)
-    for w in np.unique(omega)[1:-1]:
+    for w in held_out_frequencies(omega):
         train = omega != w
         try:
             result = fit_rational(omega[train], response[train], structure, quiet, weights[train])
