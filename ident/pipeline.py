@@ -25,7 +25,7 @@ from ident.fit.group import (
     default_max_delay,
     delay_grid,
     fit_group,
-    forbidden_poles,
+    forbidden_pole_warnings,
     poles_on_bounds,
 )
 from ident.fit.group_selection import RULE as GROUP_RULE
@@ -58,7 +58,7 @@ from ident.models.document import (
     Provenance,
     Signal,
 )
-from ident.models.transfer_function import TransferFunction, format_root
+from ident.models.transfer_function import TransferFunction
 from ident.paper.table2 import CITATION, PaperFormula, paper_formulas
 from ident.version import __version__
 
@@ -305,11 +305,7 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
         result = fit_rational(omega, response, structure, settings.options, weights)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
-    forbidden = [
-        f"pole {format_root(p)} lies where the data cannot place it (ζ < 0.5 outside [ω_min/1.5, 1.25 ω_max], "
-        "or ζ < 0.3 with no data frequency within max(2ζ, 10 %) of ωn)"
-        for p in forbidden_poles(result.model.poles(), omega)
-    ]
+    forbidden = forbidden_pole_warnings(result.model.poles(), omega)
     if forbidden:
         info = info.model_copy(update={"warnings": [*info.warnings, *forbidden]})
     if settings.bootstrap:
@@ -391,10 +387,7 @@ def _group_fit_info(
     part = fit.structure.parts[index]
     shared = uncertainty.shared if part.dynamic else ()
     parameters = [Parameter(name=n, value=v, stderr=e) for n, v, e in (*shared, *uncertainty.own[index])]
-    warnings = [
-        f"pole {format_root(p)} lies where the data cannot place it (allowed by --allow-out-of-band)"
-        for p in forbidden_poles(model.poles(), data_omega)
-    ]
+    warnings = forbidden_pole_warnings(model.poles(), data_omega)  # possible with --allow-out-of-band only
     if part.dynamic:
         warnings += poles_on_bounds(fit.poles, data_omega, settings.allow_out_of_band)
     return FitInfo(

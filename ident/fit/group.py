@@ -252,6 +252,17 @@ def poles_on_bounds(poles: PoleFit, data_omega: ArrayLike, allow_out_of_band: bo
     return notes
 
 
+def forbidden_pole_warnings(poles: ArrayLike, data_omega: ArrayLike) -> list[str]:
+    """One warning per pole of :func:`forbidden_poles`, saying which rule it breaks."""
+    from ident.models.transfer_function import format_root
+
+    return [
+        f"pole {format_root(p)} lies where the data cannot place it (ζ < 0.5 outside [ω_min/1.5, 1.25 ω_max], "
+        "or ζ < 0.3 with no data frequency within max(2ζ, 10 %) of ωn)"
+        for p in forbidden_poles(poles, data_omega)
+    ]
+
+
 class GroupProblem:
     """The scaled data, structure and parametrisation of one group fit.
 

@@ -161,7 +161,10 @@ class Bootstrap(_Strict):
 class FitInfo(_Strict):
     """How a fitted model was obtained."""
 
-    method: str = Field(description="linear start: levy, sk or vf")
+    method: str = Field(
+        description="levy, sk or vf: the linear start of an independent fit; shared: a shared-mode group fit "
+        "(ident.fit.group); fsc: a low-order FSC model"
+    )
     refined: bool = Field(description="whether the start was refined by nonlinear least squares (lmfit)")
     weighting: str
     num_order: int = Field(ge=0)
