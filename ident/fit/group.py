@@ -323,13 +323,11 @@ class GroupProblem:
             taus[index] = float(z[self.n_pole_params + k])
         return taus
 
-    def basis(self, z: NDArray, channel: int) -> NDArray:
-        """Columns of which channel ``channel``'s response is a real combination (see
-        :func:`channel_basis`)."""
-        return channel_basis(self.s[channel], self.parts[channel], *self.modes(z), self.omega_scale)
-
-    def _weighted_stack(self, z: NDArray, channel: int) -> NDArray:
-        basis = self.basis(z, channel) * self.row_weights[channel][:, None]
+    def _weighted_stack(self, channel: int, modes: tuple[NDArray, NDArray, NDArray]) -> NDArray:
+        """The channel's basis (:func:`channel_basis`) for ``modes`` = :meth:`modes`, weighted,
+        its real and imaginary parts stacked."""
+        basis = channel_basis(self.s[channel], self.parts[channel], *modes, self.omega_scale)
+        basis = basis * self.row_weights[channel][:, None]
         return np.vstack([basis.real, basis.imag])
 
     def _weighted_data(self, channel: int, tau: float) -> NDArray:
@@ -356,13 +354,11 @@ class GroupProblem:
         key = z.tobytes()
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        omega_n, zeta, reals = self.modes(z)
+        modes = self.modes(z)
         taus = self.delays(z)
         solved = []
-        for c, part in enumerate(self.parts):
-            basis = channel_basis(self.s[c], part, omega_n, zeta, reals, self.omega_scale)
-            basis = basis * self.row_weights[c][:, None]
-            a = np.vstack([basis.real, basis.imag])
+        for c in range(len(self.parts)):
+            a = self._weighted_stack(c, modes)
             y = self._weighted_data(c, taus[c])
             x, r = solve_stacked(a, np.concatenate([y.real, y.imag]))
             solved.append((a, y, x, r))
@@ -379,7 +375,7 @@ class GroupProblem:
         With :math:`A` a channel's weighted basis, :math:`x = A^+ b` and
         :math:`P^\\perp = I - AA^+`, the residual is :math:`r = Ax - b`; its derivative is taken
         as :math:`P^\\perp (\\partial A/\\partial z)\\,x` for a pole parameter and
-        :math:`-P^\\perp\\,\\partial b/\\partial\tau` for the channel's delay (Kaufman 1975,
+        :math:`-P^\\perp\\,\\partial b/\\partial\\tau` for the channel's delay (Kaufman 1975,
         doi:10.1007/BF01931232). The dropped term vanishes at a zero-residual fit.
         """
         omega_n, zeta, reals = self.modes(z)
@@ -414,8 +410,9 @@ class GroupProblem:
         if not self.delayed:
             return z
         grid = delay_grid(self.max_delay_s, self.data_omega.max())
+        modes = self.modes(z)
         for k, channel in enumerate(self.delayed):
-            a = self._weighted_stack(z, channel)
+            a = self._weighted_stack(channel, modes)
             targets = np.stack([self._target(channel, tau) for tau in grid], axis=1)
             if a.shape[1]:
                 q, _ = np.linalg.qr(a)
