@@ -274,3 +274,28 @@ def test_dense_data_are_cross_validated_on_a_bounded_number_of_folds() -> None:
     folds = held_out_frequencies(dense)
     assert folds.size == MAX_FOLDS and np.all(np.diff(folds) > 0)
     assert folds[0] > dense[0] and folds[-1] < dense[-1] and set(folds) <= set(dense)
+
+
+def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() -> None:
+    """Kaufman's Jacobian drops a term that vanishes when the residual does: exact there."""
+    from scipy.optimize._numdiff import approx_derivative
+
+    omega = np.geomspace(0.8, 4.0, 8)
+    parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1, delay=True)]
+    template = [ChannelData(omega, np.ones(omega.size, dtype=complex), np.ones(omega.size)) for _ in parts]
+    problem = GroupProblem(template, 1, 1, parts, 2.0, False, omega)
+    z = np.array([0.1, 0.2, 0.5, 0.3, 0.7])
+    exact = []
+    for c, part in enumerate(parts):  # data the model at z fits exactly
+        rng = np.random.default_rng(c)
+        x = rng.normal(size=part.n_linear(1, 1))
+        basis = problem._weighted_stack(c, problem.modes(z))
+        response = (basis @ x)[: omega.size] + 1j * (basis @ x)[omega.size :]
+        tau = problem.delays(z)[c]
+        exact.append(
+            ChannelData(omega, response * np.exp(-1j * omega * tau) / problem.row_weights[c], np.ones(omega.size))
+        )
+    problem = GroupProblem(exact, 1, 1, parts, 2.0, False, omega)
+    assert np.max(np.abs(problem.residual(z))) < 1e-12
+    numeric = approx_derivative(problem.residual, z, method="3-point")
+    assert np.max(np.abs(problem.jacobian(z) - numeric)) < 1e-6 * np.max(np.abs(numeric))
