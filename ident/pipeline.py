@@ -479,8 +479,12 @@ def fit_group_documents(
     return documents
 
 
-def _fit_group_task(task: tuple[DataSource, str, str, FitSettings]) -> list[ModelDocument]:
-    return fit_group_documents(*task)
+def _fit_task(task: tuple[DataSource, str, str, FitSettings]) -> list[ModelDocument]:
+    """One unit of fit_all's work: a group (tank, motion) with shared poles, or a channel alone."""
+    source, tank, name, settings = task
+    if settings.poles == "shared":
+        return fit_group_documents(source, tank, name, settings)
+    return [fit_channel(source, tank, name, settings)]
 
 
 def _part(block: ChannelPartBlock) -> ChannelPart:
@@ -503,19 +507,18 @@ def group_structure(document: ModelDocument) -> GroupStructure:
 def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int = 1) -> list[ModelDocument]:
     """Fit every channel of ``source``, in file order; nothing is written.
 
-    Shared-mode fits run group by group (each tank under each motion), on ``jobs`` worker
-    processes when ``jobs`` > 1: the groups are independent, and each fit is deterministic, so
-    the documents do not depend on ``jobs``. Independent fits run channel by channel.
+    Shared-mode fits run group by group (each tank under each motion), independent ones channel
+    by channel, on ``jobs`` worker processes when ``jobs`` > 1: the units are independent and
+    each fit is deterministic, so the documents do not depend on ``jobs``.
     """
     settings = settings or FitSettings()
-    if settings.poles == "independent":
-        return [fit_channel(source, t, c, settings) for t, c in source.channels()]
-    tasks = [(source, tank, motion, settings) for tank, motion in source.groups()]
+    units = source.groups() if settings.poles == "shared" else source.channels()
+    tasks = [(source, tank, name, settings) for tank, name in units]
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            results = list(pool.map(_fit_group_task, tasks))
+            results = list(pool.map(_fit_task, tasks))
     else:
-        results = [_fit_group_task(task) for task in tasks]
+        results = [_fit_task(task) for task in tasks]
     by_channel = {(d.tank, d.channel): d for documents in results for d in documents}
     return [by_channel[key] for key in source.channels()]
 

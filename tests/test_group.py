@@ -180,9 +180,21 @@ def test_a_known_shared_system_is_recovered_with_no_orders_given(tmp_path: Path)
     assert abs(m.delay_s - 0.3) < 0.05 and abs(f.delay_s) < 0.05
 
 
-def test_group_fits_do_not_depend_on_the_worker_count(tmp_path: Path) -> None:
+@pytest.mark.parametrize("poles", ["shared", "independent"])
+def test_fits_do_not_depend_on_the_worker_count(poles: str, tmp_path: Path) -> None:
     for jobs in ("1", "2"):
-        args = ["fit", "--all", "--jobs", jobs, "--data", str(SHIPPED), "--out-dir", str(tmp_path / jobs)]
+        args = [
+            "fit",
+            "--all",
+            "--poles",
+            poles,
+            "--jobs",
+            jobs,
+            "--data",
+            str(SHIPPED),
+            "--out-dir",
+            str(tmp_path / jobs),
+        ]
         result = runner.invoke(app, args)
         assert result.exit_code == 0, result.output
     for path in sorted((tmp_path / "1").iterdir()):
