@@ -35,7 +35,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     it predicts left-out runs. The paper's printed R and r̄σ stand beside ours, computed on
     ``source`` (see :mod:`ident.metrics` for which of them are reproduced).
     """
-    papers = [p for p in paper_documents(source) if (p.tank, p.channel) in source.channels()]
+    papers = paper_documents(source)
     shipped = {(p.tank, p.channel): load_fitted(models_dir, p.tank, p.channel, source) for p in papers}
     settings = FitSettings(poles="independent")
     records = []

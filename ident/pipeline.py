@@ -553,8 +553,10 @@ def paper_document(formula: PaperFormula, source: DataSource) -> ModelDocument:
 
 
 def paper_documents(source: DataSource) -> list[ModelDocument]:
-    """All 12 reference models of the paper, scored on ``source``."""
-    return [paper_document(f, source) for f in paper_formulas()]
+    """The paper's reference models of the channels that ``source`` has (all 12 for the shipped
+    data), scored on ``source``."""
+    present = set(source.channels())
+    return [paper_document(f, source) for f in paper_formulas() if (f.tank, f.channel) in present]
 
 
 def output_path(out_dir: str | os.PathLike[str], document: ModelDocument) -> Path:

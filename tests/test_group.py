@@ -311,3 +311,30 @@ def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() 
     assert np.max(np.abs(problem.residual(z))) < 1e-12
     numeric = approx_derivative(problem.residual, z, method="3-point")
     assert np.max(np.abs(problem.jacobian(z) - numeric)) < 1e-6 * np.max(np.abs(numeric))
+
+
+def test_report_and_table_work_on_data_without_the_papers_channels(tmp_path: Path) -> None:
+    """A user's own tank: shared modes fitted with no orders given, then reported and tabled."""
+    den = np.polymul([1.0, 0.6, 4.0], [1.0, 1.0])
+    rows = pd.concat(
+        simulate_harmonic(
+            TransferFunction(num, den),
+            np.geomspace(0.8, 4.0, 7),
+            [5, 10],
+            tank="aft",
+            channel=name,
+            magnitude_noise=0.01,
+            seed=k,
+        )
+        for k, (num, name) in enumerate([([300.0, 500.0, 2000.0], "F"), ([-4000.0, 1500.0], "M")])
+    )
+    data = tmp_path / "mine.csv"
+    rows.to_csv(data, index=False)
+    models, out = tmp_path / "models", tmp_path / "report"
+    assert runner.invoke(app, ["fit", "--all", "--data", str(data), "--out-dir", str(models)]).exit_code == 0
+    result = runner.invoke(app, ["report", "--data", str(data), "--models", str(models), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    page = (out / "index.html").read_text()
+    assert "aft / pitch" in page and "held-out error" in page
+    table = runner.invoke(app, ["table", "--data", str(data), "--models", str(models), "--json"])
+    assert table.exit_code == 0 and json.loads(table.stdout) == []  # no paper model to compare with

@@ -22,9 +22,10 @@ from ident.analysis.resultant import (
 )
 from ident.comparison import load_fitted
 from ident.errors import DataError
+from ident.fit.structure import table2_preset
 from ident.models.document import ModelDocument, load_model
 from ident.models.transfer_function import TransferFunction, natural_frequencies
-from ident.pipeline import DataSource, FitSettings, fit_all, load_source, paper_documents
+from ident.pipeline import DataSource, FitSettings, fit_channel, load_source, paper_documents
 from ident.report.plots import bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
 
@@ -246,8 +247,11 @@ def render_report(
         vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers, source)
     groups = []
     if any(d.group is not None for d in fitted.values()):
-        alone = fit_all(source, FitSettings(poles="independent"))
-        groups = _groups(fitted, {(d.tank, d.channel): d for d in alone})
+        # the independent fits to compare with: the paper's structures, where the preset has one
+        preset = table2_preset()
+        independent = FitSettings(poles="independent")
+        alone = {key: fit_channel(source, *key, independent) for key in source.channels() if key in preset}
+        groups = _groups(fitted, alone)
     return (
         _environment()
         .get_template("report.html.j2")
