@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import re
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePath
 from typing import Literal
 
@@ -14,9 +14,8 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
-from ident.errors import FitError, ModelSpecError
+from ident.errors import ModelSpecError
 from ident.fit.bootstrap import SCHEME, bootstrap
-from ident.fit.folds import held_out_frequencies
 from ident.fit.group import (
     ChannelData,
     ChannelPart,
@@ -32,11 +31,11 @@ from ident.fit.group_selection import RULE as GROUP_RULE
 from ident.fit.group_selection import GroupScore, cross_validate, select_group
 from ident.fit.group_uncertainty import GroupUncertainty, group_uncertainty
 from ident.fit.optimize import SPARSE_MAX_FREQUENCIES, FitOptions, FitResult, fit_rational
-from ident.fit.selection import RULE, CandidateScore, candidate_structures, select_structure
+from ident.fit.selection import RULE, CandidateScore, candidate_structures, cross_validation_error, select_structure
 from ident.fit.structure import FREE, NONE, Structure, resolve_structure, table2_preset
 from ident.fit.uncertainty import ResponseBand
 from ident.fit.weighting import Weighting, row_weights
-from ident.metrics import channel_metrics, relative_error
+from ident.metrics import channel_metrics
 from ident.models.document import (
     Bootstrap,
     Candidate,
@@ -318,26 +317,14 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
 def independent_cv(
     omega: np.ndarray, response: np.ndarray, structure: Structure, options: FitOptions, weights: np.ndarray
 ) -> float | None:
-    """Held-out error of one channel's structure: each held-out frequency
-    (:func:`ident.fit.folds.held_out_frequencies`) left out in turn and the structure refitted
-    from scratch (the same starts and search), predicting the complex mean there; None where a
-    fold cannot determine the structure, or for dense data (more than
+    """Held-out error of one channel's structure
+    (:func:`ident.fit.selection.cross_validation_error`, each fold refitted from scratch); None
+    where a fold cannot determine the structure, or for dense data (more than
     :data:`ident.fit.optimize.SPARSE_MAX_FREQUENCIES` frequencies)."""
     if np.unique(omega).size > SPARSE_MAX_FREQUENCIES:
         return None  # dense data: a frequency's neighbours already check it, and 12 refits cost 12 fits
-    folds = held_out_frequencies(omega)
-    predicted, measured = [], []
-    for w in folds:
-        keep = omega != w
-        try:
-            fold = fit_rational(
-                omega[keep], response[keep], structure, replace(options, uncertainty=False), weights[keep]
-            )
-        except (ModelSpecError, FitError):
-            return None
-        predicted.append(fold.model.freqresp(np.array([w]))[0])
-        measured.append(response[~keep].mean())
-    return relative_error(np.array(measured), np.array(predicted)) if folds.size else None
+    scores = cross_validation_error(omega, response, weights, structure, options)
+    return None if scores is None else scores[0]
 
 
 def group_channel_names(source: DataSource, tank: str, motion: str) -> list[str]:

@@ -105,7 +105,7 @@ def data_checks(
     highs = [max(m.values) for m in measured.values()]
     warnings = []
     rows = []
-    data = measured_resultant(vehicle, measured, axis) if len(measured) == len(vehicle.tanks) * 3 else None
+    data = measured_resultant(vehicle, measured, axis)  # None unless every channel has data
     if data is not None:
         model = resultant_response(vehicle, models, axis, data.omega)
         for k, w in enumerate(data.omega):

@@ -251,16 +251,12 @@ def fit(
         else:
             typer.echo(f"fitting {tank}/{channel} …", err=True)
             documents = [fit_channel(source, tank, channel, settings)]
-        tables = {}
-        for document in documents:  # each group's candidates once, before its channels
-            if document.group is not None:
-                tables.setdefault((document.group.tank, document.group.motion), group_candidate_table(document))
         shown = set()
-        for document in documents:
-            key = None if document.group is None else (document.group.tank, document.group.motion)
-            if key is not None and key not in shown:
-                shown.add(key)
-                typer.echo("\n".join(tables[key]))
+        for document in documents:  # each group's candidates once, before its first channel
+            group = document.group
+            if group is not None and (group.tank, group.motion) not in shown:
+                shown.add((group.tank, group.motion))
+                typer.echo("\n".join(group_candidate_table(document)))
             path = save_model(document, output_path(out_dir, document))
             typer.echo(summary(document))
             typer.echo(f"  wrote {path}")

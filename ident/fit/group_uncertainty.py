@@ -122,7 +122,7 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
             covariance = float(r @ r / dof) * np.linalg.pinv(jacobian.T @ jacobian)
     stderr = None if covariance is None else np.sqrt(np.maximum(np.diag(covariance), 0.0))
 
-    def named(names: list[str], indices: range | list[int]) -> tuple[tuple[str, float, float | None], ...]:
+    def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
         return tuple(
             (n, float(theta[i]), None if stderr is None else float(stderr[i]))
             for n, i in zip(names, indices, strict=True)
@@ -131,8 +131,7 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
     shared = named(parameters.shared_names, range(parameters.n_shared))
     own, bands = [], []
     for k, c in enumerate(channels):
-        indices = list(range(parameters.n_shared)) + list(range(theta.size))[parameters.slices[k]]
-        own.append(named(parameters.own_names(k), indices[parameters.n_shared :]))
+        own.append(named(parameters.own_names(k), range(theta.size)[parameters.slices[k]]))
         bands.append(None if covariance is None else _band(parameters, theta, k, c, covariance))
     return GroupUncertainty(shared, tuple(own), tuple(bands))
 

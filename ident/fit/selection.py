@@ -106,7 +106,7 @@ def _information(cost: float, n_residuals: int, k: int) -> tuple[float | None, f
     return aicc, float(log_likelihood_term + k * np.log(n_residuals))
 
 
-def _cross_validation(
+def cross_validation_error(
     omega: np.ndarray,
     response: np.ndarray,
     weights: np.ndarray,
@@ -189,7 +189,7 @@ def select_structure(
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
         rel_err = relative_error(g, result.model.freqresp(w))
-        cv = _cross_validation(w, g, row_weights, structure, options)
+        cv = cross_validation_error(w, g, row_weights, structure, options)
         if not allow_out_of_band and forbidden_poles(result.model.poles(), w):
             cv = None  # a pole that the data cannot place: not a candidate (item 3 of the credible poles)
         fits.append(result)
