@@ -16,9 +16,9 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from ident.data.harmonic import complex_response, frequency_means
+from ident.data.harmonic import FrequencyGroups, complex_response, frequency_means
 from ident.models.transfer_function import TransferFunction
 
 
@@ -82,21 +82,14 @@ def magnitude_dispersion(
         y, ddof = magnitude, 0
     else:
         raise ValueError(f"convention must be 'paper' or 'printed', got {convention!r}")
-    index, counts = frequency_groups(omega)
-    mean = np.bincount(index, weights=y) / counts
-    deviation_sq = np.bincount(index, weights=(y - mean[index]) ** 2)  # two passes, as np.std
-    kept = counts > ddof
+    groups = FrequencyGroups(omega)
+    mean = groups.mean(y)
+    deviation_sq = groups.sum((y - mean[groups.index]) ** 2)  # two passes, as np.std
+    kept = groups.counts > ddof
     if not kept.any():
         return float("nan")
-    ratios = np.sqrt(deviation_sq[kept] / (counts[kept] - ddof)) / np.abs(mean[kept])
+    ratios = np.sqrt(deviation_sq[kept] / (groups.counts[kept] - ddof)) / np.abs(mean[kept])
     return float(100.0 * np.mean(ratios))
-
-
-def frequency_groups(omega: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-    """For each row, the index of its frequency among the sorted distinct ones, and the number of
-    rows at each: one sort, so per-frequency sums cost O(N log N) with :func:`numpy.bincount`."""
-    _, index, counts = np.unique(np.asarray(omega, dtype=float), return_inverse=True, return_counts=True)
-    return index, counts.astype(float)
 
 
 def nonlinearity_floor(omega: ArrayLike, response: ArrayLike) -> float:
@@ -106,9 +99,8 @@ def nonlinearity_floor(omega: ArrayLike, response: ArrayLike) -> float:
     :math:`\\|G - \\bar G(\\omega)\\|_2/\\|G\\|_2` bounds :func:`relative_error` from below.
     """
     g = np.asarray(response, dtype=complex)
-    index, counts = frequency_groups(omega)
-    means = (np.bincount(index, weights=g.real) + 1j * np.bincount(index, weights=g.imag)) / counts
-    return relative_error(g, means[index])
+    groups = FrequencyGroups(omega)
+    return relative_error(g, groups.mean(g)[groups.index])
 
 
 def _defined(value: float) -> float | None:

@@ -186,7 +186,7 @@ def implied_lever_arm(tank: Tank, fsz: ModelDocument) -> float | None:
     """The x position (m, forward of the CG) implied by the rigid inertia term of Fsz.
 
     A tank of liquid mass m at x on the body axis, rocked in pitch, feels the inertial load
-    :math:`F_{sz} = m x \\ddot\theta`, so :math:`G_{F_{sz}} \approx m x s^2 + \\dots` and
+    :math:`F_{sz} = m x \\ddot\\theta`, so :math:`G_{F_{sz}} \\approx m x s^2 + \\dots` and
     :math:`x = c_2/m`, :math:`c_2` the coefficient of :math:`s^2` of a quasi-static (polynomial)
     Fsz model. None without a propellant mass, or where Fsz is not a polynomial of order ≥ 2.
     """

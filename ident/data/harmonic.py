@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from pydantic import ValidationError
 
 from ident._files import load_csv
@@ -117,6 +117,25 @@ def complex_response(rows: pd.DataFrame) -> NDArray[np.complex128]:
     return gain * np.exp(1j * np.deg2rad(rows["output_phase_deg"].to_numpy(float)))
 
 
+class FrequencyGroups:
+    """The rows of each distinct frequency, found by one sort: per-frequency sums and means then
+    cost O(N log N) with :func:`numpy.bincount`, not a pass over the rows per frequency."""
+
+    def __init__(self, omega: ArrayLike) -> None:
+        _, self.index, counts = np.unique(np.asarray(omega, dtype=float), return_inverse=True, return_counts=True)
+        self.counts = counts.astype(float)
+
+    def sum(self, values: ArrayLike) -> NDArray:
+        """The sum of ``values`` (real or complex, one per row) at each frequency, ascending."""
+        values = np.asarray(values)
+        total = np.bincount(self.index, weights=values.real)
+        return total + 1j * np.bincount(self.index, weights=values.imag) if np.iscomplexobj(values) else total
+
+    def mean(self, values: ArrayLike) -> NDArray:
+        """The mean of ``values`` at each frequency, ascending."""
+        return self.sum(values) / self.counts
+
+
 def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "complex") -> pd.DataFrame:
     """Mean response over input amplitudes at each ω of one channel.
 
@@ -127,18 +146,13 @@ def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "com
         raise ValueError(f"kind must be 'complex' or 'polar', got {kind!r}")
     omega = rows["omega_rad_s"].to_numpy(float)
     g = complex_response(rows)
-    distinct, index, counts = np.unique(omega, return_inverse=True, return_counts=True)
-
-    def mean_of(values: NDArray) -> NDArray:
-        return (np.bincount(index, weights=values.real) + 1j * np.bincount(index, weights=values.imag)) / counts
-
+    distinct = np.unique(omega)
+    groups = FrequencyGroups(omega)
     if kind == "complex":
-        mean = mean_of(g)
+        mean = groups.mean(g)
     else:
-        mean = (np.bincount(index, weights=np.abs(g)) / counts) * np.exp(
-            1j * np.angle(mean_of(np.exp(1j * np.angle(g))))
-        )
-    return pd.DataFrame({"omega_rad_s": distinct, "G": mean.astype(complex), "n": counts})
+        mean = groups.mean(np.abs(g)) * np.exp(1j * np.angle(groups.mean(np.exp(1j * np.angle(g)))))
+    return pd.DataFrame({"omega_rad_s": distinct, "G": mean.astype(complex), "n": groups.counts.astype(int)})
 
 
 def _cell(value: object) -> str:

@@ -535,7 +535,7 @@ def delay_grid(max_delay_s: float, omega_max: float) -> NDArray:
 
 def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, int]:
     r"""Levenberg–Marquardt (MINPACK) from ``z0``, with the bounds built in as
-    :math:`z = l + (u - l)\sin^2 v`, which keeps every z inside them for every v."""
+    :math:`z = l + (u - l)\\sin^2 v`, which keeps every z inside them for every v."""
     span = problem.upper - problem.lower
 
     def to_z(v: NDArray) -> NDArray:

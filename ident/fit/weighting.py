@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident._files import load_csv
+from ident.data.harmonic import FrequencyGroups
 from ident.errors import DataError, ModelSpecError
 
 Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
@@ -37,14 +38,14 @@ WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "us
 
 def spread_by_frequency(omega: NDArray, response: NDArray) -> NDArray:
     """Per-row :math:`\\sigma_j`, the sample spread of the complex response at its frequency."""
-    sigma = np.empty(omega.size)
-    for w in np.unique(omega):
-        at = omega == w
-        if at.sum() < 2:
-            raise ModelSpecError(f"inverse-variance weighting needs two or more amplitudes at every ω; ω={w} has one")
-        values = response[at]
-        sigma[at] = np.sqrt(np.sum(np.abs(values - values.mean()) ** 2) / (values.size - 1))
-    return sigma
+    groups = FrequencyGroups(omega)
+    single = np.flatnonzero(groups.counts < 2)
+    if single.size:
+        w = np.unique(omega)[single[0]]
+        raise ModelSpecError(f"inverse-variance weighting needs two or more amplitudes at every ω; ω={w} has one")
+    mean = groups.mean(response)
+    spread = np.sqrt(groups.sum(np.abs(response - mean[groups.index]) ** 2) / (groups.counts - 1))
+    return spread[groups.index]
 
 
 def load_user_weights(path: str | os.PathLike[str]) -> dict[float, float]:
