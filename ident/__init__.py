@@ -13,11 +13,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ident.errors import ConvergenceWarning as ConvergenceWarning
 from ident.errors import DataError as DataError
 from ident.errors import FitError as FitError
 from ident.errors import IdentError as IdentError
 from ident.errors import ModelSpecError as ModelSpecError
+from ident.errors import PadeWarning as PadeWarning
 from ident.errors import SchemaError as SchemaError
 from ident.version import __version__ as __version__
 
@@ -36,6 +36,7 @@ _LAZY = {
     "ModelDocument": "ident.models",
     "TransferFunction": "ident.models",
     "load_model": "ident.models",
+    "load_models": "ident.models",
     "save_model": "ident.models",
     "fit_channel": "ident.pipeline",
     "load_source": "ident.pipeline",
@@ -45,11 +46,11 @@ _LAZY = {
 __all__ = sorted(
     [
         *_LAZY,
-        "ConvergenceWarning",
         "DataError",
         "FitError",
         "IdentError",
         "ModelSpecError",
+        "PadeWarning",
         "SchemaError",
         "__version__",
     ]

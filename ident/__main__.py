@@ -1,5 +1,5 @@
 """``python -m ident``: the same command as the ``ident`` console script."""
 
-from ident.cli.main import app
+from ident.cli.main import run
 
-app(prog_name="ident")
+run()

@@ -7,17 +7,17 @@ from pathlib import Path
 from typing import Any
 
 from ident.errors import DataError
-from ident.models.document import ModelDocument, load_model
+from ident.models.document import ModelDocument, load_models
 from ident.models.transfer_function import format_transfer_function
 from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename, paper_documents
 
 
 def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
     """Our fitted model of one channel, checked to come from the same data as ``source``."""
+    document = load_models(models_dir).get((tank, channel))
     path = Path(models_dir) / model_filename(tank, channel)
-    if not path.is_file():
-        raise DataError(f"{path}: no fitted model for {tank}/{channel}; run `ident fit --all` first")
-    document = load_model(path)
+    if document is None:
+        raise DataError(f"{models_dir}: no fitted model for {tank}/{channel}; run `ident fit --all` first")
     if document.provenance.data_sha256 != source.sha256:
         raise DataError(
             f"{path}: fitted on data with sha256 {document.provenance.data_sha256[:12]}…, "
@@ -79,6 +79,10 @@ def _cv(metrics: dict[str, Any]) -> str:
     return "n/a" if metrics.get("cv_rel_err") is None else f"{metrics['cv_rel_err']:.4f}"
 
 
+def _number(value: float | None, width: int, digits: int) -> str:
+    return f"{'—':>{width}}" if value is None else f"{value:{width}.{digits}f}"
+
+
 def format_comparison(records: list[dict[str, Any]]) -> str:
     """The comparison as a fixed-width text table, then each pair of transfer functions."""
     header = (
@@ -90,8 +94,9 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
     for r in records:
         p, o = r["paper"]["metrics"], r["ours"]["metrics"]
         printed_R, printed_r_sigma = r["paper"]["printed_R_pct"], r["paper"]["printed_r_sigma_pct"]
+        goodness = f"{_number(p['R_pct'], 8, 1)} {_number(o['R_pct'], 7, 1)}"
         lines.append(
-            f"{r['tank']:9} {r['channel']:4} | {printed_R:9.1f} {p['R_pct']:8.1f} {o['R_pct']:7.1f} | "
+            f"{r['tank']:9} {r['channel']:4} | {printed_R:9.1f} {goodness} | "
             f"{printed_r_sigma:10.2f} {p['r_sigma_pct']:8.2f} | "
             f"{p['rel_err']:9.4f} {o['rel_err']:8.4f} {p['nonlinearity_floor']:6.3f} | "
             f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f} | {_cv(o):>7} | "
@@ -100,7 +105,8 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
     lines += [
         "",
         "R: Appendix C (root form) on per-frequency complex means; the printed R is reproduced on the",
-        "pitch channels only (roll: the paper probably used CFD time histories). r̄σ: Appendix C in the",
+        "pitch channels only (roll: the paper probably used CFD time histories). R is undefined ('—') for",
+        "a pure gain, whose least-squares fit is the data's mean, R's reference. r̄σ: Appendix C in the",
         "convention that reproduces Tables A6/A7 (dB magnitudes, sample deviation). err: ‖G−Ĝ‖/‖G‖ over",
         "all rows; floor: err of the per-frequency means themselves; dist: ‖Ḡ−Ĝ‖/‖Ḡ‖ over the means.",
         "ours: the paper's structure fitted to the same data at its optimum (--poles independent). shipped: the",

@@ -30,5 +30,5 @@ class FitError(IdentError, RuntimeError):
     """A fit failed to produce an acceptable model."""
 
 
-class ConvergenceWarning(UserWarning):
-    """An optimiser stopped without meeting its convergence test."""
+class PadeWarning(UserWarning):
+    """A delay was replaced by a Padé approximation; the message states its error bound."""

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ident._files import write_text_atomic
+from ident._files import locked, write_text_atomic
 from ident.data.extraction import HarmonicEstimate, Thresholds, extract_harmonic, wrap_degrees
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
 from ident.data.schema import COLUMNS
-from ident.data.timeseries import History, read_history
+from ident.data.timeseries import History, read_histories
 from ident.errors import DataError
 
 
@@ -36,33 +36,112 @@ class Motion:
     column_unit: str = "deg"
     time_origin_s: float = 0.0
 
+    def __post_init__(self) -> None:
+        if self.column_unit not in ("deg", "rad"):
+            raise DataError(f"the motion column's unit must be deg or rad, got {self.column_unit!r}")
+        if not (np.isfinite(self.omega_rad_s) and self.omega_rad_s > 0):
+            raise DataError(f"ω must be a finite number of rad/s > 0, got {self.omega_rad_s!r}")
 
-def _source_label(paths: list[Path]) -> str:
+
+def source_label(paths: list[Path]) -> str:
+    """The ``source_table`` of a run: its file names and the SHA-256 of their bytes (12 hex digits)."""
     digest = hashlib.sha256()
     for path in paths:
-        if path.is_file():
-            digest.update(path.read_bytes())
-        else:
-            for item in sorted(path.rglob("*.dat")):
-                digest.update(item.read_bytes())
+        for item in [path] if path.is_file() else sorted(path.rglob("*.dat")):
+            with open(item, "rb") as handle:  # in blocks: a history can be larger than the memory to spare
+                for block in iter(lambda: handle.read(1 << 20), b""):
+                    digest.update(block)
     return "+".join(p.name for p in paths) + "@" + digest.hexdigest()[:12]
 
 
-def _input_amplitude(
-    paths: list[Path], file_format: str, motion: Motion, time_column: str, force: HarmonicEstimate
-) -> tuple[float, float]:
+def _input_amplitude(motion: Motion, histories: dict[str, History], force: HarmonicEstimate) -> tuple[float, float]:
     """Input amplitude in degrees and the phase of the motion (deg) to subtract."""
     if motion.column is None:
         if motion.amplitude_deg is None or not (0 < motion.amplitude_deg <= 90):
             raise DataError("give the input amplitude (--amplitude-deg, 0 < A ≤ 90) or a motion column")
         return motion.amplitude_deg, 0.0
-    history = read_history(list(paths), file_format, motion.column, time_column)
+    history = histories[motion.column]
     window = (history.time >= force.window_s[0]) & (history.time <= force.window_s[1])
     estimate = extract_harmonic(
         history.time[window], history.value[window], motion.omega_rad_s, motion.time_origin_s, transient_s=0.0
     )
     scale = 1.0 if motion.column_unit == "deg" else 180.0 / np.pi
-    return estimate.amplitude * scale, estimate.phase_deg
+    # to 6 significant figures: the fit of a sampled sine returns 9.999999998 for a 10° motion,
+    # and rows group by amplitude, so that must still be 10 (the CFD set-point is never finer)
+    return float(f"{estimate.amplitude * scale:.6g}"), estimate.phase_deg
+
+
+def _output_unit(history: History, given: str | None) -> str:
+    """The row's unit: the one the file states (kN already converted), else the one given."""
+    if history.unit is not None and given is not None and history.unit != given:
+        raise DataError(f"{history.source}: the file states {history.unit}, but {given} was given for it")
+    unit = history.unit or given
+    if unit is None:
+        raise DataError(f"{history.source}: the file states no unit; give it (N or N*m)")
+    if unit not in ("N", "N*m"):
+        raise DataError(f"{history.source}: unit {unit!r} is not N or N*m (kN and kN*m are converted)")
+    return unit
+
+
+@dataclass(frozen=True)
+class Extracted:
+    """One channel of one run: its harmonic row, the estimate (with quality warnings), the history."""
+
+    row: dict[str, object]
+    estimate: HarmonicEstimate
+    history: History
+
+
+def harmonic_rows(
+    paths: list[str | os.PathLike[str]],
+    file_format: str,
+    columns: dict[str, str],
+    tank: str,
+    motion_name: str,
+    motion: Motion,
+    units: dict[str, str | None] | None = None,
+    time_column: str = "time",
+    transient_s: float | None = None,
+    harmonics: int = 1,
+    thresholds: Thresholds | None = None,
+) -> list[Extracted]:
+    """The harmonic rows of one run, one per channel, with each file read once.
+
+    Parameters
+    ----------
+    columns
+        ``{channel: source column}``, e.g. ``{"Fsz": "force.total_z"}``.
+    units
+        ``{channel: unit}`` used where the file states no unit (OpenFOAM); a stated unit that
+        differs is an error.
+    """
+    files = [Path(p) for p in paths]
+    units = units or {}
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        label = pool.submit(source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
+        wanted = [*columns.values(), *([motion.column] if motion.column else [])]
+        histories = read_histories(list(files), file_format, wanted, time_column)
+        source_table = label.result()
+    extracted = []
+    for channel, column in columns.items():
+        history = histories[column]
+        estimate = extract_harmonic(
+            history.time, history.value, motion.omega_rad_s, motion.time_origin_s, transient_s, harmonics, thresholds
+        )
+        amplitude_deg, motion_phase = _input_amplitude(motion, histories, estimate)
+        row = {
+            "tank": tank,
+            "motion": motion_name,
+            "input_amplitude_deg": float(amplitude_deg),
+            "omega_rad_s": float(motion.omega_rad_s),
+            "channel": channel,
+            "output_amplitude": float(estimate.amplitude),
+            "output_phase_deg": float(wrap_degrees(estimate.phase_deg - motion_phase)),
+            "output_unit": _output_unit(history, units.get(channel)),
+            "source_table": source_table,
+        }
+        extracted.append(Extracted(row, estimate, history))
+    return extracted
 
 
 def harmonic_row(
@@ -79,36 +158,22 @@ def harmonic_row(
     harmonics: int = 1,
     thresholds: Thresholds | None = None,
 ) -> tuple[dict[str, object], HarmonicEstimate, History]:
-    """The harmonic row of one run, its estimate (with quality warnings) and the history read."""
-    files = [Path(p) for p in paths]
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        label = pool.submit(_source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
-        history = read_history(list(files), file_format, column, time_column)
-        source_table = label.result()
-    estimate = extract_harmonic(
-        history.time, history.value, motion.omega_rad_s, motion.time_origin_s, transient_s, harmonics, thresholds
-    )
-    amplitude_deg, motion_phase = _input_amplitude(files, file_format, motion, time_column, estimate)
-    output_unit = unit or history.unit
-    if output_unit not in ("N", "N*m"):
-        raise DataError(f"the output unit must be N or N*m (give --unit); the file says {history.unit!r}")
-    row = {
-        "tank": tank,
-        "motion": motion_name,
-        "input_amplitude_deg": float(amplitude_deg),
-        "omega_rad_s": float(motion.omega_rad_s),
-        "channel": channel,
-        "output_amplitude": float(estimate.amplitude),
-        "output_phase_deg": float(wrap_degrees(estimate.phase_deg - motion_phase)),
-        "output_unit": output_unit,
-        "source_table": source_table,
-    }
-    return row, estimate, history
+    """The harmonic row of one run and channel, its estimate and the history read."""
+    (one,) = harmonic_rows(
+        paths, file_format, {channel: column}, tank, motion_name, motion, {channel: unit}, time_column,
+        transient_s, harmonics, thresholds,
+    )  # fmt: skip
+    return one.row, one.estimate, one.history
 
 
 def append_row(out: str | os.PathLike[str], row: dict[str, object], replace: bool = False) -> Path:
     """Add ``row`` to the harmonic CSV ``out`` (created if absent), atomically; see the module doc."""
     out = Path(out)
+    with locked(out):  # read, append and rename as one step: concurrent ingests must not lose rows
+        return _append_row(out, row, replace)
+
+
+def _append_row(out: Path, row: dict[str, object], replace: bool) -> Path:
     existing = load_harmonic_csv(out) if out.exists() else pd.DataFrame(columns=list(COLUMNS))
     same = np.logical_and.reduce([(existing[field] == row[field]).to_numpy(bool) for field in KEY])
     if same.any():

@@ -111,7 +111,9 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     """Every figure of merit of ``model`` on the rows of one channel.
 
     Keys match :class:`ident.models.document.Metrics`; a figure that the data cannot define
-    (R with one frequency, r̄σ with one amplitude) is None.
+    (R with one frequency, r̄σ with one amplitude) is None. So is R of a pure gain: R measures
+    the fit against the mean of the data, and the best gain *is* that mean, so its R is 0 %
+    however well it fits.
     """
     omega = rows["omega_rad_s"].to_numpy(float)
     g = complex_response(rows)
@@ -121,9 +123,10 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     fitted_means = model.freqresp(w_means)
     error = relative_error(g, model.freqresp(omega))
     floor = nonlinearity_floor(omega, g)
+    gain = model.is_pure_gain
     return {
-        "R_pct": _defined(goodness_of_fit(g_means, fitted_means, "root")),
-        "R_squared_form_pct": _defined(goodness_of_fit(g_means, fitted_means, "squared")),
+        "R_pct": None if gain else _defined(goodness_of_fit(g_means, fitted_means, "root")),
+        "R_squared_form_pct": None if gain else _defined(goodness_of_fit(g_means, fitted_means, "squared")),
         "r_sigma_pct": _defined(magnitude_dispersion(omega, g, "paper")),
         "r_sigma_printed_formula_pct": _defined(magnitude_dispersion(omega, g, "printed")),
         "rel_err": error,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePath
 from typing import Literal
@@ -13,7 +12,8 @@ import numpy as np
 import pandas as pd
 
 from ident._files import sha256_of_file
-from ident.data.harmonic import complex_response, load_harmonic_csv, select_channel
+from ident._parallel import map_in_processes
+from ident.data.harmonic import complex_response, load_harmonic_csv, phase_unit_warnings, select_channel
 from ident.errors import ModelSpecError
 from ident.fit.bootstrap import SCHEME, bootstrap
 from ident.fit.group import (
@@ -99,6 +99,11 @@ def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSo
     """
     table = load_harmonic_csv(path)
     return DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
+
+
+def data_warnings(source: DataSource) -> list[str]:
+    """What looks wrong in the data without being invalid (phases that look like radians)."""
+    return phase_unit_warnings(source.table, source.path)
 
 
 def model_filename(tank: str, channel: str) -> str:
@@ -501,18 +506,9 @@ def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int =
     settings = settings or FitSettings()
     units = source.groups() if settings.poles == "shared" else source.channels()
     tasks = [(source, tank, name, settings) for tank, name in units]
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            results = list(pool.map(_fit_task, tasks))
-    else:
-        results = [_fit_task(task) for task in tasks]
+    results = map_in_processes(_fit_task, tasks, jobs)
     by_channel = {(d.tank, d.channel): d for documents in results for d in documents}
     return [by_channel[key] for key in source.channels()]
-
-
-def available_cores() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def paper_model(formula: PaperFormula) -> TransferFunction:

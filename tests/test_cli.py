@@ -6,12 +6,13 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from ident._files import write_text_atomic
 from ident.cli.main import app
-from ident.data import COLUMNS
+from ident.data import COLUMNS, complex_response, load_harmonic_csv
 
 from .conftest import ROOT, SHIPPED_DATA
 
@@ -35,7 +36,13 @@ def _assert_clean_failure(result, *fragments: str) -> None:
 def test_fit_one_channel_writes_json_and_prints_the_model(tmp_path: Path) -> None:
     result = _run("fit", "--tank", "lox", "--channel", "Fsz", "--data", SHIPPED_DATA, "--out-dir", tmp_path)
     assert result.exit_code == 0, result.output
-    assert "G(s) = 1186 s^2" in result.stdout
+    # the oracle: G(jω) = c0 − c2 ω² (the s term is odd, so 0 on data with phases 0/180), by
+    # least squares on the rows' real parts, independent of ident's fitter
+    rows = load_harmonic_csv(SHIPPED_DATA).query("tank == 'lox' and channel == 'Fsz'")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    (c2, c0), *_ = np.linalg.lstsq(np.column_stack([-(omega**2), np.ones_like(omega)]), g.real, rcond=None)
+    assert f"G(s) = {c2:.4g} s^2" in result.stdout and f"{abs(c0):.4g}" in result.stdout
+    assert c2 == pytest.approx(1183, rel=0.01)  # the paper's 1183 s² − 722.3
     assert "poles: none" in result.stdout
     assert "R = 94.1 %" in result.stdout and "r̄σ = 0.90 %" in result.stdout
     written = json.loads((tmp_path / "lox_Fsz.json").read_text())
@@ -160,7 +167,7 @@ def test_too_few_points_for_the_model_order(tmp_path: Path) -> None:
         (["--all", "--tank", "lox"], "either --all, or both --tank and --channel"),
         (["--tank", "lox"], "both --tank and --channel"),
         (["--tank", "lox", "--channel", "Fsz", "--delay", "soon"], "--delay must be 'auto', 'none' or a number"),
-        (["--tank", "lox", "--channel", "Fsz", "--delay", "-1"], "finite number of seconds >= 0"),
+        (["--tank", "lox", "--channel", "Fsz", "--delay", "-1"], "number of seconds from 0 to 100"),
         (["--tank", "lox", "--channel", "Fsz", "--num-order", "-1"], "num_order must be a whole number >= 0"),
     ],
 )

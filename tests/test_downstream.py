@@ -11,7 +11,6 @@ import pytest
 from scipy import signal
 from typer.testing import CliRunner
 
-from ident.analysis.commands import load_models
 from ident.analysis.monte_carlo import sample_models
 from ident.analysis.resultant import (
     destabilising_bands,
@@ -23,6 +22,7 @@ from ident.cli.main import app
 from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model
 from ident.errors import DataError, ModelSpecError
 from ident.models import TransferFunction, load_model, save_model
+from ident.models.document import load_models
 from ident.models.export import export_text, pade_error, state_space
 from ident.models.transfer_function import ParallelForm
 
@@ -183,13 +183,31 @@ def test_lever_arm_sign_a_downward_force_forward_pitches_the_nose_down(tmp_path:
 def test_destabilising_band_of_the_paper_models() -> None:
     """The paper: adverse over 1–3.5 rad/s, strongest near 1.5 and above 2.5 rad/s. With the assumed
     tank positions the paper's own Table 2 models are adverse only above about 3 rad/s."""
+    from scipy.optimize import brentq
+
     vehicle = load_vehicle(VEHICLE)
+    models = load_models(ROOT / "fitted_models" / "paper")
+
+    def damping_by_hand(w: float) -> float:
+        """Σ_k Msy_k − x_k Fsz_k (tanks on the x axis, parallel frames), Im/ω, from num/den/τ alone."""
+        s, total = 1j * w, 0j
+        for tank in ("lox", "kerosene"):
+            x = vehicle.tanks[tank].position_m[0]
+            for channel, factor in (("Msy", 1.0), ("Fsz", -x)):
+                m = models[tank, channel]
+                total += factor * np.exp(-m.delay_s * s) * np.polyval(m.num, s) / np.polyval(m.den, s)
+        return total.imag / w
+
     omega = np.geomspace(1.0, 3.5, 400)
-    moment = resultant_response(vehicle, load_models(ROOT / "fitted_models" / "paper"), "pitch", omega)
+    moment = resultant_response(vehicle, models, "pitch", omega)
     bands = destabilising_bands(omega, moment.damping)
-    assert len(bands) == 1 and 2.8 < bands[0][0] < 3.2 and bands[0][1] == pytest.approx(3.5)
-    ssf, table = susceptible_frequency(moment, [1.35, 2.55, 3.3])
-    assert ssf == 3.3 and len(table) == 3
+    onset = brentq(damping_by_hand, 2.0, 3.4)  # one sign change in the band: negative below, positive above
+    assert damping_by_hand(1.5) < 0 < damping_by_hand(3.45)
+    assert len(bands) == 1 and bands[0][0] == pytest.approx(onset, abs=0.01) and bands[0][1] == pytest.approx(3.5)
+    modes = [1.35, 2.55, 3.3]
+    ssf, table = susceptible_frequency(moment, modes)
+    adverse = [w for w in modes if damping_by_hand(w) > 0]
+    assert adverse == [3.3] and ssf == 3.3 and len(table) == 3
 
 
 def test_resultant_and_fsc_commands(tmp_path: Path) -> None:
@@ -247,7 +265,7 @@ def test_a_tank_with_no_model_or_a_unit_error_is_refused(tmp_path: Path) -> None
     with pytest.raises(ModelSpecError, match="lox/Msy: expected N\\*m per rad"):
         resultant_response(vehicle, wrong, "pitch", OMEGA)
     result = runner.invoke(app, ["resultant", "--vehicle", str(tmp_path / "none.yaml")])
-    assert result.exit_code == 1 and "cannot read" in result.stderr
+    assert result.exit_code == 1 and "none.yaml: no such file" in result.stderr
 
 
 @pytest.mark.parametrize(

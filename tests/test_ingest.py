@@ -171,7 +171,7 @@ def test_unparseable_openfoam_line(tmp_path: Path) -> None:
         read_history([bad], "openfoam", "total_z")
 
 
-def test_join_refuses_time_going_backwards_inside_a_segment() -> None:
+def test_join_lets_the_later_segment_win_where_segments_overlap() -> None:
     a = History(np.array([0.0, 1.0, 2.0]), np.zeros(3), "a")
     b = History(np.array([1.5, 2.5]), np.ones(2), "b")
     joined = join_segments([a, b])

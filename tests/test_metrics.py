@@ -50,7 +50,8 @@ def test_R_of_the_paper_models_reproduces_the_printed_R_on_pitch_channels(
 
 def test_R_is_not_reproduced_on_most_roll_channels(shipped_source: DataSource) -> None:
     """What the documentation says: the printed roll R are not what Appendix C gives on this data."""
-    misses = [k for k in ROLL if abs(_paper_R(k, shipped_source) - PRINTED_R_AND_R_SIGMA[k][0]) > 5.0]
+    computed = {k: _paper_R(k, shipped_source) for k in ROLL}  # None: undefined, for the Msx gains
+    misses = [k for k, r in computed.items() if r is None or abs(r - PRINTED_R_AND_R_SIGMA[k][0]) > 5.0]
     assert len(misses) >= 5, misses
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from ident.errors import ModelSpecError, SchemaError
+from ident.errors import ModelSpecError, PadeWarning, SchemaError
 from ident.models import TransferFunction, format_transfer_function, json_schema, load_model, save_model
 from ident.models.document import parse_model
 from ident.models.transfer_function import ParallelForm
@@ -36,19 +36,22 @@ def test_delay_and_pade() -> None:
     omega = np.array([0.5, 1.0, 2.0])
     expected = np.exp(-0.5j * omega) / (1j * omega + 1)
     np.testing.assert_allclose(model.freqresp(omega), expected, rtol=1e-14)
-    with pytest.raises(ModelSpecError, match="pade_order"):
-        model.to_control()
-    approx = model.to_control(pade_order=6)(1j * omega)
+    with pytest.raises(ModelSpecError, match="pade_order must be 1 to 20"):
+        model.to_control(pade_order=0)  # never drops the delay silently
+    with pytest.warns(PadeWarning, match=r"Padé \(6,6\)"):
+        approx = model.to_control(pade_order=6)(1j * omega)
     np.testing.assert_allclose(approx, expected, rtol=1e-6)
 
 
-def test_improper_model_is_evaluated_and_refused_by_scipy() -> None:
+def test_improper_model_is_evaluated_and_held_by_scipy_and_control() -> None:
     model = TransferFunction([1183.0, 0.0, -722.3])
-    assert model.freqresp([1.0])[0] == pytest.approx(-1183.0 - 722.3)
+    assert model.freqresp([1.0])[0] == pytest.approx(-1183.0 - 722.3)  # 1183·(j)² − 722.3, by hand
     assert model.poles().size == 0
     np.testing.assert_allclose(model.zeros(), [-np.sqrt(722.3 / 1183), np.sqrt(722.3 / 1183)])
-    with pytest.raises(ModelSpecError, match="improper"):
-        model.to_scipy()
+    omega = np.array([0.5, 2.0, 7.0])
+    _, via_scipy = signal.freqresp(model.to_scipy(), omega)
+    np.testing.assert_allclose(via_scipy, -1183.0 * omega**2 - 722.3, rtol=1e-12)
+    np.testing.assert_allclose(model.to_control()(1j * omega), -1183.0 * omega**2 - 722.3, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -109,7 +112,9 @@ def test_document_delegates_to_the_model() -> None:
     assert document.delay_s == 1.0
     np.testing.assert_allclose(document.freqresp([1.0]), document.transfer_function.freqresp([1.0]))
     assert np.all(document.poles().real < 0)
-    assert isinstance(document.to_control(pade_order=4), control.TransferFunction)
+    with pytest.warns(PadeWarning):
+        assert isinstance(document.to_control(pade_order=4), control.TransferFunction)
+    assert document.schema == "ident.transfer_function"  # the field, not pydantic's method
 
 
 def _mutated(change) -> dict:
@@ -154,3 +159,30 @@ def test_json_schema_is_published() -> None:
     schema = json_schema()
     assert schema["title"] == "ModelDocument"
     assert {"num", "den", "delay_s", "metrics", "provenance"} <= set(schema["properties"])
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "fitted_models").glob("*.json")))
+def test_every_shipped_model_goes_to_scipy_and_control_with_its_delay(name: str) -> None:
+    """load_model(p).to_scipy()/.to_control() against freqresp: 1e-9 without a delay, improper
+    models included; with a delay, within the Padé bound that the warning states."""
+    import re
+    import warnings
+
+    document = load_model(ROOT / "fitted_models" / name)
+    low, high = document.omega_range()
+    omega = np.geomspace(low, high, 60)
+    exact = document.freqresp(omega)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        via_scipy = signal.freqresp(document.to_scipy(), omega)[1]
+        via_control = document.to_control()(1j * omega)
+    stated = [w for w in caught if issubclass(w.category, PadeWarning)]
+    if document.delay_s == 0:
+        assert stated == []
+        bound = 1e-9
+    else:
+        assert len(stated) == 2
+        bound = float(re.search(r"≤ ([0-9.e-]+)", str(stated[0].message)).group(1))
+        assert bound <= 1e-3
+    for approximated in (via_scipy, via_control):
+        assert np.max(np.abs(approximated - exact) / np.abs(exact)) <= bound * (1 + 1e-6)

@@ -35,25 +35,22 @@ from ident.models.document import (
     ModelDocument,
     Parameter,
     Provenance,
-    load_model,
+    load_models,
 )
 from ident.models.transfer_function import TransferFunction
 from ident.pipeline import DataSource, model_document
 from ident.version import __version__
 
 RESULTANT_CHANNEL = {"pitch": "G_Ms", "roll": "G_Ls"}
+#: The band (rad/s) and grid of ``ident resultant`` and of the report's damping section: one
+#: grid, so that both find the same destabilising bands.
+DAMPING_BAND = (0.8, 4.0)
+DAMPING_POINTS = 300
 
 
-def load_models(models_dir: str | os.PathLike[str]) -> dict[tuple[str, str], ModelDocument]:
-    """Every model JSON in a folder, by (tank, channel)."""
-    folder = Path(models_dir)
-    if not folder.is_dir():
-        raise DataError(f"{folder}: no such folder of models")
-    models = {}
-    for path in sorted(folder.glob("*.json")):
-        document = load_model(path)
-        models[document.tank, document.channel] = document
-    return models
+def damping_grid(band: tuple[float, float] = DAMPING_BAND) -> np.ndarray:
+    """The frequencies (rad/s) at which the resultant and its damping are evaluated."""
+    return np.geomspace(band[0], band[1], DAMPING_POINTS)
 
 
 #: Where the CFD means' Im G is below this fraction of |G|, its sign is not a finding.
@@ -163,7 +160,7 @@ def resultant_analysis(
     """
     vehicle = load_vehicle(vehicle_path)
     models = load_models(models_dir)
-    omega = np.geomspace(band[0], band[1], 200)
+    omega = damping_grid(band)
     resultant = resultant_response(vehicle, models, axis, omega)
     fit = fit_rational(omega, resultant.response, structure, FitOptions(uncertainty=False))
     fitted = fit.model.freqresp(omega)
@@ -305,6 +302,31 @@ def _rows_from(omega: np.ndarray, response: np.ndarray, axis: Axis, source: str)
     )
 
 
+def fsc_of_resultant(
+    vehicle: Vehicle,
+    models: dict[tuple[str, str], ModelDocument],
+    axis: Axis,
+    points: np.ndarray,
+    max_order: int,
+    allow_delay: bool,
+    source: DataSource | None,
+) -> FscFit:
+    """The FSC fit of the resultant at ``points``, scored from half the lowest to twice the highest
+    point and, with ``source``, against the CFD means' resultant where it was not fitted.
+
+    ``ident fsc --resultant`` and the report both call this, so they give the same model.
+    """
+    g = resultant_response(vehicle, models, axis, points).response
+    w_ref = np.geomspace(points.min() / 2, points.max() * 2, 200)
+    reference = (w_ref, resultant_response(vehicle, models, axis, w_ref).response)
+    unseen = None
+    data = None if source is None else measured_resultant(vehicle, means_by_channel(vehicle, source, axis), axis)
+    if data is not None:
+        left = ~np.isin(data.omega, points)
+        unseen = (data.omega[left], data.response[left])
+    return fit_fsc(points, g, max_order, allow_delay, reference, unseen)
+
+
 def fsc_resultant(
     vehicle_path: str | os.PathLike[str],
     models_dir: str | os.PathLike[str],
@@ -323,15 +345,8 @@ def fsc_resultant(
     vehicle = load_vehicle(vehicle_path)
     models = load_models(models_dir)
     chosen = points if points is not None else np.geomspace(band[0], band[1], 4)  # type: ignore[index]
+    fit = fsc_of_resultant(vehicle, models, axis, chosen, max_order, allow_delay, source)
     g = resultant_response(vehicle, models, axis, chosen).response
-    w_ref = np.geomspace(chosen.min() / 2, chosen.max() * 2, 200)
-    reference = (w_ref, resultant_response(vehicle, models, axis, w_ref).response)
-    unseen = None
-    data = None if source is None else measured_resultant(vehicle, means_by_channel(vehicle, source, axis), axis)
-    if data is not None:
-        left = ~np.isin(data.omega, chosen)
-        unseen = (data.omega[left], data.response[left])
-    fit = fit_fsc(chosen, g, max_order, allow_delay, reference, unseen)
     rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
     provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=sha256_of_file(vehicle_path),
                             ident_version=__version__)  # fmt: skip

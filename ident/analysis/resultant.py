@@ -35,19 +35,20 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from ident._files import load_yaml
 from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import ModelDocument, Signal
 
 Axis = Literal["pitch", "roll"]
+#: A tank further than this from the CG is a typo or a unit error (mm for m), not a vehicle.
+MAX_POSITION_M = 1000.0
 CHANNELS = {"pitch": ("Fsx", "Fsz", "Msy"), "roll": ("Fsy", "Msx", "Msz")}
 OUTPUT = {"pitch": 1, "roll": 0}  # the body axis of G_Ms (y) and G_Ls (x)
 
@@ -63,6 +64,13 @@ class Tank(BaseModel):
         default=None, gt=0, description="liquid mass; with it the Fsz model's inertia term gives the lever arm"
     )
     note: str = ""
+
+    @field_validator("position_m")
+    @classmethod
+    def _plausible_position(cls, value: list[float]) -> list[float]:
+        if not all(np.isfinite(value)) or max(map(abs, value)) > MAX_POSITION_M:
+            raise ValueError(f"must be finite coordinates within {MAX_POSITION_M:g} m of the CG")
+        return value
 
     @field_validator("rotation_to_body")
     @classmethod
@@ -90,12 +98,7 @@ class Vehicle(BaseModel):
 def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
     """Read and validate a vehicle YAML or JSON file."""
     source = str(path)
-    try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DataError(f"{source}: cannot read ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        raise DataError(f"{source}: not valid YAML/JSON ({' '.join(str(exc).split())})") from None
+    raw = load_yaml(path)
     try:
         return Vehicle.model_validate(raw)
     except ValidationError as exc:
@@ -126,6 +129,14 @@ def resultant_response(
     ``models`` maps (tank, channel) to a model; every tank of the vehicle needs the three
     channels of the axis (see :data:`CHANNELS`), and every force or moment must carry its unit.
     """
+    if axis not in CHANNELS:
+        raise ModelSpecError(f"axis must be pitch or roll, got {axis!r}")
+    forgotten = sorted({tank for tank, channel in models if channel in CHANNELS[axis]} - set(vehicle.tanks))
+    if forgotten:
+        raise ModelSpecError(
+            f"the vehicle has no position for tank(s) {', '.join(map(repr, forgotten))}, whose {axis} models are "
+            "given: their loads would be left out of the resultant; add them to the vehicle file"
+        )
     w = np.asarray(omega, dtype=float)
     total = np.zeros(w.size, dtype=complex)
     contributions = {}

@@ -50,7 +50,7 @@ def resultant(
     vehicle: Annotated[Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.")],
     models: ModelsOption = DEFAULT_MODELS,
     axis: Annotated[str, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = "pitch",
-    band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s.")] = "1:3.5",
+    band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s (the report uses the default).")] = "0.8:4",
     modes: Annotated[str | None, typer.Option(help="Closed-loop mode frequencies, rad/s, e.g. 2.55,1.35.")] = None,
     num_order: Annotated[int, typer.Option(help="Numerator order of the rational fit.")] = 4,
     den_order: Annotated[int, typer.Option(help="Denominator order of the rational fit.")] = 4,
@@ -75,17 +75,17 @@ def resultant(
             load_source(data),
         )
         inside = record.get("destabilising_bands_in_data_rad_s", record["destabilising_bands_rad_s"])
-        bands = ", ".join(f"{low:.3g}–{high:.3g}" for low, high in inside) or "none"
+        bands = ", ".join(f"{low:.3g}–{high:.3g} rad/s" for low, high in inside) or "no frequency"
         extrapolated = ", ".join(
             f"{a:.3g}–{b:.3g}" for a, b in record.get("destabilising_bands_extrapolated_rad_s", [])
         )
-        peaks = ", ".join(f"{w:.3g}" for w in record["strongest_adverse_damping_rad_s"]) or "none"
+        peaks = ", ".join(f"{w:.3g} rad/s" for w in record["strongest_adverse_damping_rad_s"])
         fit = record["rational_fit"]
         damping = "M_q,eq" if record["axis"] == "pitch" else "L_p,eq"
         lines = [
             f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
-            f"  destabilising ({damping} = Im G/ω > 0) over {bands} rad/s within the data; strongest adverse "
-            f"damping at {peaks} rad/s",
+            f"  destabilising ({damping} = Im G/ω > 0) over {bands} within the data; "
+            + (f"strongest adverse damping at {peaks}" if peaks else "no adverse damping peak"),
             f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
             f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
         ]
@@ -115,7 +115,9 @@ def fsc(
     no_delay: Annotated[bool, typer.Option("--no-delay", help="Do not fit a delay.")] = False,
     data: DataOption = DEFAULT_DATA,
     models: ModelsOption = DEFAULT_MODELS,
-    out_dir: Annotated[Path, typer.Option(help="Folder for the FSC model JSON.")] = Path("fitted_models") / "fsc",
+    out_dir: Annotated[Path, typer.Option(help="Folder for the FSC model JSON (not tracked by git).")] = Path(
+        "fsc_models"
+    ),
 ) -> None:
     """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
     from ident.analysis.commands import fsc_channel, fsc_resultant

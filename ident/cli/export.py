@@ -10,6 +10,7 @@ import typer
 
 from ident._files import write_text_atomic
 from ident.cli.options import exit_on_error
+from ident.errors import DataError
 
 
 def _emit(text: str, out: Path | None) -> None:
@@ -28,29 +29,37 @@ def export(
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
     """Export a model as a python-control/scipy/MATLAB script or a state-space JSON."""
-    import numpy as np
-
-    from ident.fit.uncertainty import band_grid
     from ident.models.document import load_model
     from ident.models.export import export_text
 
     with exit_on_error():
         document = load_model(model)
-        band = document.fit.confidence_band.omega_rad_s if document.fit and document.fit.confidence_band else None
-        omega = np.array(band) if band else band_grid(np.array([0.5, 10.0]))
         description = f"{document.tank}/{document.channel}: {document.output.name} [{document.output.unit}] per " \
             f"{document.input.name} [{document.input.unit}], from {model.name}"  # fmt: skip
-        text = export_text(document.transfer_function, file_format, (float(omega.min()), float(omega.max())),  # type: ignore[arg-type]
+        text = export_text(document.transfer_function, file_format, document.omega_range(),  # type: ignore[arg-type]
                            pade_order, description)  # fmt: skip
         _emit(text, out)
 
 
-def schema(out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None) -> None:
-    """Print the JSON Schema of the model document (schema version 1)."""
-    from ident.models.document import json_schema
-
+def schema(
+    kind: Annotated[
+        str, typer.Option(help="model (a fitted model JSON) or manifest (a row of a campaign manifest).")
+    ] = "model",
+    out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
+) -> None:
+    """Print a JSON Schema: the model document (schema version 1) or a campaign manifest row."""
     with exit_on_error():
-        _emit(json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n", out)
+        if kind == "model":
+            from ident.models.document import json_schema
+
+            published = json_schema()
+        elif kind == "manifest":
+            from ident.campaign import manifest_schema
+
+            published = manifest_schema()
+        else:
+            raise DataError(f"--kind must be model or manifest, got {kind!r}")
+        _emit(json.dumps(published, indent=2, ensure_ascii=False) + "\n", out)
 
 
 def sample(

@@ -71,8 +71,9 @@ def summary(document: ModelDocument) -> str:
     if delay:
         lines.append(delay)
     floor = "" if m.rel_err_over_floor is None else f", {m.rel_err_over_floor:.3f}× the floor"
+    goodness = "undefined for a pure gain (it is the data's mean)" if model.is_pure_gain else _percent(m.R_pct, 1)
     lines.append(
-        f"  R = {_percent(m.R_pct, 1)}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
+        f"  R = {goodness}   r̄σ = {_percent(m.r_sigma_pct, 2)}   "
         f"rel. error = {m.rel_err:.4f} (all rows; floor {m.nonlinearity_floor:.4f}{floor})"
     )
     if document.metrics.cv_rel_err is not None:
@@ -192,13 +193,14 @@ def fit(
     ] = None,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
+    from ident._parallel import available_cores
     from ident.fit.optimize import FitOptions
     from ident.fit.structure import parse_delay
     from ident.fit.weighting import WEIGHTINGS, load_user_weights
     from ident.models.document import load_model, save_model
     from ident.pipeline import (
         FitSettings,
-        available_cores,
+        data_warnings,
         fit_all,
         fit_channel,
         fit_group_documents,
@@ -241,6 +243,8 @@ def fit(
         if settings.poles == "shared" and alone:
             raise ModelSpecError(f"{', '.join(alone)} set how one channel is fitted alone: add --poles independent")
         source = load_source(data)
+        for warning in data_warnings(source):
+            typer.echo(f"warning: {warning}", err=True)
         if all_channels:
             typer.echo(f"fitting {len(source.channels())} channels ({settings.poles} poles) …", err=True)
             documents = fit_all(source, settings, jobs or available_cores())

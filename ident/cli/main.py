@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 from typing import Annotated
 
 import typer
 
 from ident.cli.analysis import fsc, resultant
+from ident.cli.campaign import campaign
 from ident.cli.export import export, sample, schema
 from ident.cli.fit import fit
 from ident.cli.ingest import ingest
@@ -24,6 +27,7 @@ app = typer.Typer(
 )
 app.command()(fit)
 app.command()(ingest)
+app.command()(campaign)
 app.command()(table)
 app.command()(rebuild)
 app.command()(report)
@@ -48,3 +52,49 @@ def main(
     ] = False,
 ) -> None:
     """System identification of propellant-sloshing transfer functions from CFD harmonic data."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM. Not a KeyboardInterrupt, which click would turn into "Aborted!" and exit 1."""
+
+    def __init__(self, signal_number: int) -> None:
+        super().__init__(signal_number)
+        self.signal_number = signal_number
+
+
+def _interrupt(signal_number: int, _frame: object) -> None:
+    raise Interrupted(signal_number)
+
+
+def run() -> None:
+    """The console script: ``app``, with Ctrl-C and SIGTERM as one line and exit 128 + signal.
+
+    The exception unwinds through every ``finally``, so temporary files are removed and no
+    output is left half-written (see :func:`ident._files.write_text_atomic`).
+    """
+    # typer vendors its own click (typer._click) in newer versions: take the classes from typer
+    usage_error, click_exception = (
+        next(c for c in typer.BadParameter.__mro__ if c.__name__ == name) for name in ("UsageError", "ClickException")
+    )
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        code = app(prog_name="ident", standalone_mode=False)
+    except Interrupted as stop:
+        name = "interrupted" if stop.signal_number == signal.SIGINT else "terminated"
+        print(f"error: {name}; files being written were left as they were", file=sys.stderr)
+        sys.exit(128 + stop.signal_number)
+    except usage_error as exc:  # one "error:" line, as for every other error, then the hint
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `ident`: the help was printed
+            sys.exit(0)
+        print(f"error: {exc.format_message()}", file=sys.stderr)
+        if exc.ctx is not None:
+            print(f"Try '{exc.ctx.command_path} --help' for help.", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except click_exception as exc:
+        print(f"error: {exc.format_message()}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        print("error: aborted", file=sys.stderr)
+        sys.exit(1)
+    sys.exit(code if isinstance(code, int) else 0)

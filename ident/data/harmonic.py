@@ -35,6 +35,65 @@ from ident.errors import DataError
 KEY = ("tank", "channel", "input_amplitude_deg", "omega_rad_s")
 
 
+NUMERIC = ("input_amplitude_deg", "omega_rad_s", "output_amplitude", "output_phase_deg")
+_PLAIN_NUMBER = r"^[0-9eE+\-.]+$"  # what float() and pydantic read alike; anything else goes to pydantic
+
+
+def _validate_row(raw: dict[str, object], line: int, source: str) -> None:
+    """One row through :class:`HarmonicRow`, raising the row's first error as a :class:`DataError`."""
+    for field, value in raw.items():
+        if value is None or (isinstance(value, float) and np.isnan(value)) or str(value).strip() == "":
+            raise DataError(f"{source}, line {line}, field {field}: empty cell")
+        if field in NUMERIC and isinstance(value, str) and value.strip().lower() in {"nan", "inf", "-inf", "+inf"}:
+            raise DataError(f"{source}, line {line}, field {field}: {value.strip()!r} is not a finite number")
+    try:
+        HarmonicRow.model_validate(raw)
+    except ValidationError as exc:
+        field, message = first_error(exc, "(row)")
+        raise DataError(f"{source}, line {line}, field {field}: {message} (got {raw.get(field, '')!r})") from None
+
+
+def _float_or_nan(value: object) -> float:
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]]:
+    """The table typed column by column, and the rows that a column check cannot vouch for.
+
+    A row that is not flagged passes :class:`HarmonicRow` (the checks here are its constraints,
+    or stricter) and gets the same values: floats by ``float()``, names stripped. A flagged row
+    is checked by :func:`_validate_row`, so errors read exactly as the row model words them.
+    This is O(N) in vectorised pandas, where a pydantic object per row took 6–10 s on 3·10⁵ rows.
+    """
+    missing = cells.isna().to_numpy()
+    text = cells.astype(str)
+    suspect = missing.any(axis=1)
+    typed = {}
+    for field in COLUMNS:
+        column = text[field]
+        if field in NUMERIC:
+            values = np.array([_float_or_nan(v) for v in column], dtype=float)
+            low, high, open_low = {"input_amplitude_deg": (0.0, 90.0, True), "omega_rad_s": (0.0, np.inf, True),
+                                   "output_amplitude": (0.0, np.inf, False),
+                                   "output_phase_deg": (-360.0, 360.0, False)}[field]  # fmt: skip
+            inside = (values > low if open_low else values >= low) & (values <= high) & np.isfinite(values)
+            plain = column.str.match(_PLAIN_NUMBER).to_numpy(bool)
+            suspect |= ~(inside & plain)
+            typed[field] = values
+        elif field in ("motion", "output_unit"):
+            allowed = {"motion": ("pitch", "roll", "yaw"), "output_unit": ("N", "N*m")}[field]
+            suspect |= ~column.isin(allowed).to_numpy(bool)
+            typed[field] = column.to_numpy(object)
+        else:
+            stripped = column.str.strip()
+            suspect |= (stripped == "").to_numpy(bool)
+            typed[field] = stripped.to_numpy(object)
+    return pd.DataFrame(typed, columns=list(COLUMNS)), suspect
+
+
 def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
     """Validate a table of raw cells against :class:`HarmonicRow` and return typed data.
 
@@ -51,21 +110,10 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
         raise DataError(f"{source}: unknown column(s) {', '.join(map(str, extra))}; expected {', '.join(COLUMNS)}")
     if frame.empty:
         raise DataError(f"{source}: no data rows")
-    records = []
-    for index, raw in enumerate(frame[list(COLUMNS)].to_dict(orient="records")):
-        line = index + 2
-        for field, value in raw.items():
-            if value is None or (isinstance(value, float) and np.isnan(value)) or str(value).strip() == "":
-                raise DataError(f"{source}, line {line}, field {field}: empty cell")
-            if isinstance(value, str) and value.strip().lower() in {"nan", "inf", "-inf", "+inf"}:
-                raise DataError(f"{source}, line {line}, field {field}: {value.strip()!r} is not a finite number")
-        try:
-            records.append(HarmonicRow.model_validate(raw).model_dump())
-        except ValidationError as exc:
-            field, message = first_error(exc, "(row)")
-            value = raw.get(field, "")
-            raise DataError(f"{source}, line {line}, field {field}: {message} (got {value!r})") from None
-    data = pd.DataFrame.from_records(records, columns=list(COLUMNS))
+    cells = frame[list(COLUMNS)].reset_index(drop=True)
+    data, suspect = _typed_columns(cells)
+    for index in np.flatnonzero(suspect):  # the per-row check, with its messages, where a column check doubts
+        _validate_row(cells.iloc[index].to_dict(), index + 2, source)
     duplicated = data.duplicated(list(KEY), keep="first")
     if duplicated.any():
         line = int(np.flatnonzero(duplicated.to_numpy())[0]) + 2
@@ -79,6 +127,11 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
                 raise DataError(
                     f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(group[field]))}"
                 )
+        if not group["output_amplitude"].any():
+            raise DataError(
+                f"{source}, line {int(group.index[0]) + 2}, field output_amplitude: every row of {tank}/{channel} "
+                "is 0: a channel without a response has nothing to identify (leave it out)"
+            )
     return data
 
 
@@ -162,7 +215,53 @@ def _cell(value: object) -> str:
 
 
 def harmonic_csv_text(table: pd.DataFrame) -> str:
-    """A harmonic table as CSV text: the schema's columns, numbers in their shortest form."""
+    """A harmonic table as CSV text: the schema's columns, numbers in their shortest form, quoted where needed."""
     lines = [",".join(COLUMNS)]
-    lines += [",".join(_cell(v) for v in row) for row in table[list(COLUMNS)].itertuples(index=False)]
+    lines += [",".join(_quoted(_cell(v)) for v in row) for row in table[list(COLUMNS)].itertuples(index=False)]
     return "\n".join(lines) + "\n"
+
+
+def _quoted(cell: str) -> str:
+    """RFC 4180 quoting where a reader would split the cell: a comma, a quote, or a line break.
+
+    The csv module's minimal quoting looks at its own line terminator only, and leaves a lone
+    ``\\r`` bare, which readers take for the end of the row.
+    """
+    if any(character in cell for character in ',"\r\n'):
+        return '"' + cell.replace('"', '""') + '"'
+    return cell
+
+
+#: A group whose phases all lie within ±π "degrees" but not all near zero looks like radians.
+_RADIAN_LIMIT_DEG = np.pi
+_NOT_ZERO_DEG = 0.1
+
+
+def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str]:
+    """Warnings for phases that look as if they were written in radians, not degrees.
+
+    The CSV's ``output_phase_deg`` is in degrees. A (tank, channel, amplitude) group whose
+    phases all lie within ±π, some of them clearly non-zero, reads naturally as radians; the
+    warning is stronger when the other amplitudes of the same channel do not (one group
+    converted and the rest not). Real data with all phases within ±3.14° exist (a nearly
+    static load), so this warns and does not refuse.
+    """
+    warnings = []
+    for (tank, channel), rows in table.groupby(["tank", "channel"], sort=False):
+        phases = {a: np.abs(g["output_phase_deg"].to_numpy(float)) for a, g in rows.groupby("input_amplitude_deg")}
+        small = {a for a, p in phases.items() if p.max() <= _RADIAN_LIMIT_DEG and p.max() >= _NOT_ZERO_DEG}
+        if not small:
+            continue
+        first_line = int(rows.index[rows["input_amplitude_deg"].isin(small)][0]) + 2
+        if len(small) < len(phases) and any(phases[a].max() > 10.0 for a in phases if a not in small):
+            amplitudes = ", ".join(f"{a:g}°" for a in sorted(small))
+            warnings.append(
+                f"{source}, line {first_line}: {tank}/{channel} at A = {amplitudes} has every phase within ±π "
+                "while its other amplitudes reach past 10°: radians among degrees? output_phase_deg is in degrees"
+            )
+        elif len(small) == len(phases):
+            warnings.append(
+                f"{source}, line {first_line}: every phase of {tank}/{channel} lies within ±π (at most "
+                f"{max(p.max() for p in phases.values()):.3g}°): are they radians? output_phase_deg is in degrees"
+            )
+    return warnings

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
@@ -195,3 +197,71 @@ def write_openfoam_forces_dat(path: str, t: np.ndarray, force_xyz: np.ndarray, m
         lines.append(f"{t[k]:.8g}\t{forces} {moments}")
     with open(path, "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines) + "\n")
+
+
+def write_campaign(
+    folder: str | Path,
+    models: dict[str, TransferFunction],
+    omegas: list[float],
+    amplitudes_deg: list[float],
+    tanks: dict[str, str],
+    *,
+    motion: str = "pitch",
+    periods: float = 16.0,
+    samples_per_period: float = 60.0,
+    seed: int = 0,
+) -> Path:
+    """A CFD campaign of known systems: history files and the manifest that names them.
+
+    One run per tank, ω and amplitude. ``tanks`` maps each tank to the format of its runs:
+    ``openfoam`` runs are ``postProcessing/forces`` folders with a restart (the first segment's
+    last periods spoiled, as a diverged run's are, and recomputed by the second), ``starccm``
+    runs one monitor CSV. ``models`` maps channel names (``Fsx``, ``Msy``: kind from the first
+    letter, axis from the last) to the system each run's channel follows. Returns the manifest.
+    """
+    folder = Path(folder)
+    lines = ["run,format,tank,motion,amplitude_deg,omega_rad_s,force_unit,moment_unit," + ",".join(models)]
+    number = 0
+    for tank, file_format in tanks.items():
+        for omega in omegas:
+            for amplitude in amplitudes_deg:
+                number += 1
+                duration = periods * 2 * np.pi / omega
+                signals = {}
+                for k, (channel, model) in enumerate(models.items()):
+                    t, _, signals[channel] = simulate_history(
+                        model, amplitude, omega, duration, offset=10.0 * (k + 1), seed=seed + 7 * number + k,
+                        samples_per_period=samples_per_period,
+                    )  # fmt: skip
+                name = f"{tank}_run{number:03d}"
+                if file_format == "openfoam":
+                    run = f"{name}/postProcessing/forces"
+                    _write_restarted_openfoam(folder / run, t, signals)
+                    columns = [f"{'force' if c[0] == 'F' else 'moment'}.total_{c[-1]}" for c in models]
+                else:
+                    run = f"{name}.csv"
+                    headers = {c: f"{c[-1].upper()} {c} Monitor: {'Force (N)' if c[0] == 'F' else 'Moment (N-m)'}"
+                               for c in models}  # fmt: skip
+                    folder.mkdir(parents=True, exist_ok=True)
+                    write_starccm_csv(str(folder / run), t, {headers[c]: signals[c] for c in models})
+                    columns = [headers[c] for c in models]
+                lines.append(f"{run},{file_format},{tank},{motion},{amplitude:g},{omega!r},N,N*m," + ",".join(columns))
+    manifest = folder / "manifest.csv"
+    manifest.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return manifest
+
+
+def _write_restarted_openfoam(run: Path, t: np.ndarray, signals: dict[str, np.ndarray]) -> None:
+    """``force.dat``/``moment.dat`` in two ``<startTime>`` folders, the restart at 60 % of the run."""
+    restart = t[int(0.6 * t.size)]
+    stop = t[int(0.7 * t.size)]
+    for kind in ("force", "moment"):
+        vectors = np.zeros((t.size, 3))
+        for channel, value in signals.items():
+            if (channel[0] == "F") == (kind == "force"):
+                vectors[:, "xyz".index(channel[-1])] = value
+        spoiled = vectors.copy()
+        spoiled[t >= restart] *= 3.0  # diverged after the state the restart starts from
+        for start, keep, data in (("0", t < stop, spoiled), (f"{restart:.6g}", t >= restart, vectors)):
+            (run / start).mkdir(parents=True, exist_ok=True)
+            write_openfoam_dat(str(run / start / f"{kind}.dat"), t[keep], data[keep], kind.capitalize())

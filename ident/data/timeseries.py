@@ -28,6 +28,7 @@ Generic CSV
 from __future__ import annotations
 
 import io
+import itertools
 import os
 import re
 from dataclasses import dataclass
@@ -43,6 +44,9 @@ from ident.errors import DataError
 FORMATS = ("starccm", "openfoam", "csv")
 _COMPONENTS = ("total", "pressure", "viscous", "porous")
 _AXES = "xyz"
+# A restart that begins more than this many time steps after the previous segment ends leaves a
+# gap: the periods around it are not a continuous record, and extraction would fit across it.
+_GAP_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,17 @@ def join_segments(segments: list[History]) -> History:
     if not segments:
         raise DataError("no history to join")
     ordered = sorted(segments, key=lambda h: h.time[0])
+    units = {h.unit for h in ordered}
+    if len(units) > 1:
+        stated = ", ".join(f"{h.source}: {h.unit or 'no unit'}" for h in ordered)
+        raise DataError(f"restart segments in different units, which ident cannot convert ({stated})")
+    for earlier, later in itertools.pairwise(ordered):
+        step = max(np.median(np.diff(earlier.time)), np.median(np.diff(later.time)))
+        if later.time[0] - earlier.time[-1] > _GAP_STEPS * step:
+            raise DataError(
+                f"{later.source}: starts at t = {later.time[0]:g} s, {later.time[0] - earlier.time[-1]:g} s after "
+                f"{earlier.source} ends; a gap in the history (restart from a later state?)"
+            )
     times, values = [], []
     for k, segment in enumerate(ordered):
         end = ordered[k + 1].time[0] if k + 1 < len(ordered) else np.inf
@@ -104,29 +119,79 @@ def _numeric(frame: pd.DataFrame, column: str, source: str) -> NDArray:
     return values.to_numpy(float)
 
 
-def read_starccm(path: str | os.PathLike[str], column: str) -> History:
-    """A STAR-CCM+ monitor/plot CSV export (see the module docstring)."""
-    path = Path(path)
+def refuse_truncated(path: Path) -> None:
+    """Refuse a file whose last line has no line end: a run still writing, or a copy cut short.
+
+    Its last number may be cut in the middle ("1.23" of "1.2345e+02") and still read as a
+    number, so the missing line end is the only sure sign.
+    """
+    with open(path, "rb") as handle:
+        handle.seek(0, os.SEEK_END)
+        if handle.tell() == 0:
+            return
+        handle.seek(-1, os.SEEK_END)
+        if handle.read(1) == b"\n":
+            return
+        handle.seek(0)
+        lines = sum(block.count(b"\n") for block in iter(lambda: handle.read(1 << 20), b"")) + 1
+    raise DataError(f"{path}, line {lines}: the last line is truncated (no line end); is the run still writing?")
+
+
+# Units that a header may state, as (the unit ident stores, the factor to it).
+_UNITS = {
+    "N": ("N", 1.0),
+    "kN": ("N", 1e3),
+    "N*m": ("N*m", 1.0),
+    "Nm": ("N*m", 1.0),
+    "kN*m": ("N*m", 1e3),
+    "kNm": ("N*m", 1e3),
+}
+
+
+def _stated_unit(header: str) -> str | None:
+    """The unit in a STAR-CCM+ header's trailing parentheses, spelled as ident spells it."""
+    found = re.search(r"\(([^()]*)\)\s*$", header)
+    return found.group(1).replace("-", "*").replace(" ", "").replace("·", "*") if found else None
+
+
+def _in_si(history: History, unit: str | None) -> History:
+    """The history in N or N·m where its header states kN or kN·m; other units pass unchanged."""
+    stored, factor = _UNITS.get(unit or "", (unit, 1.0))
+    return History(history.time, history.value * factor, history.source, stored)
+
+
+def _table_columns(path: Path, columns: list[str], time_column: str, starccm: bool) -> dict[str, History]:
+    """Columns of one CSV (STAR-CCM+ export or generic), read once."""
     frame = load_csv(path, skipinitialspace=True)
-    columns = [str(c) for c in frame.columns]
-    time_column = _pick(columns, "Physical Time", str(path), "time")
-    signal = _pick(columns, column, str(path), "signal")
-    unit = re.search(r"\(([^()]*)\)\s*$", signal)
-    history = _check(_numeric(frame, time_column, str(path)), _numeric(frame, signal, str(path)), str(path))
-    unit_text = unit.group(1).replace("-", "*").replace(" ", "") if unit else None
-    return History(history.time, history.value, history.source, {"N*m": "N*m", "Nm": "N*m"}.get(unit_text, unit_text))
+    names = [str(c) for c in frame.columns]
+    if starccm:
+        time_name = _pick(names, "Physical Time", str(path), "time")
+    elif time_column in names:
+        time_name = time_column
+    else:
+        raise DataError(f"{path}: no time column {time_column!r}; columns are {', '.join(map(repr, names))}")
+    time = _numeric(frame, time_name, str(path))
+    histories = {}
+    for column in columns:
+        if starccm:
+            signal = _pick(names, column, str(path), "signal")
+        elif column in names:
+            signal = column
+        else:
+            raise DataError(f"{path}: no column {column!r}; columns are {', '.join(map(repr, names))}")
+        history = _check(time, _numeric(frame, signal, str(path)), str(path))
+        histories[column] = _in_si(history, _stated_unit(signal)) if starccm else history
+    return histories
+
+
+def read_starccm(path: str | os.PathLike[str], column: str) -> History:
+    """A STAR-CCM+ monitor/plot CSV export (see the module docstring); kN and kN·m become N, N·m."""
+    return _table_columns(Path(path), [column], "time", starccm=True)[column]
 
 
 def read_csv(path: str | os.PathLike[str], column: str, time_column: str = "time") -> History:
     """A generic CSV with a time column and named signal columns."""
-    path = Path(path)
-    frame = load_csv(path, skipinitialspace=True)
-    columns = [str(c) for c in frame.columns]
-    if time_column not in columns:
-        raise DataError(f"{path}: no time column {time_column!r}; columns are {', '.join(map(repr, columns))}")
-    if column not in columns:
-        raise DataError(f"{path}: no column {column!r}; columns are {', '.join(map(repr, columns))}")
-    return _check(_numeric(frame, time_column, str(path)), _numeric(frame, column, str(path)), str(path))
+    return _table_columns(Path(path), [column], time_column, starccm=False)[column]
 
 
 def _split_name(column: str) -> tuple[str | None, str]:
@@ -146,24 +211,27 @@ def _header_of(path: Path) -> list[str] | None:
     return None
 
 
-def _read_new_openfoam(path: Path, component: str) -> History:
-    """Whitespace-separated columns under a ``# Time …`` header.
+def _read_new_openfoam(path: Path, components: list[str]) -> dict[str, History]:
+    """Whitespace-separated columns under a ``# Time …`` header, read once for all ``components``.
 
     Read with pandas' C parser; a file it cannot read cleanly is read again line by line, which
     names the line at fault.
     """
     header = _header_of(path)
-    if header is not None and component in header[1:]:
+    table = None
+    if header is not None and all(c in header[1:] for c in components):
         try:
             table = pd.read_csv(path, sep=r"\s+", comment="#", header=None, dtype=float, engine="c").to_numpy()
         except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
             table = None
-        if table is not None and table.ndim == 2 and table.shape[1] == len(header):
-            return _check(table[:, 0], table[:, header.index(component)], str(path))
-    return _read_new_openfoam_by_line(path, component)
+        if table is not None and (table.ndim != 2 or table.shape[1] != len(header)):
+            table = None
+    if table is None:
+        header, table = _read_new_openfoam_by_line(path, components)
+    return {c: _check(table[:, 0], table[:, header.index(c)], str(path)) for c in components}
 
 
-def _read_new_openfoam_by_line(path: Path, component: str) -> History:
+def _read_new_openfoam_by_line(path: Path, components: list[str]) -> tuple[list[str], NDArray]:
     header: list[str] | None = None
     rows: list[list[float]] = []
     with open(path, encoding="utf-8") as handle:
@@ -187,49 +255,54 @@ def _read_new_openfoam_by_line(path: Path, component: str) -> History:
             rows.append(values)
     if header is None:
         raise DataError(f"{path}: no '# Time …' header line")
-    if component not in header[1:]:
-        raise DataError(f"{path}: no column {component!r}; columns are {', '.join(header[1:])}")
-    table = np.array(rows, dtype=float).reshape(-1, len(header))
-    return _check(table[:, 0], table[:, header.index(component)], str(path))
+    for component in components:
+        if component not in header[1:]:
+            raise DataError(f"{path}: no column {component!r}; columns are {', '.join(header[1:])}")
+    return header, np.array(rows, dtype=float).reshape(-1, len(header))
 
 
 _PARENTHESES_TO_SPACES = bytes.maketrans(b"()", b"  ")
 _VECTOR = re.compile(r"\(\s*([^()\s]+)\s+([^()\s]+)\s+([^()\s]+)\s*\)")
 
 
-def _old_openfoam_fast(path: Path, kind: str, name: str, axis: str) -> History | None:
-    """Read only the needed columns of a regular old ``forces.dat`` with pandas, else None."""
-    width = len(_first_data_line(path).replace("(", " ").replace(")", " ").split())
-    if width not in (13, 19):
-        return None
-    per = (width - 1) // 6  # vectors per load: pressure, viscous[, porous]
-    if name == "porous" and per < 3:
-        return None
-    offset = 1 + (0 if kind == "force" else 3 * per) + _AXES.index(axis)
-    vectors = range(per) if name == "total" else [("pressure", "viscous", "porous").index(name)]
-    columns = [offset + 3 * j for j in vectors]
-    # bytes, not text: a 10⁶-sample file is 270 MB, and decoding it into a StringIO cost 2.5 s
-    plain = Path(path).read_bytes().translate(_PARENTHESES_TO_SPACES)
-    try:
-        table = pd.read_csv(
-            io.BytesIO(plain), sep=r"\s+", comment="#", header=None, usecols=[0, *columns], dtype=float
-        ).to_numpy()
-    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
-        return None
-    return _check(table[:, 0], table[:, 1:].sum(axis=1), str(path))
-
-
-def _read_old_openfoam(path: Path, kind: str, component: str) -> History:
-    """Parenthesised vectors; read by pandas, else line by line to name a bad line."""
+def _old_component(path: Path, column: str) -> tuple[str, str, str]:
+    """(kind, name, axis) of an old-format column such as ``moment.viscous_y``."""
+    kind, component = _split_name(column)
     name, _, axis = component.rpartition("_")
     if name not in _COMPONENTS or axis not in _AXES:
         raise DataError(
             f"{path}: component must be one of {', '.join(_COMPONENTS)} with _x, _y or _z; got {component!r}"
         )
-    fast = _old_openfoam_fast(path, kind, name, axis)
-    if fast is not None:
-        return fast
-    times, values = [], []
+    return kind or "force", name, axis
+
+
+def _old_vectors(table: NDArray, per: int, kind: str, name: str, axis: str) -> NDArray:
+    """The signal of (kind, name, axis) from rows ``t, p, v[, o]`` (forces) then moments, 3 each."""
+    offset = 1 + (0 if kind == "force" else 3 * per) + _AXES.index(axis)
+    if name == "total":
+        return table[:, [offset + 3 * j for j in range(per)]].sum(axis=1)
+    j = ("pressure", "viscous", "porous").index(name)
+    return table[:, offset + 3 * j] if j < per else np.zeros(table.shape[0])
+
+
+def _old_openfoam_table(path: Path) -> tuple[NDArray, int]:
+    """All numbers of an old ``forces.dat`` as rows, and the vectors per load (2 or 3)."""
+    width = len(_first_data_line(path).replace("(", " ").replace(")", " ").split())
+    if width in (13, 19):
+        # bytes, not text: a 10⁶-sample file is 270 MB, and decoding it into a StringIO cost 2.5 s
+        plain = Path(path).read_bytes().translate(_PARENTHESES_TO_SPACES)
+        try:
+            table = pd.read_csv(io.BytesIO(plain), sep=r"\s+", comment="#", header=None, dtype=float).to_numpy()
+        except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+            table = None
+        if table is not None and table.ndim == 2 and table.shape[1] == width:
+            return table, (width - 1) // 6
+    return _old_openfoam_by_line(path)
+
+
+def _old_openfoam_by_line(path: Path) -> tuple[NDArray, int]:
+    """Line by line, to name the line at fault; the porous vector is zero where it is absent."""
+    rows = []
     with open(path, encoding="utf-8") as handle:
         for number, line in enumerate(handle, start=1):
             text = line.strip()
@@ -245,12 +318,20 @@ def _read_old_openfoam(path: Path, kind: str, component: str) -> History:
             except ValueError:
                 raise DataError(f"{path}, line {number}: cannot read {text[:40]!r} as numbers") from None
             per = len(vectors) // 2
-            block = triples[:per] if kind == "force" else triples[per:]
-            padded = np.vstack([block, np.zeros((3 - per, 3))])  # pressure, viscous, porous
-            vector = padded.sum(axis=0) if name == "total" else padded[("pressure", "viscous", "porous").index(name)]
-            times.append(time)
-            values.append(vector[_AXES.index(axis)])
-    return _check(np.array(times), np.array(values), str(path))
+            zero = np.zeros((3 - per, 3))
+            rows.append(np.concatenate([[time], *np.vstack([triples[:per], zero]), *np.vstack([triples[per:], zero])]))
+    if not rows:
+        return np.zeros((0, 19)), 3
+    return np.array(rows), 3
+
+
+def _read_old_openfoam(path: Path, columns: list[str]) -> dict[str, History]:
+    """Parenthesised vectors, read once for all ``columns``."""
+    wanted = {column: _old_component(path, column) for column in columns}
+    table, per = _old_openfoam_table(path)
+    return {
+        column: _check(table[:, 0], _old_vectors(table, per, *parts), str(path)) for column, parts in wanted.items()
+    }
 
 
 def _first_data_line(path: Path) -> str:
@@ -264,48 +345,85 @@ def _is_parenthesised(path: Path) -> bool:
     return "(" in _first_data_line(path)
 
 
-def read_openfoam(path: str | os.PathLike[str], column: str) -> History:
-    """An OpenFOAM ``forces`` output: a ``.dat`` file or a run folder (see the module docstring)."""
-    path = Path(path)
-    kind, component = _split_name(column)
-    if kind not in (None, "force", "moment"):
-        raise DataError(f"{path}: an OpenFOAM column is force.<component> or moment.<component>, got {column!r}")
-    if path.is_dir():
-        starts = [d for d in path.iterdir() if d.is_dir() and re.fullmatch(r"[-+0-9.eE]+", d.name)]
-        if not starts:
-            raise DataError(f"{path}: no <startTime> folders in this forces output")
-        files = []
-        for folder in sorted(starts, key=lambda d: float(d.name)):
-            candidates = [folder / f"{kind or 'force'}.dat", folder / "forces.dat"]
+def _openfoam_file(path: Path, columns: list[str]) -> dict[str, History]:
+    """The columns of one OpenFOAM ``.dat`` file, read once."""
+    refuse_truncated(path)
+    if _is_parenthesised(path):
+        return _read_old_openfoam(path, columns)
+    file_kind = "moment" if path.name.startswith("moment") else "force"
+    components = {}
+    for column in columns:
+        kind, component = _split_name(column)
+        if kind is not None and kind != file_kind:
+            raise DataError(f"{path}: this is a {file_kind} file, but the column asks for {kind}")
+        components[column] = component
+    histories = _read_new_openfoam(path, sorted(set(components.values())))
+    return {column: histories[component] for column, component in components.items()}
+
+
+def _openfoam_columns(path: Path, columns: list[str]) -> dict[str, History]:
+    """The columns of an OpenFOAM ``.dat`` file or run folder; each file is read once."""
+    for column in columns:
+        if _split_name(column)[0] not in (None, "force", "moment"):
+            raise DataError(f"{path}: an OpenFOAM column is force.<component> or moment.<component>, got {column!r}")
+    if not path.is_dir():
+        if not path.is_file():
+            raise DataError(f"{path}: no such file")
+        return _openfoam_file(path, columns)
+    starts = [d for d in path.iterdir() if d.is_dir() and re.fullmatch(r"[-+0-9.eE]+", d.name)]
+    if not starts:
+        raise DataError(f"{path}: no <startTime> folders in this forces output")
+    segments: dict[str, list[History]] = {column: [] for column in columns}
+    for folder in sorted(starts, key=lambda d: float(d.name)):
+        by_file: dict[Path, list[str]] = {}
+        for column in columns:
+            kind = _split_name(column)[0] or "force"
+            candidates = [folder / f"{kind}.dat", folder / "forces.dat"]
             found = next((c for c in candidates if c.is_file()), None)
             if found is None:
-                raise DataError(f"{folder}: no {kind or 'force'}.dat or forces.dat")
-            files.append(found)
-        return join_segments([read_openfoam(f, column) for f in files])
-    if not path.is_file():
-        raise DataError(f"{path}: no such file")
-    if _is_parenthesised(path):
-        return _read_old_openfoam(path, kind or "force", component)
-    file_kind = "moment" if path.name.startswith("moment") else "force"
-    if kind is not None and kind != file_kind:
-        raise DataError(f"{path}: this is a {file_kind} file, but the column asks for {kind}")
-    return _read_new_openfoam(path, component)
+                raise DataError(f"{folder}: no {kind}.dat or forces.dat")
+            by_file.setdefault(found, []).append(column)
+        for file, wanted in by_file.items():
+            for column, history in _openfoam_file(file, wanted).items():
+                segments[column].append(history)
+    return {column: join_segments(parts) for column, parts in segments.items()}
+
+
+def read_openfoam(path: str | os.PathLike[str], column: str) -> History:
+    """An OpenFOAM ``forces`` output: a ``.dat`` file or a run folder (see the module docstring)."""
+    return _openfoam_columns(Path(path), [column])[column]
+
+
+def read_histories(
+    paths: list[str | os.PathLike[str]], file_format: str, columns: list[str], time_column: str = "time"
+) -> dict[str, History]:
+    """Read and join the files of one run in the given format, each file once for all ``columns``.
+
+    Returns
+    -------
+    dict
+        ``{column: History}``, each the restart segments of ``paths`` joined
+        (:func:`join_segments`).
+    """
+    if file_format not in FORMATS:
+        raise DataError(f"--format must be one of {', '.join(FORMATS)}, got {file_format!r}")
+    columns = list(dict.fromkeys(columns))
+    segments: dict[str, list[History]] = {column: [] for column in columns}
+    for path in map(Path, paths):
+        if file_format == "openfoam":
+            histories = _openfoam_columns(path, columns)
+        elif not path.is_file():
+            raise DataError(f"{path}: no such file")
+        else:
+            refuse_truncated(path)
+            histories = _table_columns(path, columns, time_column, starccm=file_format == "starccm")
+        for column, history in histories.items():
+            segments[column].append(history)
+    return {column: join_segments(parts) for column, parts in segments.items()}
 
 
 def read_history(
     paths: list[str | os.PathLike[str]], file_format: str, column: str, time_column: str = "time"
 ) -> History:
-    """Read and join the files of one run in the given format."""
-    if file_format not in FORMATS:
-        raise DataError(f"--format must be one of {', '.join(FORMATS)}, got {file_format!r}")
-    segments = []
-    for path in paths:
-        if file_format != "openfoam" and not Path(path).is_file():
-            raise DataError(f"{path}: no such file")
-        if file_format == "starccm":
-            segments.append(read_starccm(path, column))
-        elif file_format == "openfoam":
-            segments.append(read_openfoam(path, column))
-        else:
-            segments.append(read_csv(path, column, time_column))
-    return join_segments(segments)
+    """Read and join the files of one run in the given format (one column of :func:`read_histories`)."""
+    return read_histories(paths, file_format, [column], time_column)[column]

@@ -64,7 +64,7 @@ from ident.fit.uncertainty import (
     standard_errors,
 )
 from ident.fit.vector_fitting import vector_fitting
-from ident.models.transfer_function import TransferFunction
+from ident.models.transfer_function import MAX_DELAY_S, TransferFunction
 
 Method = Literal["levy", "sk", "vf"]
 METHODS: tuple[str, ...] = ("levy", "sk", "vf")
@@ -102,13 +102,15 @@ class FitOptions:
     local_searches: int = 4
     seed: int = 0
     max_delay_s: float | None = None
-    uncertainty: bool = True  # lmfit polish, covariance and confidence band
+    uncertainty: bool = True  # report standard errors and the confidence band (the fit is the same either way)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ModelSpecError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and self.max_delay_s > 0):
-            raise ModelSpecError(f"max_delay_s must be a finite number > 0, got {self.max_delay_s!r}")
+        if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and 0 < self.max_delay_s <= MAX_DELAY_S):
+            raise ModelSpecError(
+                f"max_delay_s must be a number of seconds > 0 and ≤ {MAX_DELAY_S:g}, got {self.max_delay_s!r}"
+            )
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -285,9 +287,19 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
     lower, upper = problem.bounds()
     inside = bool(np.all(polished >= lower) and np.all(polished <= upper))
     if not inside or problem.cost(polished) > problem.cost(x):
-        polished = x
-    covariance = getattr(result, "covar", None)
-    return polished, covariance, bool(result.success), int(result.nfev), str(result.message)
+        # the search's optimum stays, and so must everything reported with it
+        message = "lmfit polish not taken (it left the bounds or raised the cost); covariance at the search's optimum"
+        return x, _gauss_newton_covariance(problem, x), True, int(result.nfev), message
+    return polished, getattr(result, "covar", None), bool(result.success), int(result.nfev), str(result.message)
+
+
+def _gauss_newton_covariance(problem: FitProblem, x: NDArray) -> NDArray | None:
+    """:math:`s^2 (J^T J)^{-1}` at ``x``, :math:`s^2 = \\|r\\|^2/(N - p)`: what lmfit reports at its optimum."""
+    residual, jacobian = problem.residual(x), problem.jacobian(x)
+    dof = residual.size - x.size
+    if dof <= 0:
+        return None
+    return float(residual @ residual / dof) * np.linalg.pinv(jacobian.T @ jacobian)
 
 
 def default_max_delay(omega: ArrayLike) -> float:
@@ -365,10 +377,10 @@ def fit_rational(
                 x, cost = candidate, candidate_cost
         x, cost, used = _local_search(problem, x)
         nfev += used
-        message = "converged local search, no covariance asked for"
-        if options.uncertainty:
-            x, covariance, success, used, message = _lmfit_polish(problem, x)
-            nfev += used
+        x, covariance, success, used, message = _lmfit_polish(problem, x)
+        nfev += used
+        if not options.uncertainty:
+            covariance = None
         cost = problem.cost(x)
     order = problem.section_order(x)
     x = x[order]

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from functools import cache
 
 from ident.errors import ModelSpecError
+from ident.models.transfer_function import MAX_DELAY_S
 
 FREE = "auto"
 NONE = "none"
@@ -67,8 +68,8 @@ def parse_delay(text: str) -> str | float:
         seconds = float(value)
     except ValueError:
         raise ModelSpecError(f"--delay must be 'auto', 'none' or a number of seconds, got {text!r}") from None
-    if not math.isfinite(seconds) or seconds < 0:
-        raise ModelSpecError(f"--delay must be a finite number of seconds >= 0, got {text!r}")
+    if not math.isfinite(seconds) or not 0 <= seconds <= MAX_DELAY_S:
+        raise ModelSpecError(f"--delay must be a number of seconds from 0 to {MAX_DELAY_S:g}, got {text!r}")
     return seconds
 
 

@@ -55,7 +55,8 @@ def load_user_weights(path: str | os.PathLike[str]) -> dict[float, float]:
     for column in ("omega_rad_s", "weight"):
         if column not in table.columns:
             raise DataError(f"{source}: missing column {column}")
-    weights = {}
+    weights: dict[float, float] = {}
+    lines: dict[float, int] = {}
     for index, (omega, weight) in enumerate(zip(table["omega_rad_s"], table["weight"], strict=True)):
         try:
             omega, weight = float(omega), float(weight)
@@ -63,7 +64,12 @@ def load_user_weights(path: str | os.PathLike[str]) -> dict[float, float]:
             raise DataError(f"{source}, line {index + 2}: omega_rad_s and weight must be numbers") from None
         if not (np.isfinite(weight) and weight > 0 and np.isfinite(omega) and omega > 0):
             raise DataError(f"{source}, line {index + 2}, field weight: must be a finite number > 0 at ω > 0")
-        weights[omega] = weight
+        if omega in weights and weights[omega] != weight:
+            raise DataError(
+                f"{source}, line {index + 2}, field weight: {weight:g} at ω = {omega:g} rad/s, but line "
+                f"{lines[omega]} gives {weights[omega]:g} for the same ω"
+            )
+        weights[omega], lines[omega] = weight, index + 2
     return weights
 
 

@@ -1,6 +1,6 @@
 """The transfer-function model and its JSON document."""
 
-from ident.models.document import ModelDocument, json_schema, load_model, parse_model, save_model
+from ident.models.document import ModelDocument, json_schema, load_model, load_models, parse_model, save_model
 from ident.models.transfer_function import TransferFunction, format_polynomial, format_transfer_function
 
 __all__ = [
@@ -10,6 +10,7 @@ __all__ = [
     "format_transfer_function",
     "json_schema",
     "load_model",
+    "load_models",
     "parse_model",
     "save_model",
 ]

@@ -21,10 +21,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ident._files import write_text_atomic
+from ident._files import check_nesting, read_text, write_text_atomic
 from ident._validation import first_error
 from ident.errors import ModelSpecError, SchemaError
-from ident.models.transfer_function import ParallelForm, TransferFunction
+from ident.models.transfer_function import DEFAULT_OMEGA_RANGE, ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
 SCHEMA_VERSION = 1
@@ -319,11 +319,25 @@ class ModelDocument(_Strict):
     def poles(self) -> NDArray[np.complex128]:
         return self.transfer_function.poles()
 
-    def to_scipy(self) -> Any:
-        return self.transfer_function.to_scipy()
+    @property
+    def schema(self) -> str:  # type: ignore[override]
+        """The document's ``schema`` field (``ident.transfer_function``), not pydantic's old method."""
+        return self.schema_name
+
+    def omega_range(self) -> tuple[float, float]:
+        """The band (rad/s) of the model's confidence band, else the default Padé band."""
+        band = self.fit.confidence_band if self.fit else None
+        if band is not None and band.omega_rad_s:
+            return float(min(band.omega_rad_s)), float(max(band.omega_rad_s))
+        return DEFAULT_OMEGA_RANGE
+
+    def to_scipy(self, pade_order: int | None = None) -> Any:
+        """``scipy.signal.TransferFunction``, the delay as a Padé approximation bounded on :meth:`omega_range`."""
+        return self.transfer_function.to_scipy(pade_order, self.omega_range())
 
     def to_control(self, pade_order: int | None = None) -> Any:
-        return self.transfer_function.to_control(pade_order)
+        """python-control model, the delay as in :meth:`to_scipy`."""
+        return self.transfer_function.to_control(pade_order, self.omega_range())
 
     def dumps(self) -> str:
         """JSON text with a fixed key order and a final newline."""
@@ -340,15 +354,44 @@ def load_model(path: str | os.PathLike[str]) -> ModelDocument:
         naming the file and the offending field, for unreadable, corrupt or invalid JSON.
     """
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SchemaError(f"{source}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    text = read_text(path, SchemaError)
+    check_nesting(text, source, SchemaError)
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
         raise SchemaError(f"{source}, line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise SchemaError(f"{source}: nested too deep") from None
     return parse_model(raw, source)
+
+
+def load_models(folder: str | os.PathLike[str]) -> dict[tuple[str, str], ModelDocument]:
+    """Every model JSON in a folder (not its subfolders), by (tank, channel); see :func:`model_files`."""
+    return {key: document for key, (_, document) in model_files(folder).items()}
+
+
+def model_files(folder: str | os.PathLike[str]) -> dict[tuple[str, str], tuple[Path, ModelDocument]]:
+    """Every model JSON in a folder, by (tank, channel): its path and its document (:func:`load_model`).
+
+    Raises
+    ------
+    SchemaError
+        for a missing folder, a file that does not load, or two files that claim the same
+        tank and channel (a stale copy beside the current model): both are named.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise SchemaError(f"{folder}: no such folder of models")
+    models: dict[tuple[str, str], tuple[Path, ModelDocument]] = {}
+    for path in sorted(folder.glob("*.json")):
+        document = load_model(path)
+        key = (document.tank, document.channel)
+        if key in models:
+            raise SchemaError(
+                f"{models[key][0]} and {path} are both models of {key[0]}/{key[1]}; keep one (move the other away)"
+            )
+        models[key] = (path, document)
+    return models
 
 
 def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:

@@ -152,6 +152,11 @@ def pade_order_for(model: TransferFunction, omega: ArrayLike, target: float = PA
     return MAX_PADE_ORDER
 
 
+def pade_bound(model: TransferFunction, order: int, omega: ArrayLike) -> float:
+    """:func:`pade_error` rounded up to 3 significant figures: a stated bound that stays a bound."""
+    return _round_up(pade_error(model, order, omega))
+
+
 def _round_up(value: float, digits: int = 3) -> float:
     """``value`` rounded up to ``digits`` significant figures, so a stated bound stays a bound."""
     if value <= 0:
@@ -193,7 +198,7 @@ def export_text(
     if model.delay_s and pade_order is None:
         pade_order = pade_order_for(model, band)
     if model.delay_s and file_format in ("control", "scipy"):
-        error = _round_up(pade_error(model, pade_order, band))
+        error = pade_bound(model, pade_order, band)
         pade_note = (
             f"Padé ({pade_order},{pade_order}) of e^(-{model.delay_s:.6g} s): largest relative error of the whole "
             f"response {error:.2e} on {omega_range[0]:.4g}–{omega_range[1]:.4g} rad/s"

@@ -14,6 +14,7 @@ from the sections.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +22,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ident.errors import ModelSpecError
+from ident.errors import ModelSpecError, PadeWarning
+
+#: The band (rad/s) on which a Padé approximation is chosen and bounded when the model has no
+#: data band: half of 0.5 to twice 10 rad/s, the slosh and short-period band with margin.
+DEFAULT_OMEGA_RANGE = (0.25, 20.0)
+
+
+#: Limits of a model, far beyond any sloshing model (order ≤ 6, |c| ≤ 10⁶, τ ≤ 2 s) and tight
+#: enough that a corrupt or hostile file is refused instead of hanging or overflowing an export.
+MAX_COEFFICIENTS = 65
+MAX_COEFFICIENT = 1e100
+MAX_DELAY_S = 100.0
 
 
 def _clean_part(values: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -29,6 +41,8 @@ def _clean_part(values: ArrayLike, name: str) -> NDArray[np.float64]:
     array = np.atleast_1d(np.asarray(values, dtype=float))
     if array.ndim != 1 or array.size == 0:
         raise ModelSpecError(f"{name} must be a non-empty 1-D list of coefficients")
+    if array.size > MAX_COEFFICIENTS:
+        raise ModelSpecError(f"{name} has {array.size} coefficients; at most {MAX_COEFFICIENTS} (order 64)")
     bad = np.flatnonzero(~np.isfinite(array))
     if bad.size:
         raise ModelSpecError(f"{name}[{bad[0]}] is {array[bad[0]]}, not a finite number")
@@ -160,9 +174,12 @@ class TransferFunction:
         denominator = _clean_part(den, "den")
         if denominator[0] == 0.0:
             raise ModelSpecError("den is all zeros")
-        if not np.isfinite(delay_s) or delay_s < 0:
-            raise ModelSpecError(f"delay_s must be a finite number >= 0, got {delay_s}")
+        if not np.isfinite(delay_s) or not 0 <= delay_s <= MAX_DELAY_S:
+            raise ModelSpecError(f"delay_s must be a number of seconds from 0 to {MAX_DELAY_S:g}, got {delay_s}")
         scale = denominator[0]
+        largest = max(np.max(np.abs(numerator)), np.max(np.abs(denominator))) / abs(scale)
+        if largest > MAX_COEFFICIENT:
+            raise ModelSpecError(f"a coefficient of the monic model is {largest:.3g}; at most {MAX_COEFFICIENT:g}")
         object.__setattr__(self, "num", numerator / scale)
         object.__setattr__(self, "den", denominator / scale)
         object.__setattr__(self, "delay_s", float(delay_s))
@@ -185,6 +202,11 @@ class TransferFunction:
     @property
     def den_order(self) -> int:
         return self.den.size - 1
+
+    @property
+    def is_pure_gain(self) -> bool:
+        """G(s) = K: no dynamics and no delay."""
+        return self.num_order == 0 and self.den_order == 0 and self.delay_s == 0.0
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, TransferFunction):
@@ -222,29 +244,75 @@ class TransferFunction:
         """True if every pole lies strictly in the left half-plane."""
         return bool(np.all(self.poles().real < 0))
 
-    def to_scipy(self) -> Any:
-        """The rational part as ``scipy.signal.TransferFunction``; the delay is not included.
+    def pade_approximation(
+        self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], int, float]:
+        """Padé (n, n) approximation of the delay, :math:`e^{-\\tau s} \\approx P_n(s)/Q_n(s)`.
 
-        scipy has no delay element; use :attr:`delay_s` alongside, or :meth:`to_control`
-        with a Padé approximation. scipy refuses improper models, so this raises for them.
+        ``pade_order=None`` takes the least n whose relative error of the whole model on
+        ``omega_range`` (rad/s) is at most 10⁻³, as ``ident export`` does.
+
+        Returns
+        -------
+        tuple
+            ``(P, Q, n, bound)``: coefficients in descending powers of s, the order, and the
+            largest relative error on ``omega_range``, rounded up.
+        """
+        import control
+
+        from ident.models.export import MAX_PADE_ORDER, pade_bound, pade_order_for
+
+        band = np.geomspace(omega_range[0], omega_range[1], 400)
+        if pade_order is None:
+            pade_order = pade_order_for(self, band)
+        if not 1 <= pade_order <= MAX_PADE_ORDER:
+            raise ModelSpecError(
+                f"pade_order must be 1 to {MAX_PADE_ORDER} (None chooses it); {pade_order} would drop or "
+                "distort the delay: use TransferFunction(num, den) for the rational part alone"
+            )
+        num, den = control.pade(self.delay_s, pade_order)
+        return np.asarray(num, float), np.asarray(den, float), pade_order, pade_bound(self, pade_order, band)
+
+    def _with_pade(
+        self, pade_order: int | None, omega_range: tuple[float, float]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """(P, Q) of the delay, with a :class:`PadeWarning` stating the bound; None without a delay."""
+        if self.delay_s == 0.0:
+            if pade_order is not None and pade_order < 1:
+                raise ModelSpecError(f"pade_order must be at least 1, got {pade_order}")
+            return None
+        p, q, order, bound = self.pade_approximation(pade_order, omega_range)
+        warnings.warn(
+            f"the delay e^(-{self.delay_s:.6g} s) is a Padé ({order},{order}) approximation: relative error of "
+            f"the model ≤ {bound:.3g} on {omega_range[0]:g}–{omega_range[1]:g} rad/s",
+            PadeWarning,
+            stacklevel=3,
+        )
+        return p, q
+
+    def to_scipy(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
+        """The model as ``scipy.signal.TransferFunction``, improper models included.
+
+        scipy has no delay element: a delay becomes a Padé approximation multiplied in series
+        (:meth:`pade_approximation`; ``pade_order=None`` chooses the order), with a
+        :class:`PadeWarning` that states its error bound on ``omega_range``.
         """
         from scipy import signal
 
-        if self.num_order > self.den_order:
-            raise ModelSpecError(
-                "scipy.signal cannot represent an improper model "
-                f"(num order {self.num_order} > den order {self.den_order})"
-            )
-        return signal.TransferFunction(self.num, self.den)
+        num, den = self.num, self.den
+        pade = self._with_pade(pade_order, omega_range)
+        if pade is not None:
+            num, den = np.polymul(num, pade[0]), np.polymul(den, pade[1])
+        return signal.TransferFunction(num, den)
 
-    def to_control(self, pade_order: int | None = None) -> Any:
+    def to_control(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
         """The model as a python-control ``TransferFunction``, or ``StateSpace`` in parallel form.
 
         A proper model with a parallel form becomes the block-diagonal realisation of its
         sections (:func:`ident.models.export.state_space`), which keeps every digit; num/den of
-        an 18-pole model keep about 11. python-control has no delay element. With
-        ``pade_order=None`` a model with a delay is refused; otherwise the delay becomes a Padé
-        approximation of that order (``control.pade``), multiplied in series.
+        an 18-pole model keep about 11. Improper models stay transfer functions. python-control
+        has no delay element: a delay becomes a Padé approximation in series, as in
+        :meth:`to_scipy`.
         """
         import control
 
@@ -255,12 +323,10 @@ class TransferFunction:
             rational = control.ss(realisation.A, realisation.B, realisation.C, realisation.D)
         else:
             rational = control.tf(self.num.tolist(), self.den.tolist())
-        if self.delay_s == 0.0:
+        pade = self._with_pade(pade_order, omega_range)
+        if pade is None:
             return rational
-        if pade_order is None:
-            raise ModelSpecError(f"the model has a delay of {self.delay_s} s; give pade_order to approximate it")
-        num, den = control.pade(self.delay_s, pade_order)
-        return rational * control.tf(num, den)
+        return rational * control.tf(pade[0].tolist(), pade[1].tolist())
 
     def __str__(self) -> str:
         return format_transfer_function(self)
@@ -309,14 +375,20 @@ def format_root(root: complex, digits: int = 4) -> str:
     return f"{root.real:.{digits}g} ± {abs(root.imag):.{digits}g}j" if root.imag else f"{root.real:.{digits}g}"
 
 
+#: Coefficients this small against the largest are round-off (a fitted s term of 4·10⁻¹³ beside
+#: 1186 s²), left out of displayed formulas; the stored coefficients keep them.
+NEGLIGIBLE = 1e-12
+
+
 def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int = 4) -> str:
-    """A polynomial as text, highest power first: ``1183 s^2 − 722.3``."""
+    """A polynomial as text, highest power first: ``1183 s^2 − 722.3``; round-off terms left out."""
     coefficients = np.asarray(coefficients, dtype=float)
     degree = coefficients.size - 1
+    negligible = NEGLIGIBLE * np.max(np.abs(coefficients))
     parts: list[str] = []
     for k, c in enumerate(coefficients):
         power = degree - k
-        if c == 0 and coefficients.size > 1:
+        if abs(c) <= negligible and coefficients.size > 1:
             continue
         magnitude = f"{abs(c):.{digits}g}"
         if power > 0 and magnitude == "1":

@@ -11,26 +11,21 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._files import write_text_atomic
-from ident.analysis.commands import CLEAR_IMAGINARY, data_checks, means_by_channel, split_bands
-from ident.analysis.fsc import fit_fsc
+from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
 from ident.analysis.resultant import (
     destabilising_bands,
     load_vehicle,
     local_maxima,
-    measured_resultant,
     resultant_response,
 )
 from ident.comparison import load_fitted
 from ident.errors import DataError
 from ident.fit.structure import table2_preset
-from ident.models.document import ModelDocument, load_model
-from ident.models.transfer_function import TransferFunction, natural_frequencies
+from ident.models.document import ModelDocument, model_files
+from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, FitSettings, fit_channel, load_source, paper_documents
 from ident.report.plots import bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
-
-#: Coefficients this small against the largest are round-off, left out of the displayed formula.
-NEGLIGIBLE = 1e-12
 
 
 def number_html(value: float, digits: int = 4) -> str:
@@ -102,12 +97,9 @@ def _delay(document: ModelDocument) -> str | None:
 def _check_models(models_dir: Path, source: DataSource) -> None:
     """Every model JSON in the folder must belong to a channel of the data."""
     channels = set(source.channels())
-    for path in sorted(models_dir.glob("*.json")):
-        document = load_model(path)
-        if (document.tank, document.channel) not in channels:
-            raise DataError(
-                f"{path}: model of {document.tank}/{document.channel} has no matching data in {source.path}"
-            )
+    for (tank, channel), (path, _) in model_files(models_dir).items():
+        if (tank, channel) not in channels:
+            raise DataError(f"{path}: model of {tank}/{channel} has no matching data in {source.path}")
 
 
 def _channel(paper: ModelDocument | None, ours: ModelDocument, rows: Any) -> dict[str, Any]:
@@ -142,6 +134,8 @@ def _environment() -> jinja2.Environment:
     )
     environment.filters["ratio"] = lambda value: Markup("n/a" if value is None else f"{value:.2f}×")
     environment.filters["num"] = lambda value, digits=4: Markup("n/a" if value is None else number_html(value, digits))
+    # None: undefined (R of a pure gain, r̄σ of one amplitude), which a "%" would dress as a number
+    environment.filters["pct"] = lambda value: Markup("undefined" if value is None else f"{number_html(value, 3)} %")
     return environment
 
 
@@ -154,7 +148,7 @@ def _vehicle_section(
     """Resultant pitch moment, its damping for our models and the paper's beside the CFD means',
     and an FSC model scored where it was not fitted."""
     vehicle = load_vehicle(vehicle_path)
-    omega = np.geomspace(0.8, 4.0, 300)
+    omega = damping_grid()
     moment_ours = resultant_response(vehicle, ours, "pitch", omega)
     moment_paper = resultant_response(vehicle, papers, "pitch", omega)
     bands_ours = destabilising_bands(omega, moment_ours.damping)
@@ -170,9 +164,7 @@ def _vehicle_section(
         data_band=checks["data_band_rad_s"],
     )
     points = np.array([1.5, 1.93, 2.49, 3.2])
-    data = measured_resultant(vehicle, means_by_channel(vehicle, source, "pitch"), "pitch")
-    fsc = fit_fsc(points, resultant_response(vehicle, ours, "pitch", points).response, 2, True,
-                  (omega, moment_ours.response), None if data is None else (data.omega, data.response))  # fmt: skip
+    fsc = fsc_of_resultant(vehicle, ours, "pitch", points, 2, True, source)
     inside, outside = split_bands(bands_ours, checks["data_band_rad_s"]) if checks["data_band_rad_s"] else (
         bands_ours, [])  # fmt: skip
     clear = [r for r in rows if r["data_im_over_abs"] > CLEAR_IMAGINARY]

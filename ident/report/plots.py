@@ -12,16 +12,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")  # headless: the library renders files, never windows
-
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
+from ident._files import write_bytes_atomic
 from ident.data.harmonic import complex_response, frequency_means
 from ident.fit.uncertainty import band_grid
 from ident.models.document import ModelDocument
@@ -40,8 +37,9 @@ def _new_axes(
     ax: Sequence[Axes] | np.ndarray | Axes | None, rows: int, size: tuple[float, float]
 ) -> tuple[Figure, list[Axes]]:
     if ax is None:
-        figure, axes = plt.subplots(rows, 1, figsize=size, sharex=rows > 1, layout="constrained")
-        return figure, list(np.atleast_1d(axes))
+        # a Figure, not pyplot: no backend is chosen or changed, and nothing is left open
+        figure = Figure(figsize=size, layout="constrained")
+        return figure, list(figure.subplots(rows, 1, sharex=rows > 1, squeeze=False)[:, 0])
     axes = list(np.atleast_1d(np.asarray(ax, dtype=object)))
     return axes[0].figure, axes
 
@@ -142,6 +140,9 @@ def nyquist(
     axis.axvline(0, color="0.6", linewidth=0.6)
     axis.grid(True, linewidth=0.4, alpha=0.5)
     axis.legend(fontsize=7, loc="best")
+    # one scale on both axes: a response on the real axis (Fsz, phases 0 and 180°) would
+    # otherwise be stretched until its round-off (Im G ~ 10⁻¹³) fills the plot
+    axis.set_aspect("equal", adjustable="datalim")
     return figure
 
 
@@ -150,7 +151,6 @@ def svg_text(figure: Figure, salt: str) -> str:
     buffer = io.StringIO()
     with matplotlib.rc_context({"svg.hashsalt": salt, "svg.fonttype": "path"}):
         figure.savefig(buffer, format="svg", metadata={"Date": None, "Creator": None})
-    plt.close(figure)
     text = buffer.getvalue()
     return text[text.index("<svg") :]
 
@@ -167,16 +167,11 @@ def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str,
     figure = bode(rows, ours, paper)
     figure.suptitle(f"{tank}/{channel}")
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.with_name(f".{target.name}.tmp{target.suffix}")
-    try:
-        with matplotlib.rc_context({"svg.hashsalt": f"{tank}-{channel}", "svg.fonttype": "path"}):
-            figure.savefig(temporary, metadata={"Date": None} if target.suffix == ".svg" else None, dpi=150)
-        temporary.replace(target)
-    finally:
-        plt.close(figure)
-        temporary.unlink(missing_ok=True)
-    return target
+    buffer = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": f"{tank}-{channel}", "svg.fonttype": "path"}):
+        image = target.suffix.lstrip(".").lower()
+        figure.savefig(buffer, format=image, metadata={"Date": None} if image == "svg" else None, dpi=150)
+    return write_bytes_atomic(target, buffer.getvalue())
 
 
 def damping_plot(

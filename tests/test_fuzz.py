@@ -1,0 +1,425 @@
+"""A fixed corpus of hostile inputs across the commands, and property tests of the readers.
+
+Every corpus case is bad input. The contract: a non-zero exit, exactly one ``error:`` line on
+stderr (a campaign adds one per failed run; each corpus campaign has one), no traceback, and
+no file changed or left behind in the case's folder. The command runs in-process through the
+console script's entry point (:func:`ident.cli.main.run`), as a user's shell would run it.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ident.cli.main import run
+from ident.data.harmonic import harmonic_csv_text, load_harmonic_csv
+from ident.data.schema import COLUMNS
+from ident.errors import DataError, SchemaError
+from ident.models.document import load_model, parse_model
+
+from .conftest import ROOT, SHIPPED_DATA, TEST_DATA
+
+SEED = 20261216
+CSV_HEADER = ",".join(COLUMNS)
+GOOD_ROWS = [line for line in SHIPPED_DATA.read_text().splitlines()[1:] if line.startswith("lox,pitch")]
+GOOD_MODEL = json.loads((ROOT / "fitted_models" / "lox_Msy.json").read_text())
+GOOD_VEHICLE = (ROOT / "cfd_data" / "example_vehicle.yaml").read_text()
+GOOD_HISTORY = (TEST_DATA / "generic.csv").read_text()
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    files: dict[str, bytes]
+    argv: list[str]  # "{dir}" stands for the case's folder
+
+
+def _csv(rows: list[str], header: str = CSV_HEADER) -> bytes:
+    return ("\n".join([header, *rows]) + "\n").encode()
+
+
+def _set_field(row: str, field: str, value: str) -> str:
+    cells = row.split(",")
+    cells[COLUMNS.index(field)] = value
+    return ",".join(cells)
+
+
+def _other_unit(row: str) -> str:
+    return "N" if row.split(",")[COLUMNS.index("output_unit")] == "N*m" else "N*m"
+
+
+def _csv_cases(rng: random.Random) -> list[Case]:
+    """Harmonic CSVs, through ``fit --all`` and ``table``."""
+    bodies: dict[str, bytes] = {
+        "empty": b"",
+        "header only": _csv([]),
+        "binary": bytes(rng.randrange(256) for _ in range(400)),
+        "utf-16": _csv(GOOD_ROWS[:4]).decode().encode("utf-16"),
+        "latin-1 tank": _csv([_set_field(GOOD_ROWS[0], "tank", "lox")]).replace(b"lox", "l\xf6x".encode("latin-1")),
+        "extra column": _csv([r + ",1" for r in GOOD_ROWS], CSV_HEADER + ",extra"),
+        "short row": _csv([*GOOD_ROWS[:5], ",".join(GOOD_ROWS[5].split(",")[:5])]),
+        "long row": _csv([*GOOD_ROWS[:5], GOOD_ROWS[5] + ",9,9"]),
+        "duplicate row": _csv([*GOOD_ROWS, GOOD_ROWS[rng.randrange(len(GOOD_ROWS))]]),
+        "mixed units": _csv([*GOOD_ROWS[:-1], _set_field(GOOD_ROWS[-1], "output_unit", _other_unit(GOOD_ROWS[-1]))]),
+        "unknown motion": _csv([_set_field(r, "motion", "heave") for r in GOOD_ROWS]),
+        "all-zero channel": _csv([_set_field(r, "output_amplitude", "0") for r in GOOD_ROWS]),
+        "unit kN": _csv([_set_field(r, "output_unit", "kN") for r in GOOD_ROWS]),
+    }
+    for column in COLUMNS:
+        index = COLUMNS.index(column)
+        rows = [",".join(c for k, c in enumerate(r.split(",")) if k != index) for r in GOOD_ROWS]
+        bodies[f"no column {column}"] = _csv(rows, ",".join(c for c in COLUMNS if c != column))
+    numeric = ("input_amplitude_deg", "omega_rad_s", "output_amplitude", "output_phase_deg")
+    for field in numeric:
+        for value in ("nan", "inf", "-inf", "abc", ""):
+            row = rng.randrange(len(GOOD_ROWS))
+            bodies[f"{field} = {value!r}"] = _csv(
+                [_set_field(r, field, value) if k == row else r for k, r in enumerate(GOOD_ROWS)]
+            )
+    out_of_range = [
+        ("omega_rad_s", "-1.57"), ("omega_rad_s", "0"), ("input_amplitude_deg", "0"),
+        ("input_amplitude_deg", "120"), ("output_amplitude", "-5"), ("output_phase_deg", "720"),
+    ]  # fmt: skip
+    for field, value in out_of_range:
+        bodies[f"{field} = {value}"] = _csv([_set_field(GOOD_ROWS[0], field, value), *GOOD_ROWS[1:]])
+    cases = []
+    for name, body in bodies.items():
+        cases.append(
+            Case(
+                f"csv {name}: fit",
+                {"data.csv": body},
+                ["fit", "--all", "--data", "{dir}/data.csv", "--out-dir", "{dir}/out"],
+            )
+        )
+        cases.append(Case(f"csv {name}: table", {"data.csv": body}, ["table", "--data", "{dir}/data.csv"]))
+    good = {"data.csv": _csv(GOOD_ROWS)}
+    fit = ["fit", "--data", "{dir}/data.csv", "--out-dir", "{dir}/out"]
+    cases += [
+        Case("unknown channel", good, [*fit, "--tank", "lox", "--channel", "Foo"]),
+        Case("unknown tank", good, [*fit, "--tank", "lh2", "--channel", "Fsz"]),
+        Case(
+            "too few points",
+            {"data.csv": _csv([r for r in GOOD_ROWS if ",2.09," in r])},
+            [*fit, "--tank", "lox", "--channel", "Fsz", "--num-order", "3", "--den-order", "3"],
+        ),
+        Case("delay 1e300", good, [*fit, "--tank", "lox", "--channel", "Fsz", "--delay", "1e300"]),
+        Case(
+            "max delay 1e12",
+            good,
+            [
+                *fit,
+                "--tank",
+                "lox",
+                "--channel",
+                "Fsx",
+                "--num-order",
+                "1",
+                "--den-order",
+                "2",
+                "--delay",
+                "auto",
+                "--max-delay",
+                "1e12",
+            ],
+        ),
+        Case(
+            "conflicting weights",
+            {**good, "w.csv": b"omega_rad_s,weight\n1.57,1\n1.57,2\n"},
+            [
+                *fit,
+                "--tank",
+                "lox",
+                "--channel",
+                "Fsz",
+                "--poles",
+                "independent",
+                "--weighting",
+                "user",
+                "--weights",
+                "{dir}/w.csv",
+            ],
+        ),
+        Case("missing data file", {}, [*fit, "--all"]),
+    ]
+    return cases
+
+
+def _model_cases(rng: random.Random) -> list[Case]:
+    """Model JSON files, through ``export`` and ``sample``."""
+
+    def mutated(change: Callable[[dict], None]) -> bytes:
+        model = json.loads(json.dumps(GOOD_MODEL))
+        change(model)
+        return json.dumps(model).encode()
+
+    text = json.dumps(GOOD_MODEL)
+    bodies: dict[str, bytes] = {
+        "empty": b"",
+        "truncated": text[: rng.randrange(10, len(text) - 10)].encode(),
+        "a list": b"[]",
+        "null": b"null",
+        "binary": bytes(rng.randrange(256) for _ in range(300)),
+        "latin-1": text.replace('"lox"', '"l\xf6x"').encode("latin-1"),
+        "nested 1e5 deep": b"[" * 100_000 + b"]" * 100_000,
+        "object nested 1e5 deep": b'{"a":' * 100_000 + b"1" + b"}" * 100_000,
+        "NaN coefficient": text.replace('"num": [', '"num": [NaN, ', 1).encode(),
+        "10^6 coefficients": mutated(lambda m: m.update(num=[1.0] * 1_000_000)),
+        "coefficient 1e308": mutated(lambda m: m.update(num=[1e308, 1.0])),
+        "delay 1e300": mutated(lambda m: m.update(delay_s=1e300)),
+        "negative delay": mutated(lambda m: m.update(delay_s=-0.5)),
+        "den not monic": mutated(lambda m: m.update(den=[2.0, *m["den"][1:]])),
+        "den all zero": mutated(lambda m: m.update(den=[0.0, 0.0])),
+        "num a string": mutated(lambda m: m.update(num="1, 2")),
+        "schema version 2": mutated(lambda m: m.update(schema_version=2)),
+        "unknown field": mutated(lambda m: m.update(colour="blue")),
+    }
+    for field in ("num", "den", "delay_s", "metrics", "provenance", "tank", "channel", "input", "output"):
+        bodies[f"no {field}"] = mutated(lambda m, f=field: m.pop(f))
+    cases = []
+    for name, body in bodies.items():
+        cases.append(Case(f"model {name}: export", {"m.json": body}, ["export", "{dir}/m.json", "--format", "scipy"]))
+        cases.append(Case(f"model {name}: sample", {"m.json": body}, ["sample", "{dir}/m.json", "--n", "3"]))
+    cases += [
+        Case("model is a folder", {"m.json/keep": b""}, ["export", "{dir}/m.json", "--format", "scipy"]),
+        Case("model missing", {}, ["export", "{dir}/m.json", "--format", "scipy"]),
+        Case("export unknown format", {"m.json": text.encode()}, ["export", "{dir}/m.json", "--format", "fortran"]),
+    ]
+    return cases
+
+
+BAD_ROTATION = "[[1, 0, 0], [0, 2, 0], [0, 0, 1]]"
+
+
+def _vehicle_cases() -> list[Case]:
+    """Vehicle files, through ``resultant`` (with the shipped models)."""
+    position = "position_m: [2.37, 0.0, 0.0]"
+    assert position in GOOD_VEHICLE, "the example vehicle changed: update the corpus"
+    bodies = {
+        "empty": b"",
+        "yaml syntax": b"name: [unclosed\n",
+        "duplicate key": (GOOD_VEHICLE + "\nname: again\n").encode(),
+        "NaN position": GOOD_VEHICLE.replace(position, "position_m: [.nan, 0.0, 0.0]").encode(),
+        "inf position": GOOD_VEHICLE.replace(position, "position_m: [.inf, 0.0, 0.0]").encode(),
+        "1e308 position": GOOD_VEHICLE.replace(position, "position_m: [1.0e308, 0.0, 0.0]").encode(),
+        "two coordinates": GOOD_VEHICLE.replace(position, "position_m: [2.37, 0.0]").encode(),
+        "binary": bytes(range(256)) * 3,
+        "latin-1": GOOD_VEHICLE.replace("name:", "name: \xe9t\xe9 #").encode("latin-1"),
+        "nested 1e5 deep": b"name: " + b"[" * 100_000 + b"]" * 100_000 + b"\n",
+        "a list": b"- 1\n- 2\n",
+        "unknown field": (GOOD_VEHICLE + "\ncolour: blue\n").encode(),
+        "bad rotation": GOOD_VEHICLE.replace(position, f"{position}\n    rotation_to_body: {BAD_ROTATION}").encode(),
+    }
+    cases = [
+        Case(f"vehicle {name}", {"v.yaml": body}, ["resultant", "--vehicle", "{dir}/v.yaml"])
+        for name, body in bodies.items()
+    ]
+    cases.append(
+        Case(
+            "resultant bad axis",
+            {"v.yaml": GOOD_VEHICLE.encode()},
+            ["resultant", "--vehicle", "{dir}/v.yaml", "--axis", "yaw"],
+        )
+    )
+    return cases
+
+
+def _history_cases() -> list[Case]:
+    """Histories through ``ingest``, and manifests through ``campaign``."""
+    lines = GOOD_HISTORY.splitlines()
+    ingest = [
+        "ingest",
+        "{dir}/h.csv",
+        "--format",
+        "csv",
+        "--column",
+        "Fz",
+        "--tank",
+        "lox",
+        "--channel",
+        "Fsz",
+        "--omega-rad-s",
+        "2.09",
+        "--amplitude-deg",
+        "10",
+        "--unit",
+        "N",
+        "--out",
+        "{dir}/out.csv",
+    ]
+    bodies = {
+        "truncated": GOOD_HISTORY[: len(GOOD_HISTORY) // 2 + 5].encode(),
+        "backwards time": ("\n".join([*lines[:50], lines[20], *lines[50:]]) + "\n").encode(),
+        "a word": ("\n".join([*lines[:30], "1.0,oops,0", *lines[31:]]) + "\n").encode(),
+        "two periods": ("\n".join(lines[:40]) + "\n").encode(),
+        "no such column": GOOD_HISTORY.replace("time,Fz", "time,Fx", 1).encode(),
+        "binary": bytes(range(256)) * 4,
+    }
+    cases = [Case(f"history {name}", {"h.csv": body}, ingest) for name, body in bodies.items()]
+    good = {"h.csv": GOOD_HISTORY.encode()}
+    for option, value in (
+        ("--format", "fluent"),
+        ("--omega-rad-s", "-1"),
+        ("--amplitude-deg", "0"),
+        ("--motion-unit", "grad"),
+    ):
+        argv = list(ingest)
+        if option in argv:
+            argv[argv.index(option) + 1] = value
+        else:
+            argv += [option, value]
+        cases.append(Case(f"ingest {option} {value}", good, argv))
+    header = "run,format,tank,motion,amplitude_deg,omega_rad_s,Fsz"
+    manifests = {
+        "missing run": f"{header}\nnothere.csv,csv,lox,pitch,10,2.09,Fz\n",
+        "truncated run": f"{header}\nh.csv,csv,lox,pitch,10,2.09,Fz\n",
+        "bad format": f"{header}\nh.csv,fluent,lox,pitch,10,2.09,Fz\n",
+        "negative omega": f"{header}\nh.csv,csv,lox,pitch,10,-2.09,Fz\n",
+        "nan amplitude": f"{header}\nh.csv,csv,lox,pitch,nan,2.09,Fz\n",
+        "no channel": f"{header}\nh.csv,csv,lox,pitch,10,2.09,\n",
+        "no run column": "format,tank,motion,amplitude_deg,omega_rad_s,Fsz\ncsv,lox,pitch,10,2.09,Fz\n",
+        "empty": "",
+        "twice": f"{header}\nh.csv,csv,lox,pitch,10,2.09,Fz\nh.csv,csv,lox,pitch,10,2.09,Fz\n",
+        "no unit": f"{header}\nh.csv,csv,lox,pitch,10,2.09,Fz\n",
+    }
+    for name, manifest in manifests.items():
+        history = bodies["truncated"] if name == "truncated run" else GOOD_HISTORY.encode()
+        files = {"m.csv": manifest.encode(), "h.csv": history}
+        cases.append(
+            Case(f"manifest {name}", files, ["campaign", "{dir}/m.csv", "--out", "{dir}/out.csv", "--workers", "1"])
+        )
+    return cases
+
+
+def corpus() -> list[Case]:
+    rng = random.Random(SEED)
+    return [*_csv_cases(rng), *_model_cases(rng), *_vehicle_cases(), *_history_cases()]
+
+
+CORPUS = corpus()
+
+
+def test_the_corpus_is_large_enough() -> None:
+    assert len(CORPUS) >= 100
+    assert len({case.name for case in CORPUS}) == len(CORPUS)
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _invoke(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[object, str]:
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    saved = sys.argv
+    sys.argv = ["ident", *argv]
+    try:
+        run()
+        code: object = 0
+    except SystemExit as stop:
+        code = stop.code
+    finally:
+        sys.argv = saved
+        signal.signal(signal.SIGINT, handlers[0])
+        signal.signal(signal.SIGTERM, handlers[1])
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", CORPUS, ids=[case.name for case in CORPUS])
+def test_hostile_input_gets_one_error_line_and_changes_nothing(
+    case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(ROOT)  # the commands' defaults (fitted_models/, cfd_data/) are the shipped ones
+    for name, body in case.files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(body)
+    before = _snapshot(tmp_path)
+    code, stderr = _invoke([arg.replace("{dir}", str(tmp_path)) for arg in case.argv], capsys)
+    assert code not in (0, None), f"accepted: {stderr}"
+    assert "Traceback" not in stderr
+    errors = [line for line in stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1, stderr
+    assert _snapshot(tmp_path) == before, "a file was changed or left behind"
+
+
+# --- property tests -----------------------------------------------------------------------------
+
+NAMES = st.text(min_size=1, max_size=12).filter(lambda s: s.strip() == s and s.strip() != "")
+ROWS = st.fixed_dictionaries(
+    {
+        "tank": NAMES,
+        "motion": st.sampled_from(["pitch", "roll", "yaw"]),
+        "input_amplitude_deg": st.floats(0.01, 90),
+        "omega_rad_s": st.floats(1e-3, 1e3),
+        "channel": NAMES,
+        "output_amplitude": st.floats(0, 1e9),
+        "output_phase_deg": st.floats(-360, 360),
+        "output_unit": st.sampled_from(["N", "N*m"]),
+        "source_table": NAMES,
+    }
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(ROWS, min_size=1, max_size=6, unique_by=lambda r: (r["tank"], r["channel"])))
+def test_csv_written_by_ident_reads_back_the_same_whatever_the_names(rows: list[dict], tmp_path: Path) -> None:
+    """Commas, quotes, line breaks and any Unicode in names survive the round trip, numbers bit for bit."""
+    import pandas as pd
+
+    rows = [r for r in rows if r["output_amplitude"] > 0]
+    if not rows:
+        return
+    path = tmp_path / "h.csv"
+    path.write_text(harmonic_csv_text(pd.DataFrame(rows, columns=list(COLUMNS))), encoding="utf-8")
+    loaded = load_harmonic_csv(path)
+    assert loaded.to_dict("records") == rows
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(body=st.binary(max_size=400) | st.text(max_size=400).map(str.encode))
+def test_the_csv_reader_accepts_or_names_the_fault_never_crashes(body: bytes, tmp_path: Path) -> None:
+    path = tmp_path / "h.csv"
+    path.write_bytes(_csv(GOOD_ROWS[:2]) + body)
+    try:
+        table = load_harmonic_csv(path)
+    except DataError as exc:
+        assert str(exc).startswith(str(path))
+    else:
+        assert list(table.columns) == list(COLUMNS) and len(table) >= 2
+
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.floats(allow_nan=False) | st.integers() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    value=JSON_VALUES,
+    field=st.sampled_from(["num", "den", "delay_s", "metrics", "fit", "tank", "input", "provenance", "group"]),
+)
+def test_the_json_loader_accepts_or_names_the_field_never_crashes(value: object, field: str) -> None:
+    document = dict(GOOD_MODEL, **{field: value})
+    try:
+        parse_model(document, "m.json")
+    except SchemaError as exc:
+        assert str(exc).startswith("m.json")
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cut=st.integers(0, len(json.dumps(GOOD_MODEL)) - 1))
+def test_a_model_file_cut_anywhere_is_a_schema_error(cut: int, tmp_path: Path) -> None:
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(GOOD_MODEL)[:cut])
+    with pytest.raises(SchemaError, match=r"m\.json"):
+        load_model(path)

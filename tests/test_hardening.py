@@ -1,0 +1,184 @@
+"""Nothing lost, nothing silently wrong, no tracebacks: the failure classes of issue #13.
+
+Each test here failed on the code before the fix it names.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ident._files import write_text_atomic
+from ident.data import load_harmonic_csv
+from ident.data.synthetic import simulate_history, write_starccm_csv
+from ident.data.timeseries import History, join_segments, read_history
+from ident.errors import DataError
+from ident.models.transfer_function import TransferFunction
+
+from .conftest import ROOT, TEST_DATA
+
+FSZ = TransferFunction([1183.0, 0.0, -722.3])
+
+
+def _ident(*args: str, cwd: Path = ROOT, **options) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ident", *args], capture_output=True, text=True, cwd=cwd, timeout=300, **options
+    )
+
+
+def _one_error_line(result: subprocess.CompletedProcess) -> None:
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr
+    assert sum(line.startswith("error: ") for line in result.stderr.splitlines()) == 1, result.stderr
+
+
+# --- readers: truncated files, units, gaps ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("source", "file_format", "column"),
+    [
+        (TEST_DATA / "starccm_monitors.csv", "starccm", "Fz Monitor"),
+        (TEST_DATA / "generic.csv", "csv", "Fz"),
+        (TEST_DATA / "openfoam" / "postProcessing" / "forces" / "12.5" / "force.dat", "openfoam", "force.total_z"),
+        (TEST_DATA / "openfoam_forces.dat", "openfoam", "force.total_z"),
+    ],
+)
+def test_a_history_cut_mid_line_is_refused(tmp_path: Path, source: Path, file_format: str, column: str) -> None:
+    """A run still writing ends without a line end; its last number may be cut and still parse."""
+    text = source.read_text()
+    cut = text.rindex("\n", 0, len(text) - 1) + 12  # a dozen characters into the last line
+    spoiled = tmp_path / source.name
+    spoiled.write_text(text[:cut])
+    with pytest.raises(DataError, match="the last line is truncated") as caught:
+        read_history([spoiled], file_format, column)
+    assert f"line {text[:cut].count(chr(10)) + 1}" in str(caught.value)
+
+
+def _star_segment(path: Path, t: np.ndarray, f: np.ndarray, unit: str) -> Path:
+    write_starccm_csv(str(path), t, {f"Fz Monitor: Force ({unit})": f})
+    return path
+
+
+def test_restart_segments_in_kn_are_converted_and_unknown_units_refused(tmp_path: Path) -> None:
+    t, _, f = simulate_history(FSZ, 10.0, 2.09, 40.0, seed=2)
+    first, second = t < 14.0, t >= 12.5
+    in_newtons = _star_segment(tmp_path / "b.csv", t[second], f[second], "N")
+    in_kilonewtons = _star_segment(tmp_path / "a.csv", t[first], f[first] / 1000.0, "kN")
+    joined = read_history([in_kilonewtons, in_newtons], "starccm", "Fz Monitor")
+    assert joined.unit == "N"
+    np.testing.assert_allclose(joined.value, f, rtol=1e-8)
+    in_pounds = _star_segment(tmp_path / "c.csv", t[first], f[first] / 4.448, "lbf")
+    with pytest.raises(DataError, match="different units"):
+        read_history([in_pounds, in_newtons], "starccm", "Fz Monitor")
+
+
+def test_a_gap_between_restart_segments_is_an_error_not_a_singular_matrix() -> None:
+    a = History(np.linspace(0.0, 10.0, 101), np.zeros(101), "a.dat")
+    b = History(np.linspace(20.0, 30.0, 101), np.zeros(101), "b.dat")
+    with pytest.raises(DataError, match=r"b\.dat: starts at t = 20 s, 10 s after a\.dat ends"):
+        join_segments([a, b])
+
+
+# --- output: quoting, concurrent appends, temporary files --------------------------------------
+
+
+def _history_csv(path: Path, omega: float = 2.09) -> Path:
+    t, _, f = simulate_history(FSZ, 10.0, omega, 14 * 2 * np.pi / omega, seed=1)
+    np.savetxt(path, np.column_stack([t, f]), delimiter=",", header="time,Fz", comments="")
+    return path
+
+
+def _ingest_args(history: Path, out: Path, tank: str = "lox", omega: float = 2.09) -> list[str]:
+    return [
+        "ingest", str(history), "--format", "csv", "--column", "Fz", "--tank", tank, "--channel", "Fsz",
+        "--omega-rad-s", repr(omega), "--amplitude-deg", "10", "--unit", "N", "--out", str(out),
+    ]  # fmt: skip
+
+
+def test_names_with_commas_are_quoted_and_the_csv_still_loads(tmp_path: Path) -> None:
+    history = _history_csv(tmp_path / "run 1, restart.csv")
+    out = tmp_path / "h.csv"
+    result = _ident(*_ingest_args(history, out, tank="lo,x"))
+    assert result.returncode == 0, result.stderr
+    rows = load_harmonic_csv(out)
+    assert rows.tank[0] == "lo,x" and rows.source_table[0].startswith("run 1, restart.csv@")
+
+
+def test_concurrent_ingests_into_one_file_lose_no_row(tmp_path: Path) -> None:
+    """Eight processes append at once (distinct ω): all eight rows are there."""
+    out = tmp_path / "h.csv"
+    omegas = [1.0 + 0.25 * k for k in range(8)]
+    histories = [_history_csv(tmp_path / f"run{k}.csv", omega) for k, omega in enumerate(omegas)]
+    processes = [
+        subprocess.Popen([sys.executable, "-m", "ident", *_ingest_args(h, out, omega=w)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for h, w in zip(histories, omegas, strict=True)
+    ]  # fmt: skip
+    assert [p.wait(timeout=300) for p in processes] == [0] * 8
+    assert sorted(load_harmonic_csv(out).omega_rad_s) == omegas
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path: Path) -> None:
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    orphan = tmp_path / f".index.html.{dead.pid}.abc123.tmp"  # what a SIGKILL mid-write leaves
+    live = tmp_path / f".index.html.{os.getpid()}.def456.tmp"  # a writer still at work
+    orphan.write_text("half")
+    live.write_text("half")
+    write_text_atomic(tmp_path / "index.html", "whole")
+    assert not orphan.exists() and live.exists()
+    assert (tmp_path / "index.html").read_text() == "whole"
+
+
+def test_plot_onto_a_folder_or_under_a_file_is_one_error(tmp_path: Path) -> None:
+    (tmp_path / "a_file").write_text("x")
+    for target in (tmp_path, tmp_path / "a_file" / "msy.svg"):
+        _one_error_line(_ident("plot", "--tank", "lox", "--channel", "Msy", "--out", str(target)))
+
+
+def test_concurrent_plots_to_one_file_leave_one_good_file(tmp_path: Path) -> None:
+    target = tmp_path / "msy.svg"
+    args = [sys.executable, "-m", "ident", "plot", "--tank", "lox", "--channel", "Msy", "--out", str(target)]
+    processes = [subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(4)]
+    assert [p.wait(timeout=300) for p in processes] == [0] * 4
+    assert target.read_text().rstrip().endswith("</svg>")
+    assert [p.name for p in tmp_path.iterdir()] == ["msy.svg"]
+
+
+# --- signals and usage errors -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("sent", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_fit_all_is_one_line_and_leaves_no_file(tmp_path: Path, sent: int, code: int) -> None:
+    out = tmp_path / "models"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "ident", "fit", "--all", "--out-dir", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(2.0)  # start-up is 0.3 s, the fits take seconds
+    process.send_signal(sent)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == code, stderr
+    assert "Traceback" not in stderr and stderr.strip().splitlines()[-1].startswith("error: ")
+    assert not out.exists() or not any(p.name.endswith(".tmp") for p in out.iterdir())
+
+
+@pytest.mark.parametrize(
+    "args", [["frobnicate"], ["fit", "--bogus"], ["fit", "--jobs", "0"], ["schema", "--kind", "nonsense"]]
+)
+def test_a_usage_error_is_one_error_line(args: list[str]) -> None:
+    _one_error_line(_ident(*args))
+
+
+def test_importing_the_plots_leaves_the_users_matplotlib_backend_alone() -> None:
+    code = "import matplotlib; matplotlib.use('svg'); import ident.report.plots; print(matplotlib.get_backend())"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "svg"
