@@ -39,7 +39,11 @@ import argparse
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -48,6 +52,7 @@ import numpy as np
 from ident.data import complex_response, frequency_means
 from ident.data.synthetic import gustavsen_ex2
 from ident.fit import FitOptions, Structure, fit_rational, table2_preset
+from ident.models.transfer_function import TransferFunction
 from ident.pipeline import load_source
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -216,7 +221,42 @@ def _growth(times: dict[int, dict[int, float]]) -> str:
         if len(sizes) >= 2:
             slope = np.polyfit(np.log(sizes), np.log([by_size[n] for n in sizes]), 1)[0]
             slopes.append(f"order {order}: N^{slope:.2f}")
+    if not slopes:
+        return "ident time growth: needs N ≥ 10⁴ as well as 10³ (run without --quick)"
     return "ident time growth over N ≥ 10³ (default fit): " + ", ".join(slopes)
+
+
+def scaling() -> str:
+    """Whole-process ``ident fit`` of a 2/2 + τ channel on 10⁴ and 10⁵ frequencies × 3 amplitudes."""
+    import pandas as pd
+
+    from ident.data.harmonic import harmonic_csv_text
+
+    model = TransferFunction([300.0, 2000.0], [1.0, 0.6, 9.0], 0.3)
+    seconds = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for n in (10_000, 100_000):
+            omega = np.repeat(np.geomspace(0.5, 10.0, n), 3)
+            amplitude = np.tile([5.0, 10.0, 20.0], n)
+            g = model.freqresp(omega) * (1 + 0.01 * np.sin(37 * omega))
+            table = pd.DataFrame({
+                "tank": "sim", "motion": "pitch", "input_amplitude_deg": amplitude, "omega_rad_s": omega,
+                "channel": "Fz", "output_amplitude": np.abs(g) * np.deg2rad(amplitude),
+                "output_phase_deg": np.degrees(np.angle(g)), "output_unit": "N", "source_table": "sim",
+            })  # fmt: skip
+            path = Path(folder) / f"h{n}.csv"
+            path.write_text(harmonic_csv_text(table), encoding="utf-8")
+            start = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "ident", "fit", "--data", str(path), "--tank", "sim", "--channel", "Fz",
+                 "--num-order", "2", "--den-order", "2", "--delay", "auto", "--out-dir", str(Path(folder) / "m")],
+                check=True, capture_output=True,
+            )  # fmt: skip
+            seconds[n] = time.perf_counter() - start
+    return (
+        f"scaling, whole `ident fit` process, 2/2 + τ, × 3 amplitudes: 10⁴ frequencies {seconds[10_000]:.1f} s, "
+        f"10⁵ {seconds[100_000]:.1f} s, ratio {seconds[100_000] / seconds[10_000]:.1f}×"
+    )
 
 
 def main() -> None:
@@ -224,6 +264,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="skip N = 10⁴ and 10⁵")
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
+    # lmfit warns when it takes the square root of a singular covariance's diagonal; the table
+    # reports accuracy and time, and the warning text would only break it up
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module="lmfit")
     import numpy
     import scipy
     import skrf
@@ -247,6 +290,8 @@ def main() -> None:
         print(line, flush=True)
     print(f"\npaper channels, median ident time: {1e3 * statistics.median(paper_times):.1f} ms")
     print(_growth(times))
+    if not args.quick:
+        print(scaling())
 
 
 if __name__ == "__main__":

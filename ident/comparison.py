@@ -14,7 +14,21 @@ from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename,
 
 def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
     """Our fitted model of one channel, checked to come from the same data as ``source``."""
-    document = load_models(models_dir).get((tank, channel))
+    return fitted_models(models_dir, source, [(tank, channel)])[tank, channel]
+
+
+def fitted_models(
+    models_dir: str | os.PathLike[str], source: DataSource, keys: list[tuple[str, str]] | None = None
+) -> dict[tuple[str, str], ModelDocument]:
+    """Our fitted models of ``keys`` (default: every channel of ``source``), the folder read once,
+    each checked to come from the same data as ``source``."""
+    models = load_models(models_dir)
+    return {key: _checked(models.get(key), models_dir, *key, source) for key in keys or source.channels()}
+
+
+def _checked(
+    document: ModelDocument | None, models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource
+) -> ModelDocument:
     path = Path(models_dir) / model_filename(tank, channel)
     if document is None:
         raise DataError(f"{models_dir}: no fitted model for {tank}/{channel}; run `ident fit --all` first")
@@ -36,7 +50,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     ``source`` (see :mod:`ident.metrics` for which of them are reproduced).
     """
     papers = paper_documents(source)
-    shipped = {(p.tank, p.channel): load_fitted(models_dir, p.tank, p.channel, source) for p in papers}
+    shipped = fitted_models(models_dir, source, [(p.tank, p.channel) for p in papers])
     settings = FitSettings(poles="independent")
     records = []
     for paper in papers:

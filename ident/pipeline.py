@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePath
 from typing import Literal
@@ -496,8 +497,12 @@ def group_structure(document: ModelDocument) -> GroupStructure:
     )
 
 
-def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int = 1) -> list[ModelDocument]:
+def fit_all(
+    source: DataSource, settings: FitSettings | None = None, jobs: int = 1, on_done: Callable[[], None] | None = None
+) -> list[ModelDocument]:
     """Fit every channel of ``source``, in file order; nothing is written.
+
+    ``on_done`` is called once per finished unit, group or channel (a progress bar).
 
     Shared-mode fits run group by group (each tank under each motion), independent ones channel
     by channel, on ``jobs`` worker processes when ``jobs`` > 1: the units are independent and
@@ -506,7 +511,7 @@ def fit_all(source: DataSource, settings: FitSettings | None = None, jobs: int =
     settings = settings or FitSettings()
     units = source.groups() if settings.poles == "shared" else source.channels()
     tasks = [(source, tank, name, settings) for tank, name in units]
-    results = map_in_processes(_fit_task, tasks, jobs)
+    results = map_in_processes(_fit_task, tasks, jobs, on_done)
     by_channel = {(d.tank, d.channel): d for documents in results for d in documents}
     return [by_channel[key] for key in source.channels()]
 

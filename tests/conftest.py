@@ -33,3 +33,13 @@ PAPER_CHANNELS = list(PRINTED_R_AND_R_SIGMA)
 @pytest.fixture(scope="session")
 def shipped_source() -> DataSource:
     return load_source(SHIPPED_DATA, name="cfd_data/appendix_b.csv")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tests' own figure and fit cache (see ident._cache), not the user's; subprocesses inherit it."""
+    import os
+
+    folder = tmp_path_factory.mktemp("ident-cache")
+    os.environ["IDENT_CACHE_DIR"] = str(folder)
+    return folder

@@ -182,3 +182,26 @@ def test_importing_the_plots_leaves_the_users_matplotlib_backend_alone() -> None
     code = "import matplotlib; matplotlib.use('svg'); import ident.report.plots; print(matplotlib.get_backend())"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "svg"
+
+
+def test_progress_shows_on_a_terminal_and_never_in_a_pipe(tmp_path: Path) -> None:
+    import pty
+
+    controller, terminal = pty.openpty()
+    args = [sys.executable, "-m", "ident", "fit", "--all", "--out-dir", str(tmp_path / "a")]
+    process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=terminal)
+    os.close(terminal)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(controller, 4096)
+        except OSError:  # the terminal closed: the command ended
+            break
+        if not chunk:
+            break
+        shown += chunk
+    process.wait(timeout=300)
+    os.close(controller)
+    assert process.returncode == 0 and b"fitting" in shown and b"\x1b[" in shown  # a drawn bar
+    piped = _ident("fit", "--all", "--out-dir", str(tmp_path / "b"))
+    assert piped.returncode == 0 and "\x1b[" not in piped.stderr

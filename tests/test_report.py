@@ -168,3 +168,24 @@ def test_corrupt_model_json_fails_and_leaves_the_old_report(tmp_path: Path) -> N
     assert result.exit_code == 1 and "lox_Msz.json, line 1" in result.stderr and "not valid JSON" in result.stderr
     assert (out / "index.html").read_text() == "old report"
     assert [p.name for p in out.iterdir()] == ["index.html"]
+
+
+def test_a_cached_report_is_the_report_and_a_changed_model_misses_the_cache(tmp_path: Path, monkeypatch) -> None:
+    """The cache (ident._cache) saves time only: warm equals cold equals uncached, byte for byte,
+    and a model that changed is drawn afresh."""
+    monkeypatch.setenv("IDENT_CACHE_DIR", str(tmp_path / "cache"))
+    vehicle = ROOT / "cfd_data" / "example_vehicle.yaml"
+    cold = build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "cold", vehicle).read_bytes()
+    assert len(list((tmp_path / "cache").rglob("*"))) > 12
+    warm = build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "warm", vehicle).read_bytes()
+    monkeypatch.setenv("IDENT_CACHE_DIR", "off")
+    uncached = build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "off", vehicle).read_bytes()
+    assert cold == warm == uncached
+    monkeypatch.setenv("IDENT_CACHE_DIR", str(tmp_path / "cache"))
+    models = tmp_path / "models"
+    shutil.copytree(ROOT / "fitted_models", models, ignore=shutil.ignore_patterns("paper"))
+    path = models / "lox_Msy.json"
+    path.write_text(path.read_text().replace('"delay_s": 0.', '"delay_s": 0.1', 1))
+    changed = build_report(SHIPPED_DATA, models, tmp_path / "changed", vehicle).read_text()
+    assert changed != cold.decode()
+    assert changed.count("<svg") == cold.decode().count("<svg")

@@ -194,6 +194,7 @@ def fit(
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
     from ident._parallel import available_cores
+    from ident.cli.progress import progress_bar
     from ident.fit.optimize import FitOptions
     from ident.fit.structure import parse_delay
     from ident.fit.weighting import WEIGHTINGS, load_user_weights
@@ -247,7 +248,9 @@ def fit(
             typer.echo(f"warning: {warning}", err=True)
         if all_channels:
             typer.echo(f"fitting {len(source.channels())} channels ({settings.poles} poles) …", err=True)
-            documents = fit_all(source, settings, jobs or available_cores())
+            units = len(source.groups() if settings.poles == "shared" else source.channels())
+            with progress_bar("fitting", units) as bar:
+                documents = fit_all(source, settings, jobs or available_cores(), bar.advance)
         elif motion is not None:
             typer.echo(f"fitting {tank}/{motion} …", err=True)
             structure = None if structure_of is None else group_structure(load_model(structure_of))

@@ -22,10 +22,12 @@ def report(
     ] = None,
 ) -> None:
     """Write a self-contained HTML fit report (figures inline, no external resources)."""
+    from ident.cli.progress import progress_bar
     from ident.report.html import build_report  # matplotlib: only for the commands that draw
 
-    with exit_on_error():
-        typer.echo(f"wrote {build_report(data, models, out, vehicle)}")
+    with exit_on_error(), progress_bar("report: figures and comparison fits") as bar:
+        page = build_report(data, models, out, vehicle, on_done=bar.advance)
+    typer.echo(f"wrote {page}")
 
 
 def plot(

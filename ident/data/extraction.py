@@ -119,32 +119,47 @@ def wrap_degrees(degrees: float) -> float:
 
 
 class _WindowFits:
-    """Single-harmonic fits over any windows from one pass of cumulative weighted sums.
+    """Single-harmonic fits over windows between fixed edges, from per-segment weighted sums.
 
     The symmetric 3×3 normal equations of a window need 6 sums, the right-hand side 3 and the
-    residual one more; each is a difference of cumulative sums at the window's ends.
+    residual one more. They are summed once per segment between consecutive edges, one term at a
+    time, and a window's sums are sums of its segments: memory per edge, not per sample (a
+    cumulative sum of the 10 terms took 10 × 8 bytes per sample, 0.8 GB at 10⁷ samples).
     """
 
-    def __init__(self, time: NDArray, value: NDArray, omega: float, origin: float) -> None:
+    def __init__(self, time: NDArray, value: NDArray, omega: float, origin: float, edges: NDArray) -> None:
         self.time = time
+        self.tolerance = 1e-12 * max(abs(time[-1]), 1.0)
+        bounds = [0, time.size, *self._first(edges), *self._last(edges)]
+        self.points = np.unique(np.asarray(bounds, dtype=np.int64))
         weights = _weights(time)
         unit = np.exp(1j * omega * (time - origin))
-        sine, cosine = unit.imag, unit.real
-        ws, wc = weights * sine, weights * cosine
-        terms = (weights, ws, wc, ws * sine, ws * cosine, wc * cosine, weights * value, ws * value, wc * value,
-                 weights * value**2)  # fmt: skip
-        self.cumulative = np.zeros((len(terms), time.size + 1))
-        for row, term in zip(self.cumulative, terms, strict=True):
-            np.cumsum(term, out=row[1:])
+        sine, cosine = unit.imag.copy(), unit.real.copy()
+        del unit
+        terms = (
+            lambda: weights, lambda: weights * sine, lambda: weights * cosine, lambda: weights * sine * sine,
+            lambda: weights * sine * cosine, lambda: weights * cosine * cosine, lambda: weights * value,
+            lambda: weights * sine * value, lambda: weights * cosine * value, lambda: weights * value * value,
+        )  # fmt: skip
+        self.sums = np.zeros((len(terms), self.points.size))
+        for row, term in zip(self.sums, terms, strict=True):  # one sample-length term at a time
+            np.cumsum(np.add.reduceat(term(), self.points[:-1]), out=row[1:])
+
+    def _first(self, starts: ArrayLike) -> NDArray:
+        return np.searchsorted(self.time, np.asarray(starts) - self.tolerance, side="left")
+
+    def _last(self, ends: ArrayLike) -> NDArray:
+        return np.searchsorted(self.time, np.asarray(ends), side="right")
 
     def fit(self, starts: NDArray, ends: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-        """Mean, amplitude, phase (deg) and residual RMS of each window [start, end]."""
-        tolerance = 1e-12 * max(abs(self.time[-1]), 1.0)
-        first = np.searchsorted(self.time, np.asarray(starts) - tolerance, side="left")
-        last = np.searchsorted(self.time, np.asarray(ends), side="right")
+        """Mean, amplitude, phase (deg) and residual RMS of each window [start, end]; starts and
+        ends must be among the edges given to the constructor."""
+        first, last = self._first(starts), self._last(ends)
         # the trapezoid weights of a sub-window's end samples include half a step outside it:
         # negligible for the many samples a period holds
-        w, s, c, ss, sc, cc, y, ys, yc, yy = self.cumulative[:, last] - self.cumulative[:, first]
+        w, s, c, ss, sc, cc, y, ys, yc, yy = (
+            self.sums[:, np.searchsorted(self.points, last)] - self.sums[:, np.searchsorted(self.points, first)]
+        )
         normal = np.stack([np.stack([w, s, c], -1), np.stack([s, ss, sc], -1), np.stack([c, sc, cc], -1)], -2)
         rhs = np.stack([y, ys, yc], -1)
         solution = np.linalg.solve(normal, rhs[..., None])[..., 0]
@@ -161,9 +176,9 @@ def _window(time: NDArray, value: NDArray, start: float, end: float) -> tuple[ND
     return time[first:last], value[first:last]
 
 
-def _steady_periods(fits: _WindowFits, period: float, available: int) -> int:
-    ends = fits.time[-1] - period * np.arange(available)
-    _, amplitude, phase, _ = fits.fit(ends - period, ends)
+def _steady_periods(fits: _WindowFits, edges: NDArray, available: int) -> int:
+    """Whole periods, counted back from the end, whose fits agree with the last one."""
+    _, amplitude, phase, _ = fits.fit(edges[1 : available + 1], edges[:available])
     steady = (np.abs(amplitude / amplitude[0] - 1) <= STEADY_AMPLITUDE) & (
         np.abs((phase - phase[0] + 180.0) % 360.0 - 180.0) <= STEADY_PHASE_DEG
     )
@@ -216,13 +231,12 @@ def extract_harmonic(
             f"too few periods: {(t[-1] - start) / period:.2f} periods of {period:.4g} s after the transient; "
             "need at least one whole period"
         )
-    fits = _WindowFits(t, v, omega, time_origin)
-    periods = available if transient_s is not None else _steady_periods(fits, period, available)
-    window = (t[-1] - periods * period, t[-1])
-    half = max(periods // 2, 1) * period
-    means, amplitudes1, phases1, rms1 = fits.fit(
-        np.array([window[0], window[0], window[1] - half]), np.array([window[1], window[0] + half, window[1]])
-    )
+    edges = t[-1] - period * np.arange(available + 1)  # whole periods back from the end; all windows end on them
+    fits = _WindowFits(t, v, omega, time_origin, edges)
+    periods = available if transient_s is not None else _steady_periods(fits, edges, available)
+    window = (edges[periods], edges[0])
+    halves = max(periods // 2, 1)
+    means, amplitudes1, phases1, rms1 = fits.fit(edges[[periods, periods, halves]], edges[[0, periods - halves, 0]])
     tw, _ = _window(t, v, *window)
     samples_per_period = float(period / np.max(np.diff(tw))) if tw.size > 1 else 0.0
     # the waveform's shape (THD, higher harmonics) is settled by its last few periods

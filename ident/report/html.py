@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +12,9 @@ import jinja2
 import numpy as np
 from markupsafe import Markup
 
-from ident._files import write_text_atomic
+from ident._cache import cached_text
+from ident._files import read_text, write_text_atomic
+from ident._parallel import available_cores, map_in_processes
 from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
 from ident.analysis.resultant import (
     destabilising_bands,
@@ -18,10 +22,10 @@ from ident.analysis.resultant import (
     local_maxima,
     resultant_response,
 )
-from ident.comparison import load_fitted
+from ident.comparison import fitted_models
 from ident.errors import DataError
 from ident.fit.structure import table2_preset
-from ident.models.document import ModelDocument, model_files
+from ident.models.document import ModelDocument, model_files, parse_model
 from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, FitSettings, fit_channel, load_source, paper_documents
 from ident.report.plots import bode, damping_plot, nyquist, svg_text
@@ -102,7 +106,30 @@ def _check_models(models_dir: Path, source: DataSource) -> None:
             raise DataError(f"{path}: model of {tank}/{channel} has no matching data in {source.path}")
 
 
-def _channel(paper: ModelDocument | None, ours: ModelDocument, rows: Any) -> dict[str, Any]:
+def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str, str]:
+    """The Bode and Nyquist SVGs of one channel (a task for a worker process)."""
+    rows, ours, paper = task
+    key = f"{ours.tank}-{ours.channel}"
+    inputs = [rows.to_csv(index=False), ours.dumps(), paper.dumps() if paper else ""]
+    return (
+        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper), f"{key}-bode")),
+        cached_text("nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper), f"{key}-nyquist")),
+    )
+
+
+def _fit_alone(task: tuple[DataSource, str, str]) -> ModelDocument:
+    """The independent fit of one channel (the paper's structure), cached by data and code."""
+    source, tank, channel = task
+    settings = FitSettings(poles="independent")
+    text = cached_text(
+        "independent-fit",
+        [source.path, source.sha256, tank, channel, repr(settings)],
+        lambda: fit_channel(source, tank, channel, settings).dumps(),
+    )
+    return parse_model(json.loads(text), f"cached fit of {tank}/{channel}")
+
+
+def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[str, str]) -> dict[str, Any]:
     key = f"{ours.tank}-{ours.channel}"
     ratio = None
     if paper is not None and ours.metrics.rel_err_means > 0:
@@ -120,8 +147,8 @@ def _channel(paper: ModelDocument | None, ours: ModelDocument, rows: Any) -> dic
         "poles": _roots(ours.transfer_function.poles()),
         "zeros": _roots(ours.transfer_function.zeros()),
         "delay": _delay(ours),
-        "bode": svg_text(bode(rows, ours, paper), f"{key}-bode"),
-        "nyquist": svg_text(nyquist(rows, ours, paper), f"{key}-nyquist"),
+        "bode": figures[0],
+        "nyquist": figures[1],
     }
 
 
@@ -219,8 +246,11 @@ def render_report(
     models_dir: str | os.PathLike[str],
     vehicle: str | os.PathLike[str] | None = None,
     vehicle_label: str | None = None,
+    on_done: Callable[[], None] | None = None,
 ) -> str:
     """The report page for the data in ``source`` and the fitted models in ``models_dir``.
+
+    ``on_done`` is called once per channel figure pair and per independent fit (a progress bar).
 
     With a ``vehicle`` file it adds the resultant moment about the CG, the damping curve with
     its destabilising band shaded, and an FSC model of G_Ms.
@@ -230,19 +260,31 @@ def render_report(
         raise DataError(f"{models_dir}: no such folder of models")
     _check_models(models_dir, source)
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
-    fitted = {(t, c): load_fitted(models_dir, t, c, source) for t, c in source.channels()}
-    channels = [_channel(papers.get(key), ours, source.rows(*key)) for key, ours in fitted.items()]
+    fitted = fitted_models(models_dir, source)
+    # the figures and the independent fits are independent of each other: they run on all cores,
+    # and each is deterministic, so the page does not depend on how many there are
+    cores = available_cores()
+    tasks = [(source.rows(*k), d, papers.get(k)) for k, d in fitted.items()]
+    figures = map_in_processes(_figures, tasks, cores, on_done)
+    channels = [
+        _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
+    ]
     settings = sorted({(c["ours"].fit.method, c["ours"].fit.weighting, str(c["ours"].fit.settings.get("preset")))
                        for c in channels if c["ours"].fit})  # fmt: skip
     vehicle_section = None
     if vehicle is not None:
-        vehicle_section = _vehicle_section(vehicle, vehicle_label or Path(vehicle).as_posix(), fitted, papers, source)
+        label = vehicle_label or Path(vehicle).as_posix()
+        inputs = [label, read_text(vehicle), source.path, source.sha256, *(d.dumps() for d in fitted.values()),
+                  *(d.dumps() for d in papers.values())]  # fmt: skip
+        text = cached_text(
+            "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
+        )
+        vehicle_section = json.loads(text)
     groups = []
     if any(d.group is not None for d in fitted.values()):
         # the independent fits to compare with: the paper's structures, where the preset has one
-        preset = table2_preset()
-        independent = FitSettings(poles="independent")
-        alone = {key: fit_channel(source, *key, independent) for key in source.channels() if key in preset}
+        keys = [key for key in source.channels() if key in table2_preset()]
+        alone = dict(zip(keys, map_in_processes(_fit_alone, [(source, *k) for k in keys], cores, on_done), strict=True))
         groups = _groups(fitted, alone)
     return (
         _environment()
@@ -264,7 +306,8 @@ def build_report(
     models_dir: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
     vehicle: str | os.PathLike[str] | None = None,
+    on_done: Callable[[], None] | None = None,
 ) -> Path:
     """Write ``<out_dir>/index.html`` atomically; nothing is written if anything fails."""
-    page = render_report(load_source(data), models_dir, vehicle)
+    page = render_report(load_source(data), models_dir, vehicle, on_done=on_done)
     return write_text_atomic(Path(out_dir) / "index.html", page)

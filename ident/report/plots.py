@@ -23,6 +23,9 @@ from ident.data.harmonic import complex_response, frequency_means
 from ident.fit.uncertainty import band_grid
 from ident.models.document import ModelDocument
 
+#: Figure margins in inches: room for tick labels such as −12000 and the axis labels, and for
+#: the title that ``ident plot`` adds.
+MARGINS_IN = {"left": 0.95, "right": 0.2, "bottom": 0.55, "top": 0.4}
 MARKERS = ("o", "s", "^", "D", "v", "P", "X")
 OURS = {"color": "#1f5fa8", "linewidth": 2.0, "label": "ident fit"}
 PAPER = {"color": "#c0392b", "linewidth": 1.5, "linestyle": "--", "label": "paper (Table 2)"}
@@ -37,8 +40,14 @@ def _new_axes(
     ax: Sequence[Axes] | np.ndarray | Axes | None, rows: int, size: tuple[float, float]
 ) -> tuple[Figure, list[Axes]]:
     if ax is None:
-        # a Figure, not pyplot: no backend is chosen or changed, and nothing is left open
-        figure = Figure(figsize=size, layout="constrained")
+        # a Figure, not pyplot: no backend is chosen or changed, and nothing is left open. Fixed
+        # margins, not constrained layout, which measured every text at every save and took
+        # over a third of the report's time; legends sit inside the axes, so nothing is clipped.
+        figure = Figure(figsize=size)
+        width, height = size
+        figure.subplots_adjust(left=MARGINS_IN["left"] / width, right=1 - MARGINS_IN["right"] / width,
+                               bottom=MARGINS_IN["bottom"] / height, top=1 - MARGINS_IN["top"] / height,
+                               hspace=0.12)  # fmt: skip
         return figure, list(figure.subplots(rows, 1, sharex=rows > 1, squeeze=False)[:, 0])
     axes = list(np.atleast_1d(np.asarray(ax, dtype=object)))
     return axes[0].figure, axes
