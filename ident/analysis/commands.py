@@ -162,7 +162,7 @@ def resultant_analysis(
     models = load_models(models_dir)
     omega = damping_grid(band)
     resultant = resultant_response(vehicle, models, axis, omega)
-    fit = fit_rational(omega, resultant.response, structure, FitOptions(uncertainty=False))
+    fit = fit_rational(omega, resultant.response, structure, FitOptions(uncertainty=False, polish=False))
     fitted = fit.model.freqresp(omega)
     record: dict[str, Any] = {
         "schema": "ident.resultant",

@@ -91,7 +91,7 @@ def fit_fsc(
                 if structure.n_real_parameters > 2 * np.unique(w).size:
                     continue
                 try:
-                    result = fit_rational(w, g, structure, FitOptions(uncertainty=False))
+                    result = fit_rational(w, g, structure, FitOptions(uncertainty=False, polish=False))
                 except FitError:
                     continue
                 error = relative_error(g, result.model.freqresp(w))

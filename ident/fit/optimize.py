@@ -87,6 +87,10 @@ EXACT_START_ERROR = 1e-8
 #: 18-pole fit at a relative error of 1e-13 instead of 2e-14; ftol and gtol keep their 1e-8, which
 #: end the search in the flat valleys of a confounded delay.
 CONVERGED_TOLERANCE = 1e-12
+#: A stall-stopped search (``FitOptions.stop_stalled``) runs in rounds of this many × (p + 1)
+#: evaluations, and stops when a round improves the cost by less than this relative amount.
+STALL_ROUND = 10
+STALL_IMPROVEMENT = 1e-6
 #: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
 START_MIN_DAMPING = 1e-3
 
@@ -102,7 +106,9 @@ class FitOptions:
     local_searches: int = 4
     seed: int = 0
     max_delay_s: float | None = None
-    uncertainty: bool = True  # report standard errors and the confidence band (the fit is the same either way)
+    uncertainty: bool = True  # report standard errors and the confidence band; the fit is the same either way
+    polish: bool = True  # lmfit's trust-region polish of the converged search (step 3); it can move the fit
+    stop_stalled: bool = False  # stop a converging search that no longer improves (see _local_search)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -207,11 +213,16 @@ def _starts(problem: FitProblem, options: FitOptions, delays: NDArray) -> list[t
     return scored
 
 
-def _local_search(problem: FitProblem, x0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, float, int]:
+def _local_search(
+    problem: FitProblem, x0: NDArray, max_nfev: int | None = None, stall: bool = False
+) -> tuple[NDArray, float, int]:
     r"""Levenberg–Marquardt (MINPACK) from ``x0`` with the analytic Jacobian.
 
     With ``max_nfev`` it is a short screening search with MINPACK's tolerances; without, it
-    converges to a relative step of :data:`CONVERGED_TOLERANCE`.
+    converges to a relative step of :data:`CONVERGED_TOLERANCE`. With ``stall`` a converging
+    search runs in rounds of :data:`STALL_ROUND` × (p + 1) evaluations and stops when a round
+    lowers the cost by less than :data:`STALL_IMPROVEMENT` (relative): a search that creeps
+    along a valley (a pole drifting off to infinity) otherwise spends its whole budget there.
 
     LM takes no bounds, so a free delay is searched as :math:`\tau = \tau_{max}\sin^2 u`,
     which keeps it inside :math:`[0, \tau_{max}]` for every u.
@@ -236,19 +247,35 @@ def _local_search(problem: FitProblem, x0: NDArray, max_nfev: int | None = None)
     if free:
         # off the ends, where dτ/du = 0 would pin τ
         z0[-1] = np.clip(np.arcsin(np.sqrt(np.clip(x0[-1] / tau_max, 0.0, 1.0))), 1e-3, np.pi / 2 - 1e-3)
-    result = least_squares(
-        lambda z: problem.residual(to_x(z)),
-        z0,
-        jac=jacobian,
-        method="lm",
-        x_scale="jac",
-        max_nfev=max_nfev or 100 * (x0.size + 1),
-        **({} if max_nfev else {"xtol": CONVERGED_TOLERANCE}),
-    )
+
+    def search(z: NDArray, budget: int) -> Any:
+        return least_squares(
+            lambda u: problem.residual(to_x(u)),
+            z,
+            jac=jacobian,
+            method="lm",
+            x_scale="jac",
+            max_nfev=budget,
+            **({} if max_nfev else {"xtol": CONVERGED_TOLERANCE}),
+        )
+
+    budget = max_nfev or 100 * (x0.size + 1)
+    if max_nfev or not stall:
+        result = search(z0, budget)
+        used = int(result.nfev)
+    else:
+        used, z, cost = 0, z0, float("inf")
+        while used < budget:
+            result = search(z, min(STALL_ROUND * (x0.size + 1), budget - used))
+            used += int(result.nfev)
+            stalled = cost - result.cost <= STALL_IMPROVEMENT * result.cost
+            z, cost = result.x, float(result.cost)
+            if result.status != 0 or stalled:  # status 0: the round's budget ran out
+                break
     x = to_x(result.x)
     if not problem.allow_unstable:
         x[problem.m1 : problem.m1 + problem.n] = np.clip(x[problem.m1 : problem.m1 + problem.n], -LOG_BOUND, LOG_BOUND)
-    return x, problem.cost(x), int(result.nfev)
+    return x, problem.cost(x), used
 
 
 def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
@@ -375,10 +402,14 @@ def fit_rational(
             nfev += used
             if candidate_cost < cost:
                 x, cost = candidate, candidate_cost
-        x, cost, used = _local_search(problem, x)
+        x, cost, used = _local_search(problem, x, stall=options.stop_stalled)
         nfev += used
-        x, covariance, success, used, message = _lmfit_polish(problem, x)
-        nfev += used
+        message = "converged local search, not polished"
+        if options.polish:
+            x, covariance, success, used, message = _lmfit_polish(problem, x)
+            nfev += used
+        elif options.uncertainty:
+            covariance = _gauss_newton_covariance(problem, x)
         if not options.uncertainty:
             covariance = None
         cost = problem.cost(x)

@@ -119,7 +119,7 @@ def cross_validation_error(
     the same starts and search as the full fit; it predicts the complex mean there.
     """
     losses, scale = [], 0.0
-    quiet = replace(options, uncertainty=False)
+    quiet = replace(options, uncertainty=False, polish=False, stop_stalled=True)
     for w in held_out_frequencies(omega):
         train = omega != w
         try:
@@ -169,6 +169,8 @@ def select_structure(
     cross-validated, and so never chosen, unless ``allow_out_of_band``.
     """
     options = options or FitOptions()
+    # candidates are compared unpolished and without covariance; only the chosen one gets both
+    screening = replace(options, uncertainty=False, polish=False, stop_stalled=True)
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     row_weights = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float)
@@ -179,7 +181,7 @@ def select_structure(
         results = []
         for start in [None, *_nested_starts(structure, fitted, float(w.max()))]:
             try:
-                results.append(fit_rational(w, g, structure, options, row_weights, initial=start))
+                results.append(fit_rational(w, g, structure, screening, row_weights, initial=start))
             except FitError:
                 continue
         if not results:
@@ -189,9 +191,10 @@ def select_structure(
         k = structure.n_real_parameters
         aicc, bic = _information(result.cost / float(np.mean(np.abs(g) ** 2)), 2 * w.size, k)
         rel_err = relative_error(g, result.model.freqresp(w))
-        cv = cross_validation_error(w, g, row_weights, structure, options)
-        if not allow_out_of_band and forbidden_poles(result.model.poles(), w):
-            cv = None  # a pole that the data cannot place: not a candidate (item 3 of the credible poles)
+        # a pole that the data cannot place: not a candidate (item 3 of the credible poles), and
+        # not worth its folds
+        forbidden = not allow_out_of_band and forbidden_poles(result.model.poles(), w)
+        cv = None if forbidden else cross_validation_error(w, g, row_weights, structure, options)
         fits.append(result)
         scores.append(CandidateScore(structure, k, rel_err, aicc, bic, *(cv or (None, None))))
     scored = [(s, f) for s, f in zip(scores, fits, strict=True) if s.cv_rel_err is not None]
@@ -199,5 +202,6 @@ def select_structure(
         raise FitError("order selection: no candidate structure could be cross-validated")
     best = min((s for s, _ in scored), key=lambda s: s.cv_rel_err)
     eligible = [(s, f) for s, f in scored if s.cv_rel_err <= best.cv_upper]
-    chosen = min(eligible, key=lambda item: (item[0].n_parameters, item[0].bic))
-    return chosen[1], scores
+    score, screened = min(eligible, key=lambda item: (item[0].n_parameters, item[0].bic))
+    final = fit_rational(w, g, score.structure, options, row_weights, initial=screened.model)
+    return (final if final.cost <= screened.cost else screened), scores
