@@ -1,7 +1,8 @@
 """Work on local worker processes that a Ctrl-C stops cleanly.
 
 The workers ignore SIGINT: the terminal sends it to the whole process group, and only the
-parent should answer it (with one line and exit 130, see :mod:`ident.cli.main`). When the
+parent should answer it (with one line and exit 130, see :mod:`ident.cli.main`). SIGTERM ends
+a worker silently. When the
 parent is interrupted, or fails, it cancels what has not started and terminates the workers,
 instead of waiting for the tasks they are running.
 """
@@ -24,7 +25,10 @@ def available_cores() -> int:
 
 
 def _ignore_interrupts() -> None:
+    # forked workers inherit the parent's handlers; SIGTERM, which the parent sends to stop
+    # them, must simply end them, without the parent's one-line message or a traceback
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def map_in_processes(

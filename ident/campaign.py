@@ -254,7 +254,7 @@ def dask_executor(address: str) -> Executor:
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise DataError("--scheduler needs Dask: pip install 'ident[dask]'") from None
+        raise DataError("{s} needs Dask: pip install 'ident[dask]'", s="scheduler") from None
 
     def execute(task: Callable, items: list, on_done: Callable[[], None]) -> list:
         try:
@@ -276,7 +276,7 @@ class CampaignResult:
 
     computed: int
     kept: int
-    failures: list[tuple[Run, str]]
+    failures: list[tuple[Run, DataError]]
     quality: list[dict[str, object]]
     written: Path | None
 
@@ -323,12 +323,11 @@ def run_campaign(
         for result in results:
             clash = next((k for k in map(_key, result.rows) if k in existing and not replace), None)
             if result.error is not None:
-                failures.append((result.run, result.error))
+                failures.append((result.run, DataError(result.error)))
             elif clash is not None:
-                failures.append(
-                    (result.run, f"{out} already has {clash[0]}/{clash[1]} at A = {clash[2]:g}°, ω = {clash[3]:g} "
-                     f"rad/s from other files ({existing[clash]['source_table']}); give --replace to replace it")
-                )  # fmt: skip
+                message = (f"{out} already has {clash[0]}/{clash[1]} at A = {clash[2]:g}°, ω = {clash[3]:g} rad/s "
+                           f"from other files ({existing[clash]['source_table']}); give {{r}} to replace")  # fmt: skip
+                failures.append((result.run, DataError(message, r="replace")))
             else:
                 rows.update({_key(row): row for row in result.rows})
                 computed += 1

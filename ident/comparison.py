@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ident.errors import DataError
+from ident.fit.structure import table2_preset
 from ident.models.document import ModelDocument, load_models
 from ident.models.transfer_function import format_transfer_function
 from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename, paper_documents
@@ -40,8 +41,25 @@ def _checked(
     return document
 
 
+def _paper_record(paper: ModelDocument) -> dict[str, Any]:
+    reference = paper.reference
+    assert reference is not None
+    return {
+        "transfer_function": format_transfer_function(paper.transfer_function),
+        "num": paper.num,
+        "den": paper.den,
+        "delay_s": paper.delay_s,
+        "printed_R_pct": reference.printed_R_pct,
+        "printed_r_sigma_pct": reference.printed_r_sigma_pct,
+        "metrics": paper.metrics.model_dump(),
+    }
+
+
 def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """One record per paper channel: the paper's model, ours of the same structure, and the shipped one.
+    """One record per channel of ``source``: the paper's model, ours of the same structure, the shipped one.
+
+    A channel the paper has no model of (a user's own tank or channel) has ``paper`` and
+    ``ours`` None, and its paper columns print blank.
 
     "ours" is the paper's structure (the ``table2`` preset) fitted to ``source`` channel by
     channel, at its optimum (``--poles independent``): the in-sample comparison with the paper.
@@ -49,29 +67,23 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     it predicts left-out runs. The paper's printed R and r̄σ stand beside ours, computed on
     ``source`` (see :mod:`ident.metrics` for which of them are reproduced).
     """
-    papers = paper_documents(source)
-    shipped = fitted_models(models_dir, source, [(p.tank, p.channel) for p in papers])
+    papers = {(p.tank, p.channel): p for p in paper_documents(source)}
+    shipped = fitted_models(models_dir, source)
     settings = FitSettings(poles="independent")
+    preset = table2_preset()
     records = []
-    for paper in papers:
-        ours = fit_channel(source, paper.tank, paper.channel, settings)
-        kept = shipped[paper.tank, paper.channel]
-        reference = paper.reference
-        assert reference is not None
+    for tank, channel in source.channels():
+        paper = papers.get((tank, channel))
+        ours = fit_channel(source, tank, channel, settings) if (tank, channel) in preset else None
+        kept = shipped[tank, channel]
         records.append(
             {
-                "tank": paper.tank,
-                "channel": paper.channel,
-                "paper": {
-                    "transfer_function": format_transfer_function(paper.transfer_function),
-                    "num": paper.num,
-                    "den": paper.den,
-                    "delay_s": paper.delay_s,
-                    "printed_R_pct": reference.printed_R_pct,
-                    "printed_r_sigma_pct": reference.printed_r_sigma_pct,
-                    "metrics": paper.metrics.model_dump(),
-                },
-                "ours": {
+                "tank": tank,
+                "channel": channel,
+                "paper": None if paper is None else _paper_record(paper),
+                "ours": None
+                if ours is None
+                else {
                     "transfer_function": format_transfer_function(ours.transfer_function),
                     "num": ours.num,
                     "den": ours.den,
@@ -80,7 +92,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
                 },
                 "shipped": {
                     "transfer_function": format_transfer_function(kept.transfer_function),
-                    "file": str(Path(models_dir) / model_filename(paper.tank, paper.channel)),
+                    "file": str(Path(models_dir) / model_filename(tank, channel)),
                     "poles": "shared" if kept.group is not None else "independent",
                     "metrics": kept.metrics.model_dump(),
                 },
@@ -106,15 +118,18 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
     )
     lines = [header, "-" * len(header)]
     for r in records:
-        p, o = r["paper"]["metrics"], r["ours"]["metrics"]
-        printed_R, printed_r_sigma = r["paper"]["printed_R_pct"], r["paper"]["printed_r_sigma_pct"]
-        goodness = f"{_number(p['R_pct'], 8, 1)} {_number(o['R_pct'], 7, 1)}"
+        shipped = r["shipped"]["metrics"]  # the data's own figures (r̄σ, floor) are the same in every model
+        p = r["paper"]["metrics"] if r["paper"] else {}
+        o = r["ours"]["metrics"] if r["ours"] else {}
+        printed = r["paper"] or {}
         lines.append(
-            f"{r['tank']:9} {r['channel']:4} | {printed_R:9.1f} {goodness} | "
-            f"{printed_r_sigma:10.2f} {p['r_sigma_pct']:8.2f} | "
-            f"{p['rel_err']:9.4f} {o['rel_err']:8.4f} {p['nonlinearity_floor']:6.3f} | "
-            f"{p['rel_err_means']:10.4f} {o['rel_err_means']:9.4f} | {_cv(o):>7} | "
-            f"{r['shipped']['metrics']['rel_err']:11.4f} {_cv(r['shipped']['metrics']):>10}"
+            f"{r['tank']:9} {r['channel']:4} | {_number(printed.get('printed_R_pct'), 9, 1)} "
+            f"{_number(p.get('R_pct'), 8, 1)} {_number(o.get('R_pct'), 7, 1)} | "
+            f"{_number(printed.get('printed_r_sigma_pct'), 10, 2)} {_number(shipped['r_sigma_pct'], 8, 2)} | "
+            f"{_number(p.get('rel_err'), 9, 4)} {_number(o.get('rel_err'), 8, 4)} "
+            f"{shipped['nonlinearity_floor']:6.3f} | "
+            f"{_number(p.get('rel_err_means'), 10, 4)} {_number(o.get('rel_err_means'), 9, 4)} | "
+            f"{_cv(o) if o else '—':>7} | {shipped['rel_err']:11.4f} {_cv(shipped):>10}"
         )
     lines += [
         "",
@@ -127,11 +142,14 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
         "model in the models folder, by default the shared-mode fit, chosen for its held-out error. cv: the",
         "held-out error ‖Ĝ−Ḡ‖/‖Ḡ‖ with each interior frequency left out and the model refitted from scratch;",
         "a model 2× closer to its own data can predict the runs it has not seen worse (see the cv columns).",
+        "—: not defined, or no paper model of that channel.",
         "",
     ]
     for r in records:
         lines.append(f"{r['tank']}/{r['channel']}")
-        lines.append(f"  paper: {r['paper']['transfer_function']}")
-        lines.append(f"  ours:  {r['ours']['transfer_function']}")
+        if r["paper"]:
+            lines.append(f"  paper: {r['paper']['transfer_function']}")
+        if r["ours"]:
+            lines.append(f"  ours:  {r['ours']['transfer_function']}")
         lines.append(f"  shipped ({r['shipped']['poles']} poles): {r['shipped']['transfer_function']}")
     return "\n".join(lines)

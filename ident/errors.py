@@ -7,7 +7,28 @@ so callers that catch ``ValueError`` keep working.
 
 
 class IdentError(Exception):
-    """Base class of every error that ident raises on purpose."""
+    """Base class of every error that ident raises on purpose.
+
+    A message about an argument names it as ``{option}``, with the argument's library name in
+    ``options``: ``ModelSpecError("{delay} must be …", delay="delay")``. The library's text says
+    ``delay``; the command line says ``--delay`` (:meth:`text` with its own names). So the library
+    speaks of its parameters, and only the CLI of its flags.
+    """
+
+    def __init__(self, message: str, **options: str) -> None:
+        super().__init__(message)
+        self.template = message
+        self.options = options
+
+    def text(self, names: dict[str, str] | None = None) -> str:
+        """The message with each ``{option}`` spelled by ``names`` (default: the library's name)."""
+        message = self.template
+        for key, value in self.options.items():  # replace, not format: the rest may hold a user's braces
+            message = message.replace("{" + key + "}", (names if names is not None else {}).get(value, value))
+        return message
+
+    def __str__(self) -> str:
+        return self.text()
 
 
 class DataError(IdentError, ValueError):

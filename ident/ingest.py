@@ -58,7 +58,11 @@ def _input_amplitude(motion: Motion, histories: dict[str, History], force: Harmo
     """Input amplitude in degrees and the phase of the motion (deg) to subtract."""
     if motion.column is None:
         if motion.amplitude_deg is None or not (0 < motion.amplitude_deg <= 90):
-            raise DataError("give the input amplitude (--amplitude-deg, 0 < A ≤ 90) or a motion column")
+            raise DataError(
+                "give the input amplitude ({a}, 0 < A ≤ 90) or a motion column ({c})",
+                a="amplitude_deg",
+                c="motion_column",
+            )
         return motion.amplitude_deg, 0.0
     history = histories[motion.column]
     window = (history.time >= force.window_s[0]) & (history.time <= force.window_s[1])
@@ -181,7 +185,8 @@ def _append_row(out: Path, row: dict[str, object], replace: bool) -> Path:
             line = int(np.flatnonzero(same)[0]) + 2
             raise DataError(
                 f"{out}, line {line}: already has a row for {row['tank']}/{row['channel']} at "
-                f"A = {row['input_amplitude_deg']}° and ω = {row['omega_rad_s']} rad/s; give --replace to replace it"
+                f"A = {row['input_amplitude_deg']}° and ω = {row['omega_rad_s']} rad/s; give {{r}} to replace it",
+                r="replace",
             )
         existing = existing[~same]
     table = pd.concat([existing, pd.DataFrame([row], columns=list(COLUMNS))], ignore_index=True)

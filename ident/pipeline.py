@@ -191,13 +191,18 @@ class FitSettings:
         if self.poles == "shared":
             if self.num_order is not None or self.den_order is not None:
                 raise ModelSpecError(
-                    "--num-order and --den-order set one channel's own structure, which --poles shared does not "
-                    "take: shared-mode fits choose their modes and each channel's part by cross-validation"
+                    "{n} and {d} set one channel's own structure, which {p} shared does not take: shared-mode "
+                    "fits choose their modes and each channel's part by cross-validation",
+                    n="num_order",
+                    d="den_order",
+                    p="poles",
                 )
             if self.delay not in (None, FREE, NONE):
-                raise ModelSpecError("a fixed --delay needs --poles independent; shared fits take 'auto' or 'none'")
+                raise ModelSpecError(
+                    "a fixed {d} needs {p} independent; shared fits take 'auto' or 'none'", d="delay", p="poles"
+                )
             if self.bootstrap:
-                raise ModelSpecError("--bootstrap needs --poles independent")
+                raise ModelSpecError("{b} needs {p} independent", b="bootstrap", p="poles")
 
 
 CONFIDENCE = 0.95
@@ -429,6 +434,14 @@ def fit_group_documents(
     names = group_channel_names(source, tank, motion)
     channels = [_channel_data(source.rows(tank, name), settings) for name in names]
     data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    for name, channel in zip(names, channels, strict=True):
+        missing = np.setdiff1d(data_omega, channel.omega)
+        if missing.size:  # the loads of one run share its frequencies; a fold would have nothing to predict
+            raise ModelSpecError(
+                f"{source.path}: {tank}/{name} has no rows at ω = {', '.join(f'{w:g}' for w in missing)} rad/s, "
+                f"where other channels of {tank}/{motion} have: shared modes need the channels of a group measured "
+                "at the same frequencies (fit it with --poles independent, or add the rows)"
+            )
     max_delay = settings.options.max_delay_s or default_max_delay(channels)
     allow_delay = settings.delay != NONE
     selection_block = None

@@ -337,4 +337,6 @@ def test_report_and_table_work_on_data_without_the_papers_channels(tmp_path: Pat
     page = (out / "index.html").read_text()
     assert "aft / pitch" in page and "held-out error" in page
     table = runner.invoke(app, ["table", "--data", str(data), "--models", str(models), "--json"])
-    assert table.exit_code == 0 and json.loads(table.stdout) == []  # no paper model to compare with
+    records = json.loads(table.stdout)
+    assert table.exit_code == 0 and [(r["tank"], r["channel"]) for r in records] == [("aft", "F"), ("aft", "M")]
+    assert all(r["paper"] is None and r["ours"] is None for r in records)  # no paper model to compare with

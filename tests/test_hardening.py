@@ -22,7 +22,7 @@ from ident.data.timeseries import History, join_segments, read_history
 from ident.errors import DataError
 from ident.models.transfer_function import TransferFunction
 
-from .conftest import ROOT, TEST_DATA
+from .conftest import ROOT, SHIPPED_DATA, TEST_DATA
 
 FSZ = TransferFunction([1183.0, 0.0, -722.3])
 
@@ -205,3 +205,33 @@ def test_progress_shows_on_a_terminal_and_never_in_a_pipe(tmp_path: Path) -> Non
     assert process.returncode == 0 and b"fitting" in shown and b"\x1b[" in shown  # a drawn bar
     piped = _ident("fit", "--all", "--out-dir", str(tmp_path / "b"))
     assert piped.returncode == 0 and "\x1b[" not in piped.stderr
+
+
+def test_a_failing_group_on_a_worker_is_one_error_line_and_no_worker_traceback(tmp_path: Path) -> None:
+    """Two groups on two workers, one of them with too few frequencies: the parent stops the
+    other worker, which must end quietly (it once printed the parent's SIGTERM handler's traceback)."""
+    rows = SHIPPED_DATA.read_text().splitlines()
+    few = [r for r in rows[1:] if r.startswith("lox,pitch") and (",1.57," in r or ",2.09," in r)]
+    many = [r for r in rows[1:] if r.startswith("kerosene,pitch")]
+    data = tmp_path / "data.csv"
+    data.write_text("\n".join([rows[0], *many, *few]) + "\n")
+    result = _ident("fit", "--all", "--jobs", "2", "--data", str(data), "--out-dir", str(tmp_path / "m"))
+    _one_error_line(result)
+    assert "at least 3 frequencies" in result.stderr
+    assert not (tmp_path / "m").exists()
+
+
+def test_the_library_names_its_parameters_and_the_cli_its_flags() -> None:
+    from ident.errors import ModelSpecError
+    from ident.fit.structure import parse_delay
+    from ident.pipeline import FitSettings
+
+    with pytest.raises(ModelSpecError) as caught:
+        parse_delay("soon")
+    assert str(caught.value).startswith("delay must be") and "--" not in str(caught.value)
+    with pytest.raises(ModelSpecError) as caught:
+        FitSettings(bootstrap=10, poles="shared")
+    assert str(caught.value) == "bootstrap needs poles independent"
+    result = _ident("fit", "--tank", "lox", "--channel", "Fsz", "--delay", "soon")
+    _one_error_line(result)
+    assert "error: --delay must be 'auto', 'none' or a number of seconds" in result.stderr

@@ -189,3 +189,29 @@ def test_a_cached_report_is_the_report_and_a_changed_model_misses_the_cache(tmp_
     changed = build_report(SHIPPED_DATA, models, tmp_path / "changed", vehicle).read_text()
     assert changed != cold.decode()
     assert changed.count("<svg") == cold.decode().count("<svg")
+
+
+def test_table_plot_and_report_run_on_a_users_own_tanks_and_channels(tmp_path: Path) -> None:
+    """No paper model for 'aft'/'Fx'/'My': the paper's columns are blank, nothing is refused."""
+    from ident.data.synthetic import write_campaign
+    from ident.models.transfer_function import TransferFunction
+
+    systems = {"Fx": TransferFunction([50.0, 300.0], [1.0, 0.8, 4.0]),
+               "My": TransferFunction([400.0, 900.0], [1.0, 0.8, 4.0], 0.2)}  # fmt: skip
+    manifest = write_campaign(tmp_path / "runs", systems, [1.0, 1.5, 2.0, 2.5, 3.0], [5.0, 10.0], {"aft": "starccm"},
+                              samples_per_period=40)  # fmt: skip
+    data, models = tmp_path / "mine.csv", tmp_path / "models"
+    assert runner.invoke(app, ["campaign", str(manifest), "--out", str(data), "--workers", "1"]).exit_code == 0
+    fit = runner.invoke(app, ["fit", "--all", "--data", str(data), "--out-dir", str(models)])
+    assert fit.exit_code == 0, fit.output
+    table = runner.invoke(app, ["table", "--data", str(data), "--models", str(models)])
+    assert table.exit_code == 0, table.output
+    rows = [line for line in table.stdout.splitlines() if line.startswith("aft ")]
+    assert len(rows) == 2 and all(line.split("|")[1].split() == ["—", "—", "—"] for line in rows)
+    plot = runner.invoke(app, ["plot", "--data", str(data), "--models", str(models), "--tank", "aft",
+                               "--channel", "My", "--out", str(tmp_path / "my.svg")])  # fmt: skip
+    assert plot.exit_code == 0, plot.output
+    report = runner.invoke(app, ["report", "--data", str(data), "--models", str(models), "--out", str(tmp_path)])
+    assert report.exit_code == 0, report.output
+    page = (tmp_path / "index.html").read_text()
+    assert 'id="aft-Fx"' in page or "aft/Fx" in page

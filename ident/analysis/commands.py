@@ -245,13 +245,15 @@ def _select(available: np.ndarray, points: np.ndarray | None, band: tuple[float,
         for p in points:
             match = available[np.abs(available - p) <= 1e-6 * p]
             if not match.size:
-                raise DataError(f"--points: the data have no frequency {p} rad/s (they have {available.tolist()})")
+                raise DataError(
+                    f"{{p}}: the data have no frequency {p} rad/s (they have {available.tolist()})", p="points"
+                )
             chosen.append(match[0])
         return np.array(chosen)
     low, high = band  # type: ignore[misc]
     chosen = available[(available >= low) & (available <= high)]
     if chosen.size < 2:
-        raise DataError(f"--band {low}:{high} holds {chosen.size} data frequencies; FSC needs 2 or more")
+        raise DataError(f"{{b}} {low}:{high} holds {chosen.size} data frequencies; FSC needs 2 or more", b="band")
     return chosen
 
 

@@ -41,14 +41,15 @@ class FscFit:
         return self.result.structure.n_real_parameters >= self.points_rad_s.size
 
 
-def parse_points(text: str, option: str = "--points", least: int = 2) -> NDArray[np.float64]:
-    """``"1.57,2.09,2.51"`` → sorted frequencies in rad/s (at least ``least`` of them)."""
+def parse_points(text: str, option: str = "points", least: int = 2) -> NDArray[np.float64]:
+    """``"1.57,2.09,2.51"`` → sorted frequencies in rad/s (at least ``least`` of them); ``option``
+    is the parameter's name in errors."""
     try:
         points = np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise ModelSpecError(f"{option} must be comma-separated frequencies in rad/s, got {text!r}") from None
+        raise ModelSpecError(f"{{o}} must be comma-separated frequencies in rad/s, got {text!r}", o=option) from None
     if points.size < least or np.any(~np.isfinite(points)) or np.any(points <= 0):
-        raise ModelSpecError(f"{option} needs {least} or more frequencies > 0 rad/s, got {text!r}")
+        raise ModelSpecError(f"{{o}} needs {least} or more frequencies > 0 rad/s, got {text!r}", o=option)
     return np.sort(points)
 
 
@@ -57,9 +58,9 @@ def parse_band(text: str) -> tuple[float, float]:
     try:
         low, high = (float(v) for v in text.split(":"))
     except ValueError:
-        raise ModelSpecError(f"--band must be LOW:HIGH in rad/s, got {text!r}") from None
+        raise ModelSpecError(f"{{b}} must be LOW:HIGH in rad/s, got {text!r}", b="band") from None
     if not (0 < low < high and np.isfinite(high)):
-        raise ModelSpecError(f"--band needs 0 < LOW < HIGH, got {text!r}")
+        raise ModelSpecError(f"{{b}} needs 0 < LOW < HIGH, got {text!r}", b="band")
     return low, high
 
 
@@ -81,7 +82,7 @@ def fit_fsc(
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     if not 0 <= max_order <= 4:
-        raise ModelSpecError(f"--max-order must be 0…4, got {max_order}")
+        raise ModelSpecError(f"{{m}} must be 0…4, got {max_order}", m="max_order")
     delays = (NONE, FREE) if allow_delay else (NONE,)
     tried: list[tuple[Structure, float, FitResult]] = []
     for n in range(max_order + 1):

@@ -44,7 +44,7 @@ def sample_models(
 ) -> list[ModelSample]:
     """``n`` perturbed models per Eqs. 15–16, reproducible with ``seed``."""
     if n < 1:
-        raise ModelSpecError(f"--n must be at least 1, got {n}")
+        raise ModelSpecError(f"{{n}} must be at least 1, got {n}", n="n")
     if not (amplitude_3sigma >= 0 and delay_3sigma >= 0 and np.isfinite(amplitude_3sigma + delay_3sigma)):
         raise ModelSpecError("the 3σ values must be finite and >= 0")
     rng = np.random.default_rng(seed)

@@ -64,7 +64,7 @@ def resultant(
     from ident.pipeline import load_source
 
     with exit_on_error():
-        mode_list = None if modes is None else parse_points(modes, "--modes", least=1).tolist()
+        mode_list = None if modes is None else parse_points(modes, "modes", least=1).tolist()
         record = resultant_analysis(
             vehicle,
             models,

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ident.cli.options import exit_on_error
+from ident.cli.options import error_text, exit_on_error
 from ident.errors import DataError
 
 
@@ -53,7 +53,7 @@ def campaign(
         for quality in result.quality:
             for warning in filter(None, str(quality["warnings"]).split("; ")):
                 typer.echo(f"  warning: {quality['run']} {quality['channel']}: {warning}", err=True)
-        for run, message in result.failures:
-            typer.echo(f"error: {manifest}, line {run.line} ({run.path}): {message}", err=True)
+        for run, failure in result.failures:
+            typer.echo(f"error: {manifest}, line {run.line} ({run.path}): {error_text(failure)}", err=True)
         if result.failures:
             raise typer.Exit(code=1)

@@ -21,11 +21,27 @@ DataOption = Annotated[
 ModelsOption = Annotated[Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)]
 
 
+#: Library parameter names whose flag is not ``--`` + the name with ``_`` as ``-``.
+FLAGS = {"file_format": "--format"}
+
+
+class _Flags(dict):
+    """The flag of a library parameter name (see :class:`ident.errors.IdentError`)."""
+
+    def get(self, name: str, default: object = None) -> str:  # type: ignore[override]
+        return FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
+def error_text(exc: IdentError) -> str:
+    """The message of a library error, with its parameters spelled as this command's flags."""
+    return exc.text(_Flags())
+
+
 @contextmanager
 def exit_on_error() -> Iterator[None]:
     """Turn an :class:`IdentError` into ``error: <message>`` on stderr and exit code 1."""
     try:
         yield
     except IdentError as exc:
-        typer.echo(f"error: {exc}", err=True)
+        typer.echo(f"error: {error_text(exc)}", err=True)
         raise typer.Exit(code=1) from None

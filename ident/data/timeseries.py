@@ -406,7 +406,7 @@ def read_histories(
         (:func:`join_segments`).
     """
     if file_format not in FORMATS:
-        raise DataError(f"--format must be one of {', '.join(FORMATS)}, got {file_format!r}")
+        raise DataError(f"{{f}} must be one of {', '.join(FORMATS)}, got {file_format!r}", f="file_format")
     columns = list(dict.fromkeys(columns))
     segments: dict[str, list[History]] = {column: [] for column in columns}
     for path in map(Path, paths):

@@ -67,9 +67,9 @@ def parse_delay(text: str) -> str | float:
     try:
         seconds = float(value)
     except ValueError:
-        raise ModelSpecError(f"--delay must be 'auto', 'none' or a number of seconds, got {text!r}") from None
+        raise ModelSpecError(f"{{p}} must be 'auto', 'none' or a number of seconds, got {text!r}", p="delay") from None
     if not math.isfinite(seconds) or not 0 <= seconds <= MAX_DELAY_S:
-        raise ModelSpecError(f"--delay must be a number of seconds from 0 to {MAX_DELAY_S:g}, got {text!r}")
+        raise ModelSpecError(f"{{p}} must be a number of seconds from 0 to {MAX_DELAY_S:g}, got {text!r}", p="delay")
     return seconds
 
 

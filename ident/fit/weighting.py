@@ -94,7 +94,7 @@ def row_weights(
         return 1.0 / np.maximum(sigma, 0.1 * np.median(sigma))
     if scheme == "user":
         if not user:
-            raise ModelSpecError("user weighting needs a weights file (--weights FILE)")
+            raise ModelSpecError("user weighting needs a weights file ({p})", p="weights")
         missing = sorted({float(x) for x in w} - set(user))
         if missing:
             raise ModelSpecError(f"the weights file has no weight for ω = {', '.join(map(str, missing))} rad/s")

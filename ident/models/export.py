@@ -192,7 +192,7 @@ def export_text(
     ``pade_order=None`` takes the least order whose error on ``omega_range`` is ≤ 10⁻³.
     """
     if file_format not in EXPORT_FORMATS:
-        raise ModelSpecError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {file_format!r}")
+        raise ModelSpecError(f"{{f}} must be one of {', '.join(EXPORT_FORMATS)}, got {file_format!r}", f="file_format")
     band = np.geomspace(*omega_range, 200)
     pade_note = ""
     if model.delay_s and pade_order is None:
