@@ -39,8 +39,8 @@ _LAZY = {
     "load_models": "ident.models",
     "save_model": "ident.models",
     "fit_channel": "ident.pipeline",
-    "load_source": "ident.pipeline",
-    "paper_documents": "ident.pipeline",
+    "load_source": "ident.source",
+    "paper_documents": "ident.paper.documents",
 }
 
 __all__ = sorted(

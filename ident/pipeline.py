@@ -1,20 +1,25 @@
-"""From a harmonic data file to model documents: our fits and the paper's reference models."""
+"""The fit orchestration: from a harmonic data source to fitted model documents.
+
+The data source is :mod:`ident.source`, the documents are built by :mod:`ident.documents`,
+and the paper's reference models by :mod:`ident.paper.documents`; their names are imported
+here too, where earlier versions defined them, so ``from ident.pipeline import …`` keeps working.
+"""
 
 from __future__ import annotations
 
-import os
-import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from pathlib import Path, PurePath
 from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from ident._files import sha256_of_file
 from ident._parallel import map_in_processes
-from ident.data.harmonic import complex_response, load_harmonic_csv, phase_unit_warnings, select_channel
+from ident.data.harmonic import complex_response
+from ident.documents import model_document as model_document
+from ident.documents import model_filename as model_filename
+from ident.documents import output_path as output_path
+from ident.documents import source_document
 from ident.errors import ModelSpecError
 from ident.fit.bootstrap import SCHEME, bootstrap
 from ident.fit.group import (
@@ -36,7 +41,6 @@ from ident.fit.selection import RULE, CandidateScore, candidate_structures, cros
 from ident.fit.structure import FREE, NONE, Structure, resolve_structure, table2_preset
 from ident.fit.uncertainty import ResponseBand
 from ident.fit.weighting import Weighting, row_weights
-from ident.metrics import channel_metrics
 from ident.models.document import (
     Bootstrap,
     Candidate,
@@ -49,116 +53,19 @@ from ident.models.document import (
     GroupCandidate,
     GroupMode,
     GroupSelectionBlock,
-    Metrics,
     ModelDocument,
     OrderSelection,
-    PaperReference,
-    ParallelFormBlock,
     Parameter,
-    Provenance,
-    Signal,
 )
-from ident.models.transfer_function import TransferFunction
-from ident.paper.table2 import CITATION, PaperFormula, paper_formulas
-from ident.version import __version__
+from ident.paper.documents import paper_document as paper_document
+from ident.paper.documents import paper_documents as paper_documents
+from ident.paper.documents import paper_model as paper_model
+from ident.source import DataSource
+from ident.source import data_warnings as data_warnings
+from ident.source import load_source as load_source
 
-INPUT_NAME = {"pitch": "theta", "roll": "phi", "yaw": "psi"}
 POLE_MODES = ("shared", "independent")
 STABILITY = "enforced: denominator parametrised as positive quadratic and linear factors"
-
-
-@dataclass(frozen=True)
-class DataSource:
-    """A validated harmonic table and where it came from."""
-
-    path: str
-    sha256: str
-    table: pd.DataFrame
-
-    @property
-    def provenance(self) -> Provenance:
-        return Provenance(data_file=self.path, data_sha256=self.sha256, ident_version=__version__)
-
-    def channels(self) -> list[tuple[str, str]]:
-        """(tank, channel) pairs in file order."""
-        pairs = self.table[["tank", "channel"]].drop_duplicates()
-        return [(str(t), str(c)) for t, c in pairs.itertuples(index=False)]
-
-    def groups(self) -> list[tuple[str, str]]:
-        """(tank, motion) pairs in file order."""
-        pairs = self.table[["tank", "motion"]].drop_duplicates()
-        return [(str(t), str(m)) for t, m in pairs.itertuples(index=False)]
-
-    def rows(self, tank: str, channel: str) -> pd.DataFrame:
-        return select_channel(self.table, tank, channel, self.path)
-
-
-def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSource:
-    """Load and validate a harmonic CSV, remembering its path and SHA-256.
-
-    ``name`` is the path recorded in provenance (default: ``path`` as given).
-    """
-    table = load_harmonic_csv(path)
-    return DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
-
-
-def data_warnings(source: DataSource) -> list[str]:
-    """What looks wrong in the data without being invalid (phases that look like radians)."""
-    return phase_unit_warnings(source.table, source.path)
-
-
-def model_filename(tank: str, channel: str) -> str:
-    """``<tank>_<channel>.json``, with characters unsafe in file names replaced by ``_``."""
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", f"{tank}_{channel}") + ".json"
-
-
-def _signals(rows: pd.DataFrame, channel: str) -> tuple[Signal, Signal]:
-    motion = str(rows["motion"].iloc[0])
-    return Signal(name=INPUT_NAME[motion], unit="rad"), Signal(name=channel, unit=str(rows["output_unit"].iloc[0]))
-
-
-def model_document(
-    model: TransferFunction,
-    rows: pd.DataFrame,
-    tank: str,
-    channel: str,
-    provenance: Provenance,
-    fit: FitInfo | None = None,
-    reference: PaperReference | None = None,
-    cv_rel_err: float | None = None,
-    group: GroupBlock | None = None,
-) -> ModelDocument:
-    """A model document for ``model``, with its metrics on the channel's ``rows``."""
-    input_signal, output_signal = _signals(rows, channel)
-    return ModelDocument(
-        tank=tank,
-        channel=channel,
-        input=input_signal,
-        output=output_signal,
-        num=model.num.tolist(),
-        den=model.den.tolist(),
-        delay_s=model.delay_s,
-        parallel_form=None if model.parallel is None else ParallelFormBlock.of(model.parallel),
-        metrics=Metrics(**channel_metrics(model, rows), cv_rel_err=cv_rel_err),
-        fit=fit,
-        group=group,
-        reference=reference,
-        provenance=provenance,
-    )
-
-
-def _document(
-    model: TransferFunction,
-    source: DataSource,
-    tank: str,
-    channel: str,
-    fit: FitInfo | None = None,
-    reference: PaperReference | None = None,
-    cv_rel_err: float | None = None,
-    group: GroupBlock | None = None,
-) -> ModelDocument:
-    rows = source.rows(tank, channel)
-    return model_document(model, rows, tank, channel, source.provenance, fit, reference, cv_rel_err, group)
 
 
 @dataclass(frozen=True)
@@ -322,7 +229,7 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})
     cv = independent_cv(omega, response, result.structure, settings.options, weights)
-    return _document(result.model, source, tank, channel, fit=info, cv_rel_err=cv)
+    return source_document(result.model, source, tank, channel, fit=info, cv_rel_err=cv)
 
 
 def independent_cv(
@@ -480,7 +387,7 @@ def fit_group_documents(
         )
         info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
         documents.append(
-            _document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
+            source_document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )
     return documents
 
@@ -527,38 +434,3 @@ def fit_all(
     results = map_in_processes(_fit_task, tasks, jobs, on_done)
     by_channel = {(d.tank, d.channel): d for documents in results for d in documents}
     return [by_channel[key] for key in source.channels()]
-
-
-def paper_model(formula: PaperFormula) -> TransferFunction:
-    """A Table 2 model with its signs restored."""
-    num, den = formula.coefficients(formula.restored_signs())
-    return TransferFunction(num, den, formula.delay_s)
-
-
-def paper_document(formula: PaperFormula, source: DataSource) -> ModelDocument:
-    """A Table 2 model as a document, scored on ``source``."""
-    slots = formula.open_sign_slots()
-    signs = ", ".join(
-        f"s^{formula.numerator[i].power}: {'+' if sign > 0 else '−'}"
-        for i, sign in zip(slots, formula.restored_signs(), strict=True)
-    )
-    reference = PaperReference(
-        citation=CITATION,
-        table="Table 2; Table A6" if formula.tank == "lox" else "Table 2; Table A7",
-        extracted_text=formula.text,
-        restored_signs=f"numerator signs restored from the Appendix-B phases ({signs})",
-        printed_R_pct=formula.printed_R_pct,
-        printed_r_sigma_pct=formula.printed_r_sigma_pct,
-    )
-    return _document(paper_model(formula), source, formula.tank, formula.channel, reference=reference)
-
-
-def paper_documents(source: DataSource) -> list[ModelDocument]:
-    """The paper's reference models of the channels that ``source`` has (all 12 for the shipped
-    data), scored on ``source``."""
-    present = set(source.channels())
-    return [paper_document(f, source) for f in paper_formulas() if (f.tank, f.channel) in present]
-
-
-def output_path(out_dir: str | os.PathLike[str], document: ModelDocument) -> Path:
-    return Path(out_dir) / model_filename(document.tank, document.channel)

@@ -284,3 +284,24 @@ def test_bad_downstream_options(args: list[str], fragment: str, tmp_path: Path) 
     result = runner.invoke(app, [*args, *(["--out-dir", str(tmp_path)] if args[0] == "fsc" else [])])
     assert result.exit_code == 1, result.output
     assert fragment in result.stderr and "Traceback" not in result.output
+
+
+def test_resultant_and_model_set_records_follow_their_published_schemas(tmp_path: Path) -> None:
+    from pydantic import ValidationError
+
+    from ident.analysis.records import ModelSet, ResultantRecord, checked
+
+    out = tmp_path / "r.json"
+    assert (
+        runner.invoke(app, ["resultant", "--vehicle", str(VEHICLE), "--modes", "2.55", "--out", str(out)]).exit_code
+        == 0
+    )
+    record = json.loads(out.read_text())
+    assert checked(ResultantRecord, record) == record
+    with pytest.raises(ValidationError):
+        ResultantRecord.model_validate({**record, "colour": "blue"})
+    sample = runner.invoke(app, ["sample", str(ROOT / "fitted_models" / "lox_Msy.json"), "--n", "4"])
+    assert checked(ModelSet, json.loads(sample.stdout)) == json.loads(sample.stdout)
+    for kind, title in (("resultant", "ResultantRecord"), ("model-set", "ModelSet")):
+        schema = json.loads(runner.invoke(app, ["schema", "--kind", kind]).stdout)
+        assert schema["title"] == title and schema["additionalProperties"] is False

@@ -216,7 +216,7 @@ def test_the_damping_sign_agrees_with_the_cfd_means_where_they_are_clear(shipped
     # the positions of the example vehicle are those the Fsz inertia terms imply
     assert [arm["tank"] for arm in record["lever_arms"]] == ["lox", "kerosene"]
     assert all(abs(arm["deviation"]) < 0.01 for arm in record["lever_arms"])
-    assert record["data_band_rad_s"] == (1.05, 3.14)
+    assert record["data_band_rad_s"] == [1.05, 3.14]  # as the JSON file holds it
     for low, high in record["destabilising_bands_extrapolated_rad_s"]:
         assert high <= 1.05 or low >= 3.14
 

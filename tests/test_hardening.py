@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from ident._files import write_text_atomic
-from ident.data import load_harmonic_csv
+from ident.data import complex_response, load_harmonic_csv
 from ident.data.synthetic import simulate_history, write_starccm_csv
 from ident.data.timeseries import History, join_segments, read_history
 from ident.errors import DataError
@@ -235,3 +235,98 @@ def test_the_library_names_its_parameters_and_the_cli_its_flags() -> None:
     result = _ident("fit", "--tank", "lox", "--channel", "Fsz", "--delay", "soon")
     _one_error_line(result)
     assert "error: --delay must be 'auto', 'none' or a number of seconds" in result.stderr
+
+
+# --- plausibility, wording and one computation ----------------------------------------------
+
+
+def test_a_record_sampled_coarser_than_the_period_is_an_error_not_a_singular_matrix() -> None:
+    from ident.data.extraction import extract_harmonic
+
+    t = np.arange(0.0, 200.0, 4.0)  # a period at 2.09 rad/s is 3.0 s
+    with pytest.raises(DataError, match="at least 4 samples per period"):
+        extract_harmonic(t, np.sin(2.09 * t), 2.09)
+
+
+def test_phases_in_radians_are_warned_about(tmp_path: Path) -> None:
+    rows = SHIPPED_DATA.read_text().splitlines()
+    header, lox = rows[0], [r for r in rows[1:] if r.startswith("lox,pitch") and ",Fsx," in r]
+
+    def in_radians(row: str) -> str:
+        cells = row.split(",")
+        cells[6] = f"{np.deg2rad(float(cells[6])):.4f}"
+        return ",".join(cells)
+
+    for name, body, expected in (
+        ("all.csv", [in_radians(r) for r in lox], "are they radians?"),
+        ("one.csv", [in_radians(r) if r.split(",")[2] == "10" else r for r in lox], "radians among degrees?"),
+        ("none.csv", lox, None),
+    ):
+        path = tmp_path / name
+        path.write_text("\n".join([header, *body]) + "\n")
+        result = _ident("fit", "--tank", "lox", "--channel", "Fsx", "--poles", "independent", "--num-order", "2",
+                        "--den-order", "2", "--data", str(path), "--out-dir", str(tmp_path / "m"))  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        assert (expected in result.stderr) if expected else ("radians" not in result.stderr)
+
+
+def test_two_models_of_one_channel_in_a_folder_are_refused_naming_both(tmp_path: Path) -> None:
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(ROOT / "fitted_models", models, ignore=shutil.ignore_patterns("paper"))
+    shutil.copy(models / "lox_Msy.json", models / "lox_Msy (old copy).json")
+    result = _ident("resultant", "--vehicle", "cfd_data/example_vehicle.yaml", "--models", str(models))
+    _one_error_line(result)
+    assert "lox_Msy (old copy).json" in result.stderr and "lox_Msy.json" in result.stderr
+
+
+def test_a_vehicle_that_forgets_a_tank_with_models_is_refused(tmp_path: Path) -> None:
+    text = (ROOT / "cfd_data" / "example_vehicle.yaml").read_text()
+    start = text.index("  kerosene:")
+    vehicle = tmp_path / "v.yaml"
+    vehicle.write_text(text[:start])  # the tanks block ends the file: kerosene and what follows removed
+    result = _ident("resultant", "--vehicle", str(vehicle))
+    _one_error_line(result)
+    assert "no position for tank(s) 'kerosene'" in result.stderr
+
+
+def test_the_motion_column_gives_the_set_amplitude_not_its_round_off(tmp_path: Path) -> None:
+    out = tmp_path / "h.csv"
+    result = _ident("ingest", str(TEST_DATA / "generic.csv"), "--format", "csv", "--column", "Fz", "--tank", "lox",
+                    "--channel", "Fsz", "--omega-rad-s", "2.09", "--motion-column", "theta_deg", "--unit", "N",
+                    "--out", str(out))  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert load_harmonic_csv(out).input_amplitude_deg[0] == 10.0  # the fit of the sine gives 9.99999999…
+
+
+def test_wording_of_gains_and_of_an_axis_without_adverse_damping(tmp_path: Path) -> None:
+    gain = _ident("fit", "--tank", "lox", "--channel", "Msx", "--poles", "independent", "--out-dir", str(tmp_path))
+    assert "R = undefined for a pure gain" in gain.stdout
+    roll = _ident("resultant", "--vehicle", "cfd_data/example_vehicle.yaml", "--axis", "roll")
+    assert roll.returncode == 0 and "none rad/s" not in roll.stdout and "no adverse damping peak" in roll.stdout
+
+
+def test_the_report_and_resultant_find_the_same_destabilising_bands() -> None:
+    from ident.analysis.commands import resultant_analysis, resultant_structure
+    from ident.pipeline import load_source
+    from ident.report.html import render_report
+
+    vehicle = ROOT / "cfd_data" / "example_vehicle.yaml"
+    source = load_source(SHIPPED_DATA, name="cfd_data/appendix_b.csv")
+    record = resultant_analysis(vehicle, ROOT / "fitted_models", "pitch", (0.8, 4.0), None,
+                                resultant_structure(4, 4), source)  # fmt: skip
+    page = render_report(source, ROOT / "fitted_models", vehicle)
+    for low, high in record["destabilising_bands_in_data_rad_s"]:
+        assert f"{low:.3g}" in page and f"{high:.3g}" in page
+
+
+def test_the_uncertainty_flag_does_not_change_the_fit() -> None:
+    from ident.fit import FitOptions, Structure, fit_rational
+    from ident.pipeline import load_source
+
+    rows = load_source(SHIPPED_DATA).rows("lox", "Msy")
+    omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
+    with_band = fit_rational(omega, g, Structure(2, 3, "auto"), FitOptions())
+    without = fit_rational(omega, g, Structure(2, 3, "auto"), FitOptions(uncertainty=False))
+    assert with_band.model == without.model and with_band.band is not None and without.band is None

@@ -11,6 +11,7 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.analysis.fsc import FscFit, fit_fsc
+from ident.analysis.records import ResultantRecord, checked
 from ident.analysis.resultant import (
     CHANNELS,
     Axis,
@@ -205,7 +206,7 @@ def resultant_analysis(
         ssf, table = susceptible_frequency(resultant, modes)
         record["modes"] = table
         record["ssf_rad_s"] = ssf
-    return record
+    return checked(ResultantRecord, record)
 
 
 def _document_from(

@@ -62,35 +62,40 @@ def model_set_document(
     samples: list[ModelSample], base: dict[str, Any], amplitude_3sigma: float, delay_3sigma: float, seed: int
 ) -> dict[str, Any]:
     """The JSON document of a model set, with the sample statistics beside the requested ones."""
+    from ident.analysis.records import ModelSet, checked
+
     deltas = np.array([s.delta for s in samples])
     taus = np.array([s.tau_s for s in samples])
-    return {
-        "schema": SCHEMA,
-        "schema_version": 1,
-        "base_model": base,
-        "method": "Liao et al. 2026, Eqs. 15-16: G~ = (1+Δ)G; e^(-τs) on the sloshing model for τ >= 0, "
-        "on the compensation model for τ < 0",
-        "seed": seed,
-        "n": len(samples),
-        "amplitude_3sigma": amplitude_3sigma,
-        "delay_3sigma_s": delay_3sigma,
-        "statistics": {
-            "delta_mean": float(deltas.mean()),
-            "delta_std": float(deltas.std(ddof=1)) if len(samples) > 1 else 0.0,
-            "tau_mean_s": float(taus.mean()),
-            "tau_std_s": float(taus.std(ddof=1)) if len(samples) > 1 else 0.0,
+    return checked(
+        ModelSet,
+        {
+            "schema": SCHEMA,
+            "schema_version": 1,
+            "base_model": base,
+            "method": "Liao et al. 2026, Eqs. 15-16: G~ = (1+Δ)G; e^(-τs) on the sloshing model for τ >= 0, "
+            "on the compensation model for τ < 0",
+            "seed": seed,
+            "n": len(samples),
+            "amplitude_3sigma": amplitude_3sigma,
+            "delay_3sigma_s": delay_3sigma,
+            "statistics": {
+                "delta_mean": float(deltas.mean()),
+                "delta_std": float(deltas.std(ddof=1)) if len(samples) > 1 else 0.0,
+                "tau_mean_s": float(taus.mean()),
+                "tau_std_s": float(taus.std(ddof=1)) if len(samples) > 1 else 0.0,
+            },
+            "samples": [
+                {
+                    "index": k,
+                    "delta": s.delta,
+                    "tau_s": s.tau_s,
+                    "applies_to": s.applies_to,
+                    "compensation_delay_s": max(-s.tau_s, 0.0),
+                    "num": s.model.num.tolist(),
+                    "den": s.model.den.tolist(),
+                    "delay_s": s.model.delay_s,
+                }
+                for k, s in enumerate(samples)
+            ],
         },
-        "samples": [
-            {
-                "index": k,
-                "delta": s.delta,
-                "tau_s": s.tau_s,
-                "applies_to": s.applies_to,
-                "compensation_delay_s": max(-s.tau_s, 0.0),
-                "num": s.model.num.tolist(),
-                "den": s.model.den.tolist(),
-                "delay_s": s.model.delay_s,
-            }
-            for k, s in enumerate(samples)
-        ],
-    }
+    )

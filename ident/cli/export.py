@@ -43,7 +43,8 @@ def export(
 
 def schema(
     kind: Annotated[
-        str, typer.Option(help="model (a fitted model JSON) or manifest (a row of a campaign manifest).")
+        str,
+        typer.Option(help="model (a model JSON), manifest (a campaign manifest row), resultant or model-set."),
     ] = "model",
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
@@ -57,8 +58,12 @@ def schema(
             from ident.campaign import manifest_schema
 
             published = manifest_schema()
+        elif kind in ("resultant", "model-set"):
+            from ident.analysis.records import record_schema
+
+            published = record_schema(kind)
         else:
-            raise DataError(f"--kind must be model or manifest, got {kind!r}")
+            raise DataError(f"--kind must be model, manifest, resultant or model-set, got {kind!r}")
         _emit(json.dumps(published, indent=2, ensure_ascii=False) + "\n", out)
 
 

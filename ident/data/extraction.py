@@ -118,6 +118,11 @@ def wrap_degrees(degrees: float) -> float:
     return 180.0 if wrapped == -180.0 else wrapped
 
 
+#: Fewer samples per period than this cannot determine a mean, a sine and a cosine in every
+#: period (the fits' normal equations are singular); 20 and more is what the quality check asks.
+MIN_SAMPLES_PER_PERIOD = 4
+
+
 class _WindowFits:
     """Single-harmonic fits over windows between fixed edges, from per-segment weighted sums.
 
@@ -230,6 +235,12 @@ def extract_harmonic(
         raise DataError(
             f"too few periods: {(t[-1] - start) / period:.2f} periods of {period:.4g} s after the transient; "
             "need at least one whole period"
+        )
+    coarsest = float(np.max(np.diff(t))) if t.size > 1 else np.inf
+    if coarsest > period / MIN_SAMPLES_PER_PERIOD:
+        raise DataError(
+            f"the history is sampled every {coarsest:.4g} s at its coarsest, but a period at ω = {omega:g} rad/s "
+            f"is {period:.4g} s: at least {MIN_SAMPLES_PER_PERIOD} samples per period are needed to fit it"
         )
     edges = t[-1] - period * np.arange(available + 1)  # whole periods back from the end; all windows end on them
     fits = _WindowFits(t, v, omega, time_origin, edges)

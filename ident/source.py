@@ -1,0 +1,54 @@
+"""The harmonic data behind a fit: the validated table, its path and its SHA-256."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import PurePath
+
+import pandas as pd
+
+from ident._files import sha256_of_file
+from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_channel
+from ident.models.document import Provenance
+from ident.version import __version__
+
+
+@dataclass(frozen=True)
+class DataSource:
+    """A validated harmonic table and where it came from."""
+
+    path: str
+    sha256: str
+    table: pd.DataFrame
+
+    @property
+    def provenance(self) -> Provenance:
+        return Provenance(data_file=self.path, data_sha256=self.sha256, ident_version=__version__)
+
+    def channels(self) -> list[tuple[str, str]]:
+        """(tank, channel) pairs in file order."""
+        pairs = self.table[["tank", "channel"]].drop_duplicates()
+        return [(str(t), str(c)) for t, c in pairs.itertuples(index=False)]
+
+    def groups(self) -> list[tuple[str, str]]:
+        """(tank, motion) pairs in file order."""
+        pairs = self.table[["tank", "motion"]].drop_duplicates()
+        return [(str(t), str(m)) for t, m in pairs.itertuples(index=False)]
+
+    def rows(self, tank: str, channel: str) -> pd.DataFrame:
+        return select_channel(self.table, tank, channel, self.path)
+
+
+def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSource:
+    """Load and validate a harmonic CSV, remembering its path and SHA-256.
+
+    ``name`` is the path recorded in provenance (default: ``path`` as given).
+    """
+    table = load_harmonic_csv(path)
+    return DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
+
+
+def data_warnings(source: DataSource) -> list[str]:
+    """What looks wrong in the data without being invalid (phases that look like radians)."""
+    return phase_unit_warnings(source.table, source.path)
