@@ -222,17 +222,17 @@ def test_resultant_and_fsc_commands(tmp_path: Path) -> None:
     assert fsc.exit_code == 0, fsc.output
     document = load_model(tmp_path / "fsc" / "lox_Msy.json")
     assert document.fit.method == "fsc" and document.fit.num_order <= 2 and document.fit.den_order <= 2
-    assert document.fit.settings["in_band_rel_err"] < 0.05
-    assert document.fit.settings["out_of_band_max_rel_dev"] is not None
+    assert document.fit.settings.in_band_rel_err < 0.05
+    assert document.fit.settings.out_of_band_max_rel_dev is not None
     # 3 points and 3 or more parameters: the in-band error checks little, so it is scored where it did not fit
-    assert document.fit.settings["interpolates"] and "checks little" in fsc.stdout
-    assert document.fit.settings["unseen_rel_err"] > 10 * document.fit.settings["in_band_rel_err"]
+    assert document.fit.settings.interpolates and "checks little" in fsc.stdout
+    assert document.fit.settings.unseen_rel_err > 10 * document.fit.settings.in_band_rel_err
     ms = runner.invoke(app, ["fsc", "--resultant", "pitch", "--vehicle", str(VEHICLE), "--band", "1.5:3.2",
                              "--out-dir", str(tmp_path / "fsc")])  # fmt: skip
     assert ms.exit_code == 0, ms.output
     resultant_fsc = load_model(tmp_path / "fsc" / "vehicle_G_Ms.json")
     assert resultant_fsc.transfer_function.is_stable()
-    assert 0 < resultant_fsc.fit.settings["unseen_rel_err"] < 1  # against the CFD means' resultant
+    assert 0 < resultant_fsc.fit.settings.unseen_rel_err < 1  # against the CFD means' resultant
 
 
 @pytest.mark.parametrize(

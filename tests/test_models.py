@@ -186,3 +186,14 @@ def test_every_shipped_model_goes_to_scipy_and_control_with_its_delay(name: str)
         assert bound <= 1e-3
     for approximated in (via_scipy, via_control):
         assert np.max(np.abs(approximated - exact) / np.abs(exact)) <= bound * (1 + 1e-6)
+
+
+def test_fit_settings_are_typed_by_the_kind_of_fit() -> None:
+    from ident.models.document import SharedSettings
+
+    shared = load_model(ROOT / "fitted_models" / "lox_Msy.json")
+    assert isinstance(shared.fit.settings, SharedSettings) and shared.fit.settings.poles == "shared"
+    raw = json.loads((ROOT / "fitted_models" / "lox_Msy.json").read_text())
+    raw["fit"]["settings"]["colour"] = "blue"  # fits none of the three kinds
+    with pytest.raises(SchemaError, match=r"fit\.settings"):
+        parse_model(raw, "m.json")

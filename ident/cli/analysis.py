@@ -122,6 +122,7 @@ def fsc(
     """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
     from ident.analysis.commands import fsc_channel, fsc_resultant
     from ident.analysis.fsc import parse_band, parse_points
+    from ident.models.document import FscSettings
     from ident.pipeline import load_source, output_path
 
     with exit_on_error():
@@ -146,15 +147,16 @@ def fsc(
             if tank is None or channel is None:
                 raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")
             document = fsc_channel(load_source(data), tank, channel, models, chosen, span, max_order, not no_delay)
-        settings = document.fit.settings if document.fit else {}
+        settings = document.fit.settings  # type: ignore[union-attr]
+        assert isinstance(settings, FscSettings)
         typer.echo(summary(document))
-        departure = settings.get("out_of_band_max_rel_dev")
+        departure = settings.out_of_band_max_rel_dev
         outside = "n/a" if departure is None else f"{departure:.3f}"
-        points_text = ", ".join(f"{w:.4g}" for w in settings.get("points_rad_s", []))
-        in_band = f"in-band rel. error {settings.get('in_band_rel_err'):.4f}"
-        if settings.get("interpolates"):
+        points_text = ", ".join(f"{w:.4g}" for w in settings.points_rad_s)
+        in_band = f"in-band rel. error {settings.in_band_rel_err:.4f}"
+        if settings.interpolates:
             in_band += " (as many parameters as points or more: it nearly interpolates them, so this checks little)"
-        unseen = settings.get("unseen_rel_err")
+        unseen = settings.unseen_rel_err
         unseen_text = "" if unseen is None else f"; rel. error at the data frequencies it did not see {unseen:.4f}"
         typer.echo(
             f"  FSC: fitted to {points_text} rad/s; {in_band}{unseen_text}; "

@@ -158,6 +158,58 @@ class Bootstrap(_Strict):
     percentile_97_5: dict[str, float]
 
 
+class IndependentSettings(_Strict):
+    """How an independent fit ran: the structure's origin and every :class:`ident.fit.FitOptions` field."""
+
+    preset: Literal["table2", "user"]
+    delay: str | float = Field(description="auto (searched), none, or the fixed delay in s")
+    stability: str
+    method: str
+    refine: bool
+    allow_unstable: bool
+    random_starts: int
+    local_searches: int
+    seed: int
+    max_delay_s: float | None
+    uncertainty: bool
+    polish: bool = True  # files written before these options existed were polished, and searched to the end
+    stop_stalled: bool = False
+    starts: int = Field(ge=0, description="starting points scored")
+
+
+class SharedSettings(_Strict):
+    """How a shared-mode group fit ran (:mod:`ident.fit.group`)."""
+
+    poles: Literal["shared"]
+    stages: str
+    stability: str
+    credible_poles: str
+    max_delay_s: float
+    starts: int = Field(ge=0)
+
+
+class FscCandidate(_Strict):
+    num_order: int
+    den_order: int
+    delay: str | float
+    rel_err: float
+
+
+class FscSettings(_Strict):
+    """How an FSC model was fitted, and how it scores where it was not fitted."""
+
+    vehicle: str | None = None
+    models_dir: str | None = None
+    assumptions: str | None = None
+    reference_model: str | None = None
+    points_rad_s: list[float]
+    in_band_rel_err: float
+    interpolates: bool = Field(description="as many parameters as points or more: the in-band error checks little")
+    unseen_rel_err: float | None
+    out_of_band_max_rel_dev: float | None
+    candidates: list[FscCandidate]
+
+
 class FitInfo(_Strict):
     """How a fitted model was obtained."""
 
@@ -169,7 +221,9 @@ class FitInfo(_Strict):
     weighting: str
     num_order: int = Field(ge=0)
     den_order: int = Field(ge=0)
-    settings: dict[str, Any]
+    settings: SharedSettings | IndependentSettings | FscSettings = Field(
+        description="the settings of the kind of fit that ``method`` names"
+    )
     success: bool
     nfev: int = Field(ge=0)
     message: str = ""

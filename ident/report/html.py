@@ -269,8 +269,8 @@ def render_report(
     channels = [
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
     ]
-    settings = sorted({(c["ours"].fit.method, c["ours"].fit.weighting, str(c["ours"].fit.settings.get("preset")))
-                       for c in channels if c["ours"].fit})  # fmt: skip
+    fits = [c["ours"].fit for c in channels if c["ours"].fit]
+    settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
     vehicle_section = None
     if vehicle is not None:
         label = vehicle_label or Path(vehicle).as_posix()
