@@ -73,6 +73,9 @@ def _csv_cases(rng: random.Random) -> list[Case]:
         "unknown motion": _csv([_set_field(r, "motion", "heave") for r in GOOD_ROWS]),
         "all-zero channel": _csv([_set_field(r, "output_amplitude", "0") for r in GOOD_ROWS]),
         "unit kN": _csv([_set_field(r, "output_unit", "kN") for r in GOOD_ROWS]),
+        "amplitude 1e308": _csv([_set_field(r, "output_amplitude", "1e308") for r in GOOD_ROWS]),
+        "amplitude 1e-300": _csv([_set_field(r, "output_amplitude", "2.3e-300") for r in GOOD_ROWS]),
+        "semicolons": _csv([r.replace(",", ";") for r in GOOD_ROWS], CSV_HEADER.replace(",", ";")),
     }
     for column in COLUMNS:
         index = COLUMNS.index(column)
@@ -360,7 +363,7 @@ ROWS = st.fixed_dictionaries(
         "input_amplitude_deg": st.floats(0.01, 90),
         "omega_rad_s": st.floats(1e-3, 1e3),
         "channel": NAMES,
-        "output_amplitude": st.floats(0, 1e9),
+        "output_amplitude": st.just(0.0) | st.floats(1e-100, 1e9),
         "output_phase_deg": st.floats(-360, 360),
         "output_unit": st.sampled_from(["N", "N*m"]),
         "source_table": NAMES,
@@ -423,3 +426,23 @@ def test_a_model_file_cut_anywhere_is_a_schema_error(cut: int, tmp_path: Path) -
     path.write_text(json.dumps(GOOD_MODEL)[:cut])
     with pytest.raises(SchemaError, match=r"m\.json"):
         load_model(path)
+
+
+def test_a_bug_is_one_error_line_too_and_its_traceback_is_there_on_request(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import ident.comparison
+
+    def broken(*_args: object, **_kwargs: object) -> None:
+        raise ZeroDivisionError("a bug\nover two lines")
+
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(ident.comparison, "table2_comparison", broken)
+    code, stderr = _invoke(["table"], capsys)
+    assert code == 70 and stderr.splitlines() == [
+        "error: internal error (ZeroDivisionError: a bug over two lines); rerun with IDENT_DEBUG=1 for the "
+        "traceback and please report it"
+    ]
+    monkeypatch.setenv("IDENT_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        _invoke(["table"], capsys)

@@ -24,6 +24,8 @@ from ident.errors import ModelSpecError
 from ident.models.transfer_function import TransferFunction
 
 SCHEMA = "ident.model_set"
+#: Far more than a Monte Carlo margin study needs, and a set that still fits in a JSON file.
+MAX_SAMPLES = 100_000
 
 
 @dataclass(frozen=True)
@@ -43,8 +45,8 @@ def sample_models(
     model: TransferFunction, n: int, amplitude_3sigma: float, delay_3sigma: float, seed: int
 ) -> list[ModelSample]:
     """``n`` perturbed models per Eqs. 15–16, reproducible with ``seed``."""
-    if n < 1:
-        raise ModelSpecError(f"{{n}} must be at least 1, got {n}", n="n")
+    if not 1 <= n <= MAX_SAMPLES:
+        raise ModelSpecError(f"{{n}} must be from 1 to {MAX_SAMPLES}, got {n}", n="n")
     if not (amplitude_3sigma >= 0 and delay_3sigma >= 0 and np.isfinite(amplitude_3sigma + delay_3sigma)):
         raise ModelSpecError("the 3σ values must be finite and >= 0")
     rng = np.random.default_rng(seed)

@@ -49,11 +49,15 @@ def campaign(
         typer.echo(
             f"{result.computed} run(s) extracted, {result.kept} kept (files unchanged), {len(result.failures)} failed"
         )
-        typer.echo(f"wrote {result.written}" if result.written else f"{out} unchanged")
+        if result.written:
+            typer.echo(f"wrote {result.written}")
+        else:
+            typer.echo(f"{out} unchanged" if out.exists() else f"{out} not written: no rows")
         for quality in result.quality:
             for warning in filter(None, str(quality["warnings"]).split("; ")):
                 typer.echo(f"  warning: {quality['run']} {quality['channel']}: {warning}", err=True)
         for run, failure in result.failures:
-            typer.echo(f"error: {manifest}, line {run.line} ({run.path}): {error_text(failure)}", err=True)
+            where = DataError(f"{manifest}, line {run.line} ({run.path}): ")
+            typer.echo(f"error: {error_text(where)}{error_text(failure)}", err=True)
         if result.failures:
             raise typer.Exit(code=1)

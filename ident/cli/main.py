@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Annotated
@@ -97,4 +98,11 @@ def run() -> None:
     except typer.Abort:
         print("error: aborted", file=sys.stderr)
         sys.exit(1)
+    except Exception as exc:  # a bug, not bad input: still one line, and the traceback on request
+        if os.environ.get("IDENT_DEBUG"):
+            raise
+        message = " ".join(str(exc).split())[:300]
+        print(f"error: internal error ({type(exc).__name__}: {message}); rerun with IDENT_DEBUG=1 for the "
+              "traceback and please report it", file=sys.stderr)  # fmt: skip
+        sys.exit(70)  # EX_SOFTWARE
     sys.exit(code if isinstance(code, int) else 0)

@@ -33,8 +33,9 @@ class _Flags(dict):
 
 
 def error_text(exc: IdentError) -> str:
-    """The message of a library error, with its parameters spelled as this command's flags."""
-    return exc.text(_Flags())
+    """The message of a library error, with its parameters spelled as this command's flags, on one
+    line: a line break in a name the message quotes (a file, a tank) is shown as ``\\n``."""
+    return exc.text(_Flags()).replace("\r", "\\r").replace("\n", "\\n")
 
 
 @contextmanager

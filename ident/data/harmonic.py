@@ -29,7 +29,7 @@ from pydantic import ValidationError
 
 from ident._files import load_csv
 from ident._validation import first_error
-from ident.data.schema import COLUMNS, HarmonicRow
+from ident.data.schema import AMPLITUDE_RANGE, COLUMNS, HarmonicRow
 from ident.errors import DataError
 
 KEY = ("tank", "channel", "input_amplitude_deg", "omega_rad_s")
@@ -80,6 +80,8 @@ def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]
                                    "output_amplitude": (0.0, np.inf, False),
                                    "output_phase_deg": (-360.0, 360.0, False)}[field]  # fmt: skip
             inside = (values > low if open_low else values >= low) & (values <= high) & np.isfinite(values)
+            if field == "output_amplitude":
+                inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
             plain = column.str.match(_PLAIN_NUMBER).to_numpy(bool)
             suspect |= ~(inside & plain)
             typed[field] = values

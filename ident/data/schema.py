@@ -28,6 +28,10 @@ COLUMNS: tuple[str, ...] = (
     "source_table",
 )
 
+#: Output amplitudes beyond these overflow or underflow the fits' sums of squares; no load in N
+#: or N·m comes near them, so such a value is a unit or export error.
+AMPLITUDE_RANGE = (1e-100, 1e100)
+
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
 
 
@@ -51,4 +55,11 @@ class HarmonicRow(BaseModel):
     def _finite(cls, value: float) -> float:
         if not math.isfinite(value):
             raise ValueError("must be a finite number")
+        return value
+
+    @field_validator("output_amplitude")
+    @classmethod
+    def _representable(cls, value: float) -> float:
+        if value != 0 and not AMPLITUDE_RANGE[0] <= value <= AMPLITUDE_RANGE[1]:
+            raise ValueError(f"must be 0 or within {AMPLITUDE_RANGE[0]:g}…{AMPLITUDE_RANGE[1]:g}: a unit error?")
         return value

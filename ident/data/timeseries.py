@@ -114,7 +114,7 @@ def _numeric(frame: pd.DataFrame, column: str, source: str) -> NDArray:
     bad = np.flatnonzero(values.isna().to_numpy())
     if bad.size:
         raise DataError(
-            f"{source}, line {bad[0] + 2}, column {column!r}: {frame[column].iloc[bad[0]]!r} is not a number"
+            f"{source}, line {bad[0] + 2}, column {column!r}: {str(frame[column].iloc[bad[0]])!r} is not a number"
         )
     return values.to_numpy(float)
 
