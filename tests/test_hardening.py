@@ -330,3 +330,13 @@ def test_the_uncertainty_flag_does_not_change_the_fit() -> None:
     with_band = fit_rational(omega, g, Structure(2, 3, "auto"), FitOptions())
     without = fit_rational(omega, g, Structure(2, 3, "auto"), FitOptions(uncertainty=False))
     assert with_band.model == without.model and with_band.band is not None and without.band is None
+
+
+@pytest.mark.parametrize(("stated", "factor"), [("N-m", 1.0), ("N.m", 1.0), ("N·m", 1.0), ("kN.m", 1e3), ("kN-m", 1e3)])
+def test_the_ways_of_writing_newton_metres_are_read_and_converted(tmp_path: Path, stated: str, factor: float) -> None:
+    t = np.linspace(0.0, 10.0, 101)
+    path = tmp_path / "m.csv"
+    write_starccm_csv(str(path), t, {f"My Monitor: Moment ({stated})": np.sin(t)})
+    history = read_history([path], "starccm", "My Monitor")
+    assert history.unit == "N*m"
+    np.testing.assert_allclose(history.value, factor * np.sin(t), rtol=1e-8)

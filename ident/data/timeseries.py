@@ -151,7 +151,12 @@ _UNITS = {
 def _stated_unit(header: str) -> str | None:
     """The unit in a STAR-CCM+ header's trailing parentheses, spelled as ident spells it."""
     found = re.search(r"\(([^()]*)\)\s*$", header)
-    return found.group(1).replace("-", "*").replace(" ", "").replace("·", "*") if found else None
+    if not found:
+        return None
+    unit = found.group(1).replace(" ", "")
+    for separator in "-.·":  # N-m, N.m, N·m all mean N*m
+        unit = unit.replace(separator, "*")
+    return unit
 
 
 def _in_si(history: History, unit: str | None) -> History:

@@ -90,7 +90,7 @@ CONVERGED_TOLERANCE = 1e-12
 #: A stall-stopped search (``FitOptions.stop_stalled``) runs in rounds of this many × (p + 1)
 #: evaluations, and stops when a round improves the cost by less than this relative amount.
 STALL_ROUND = 10
-STALL_IMPROVEMENT = 1e-6
+STALL_IMPROVEMENT = 1e-4
 #: Least damping ratio of a start's poles: a start on the imaginary axis makes the fit singular.
 START_MIN_DAMPING = 1e-3
 
