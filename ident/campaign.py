@@ -179,7 +179,8 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Run]:
         columns = {channel: values[channel] for channel in channels if values[channel]}
         if not columns:
             raise DataError(f"{path}, line {line}: no channel column names a source column")
-        run_path = Path(row.run) if Path(row.run).is_absolute() else path.parent / row.run
+        # absolute: a Dask worker runs in another folder, and the paths must resolve where it is
+        run_path = Path(row.run) if Path(row.run).is_absolute() else (path.parent / row.run).absolute()
         run = Run(
             line, run_path, row.format, row.tank, row.motion, row.amplitude_deg, row.omega_rad_s, columns,
             {channel: _unit_for(channel, column, row) for channel, column in columns.items()},
