@@ -340,3 +340,15 @@ def test_the_ways_of_writing_newton_metres_are_read_and_converted(tmp_path: Path
     history = read_history([path], "starccm", "My Monitor")
     assert history.unit == "N*m"
     np.testing.assert_allclose(history.value, factor * np.sin(t), rtol=1e-8)
+
+
+def test_resultant_refuses_to_check_models_against_data_they_were_not_fitted_on(tmp_path: Path) -> None:
+    other = tmp_path / "other.csv"
+    text = SHIPPED_DATA.read_text()
+    assert "lox,pitch,5,1.05,Fsx,230," in text
+    other.write_text(text.replace("lox,pitch,5,1.05,Fsx,230,", "lox,pitch,5,1.05,Fsx,231,", 1))
+    result = _ident("resultant", "--vehicle", "cfd_data/example_vehicle.yaml", "--data", str(other))
+    _one_error_line(result)
+    assert (
+        "was fitted on cfd_data/appendix_b.csv" in result.stderr and "--data the file it was fitted on" in result.stderr
+    )

@@ -97,7 +97,22 @@ def data_checks(
 ) -> dict[str, Any]:
     """What the CFD data themselves say, beside the models: the data band of the contributing
     channels, the damping from the per-frequency means with the same geometry, and the lever arms
-    implied by Fsz (pitch), each with its warnings."""
+    implied by Fsz (pitch), each with its warnings.
+
+    Raises
+    ------
+    DataError
+        when a contributing model was fitted to other data than ``source``: its checks would
+        compare it with runs it never saw.
+    """
+    for (tank, channel), document in models.items():
+        if tank in vehicle.tanks and channel in CHANNELS[axis] and document.provenance.data_sha256 != source.sha256:
+            raise DataError(
+                f"the model of {tank}/{channel} was fitted on {document.provenance.data_file} (sha256 "
+                f"{document.provenance.data_sha256[:12]}…), not on {source.path} ({source.sha256[:12]}…): give "
+                "{d} the file it was fitted on",
+                d="data",
+            )
     measured = means_by_channel(vehicle, source, axis)
     lows = [min(m.values) for m in measured.values()]
     highs = [max(m.values) for m in measured.values()]
