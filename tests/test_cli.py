@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,9 @@ def test_fit_one_channel_writes_json_and_prints_the_model(tmp_path: Path) -> Non
     assert f"G(s) = {c2:.4g} s^2" in result.stdout and f"{abs(c0):.4g}" in result.stdout
     assert c2 == pytest.approx(1183, rel=0.01)  # the paper's 1183 s² − 722.3
     assert "poles: none" in result.stdout
-    assert "R = 94.1 %" in result.stdout and "r̄σ = 0.90 %" in result.stdout
+    # against the paper's printed R 94.1 % and r̄σ 0.89 % (Table A6), to the tolerances test_metrics states
+    printed = re.search(r"R = ([0-9.]+) %\s+r̄σ = ([0-9.]+) %", result.stdout)
+    assert printed and abs(float(printed[1]) - 94.1) <= 1.5 and abs(float(printed[2]) - 0.89) <= 0.05
     written = json.loads((tmp_path / "lox_Fsz.json").read_text())
     assert written["fit"]["num_order"] == 2 and written["den"] == [1.0]
     assert [p.name for p in tmp_path.iterdir()] == ["lox_Fsz.json"]
