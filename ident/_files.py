@@ -177,10 +177,15 @@ def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
 def sha256_of_file(path: str | os.PathLike[str]) -> str:
     """Hex SHA-256 of a file's bytes."""
     digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 16), b""):
-            digest.update(block)
+    update_digest(digest, path)
     return digest.hexdigest()
+
+
+def update_digest(digest: hashlib._Hash, path: str | os.PathLike[str]) -> None:
+    """Feed a file's bytes into ``digest`` in blocks: a history can be larger than the memory to spare."""
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
 
 
 @contextmanager

@@ -27,8 +27,9 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ident._files import locked, write_text_atomic
+from ident._files import locked, read_text, write_text_atomic
 from ident._parallel import map_in_processes
+from ident._validation import first_error
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
 from ident.data.schema import COLUMNS
 from ident.errors import DataError, IdentError
@@ -135,9 +136,8 @@ def _validated_row(values: dict[str, str], channels: list[str], where: str) -> M
     try:
         return ManifestRow.model_validate({**fields, **numbers})
     except ValidationError as exc:
-        error = exc.errors()[0]
-        name = ".".join(map(str, error["loc"]))
-        raise DataError(f"{where}, field {name!r}: {error['msg']} (got {values.get(name, '')!r})") from None
+        name, message = first_error(exc, "(row)")
+        raise DataError(f"{where}, field {name!r}: {message} (got {values.get(name, '')!r})") from None
 
 
 def read_manifest(path: str | os.PathLike[str]) -> list[Run]:
@@ -150,15 +150,7 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Run]:
         a run without channels, or two runs that give the same row.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    reader = csv.reader(io.StringIO(text))
+    reader = csv.reader(io.StringIO(read_text(path)))
     header = [name.strip() for name in next(reader, [])]
     missing = [name for name in RUN_COLUMNS if name not in header]
     if missing:
@@ -199,21 +191,24 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Run]:
     return runs
 
 
-def run_label(run: Run) -> str:
-    """The ``source_table`` label of a run's files (names and content hash), computed where they are."""
+def run_label(run: Run) -> str | None:
+    """The ``source_table`` label of a run's files (names and content hash), computed where they
+    are; None where they cannot be read (the extraction then says why)."""
     try:
         return source_label([run.path])
-    except OSError as exc:
-        return f"unreadable: {exc.strerror or exc}"
+    except OSError:
+        return None
 
 
-def extract_run(run: Run) -> RunResult:
-    """Every channel of one run, its files read once. A failure is returned, not raised."""
+def extract_run(task: tuple[Run, str | None]) -> RunResult:
+    """Every channel of one run, its files read once; ``task`` is the run and its label if known.
+    A failure is returned, not raised."""
+    run, label = task
     motion = Motion(run.omega_rad_s, run.amplitude_deg, time_origin_s=run.time_origin_s)
     try:
         extracted = harmonic_rows(
             [run.path], run.file_format, run.columns, run.tank, run.motion, motion, run.units,
-            transient_s=run.transient_s,
+            transient_s=run.transient_s, source_table=label,
         )  # fmt: skip
     except IdentError as exc:
         return RunResult(run, error=str(exc))
@@ -312,10 +307,10 @@ def run_campaign(
     with locked(out):
         existing = {_key(row): row for row in _existing(out)}
         if replace:
-            fresh = runs
-        else:
-            labels = execute(run_label, runs, lambda: None)
-            fresh = [run for run, label in zip(runs, labels, strict=True) if not _unchanged(run, label, existing)]
+            fresh: list[tuple[Run, str | None]] = [(run, None) for run in runs]
+        else:  # each run's files are hashed once: here, and the label goes with the run to its extraction
+            labelled = zip(runs, execute(run_label, runs, lambda: None), strict=True)
+            fresh = [(run, label) for run, label in labelled if not _unchanged(run, label, existing)]
         if on_start:
             on_start(len(fresh))
         results = execute(extract_run, fresh, on_done or (lambda: None))
@@ -337,7 +332,7 @@ def run_campaign(
     return CampaignResult(computed, len(runs) - len(fresh), failures, quality, written)
 
 
-def _unchanged(run: Run, label: str, existing: dict[tuple[str, str, float, float], dict[str, object]]) -> bool:
+def _unchanged(run: Run, label: str | None, existing: dict[tuple[str, str, float, float], dict[str, object]]) -> bool:
     """Whether every row of ``run`` is in the output already, from files that hash as they do now."""
     return all(key in existing and existing[key]["source_table"] == label for key in run.keys())
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ident._files import locked, write_text_atomic
+from ident._files import locked, update_digest, write_text_atomic
 from ident.data.extraction import HarmonicEstimate, Thresholds, extract_harmonic, wrap_degrees
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
 from ident.data.schema import COLUMNS
@@ -48,9 +48,7 @@ def source_label(paths: list[Path]) -> str:
     digest = hashlib.sha256()
     for path in paths:
         for item in [path] if path.is_file() else sorted(path.rglob("*.dat")):
-            with open(item, "rb") as handle:  # in blocks: a history can be larger than the memory to spare
-                for block in iter(lambda: handle.read(1 << 20), b""):
-                    digest.update(block)
+            update_digest(digest, item)
     return "+".join(p.name for p in paths) + "@" + digest.hexdigest()[:12]
 
 
@@ -108,6 +106,7 @@ def harmonic_rows(
     transient_s: float | None = None,
     harmonics: int = 1,
     thresholds: Thresholds | None = None,
+    source_table: str | None = None,
 ) -> list[Extracted]:
     """The harmonic rows of one run, one per channel, with each file read once.
 
@@ -118,14 +117,20 @@ def harmonic_rows(
     units
         ``{channel: unit}`` used where the file states no unit (OpenFOAM); a stated unit that
         differs is an error.
+    source_table
+        The files' :func:`source_label`, when the caller has it already (a campaign hashes
+        every run first to find the unchanged ones); else it is computed here.
     """
     files = [Path(p) for p in paths]
     units = units or {}
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        label = pool.submit(source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
-        wanted = [*columns.values(), *([motion.column] if motion.column else [])]
+    wanted = [*columns.values(), *([motion.column] if motion.column else [])]
+    if source_table is not None:
         histories = read_histories(list(files), file_format, wanted, time_column)
-        source_table = label.result()
+    else:
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            label = pool.submit(source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
+            histories = read_histories(list(files), file_format, wanted, time_column)
+            source_table = label.result()
     extracted = []
     for channel, column in columns.items():
         history = histories[column]
