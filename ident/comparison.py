@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ident._cache import cached_text
+from ident._parallel import available_cores, map_in_processes
 from ident.errors import DataError
 from ident.fit.structure import table2_preset
-from ident.models.document import ModelDocument, load_models
+from ident.models.document import ModelDocument, model_files, parse_model
 from ident.models.transfer_function import format_transfer_function
 from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename, paper_documents
 
@@ -19,12 +23,45 @@ def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, sou
 
 
 def fitted_models(
-    models_dir: str | os.PathLike[str], source: DataSource, keys: list[tuple[str, str]] | None = None
+    models_dir: str | os.PathLike[str],
+    source: DataSource,
+    keys: list[tuple[str, str]] | None = None,
+    exhaustive: bool = False,
 ) -> dict[tuple[str, str], ModelDocument]:
     """Our fitted models of ``keys`` (default: every channel of ``source``), the folder read once,
-    each checked to come from the same data as ``source``."""
-    models = load_models(models_dir)
+    each checked to come from the same data as ``source``. With ``exhaustive``, a model in the
+    folder of a channel that ``source`` does not have is an error too (the report shows them all)."""
+    files = model_files(models_dir)
+    if exhaustive:
+        channels = set(source.channels())
+        for (tank, channel), (path, _) in files.items():
+            if (tank, channel) not in channels:
+                raise DataError(f"{path}: model of {tank}/{channel} has no matching data in {source.path}")
+    models = {key: document for key, (_, document) in files.items()}
     return {key: _checked(models.get(key), models_dir, *key, source) for key in keys or source.channels()}
+
+
+def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
+    """The independent fit of one channel at the paper's structure (``--poles independent``),
+    cached by data and code (:mod:`ident._cache`); a task for a worker process."""
+    source, tank, channel = task
+    settings = FitSettings(poles="independent")
+    text = cached_text(
+        "independent-fit",
+        [source.path, source.sha256, tank, channel, repr(settings)],
+        lambda: fit_channel(source, tank, channel, settings).dumps(),
+    )
+    return parse_model(json.loads(text), f"cached fit of {tank}/{channel}")
+
+
+def independent_fits(
+    source: DataSource, on_done: Callable[[], None] | None = None
+) -> dict[tuple[str, str], ModelDocument]:
+    """:func:`independent_fit` of every channel of ``source`` that Table 2 has a structure for,
+    on all cores; ``ident table`` and the report compare with these."""
+    keys = [key for key in source.channels() if key in table2_preset()]
+    fits = map_in_processes(independent_fit, [(source, *key) for key in keys], available_cores(), on_done)
+    return dict(zip(keys, fits, strict=True))
 
 
 def _checked(
@@ -69,12 +106,11 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
     shipped = fitted_models(models_dir, source)
-    settings = FitSettings(poles="independent")
-    preset = table2_preset()
+    alone = independent_fits(source)
     records = []
     for tank, channel in source.channels():
         paper = papers.get((tank, channel))
-        ours = fit_channel(source, tank, channel, settings) if (tank, channel) in preset else None
+        ours = alone.get((tank, channel))
         kept = shipped[tank, channel]
         records.append(
             {

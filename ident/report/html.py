@@ -22,12 +22,10 @@ from ident.analysis.resultant import (
     local_maxima,
     resultant_response,
 )
-from ident.comparison import fitted_models
-from ident.errors import DataError
-from ident.fit.structure import table2_preset
-from ident.models.document import ModelDocument, model_files, parse_model
+from ident.comparison import fitted_models, independent_fits
+from ident.models.document import ModelDocument
 from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
-from ident.pipeline import DataSource, FitSettings, fit_channel, load_source, paper_documents
+from ident.pipeline import DataSource, load_source, paper_documents
 from ident.report.plots import bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
 
@@ -98,14 +96,6 @@ def _delay(document: ModelDocument) -> str | None:
     return f"{number_html(document.delay_s)}{spread} s (searched {number_html(low)}–{number_html(high, 3)} s)"
 
 
-def _check_models(models_dir: Path, source: DataSource) -> None:
-    """Every model JSON in the folder must belong to a channel of the data."""
-    channels = set(source.channels())
-    for (tank, channel), (path, _) in model_files(models_dir).items():
-        if (tank, channel) not in channels:
-            raise DataError(f"{path}: model of {tank}/{channel} has no matching data in {source.path}")
-
-
 def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str, str]:
     """The Bode and Nyquist SVGs of one channel (a task for a worker process)."""
     rows, ours, paper = task
@@ -115,18 +105,6 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
         cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper), f"{key}-bode")),
         cached_text("nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper), f"{key}-nyquist")),
     )
-
-
-def _fit_alone(task: tuple[DataSource, str, str]) -> ModelDocument:
-    """The independent fit of one channel (the paper's structure), cached by data and code."""
-    source, tank, channel = task
-    settings = FitSettings(poles="independent")
-    text = cached_text(
-        "independent-fit",
-        [source.path, source.sha256, tank, channel, repr(settings)],
-        lambda: fit_channel(source, tank, channel, settings).dumps(),
-    )
-    return parse_model(json.loads(text), f"cached fit of {tank}/{channel}")
 
 
 def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[str, str]) -> dict[str, Any]:
@@ -255,12 +233,8 @@ def render_report(
     With a ``vehicle`` file it adds the resultant moment about the CG, the damping curve with
     its destabilising band shaded, and an FSC model of G_Ms.
     """
-    models_dir = Path(models_dir)
-    if not models_dir.is_dir():
-        raise DataError(f"{models_dir}: no such folder of models")
-    _check_models(models_dir, source)
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
-    fitted = fitted_models(models_dir, source)
+    fitted = fitted_models(models_dir, source, exhaustive=True)
     # the figures and the independent fits are independent of each other: they run on all cores,
     # and each is deterministic, so the page does not depend on how many there are
     cores = available_cores()
@@ -282,10 +256,7 @@ def render_report(
         vehicle_section = json.loads(text)
     groups = []
     if any(d.group is not None for d in fitted.values()):
-        # the independent fits to compare with: the paper's structures, where the preset has one
-        keys = [key for key in source.channels() if key in table2_preset()]
-        alone = dict(zip(keys, map_in_processes(_fit_alone, [(source, *k) for k in keys], cores, on_done), strict=True))
-        groups = _groups(fitted, alone)
+        groups = _groups(fitted, independent_fits(source, on_done))  # the paper's structures, where it has one
     return (
         _environment()
         .get_template("report.html.j2")
