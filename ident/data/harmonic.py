@@ -20,7 +20,7 @@ shrinks it by the phase scatter; it is kept for r̄σ-style magnitude statistics
 from __future__ import annotations
 
 import os
-from typing import Literal
+from typing import Literal, get_args, get_origin
 
 import numpy as np
 import pandas as pd
@@ -35,7 +35,7 @@ from ident.errors import DataError
 KEY = ("tank", "channel", "input_amplitude_deg", "omega_rad_s")
 
 
-NUMERIC = ("input_amplitude_deg", "omega_rad_s", "output_amplitude", "output_phase_deg")
+NUMERIC = tuple(name for name, info in HarmonicRow.model_fields.items() if info.annotation is float)
 _PLAIN_NUMBER = r"^[0-9eE+\-.]+$"  # what float() and pydantic read alike; anything else goes to pydantic
 
 
@@ -51,6 +51,16 @@ def _validate_row(raw: dict[str, object], line: int, source: str) -> None:
     except ValidationError as exc:
         field, message = first_error(exc, "(row)")
         raise DataError(f"{source}, line {line}, field {field}: {message} (got {raw.get(field, '')!r})") from None
+
+
+def _inside_bounds(field: str, values: NDArray) -> NDArray[np.bool_]:
+    """Where ``values`` meet the ``gt``/``ge``/``le``/``lt`` bounds that :class:`HarmonicRow` declares."""
+    inside = np.isfinite(values)
+    for bound in HarmonicRow.model_fields[field].metadata:
+        for name, compare in (("gt", np.greater), ("ge", np.greater_equal), ("lt", np.less), ("le", np.less_equal)):
+            if getattr(bound, name, None) is not None:
+                inside &= compare(values, getattr(bound, name))
+    return inside
 
 
 def _float_or_nan(value: object) -> float:
@@ -76,18 +86,14 @@ def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]
         column = text[field]
         if field in NUMERIC:
             values = np.array([_float_or_nan(v) for v in column], dtype=float)
-            low, high, open_low = {"input_amplitude_deg": (0.0, 90.0, True), "omega_rad_s": (0.0, np.inf, True),
-                                   "output_amplitude": (0.0, np.inf, False),
-                                   "output_phase_deg": (-360.0, 360.0, False)}[field]  # fmt: skip
-            inside = (values > low if open_low else values >= low) & (values <= high) & np.isfinite(values)
-            if field == "output_amplitude":
+            inside = _inside_bounds(field, values)
+            if field == "output_amplitude":  # HarmonicRow's own validator: 0, or not beyond float's range
                 inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
             plain = column.str.match(_PLAIN_NUMBER).to_numpy(bool)
             suspect |= ~(inside & plain)
             typed[field] = values
-        elif field in ("motion", "output_unit"):
-            allowed = {"motion": ("pitch", "roll", "yaw"), "output_unit": ("N", "N*m")}[field]
-            suspect |= ~column.isin(allowed).to_numpy(bool)
+        elif get_origin(HarmonicRow.model_fields[field].annotation) is Literal:
+            suspect |= ~column.isin(get_args(HarmonicRow.model_fields[field].annotation)).to_numpy(bool)
             typed[field] = column.to_numpy(object)
         else:
             stripped = column.str.strip()
