@@ -2,9 +2,8 @@
 
 The workers ignore SIGINT: the terminal sends it to the whole process group, and only the
 parent should answer it (with one line and exit 130, see :mod:`ident.cli.main`). SIGTERM ends
-a worker silently. When the
-parent is interrupted, or fails, it cancels what has not started and terminates the workers,
-instead of waiting for the tasks they are running.
+a worker silently. When the parent is interrupted, or fails, it cancels what has not started
+and terminates the workers, instead of waiting for the tasks they are running.
 """
 
 from __future__ import annotations
@@ -12,7 +11,7 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
 
 Item = TypeVar("Item")
@@ -52,11 +51,8 @@ def map_in_processes(
     pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_ignore_interrupts)
     try:
         futures = [pool.submit(task, item) for item in items]
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for _ in finished:
-                done()
+        for _ in as_completed(futures):
+            done()
         results = [future.result() for future in futures]
     except BaseException:
         running = list((getattr(pool, "_processes", None) or {}).values())  # no public API stops a task
