@@ -11,6 +11,8 @@ alike, and prints the median and the range. Cases: the default (shared modes), a
 ``--poles independent`` (each channel alone, as before shared modes were the default; it now
 also refits every fold from scratch for its held-out error). With ``--tree`` the same command
 runs in that checkout, with its own ``ident`` package, to compare against a landed version.
+With ``--auto`` every checkout also runs the automatic structure of each channel alone
+(``--num-order auto --den-order auto --delay auto``), the case of issue #12's 12 s target.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
+AUTO = ["--num-order", "auto", "--den-order", "auto", "--delay", "auto"]
 
 
 def run(tree: Path, options: list[str]) -> float:
@@ -46,10 +49,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--tree", type=Path, action="append", default=[], help="another checkout to time")
+    parser.add_argument("--auto", action="store_true", help="add the automatic structure (about 10 s a run)")
     args = parser.parse_args()
     cases = [("this checkout, default (shared)", ROOT, []), ("this checkout, --poles independent", ROOT,
              ["--poles", "independent"])]  # fmt: skip
     cases += [(f"{tree}, default", tree.resolve(), []) for tree in args.tree]
+    if args.auto:
+        cases += [(f"{name}, automatic structure", tree, AUTO) for name, tree in [("this checkout", ROOT)]
+                  + [(str(tree), tree.resolve()) for tree in args.tree]]  # fmt: skip
     times: dict[str, list[float]] = {name: [] for name, _, _ in cases}
     for _ in range(args.repeats):
         for name, tree, options in cases:

@@ -43,9 +43,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from ident.errors import ModelSpecError
+from ident.fit.minpack import levenberg_marquardt
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
 #: Least damping ratio of any mode the search may take.
@@ -546,17 +547,15 @@ def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = Non
 
     # off the bounds, where dz/dv = 0 would pin the parameter
     v0 = np.arcsin(np.sqrt(np.clip((z0 - problem.lower) / span, 1e-6, 1 - 1e-6)))
-    result = least_squares(
+    result = levenberg_marquardt(
         lambda v: problem.residual(to_z(v)),
+        jacobian,
         v0,
-        jac=jacobian,
-        method="lm",
-        x_scale="jac",
-        max_nfev=max_nfev or CONVERGED_NFEV,
+        max_nfev or CONVERGED_NFEV,
         ftol=CONVERGED_TOLERANCE,
         xtol=CONVERGED_TOLERANCE,
     )
-    return to_z(result.x), int(result.nfev)
+    return to_z(result.x), result.nfev
 
 
 def group_scale(channels: Sequence[ChannelData]) -> float:

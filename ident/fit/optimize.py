@@ -48,10 +48,10 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
 from ident.errors import FitError, ModelSpecError
 from ident.fit.linear import levy, sanathanan_koerner
+from ident.fit.minpack import DEFAULT_TOLERANCE, SearchResult, levenberg_marquardt
 from ident.fit.problem import LOG_BOUND, FitProblem
 from ident.fit.stable import reflect_unstable
 from ident.fit.structure import Structure
@@ -248,31 +248,23 @@ def _local_search(
         # off the ends, where dτ/du = 0 would pin τ
         z0[-1] = np.clip(np.arcsin(np.sqrt(np.clip(x0[-1] / tau_max, 0.0, 1.0))), 1e-3, np.pi / 2 - 1e-3)
 
-    def search(z: NDArray, budget: int) -> Any:
-        return least_squares(
-            lambda u: problem.residual(to_x(u)),
-            z,
-            jac=jacobian,
-            method="lm",
-            x_scale="jac",
-            max_nfev=budget,
-            **({} if max_nfev else {"xtol": CONVERGED_TOLERANCE}),
-        )
+    def search(z: NDArray, budget: int) -> SearchResult:
+        xtol = DEFAULT_TOLERANCE if max_nfev else CONVERGED_TOLERANCE
+        return levenberg_marquardt(lambda u: problem.residual(to_x(u)), jacobian, z, budget, xtol=xtol)
 
     budget = max_nfev or 100 * (x0.size + 1)
     if max_nfev or not stall:
-        result = search(z0, budget)
-        used = int(result.nfev)
+        z, _, used, _ = search(z0, budget)
     else:
         used, z, cost = 0, z0, float("inf")
         while used < budget:
-            result = search(z, min(STALL_ROUND * (x0.size + 1), budget - used))
-            used += int(result.nfev)
-            stalled = cost - result.cost <= STALL_IMPROVEMENT * result.cost
-            z, cost = result.x, float(result.cost)
-            if result.status != 0 or stalled:  # status 0: the round's budget ran out
+            z, round_cost, evaluations, exhausted = search(z, min(STALL_ROUND * (x0.size + 1), budget - used))
+            used += evaluations
+            stalled = cost - round_cost <= STALL_IMPROVEMENT * round_cost
+            cost = round_cost
+            if not exhausted or stalled:
                 break
-    x = to_x(result.x)
+    x = to_x(z)
     if not problem.allow_unstable:
         x[problem.m1 : problem.m1 + problem.n] = np.clip(x[problem.m1 : problem.m1 + problem.n], -LOG_BOUND, LOG_BOUND)
     return x, problem.cost(x), used

@@ -27,6 +27,24 @@ LOG_BOUND = float(np.log(1e8))
 PARALLEL_MIN_ORDER = 6
 
 
+def _product(factors: list[NDArray]) -> NDArray:
+    """Element-wise product of equal-shaped arrays, in order: ``np.prod(factors, axis=0)``
+    without stacking them first (the same numbers, at a fraction of the cost for 1–3 factors)."""
+    result = factors[0]
+    for factor in factors[1:]:
+        result = result * factor
+    return result
+
+
+def _horner(coefficients: NDArray, s: NDArray) -> NDArray:
+    """``np.polyval(coefficients, s)`` (descending powers) with the same operations, without its
+    argument conversions, which dominate at 15–40 points."""
+    value = np.zeros_like(s)
+    for coefficient in coefficients:
+        value = value * s + coefficient
+    return value
+
+
 class FitProblem:
     """Scaled data, weights and structure of one fit, with the model and its Jacobian.
 
@@ -69,6 +87,7 @@ class FitProblem:
         low = structure.num_order - structure.den_order if self.parallel else structure.num_order
         self.powers = np.arange(low, -1, -1)  # of the polynomial part, or of the whole numerator
         self.section_degrees = [2] * (self.n // 2) + [1] * (self.n % 2)
+        self._cached_factors: tuple[bytes, float, list[NDArray], NDArray | None] | None = None
 
     # -- parameter vector x = [linear (m+1), denominator sections (n), τ if free] ------------
     def split(self, x: NDArray) -> tuple[NDArray, NDArray, float]:
@@ -79,7 +98,9 @@ class FitProblem:
         """The factors' coefficients a_k, b_k (and c), in scaled units."""
         if self.allow_unstable:
             return np.asarray(den_params, dtype=float)
-        return np.exp(np.clip(den_params, -LOG_BOUND, LOG_BOUND))
+        # np.minimum/np.maximum, not np.clip: the same numbers at a third of the call overhead,
+        # which counts in the ~10⁵ evaluations of an automatic structure
+        return np.exp(np.minimum(np.maximum(den_params, -LOG_BOUND), LOG_BOUND))
 
     def sections(self, den_params: NDArray) -> list[NDArray]:
         """Scaled monic denominator factors."""
@@ -116,6 +137,16 @@ class FitProblem:
             k += degree
         return inverses
 
+    def _factors_at_data(self, den_params: NDArray, tau: float) -> tuple[list[NDArray], NDArray | None]:
+        """:meth:`inverse_factors` and the delay at the data's frequencies, kept for the last
+        parameters: MINPACK asks for the Jacobian at the point whose residual it has just had."""
+        key = den_params.tobytes()
+        cached = self._cached_factors
+        if cached is None or cached[0] != key or cached[1] != tau:
+            cached = (key, tau, self.inverse_factors(den_params, self.s), self._delay(tau, self.omega))
+            self._cached_factors = cached
+        return cached[2], cached[3]
+
     def _fill_basis(self, out: NDArray, inverses: list[NDArray], s: NDArray, delay: NDArray | None) -> None:
         """Write the m + 1 columns of which the scaled response is a real combination into ``out``."""
         k, common = 0, None
@@ -126,7 +157,7 @@ class FitProblem:
                 out[:, k + degree - 1] = inverse
                 k += degree
         elif inverses:
-            common = np.prod(inverses, axis=0)  # 1/D̃
+            common = _product(inverses)  # 1/D̃
         for j, power in enumerate(self.powers):
             out[:, k + j] = s**power if common is None else s**power * common
         if delay is not None:
@@ -148,20 +179,20 @@ class FitProblem:
         residual = basis @ linear - self.target * self.weights
         return linear, 0.5 * float(np.vdot(residual, residual).real)
 
-    def response(self, x: NDArray, s: NDArray, omega: NDArray) -> NDArray:
-        """Scaled response :math:`\\tilde H` at ``s``, without forming the basis."""
+    def response(self, x: NDArray) -> NDArray:
+        """Scaled response :math:`\tilde H` at the data's frequencies, without forming the basis."""
         linear, den_params, tau = self.split(x)
-        inverses = self.inverse_factors(den_params, s)
+        inverses, delay = self._factors_at_data(den_params, tau)
+        s = self.s
         if self.parallel:
-            h = np.polyval(linear[self.n :], s) if self.powers.size else np.zeros(s.size, dtype=complex)
+            h = _horner(linear[self.n :], s) if self.powers.size else np.zeros(s.size, dtype=complex)
             k = 0
             for degree, inverse in zip(self.section_degrees, inverses, strict=True):
                 numerator = linear[k] * s + linear[k + 1] if degree == 2 else linear[k]
                 h = h + numerator * inverse
                 k += degree
         else:
-            h = np.polyval(linear, s) * (np.prod(inverses, axis=0) if inverses else 1.0)
-        delay = self._delay(tau, omega)
+            h = _horner(linear, s) * (_product(inverses) if inverses else 1.0)
         return h if delay is None else h * delay
 
     def relative_error(self, cost: float) -> float:
@@ -172,7 +203,7 @@ class FitProblem:
         return float(np.sqrt(2.0 * cost / scale))
 
     def residual(self, x: NDArray) -> NDArray:
-        r = self.weights * (self.response(x, self.s, self.omega) - self.target)
+        r = self.weights * (self.response(x) - self.target)
         return np.concatenate([r.real, r.imag])
 
     def cost(self, x: NDArray) -> float:
@@ -187,11 +218,15 @@ class FitProblem:
         ∂/∂b = −y/q; the chain rule adds a (or b) for a log-parameter.
         """
         linear, den_params, tau = self.split(x)
-        s = 1j * omega / self.omega_scale
-        inverses = self.inverse_factors(den_params, s)
+        if omega is self.omega:
+            s = self.s
+            inverses, delay = self._factors_at_data(den_params, tau)
+        else:
+            s = 1j * omega / self.omega_scale
+            inverses, delay = self.inverse_factors(den_params, s), self._delay(tau, omega)
         derivatives = np.empty((s.size, x.size), dtype=complex, order="F")
         basis = derivatives[:, : self.m1]
-        self._fill_basis(basis, inverses, s, self._delay(tau, omega))
+        self._fill_basis(basis, inverses, s, delay)
         h = basis @ linear
         chain = np.ones(self.n) if self.allow_unstable else self.section_values(den_params)
         k = 0
