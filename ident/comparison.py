@@ -59,9 +59,14 @@ def independent_fits(
 ) -> dict[tuple[str, str], ModelDocument]:
     """:func:`independent_fit` of every channel of ``source`` that Table 2 has a structure for,
     on all cores; ``ident table`` and the report compare with these."""
-    keys = [key for key in source.channels() if key in table2_preset()]
+    keys = independent_fit_keys(source)
     fits = map_in_processes(independent_fit, [(source, *key) for key in keys], available_cores(), on_done)
     return dict(zip(keys, fits, strict=True))
+
+
+def independent_fit_keys(source: DataSource) -> list[tuple[str, str]]:
+    """The channels of ``source`` that Table 2 has a structure for, in file order."""
+    return [key for key in source.channels() if key in table2_preset()]
 
 
 def _checked(

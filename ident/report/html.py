@@ -22,7 +22,7 @@ from ident.analysis.resultant import (
     local_maxima,
     resultant_response,
 )
-from ident.comparison import fitted_models, independent_fits
+from ident.comparison import fitted_models, independent_fit, independent_fit_keys
 from ident.models.document import ModelDocument
 from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, load_source, paper_documents
@@ -105,6 +105,12 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
         cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper), f"{key}-bode")),
         cached_text("nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper), f"{key}-nyquist")),
     )
+
+
+def _report_task(task: tuple[str, Any]) -> Any:
+    """One unit of the report's parallel work: a channel's figures, or an independent fit."""
+    kind, item = task
+    return _figures(item) if kind == "figures" else independent_fit(item)
 
 
 def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[str, str]) -> dict[str, Any]:
@@ -235,11 +241,16 @@ def render_report(
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
     fitted = fitted_models(models_dir, source, exhaustive=True)
-    # the figures and the independent fits are independent of each other: they run on all cores,
-    # and each is deterministic, so the page does not depend on how many there are
-    cores = available_cores()
-    tasks = [(source.rows(*k), d, papers.get(k)) for k, d in fitted.items()]
-    figures = map_in_processes(_figures, tasks, cores, on_done)
+    # the figures and the independent fits (the paper's structures, where the group view
+    # compares with them) are independent of each other: one pool runs them all on all cores,
+    # the fits first, as the longest; each is deterministic, so the page does not depend on how
+    # many cores there are
+    grouped = any(d.group is not None for d in fitted.values())
+    compared = independent_fit_keys(source) if grouped else []
+    tasks = [("fit", (source, *k)) for k in compared]
+    tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
+    results = map_in_processes(_report_task, tasks, available_cores(), on_done)
+    independent, figures = dict(zip(compared, results[: len(compared)], strict=True)), results[len(compared) :]
     channels = [
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
     ]
@@ -254,9 +265,7 @@ def render_report(
             "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
         )
         vehicle_section = json.loads(text)
-    groups = []
-    if any(d.group is not None for d in fitted.values()):
-        groups = _groups(fitted, independent_fits(source, on_done))  # the paper's structures, where it has one
+    groups = _groups(fitted, independent) if grouped else []
     return (
         _environment()
         .get_template("report.html.j2")
