@@ -108,9 +108,10 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
 
 
 def _report_task(task: tuple[str, Any]) -> Any:
-    """One unit of the report's parallel work: a channel's figures, or an independent fit."""
+    """One unit of the report's parallel work: a channel's figures, or all the independent fits
+    (in series, on one worker: lmfit's import, 0.6 s, is then paid once, not on every core)."""
     kind, item = task
-    return _figures(item) if kind == "figures" else independent_fit(item)
+    return _figures(item) if kind == "figures" else [independent_fit(fit) for fit in item]
 
 
 def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[str, str]) -> dict[str, Any]:
@@ -234,7 +235,7 @@ def render_report(
 ) -> str:
     """The report page for the data in ``source`` and the fitted models in ``models_dir``.
 
-    ``on_done`` is called once per channel figure pair and per independent fit (a progress bar).
+    ``on_done`` is called once per channel figure pair and once for the independent fits (a progress bar).
 
     With a ``vehicle`` file it adds the resultant moment about the CG, the damping curve with
     its destabilising band shaded, and an FSC model of G_Ms.
@@ -243,14 +244,15 @@ def render_report(
     fitted = fitted_models(models_dir, source, exhaustive=True)
     # the figures and the independent fits (the paper's structures, where the group view
     # compares with them) are independent of each other: one pool runs them all on all cores,
-    # the fits first, as the longest; each is deterministic, so the page does not depend on how
-    # many cores there are
+    # the fits first, as the longest task; each is deterministic, so the page does not depend
+    # on how many cores there are
     grouped = any(d.group is not None for d in fitted.values())
     compared = independent_fit_keys(source) if grouped else []
-    tasks = [("fit", (source, *k)) for k in compared]
+    tasks = [("fits", [(source, *k) for k in compared])] if compared else []
     tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
-    independent, figures = dict(zip(compared, results[: len(compared)], strict=True)), results[len(compared) :]
+    independent = dict(zip(compared, results.pop(0), strict=True)) if compared else {}
+    figures = results
     channels = [
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
     ]
