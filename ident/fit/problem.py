@@ -180,7 +180,7 @@ class FitProblem:
         return linear, 0.5 * float(np.vdot(residual, residual).real)
 
     def response(self, x: NDArray) -> NDArray:
-        """Scaled response :math:`\tilde H` at the data's frequencies, without forming the basis."""
+        """Scaled response :math:`\\tilde H` at the data's frequencies, without forming the basis."""
         linear, den_params, tau = self.split(x)
         inverses, delay = self._factors_at_data(den_params, tau)
         s = self.s
