@@ -84,7 +84,12 @@ def run() -> None:
     except Interrupted as stop:
         name = "interrupted" if stop.signal_number == signal.SIGINT else "terminated"
         print(f"error: {name}; files being written were left as they were", file=sys.stderr)
-        sys.exit(128 + stop.signal_number)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # everything of ours has unwound; the interpreter's exit handlers have not, and Python
+        # 3.11's concurrent.futures one can raise "Bad file descriptor" on a pool whose workers
+        # were just terminated (a traceback after our one line, seen once in 20 runs)
+        os._exit(128 + stop.signal_number)
     except usage_error as exc:  # one "error:" line, as for every other error, then the hint
         if type(exc).__name__ == "NoArgsIsHelpError":  # bare `ident`: the help was printed
             sys.exit(0)
