@@ -251,8 +251,8 @@ def render_report(
     tasks = [("fits", [(source, *k) for k in compared])] if compared else []
     tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
-    independent = dict(zip(compared, results.pop(0), strict=True)) if compared else {}
-    figures = results
+    fits, figures = (results[0], results[1:]) if compared else ([], results)
+    independent = dict(zip(compared, fits, strict=True))
     channels = [
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
     ]
