@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from ident.cli.main import app
 from ident.pipeline import load_source
 from ident.report.html import build_report, number_html, polynomial_html
-from ident.report.plots import bode, nyquist
+from ident.report.plots import blank_axes, bode, nyquist, svg_text
 
 from .conftest import ROOT, SHIPPED_DATA
 
@@ -119,6 +119,30 @@ def test_plot_functions_take_axes_and_return_the_figure(shipped_source) -> None:
     assert nyquist(rows, ax=axis) is figure2
     assert len(axis.get_lines()) >= 3
     plt.close("all")
+
+
+def test_figures_on_reused_axes_are_byte_identical_to_figures_on_new_axes(shipped_source) -> None:
+    # the report draws every channel on one pair of wiped axes per process; nothing of the
+    # channel drawn before (lines, band, legend, limits, the Nyquist aspect) may show
+    from ident.comparison import load_fitted
+    from ident.pipeline import paper_documents
+
+    papers = {(p.tank, p.channel): p for p in paper_documents(shipped_source)}
+    keys = [("lox", "Msy"), ("kerosene", "Fsy"), ("lox", "Msx"), ("kerosene", "Fsz")]
+
+    def figures(key: tuple[str, str], reuse: bool) -> tuple[str, str]:
+        rows, paper = shipped_source.rows(*key), papers.get(key)
+        ours = load_fitted(ROOT / "fitted_models", *key, shipped_source)
+        bode_axes = blank_axes("bode") if reuse else None
+        nyquist_axis = blank_axes("nyquist")[0] if reuse else None
+        return (
+            svg_text(bode(rows, ours, paper, bode_axes), "b"),
+            svg_text(nyquist(rows, ours, paper, nyquist_axis), "n"),
+        )
+
+    new = {key: figures(key, reuse=False) for key in keys}
+    for key in [*keys, keys[0]]:
+        assert figures(key, reuse=True) == new[key], key
 
 
 @pytest.mark.parametrize("suffix", [".svg", ".png"])

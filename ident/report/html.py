@@ -26,7 +26,7 @@ from ident.comparison import fitted_models, independent_fit, independent_fit_key
 from ident.models.document import ModelDocument
 from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
 from ident.pipeline import DataSource, load_source, paper_documents
-from ident.report.plots import bode, damping_plot, nyquist, svg_text
+from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
 from ident.version import __version__
 
 
@@ -102,8 +102,10 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
     key = f"{ours.tank}-{ours.channel}"
     inputs = [rows.to_csv(index=False), ours.dumps(), paper.dumps() if paper else ""]
     return (
-        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper), f"{key}-bode")),
-        cached_text("nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper), f"{key}-nyquist")),
+        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper, blank_axes("bode")), f"{key}-bode")),
+        cached_text(
+            "nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper, *blank_axes("nyquist")), f"{key}-nyquist")
+        ),
     )
 
 

@@ -17,6 +17,7 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
+from matplotlib.transforms import Bbox
 
 from ident._files import write_bytes_atomic
 from ident.data.harmonic import complex_response, frequency_means
@@ -29,6 +30,9 @@ MARGINS_IN = {"left": 0.95, "right": 0.2, "bottom": 0.55, "top": 0.4}
 MARKERS = ("o", "s", "^", "D", "v", "P", "X")
 OURS = {"color": "#1f5fa8", "linewidth": 2.0, "label": "ident fit"}
 PAPER = {"color": "#c0392b", "linewidth": 1.5, "linestyle": "--", "label": "paper (Table 2)"}
+#: (number of stacked axes, figure size in inches) of each figure kind
+LAYOUTS = {"bode": (2, (7.0, 5.4)), "nyquist": (1, (5.0, 4.6))}
+_canvases: dict[str, tuple[Figure, list[Axes]]] = {}
 
 
 def _near(phase_deg: np.ndarray, reference_deg: np.ndarray) -> np.ndarray:
@@ -53,6 +57,29 @@ def _new_axes(
     return axes[0].figure, axes
 
 
+def blank_axes(kind: str) -> list[Axes]:
+    """The axes of a ``"bode"`` or ``"nyquist"`` figure, made once per process, wiped for each use.
+
+    Why: making the axes and their ticks (matplotlib builds every tick as lines, markers and
+    texts) is over a third of rendering one of these figures, and the report renders 24. The
+    wipe removes everything :func:`bode` and :func:`nyquist` add and empties the data limits; the
+    ticks stay and are moved at the next draw. Only for those two functions, which set every
+    other property they use (scales, labels, formatters, y-limits, aspect): a test checks that
+    a figure drawn on reused axes is byte-identical to one drawn on new axes.
+    """
+    if kind not in _canvases:
+        _canvases[kind] = _new_axes(None, *LAYOUTS[kind])
+        return _canvases[kind][1]
+    _, axes = _canvases[kind]
+    for axis in axes:
+        for artist in [*axis.lines, *axis.collections, *axis.patches, *axis.texts]:
+            artist.remove()
+        if axis.get_legend() is not None:
+            axis.get_legend().remove()
+        axis.dataLim.set_points(Bbox.null().get_points())  # the next lines alone set the limits
+    return axes
+
+
 def _limit_to_curves(axis: Axes, margin: float) -> None:
     """Fit the y-range to the lines and points, so a wide confidence band cannot swamp them."""
     values = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in axis.get_lines()])
@@ -72,7 +99,7 @@ def bode(
     ``ax`` is a pair (magnitude axes, phase axes); new ones are made if omitted. Our model's
     95 % confidence band is shaded where its JSON carries one.
     """
-    figure, (ax_mag, ax_phase) = _new_axes(ax, 2, (7.0, 5.4))
+    figure, (ax_mag, ax_phase) = _new_axes(ax, *LAYOUTS["bode"])
     omega_rows = rows["omega_rad_s"].to_numpy(float)
     grid = band_grid(omega_rows, 200)
     reference = next((m for m in (ours, paper) if m is not None), None)
@@ -131,7 +158,7 @@ def nyquist(
     ax: Axes | None = None,
 ) -> Figure:
     """Nyquist plot over the data band: Re G against Im G, CFD points per amplitude."""
-    figure, (axis,) = _new_axes(ax, 1, (5.0, 4.6))
+    figure, (axis,) = _new_axes(ax, *LAYOUTS["nyquist"])
     omega_rows = rows["omega_rad_s"].to_numpy(float)
     grid = np.geomspace(omega_rows.min(), omega_rows.max(), 200)
     for model, style in ((paper, PAPER), (ours, OURS)):
