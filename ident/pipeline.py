@@ -277,6 +277,7 @@ def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
         n_parameters=structure.n_parameters(),
         cv_rel_err={n: e for n, e in zip(names, score.cv_rel_errors, strict=True)},
         score=score.score,
+        rejected=score.rejected,
     )
 
 

@@ -270,6 +270,46 @@ def test_a_pole_held_by_a_bound_of_the_search_is_named() -> None:
     assert len(notes) == 2 and "ωn = 3.925 rad/s, ζ = 2.1" in notes[0] and "−31.39" in notes[1]
 
 
+def test_a_mode_on_the_damping_floor_is_named() -> None:
+    from ident.fit.group import Mode, PoleFit, modes_on_damping_floor
+
+    # kerosene roll without its 3.7 rad/s runs: 4.11 rad/s is 23.6 % from 3.14, so ζ_min = 0.118
+    omega = np.array([1.57, 2.09, 3.14, 6.28])
+    assert minimum_damping(4.11, omega)[0] == pytest.approx(0.118, abs=1e-3)
+    held = PoleFit((Mode(4.11, 0.1180), Mode(3.78, 0.168)), (), 0.0, 0, 0)
+    assert modes_on_damping_floor(held, omega) == [Mode(4.11, 0.1180)]
+
+
+def test_a_structure_whose_mode_sits_on_the_damping_floor_is_not_chosen(
+    shipped_source: DataSource, tmp_path: Path
+) -> None:
+    """Kerosene roll without its runs at 3.7 rad/s, the hold-out fold where no data lie near the
+    resonance: the candidates that score best place the mode as lightly as the credibility floor
+    lets them, so they are rejected, and the one chosen predicts the deleted runs within the
+    0.45 that issue #11 asks of the roll Fsy and Msz."""
+    from ident.fit.group import minimum_damping as floor_of
+    from ident.pipeline import fit_group_documents, load_source
+
+    table = load_harmonic_csv(SHIPPED)
+    drop = (table["tank"] == "kerosene") & (table["motion"] == "roll") & (table["omega_rad_s"] == 3.7)
+    reduced = tmp_path / "without_3.7.csv"
+    table.loc[~drop].to_csv(reduced, index=False)
+    documents = fit_group_documents(load_source(reduced), "kerosene", "roll")
+    selection = documents[0].group.selection
+    rejected = [c for c in selection.candidates if c.rejected]
+    assert rejected and all("sits on the damping floor" in c.rejected for c in rejected)
+    assert selection.candidates[selection.chosen].rejected is None
+    data = np.array([1.57, 2.09, 3.14, 6.28])
+    for mode in documents[0].group.modes:
+        assert mode.zeta > floor_of(mode.omega_n_rad_s, data)[0] + 1e-3
+    for document in documents:
+        if document.channel in ("Fsy", "Msz"):
+            rows = table.loc[drop & (table["channel"] == document.channel)]
+            measured = complex(complex_response(rows).mean())
+            predicted = document.freqresp(np.array([3.7]))[0]
+            assert abs(predicted - measured) / abs(measured) <= 0.45, document.channel
+
+
 def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSource) -> None:
     documents = _shipped_documents(shipped_source)
     fsx = documents["lox", "Fsx"]

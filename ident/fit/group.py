@@ -66,6 +66,9 @@ OUT_OF_BAND_ZETA = 0.5
 #: A pole within this fraction of a bound of the search sits on it (the sin² map of the bounds
 #: approaches them without reaching them: 1e-6 to 1e-4 on the paper's groups).
 BOUND_TOLERANCE = 1e-3
+#: A mode's ζ within this of its floor ζ_min sits on it (on the paper's data the modes held
+#: there are within 1e-9 of it, and the next closest is 0.011 above).
+FLOOR_TOLERANCE = 1e-3
 #: Starting grid of the global search: natural frequencies per mode, damping excesses.
 START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
@@ -251,6 +254,17 @@ def poles_on_bounds(poles: PoleFit, data_omega: ArrayLike, allow_out_of_band: bo
                 f"the real pole at −{p:.4g} rad/s sits on a bound of the search: the data do not place it there"
             )
     return notes
+
+
+def modes_on_damping_floor(poles: PoleFit, data_omega: ArrayLike) -> list[Mode]:
+    """The modes whose damping sits on the credibility floor :math:`\\zeta_{min}` (to within
+    :data:`FLOOR_TOLERANCE`): the fit wanted them lighter than the nearest data frequency can
+    confirm, so their damping is the rule's, not the data's."""
+    return [
+        mode
+        for mode in poles.modes
+        if mode.zeta - float(minimum_damping(mode.omega_n, data_omega)[0]) <= FLOOR_TOLERANCE
+    ]
 
 
 def forbidden_pole_warnings(poles: ArrayLike, data_omega: ArrayLike) -> list[str]:

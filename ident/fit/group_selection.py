@@ -30,13 +30,18 @@ The search:
    channel's least CV, the one with the fewest parameters. A denominator with more parameters
    than a fold's frequencies determine is not tried.
 3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
-   the fewest parameters.
+   the fewest parameters. It is fitted to all rows; if a mode of that fit sits on the damping
+   floor of :mod:`ident.fit.group` (:func:`ident.fit.group.modes_on_damping_floor`), the
+   candidate is rejected and the choice is made again among the others. A mode held there is
+   as light as the nearest data frequency allows: its damping, which decides a closed loop, is
+   the credibility rule's and not the data's. The quasi-static candidate has no modes, so a
+   choice is always made.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +59,7 @@ from ident.fit.group import (
     fit_poles,
     fit_to_poles,
     group_scale,
+    modes_on_damping_floor,
 )
 
 #: Shared denominators tried: (modes, real poles).
@@ -70,7 +76,8 @@ TIE = 0.02
 TIE_ABSOLUTE = 0.01
 RULE = (
     "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
-    f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters"
+    f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters; a candidate whose fit to all rows "
+    "has a mode on the damping floor is rejected"
 )
 
 
@@ -80,6 +87,7 @@ class GroupScore:
 
     structure: GroupStructure
     cv_rel_errors: tuple[float, ...]
+    rejected: str | None = None  # why it was not chosen though it scored best
 
     @property
     def score(self) -> float:
@@ -242,8 +250,18 @@ def select_group(
             if any(p.dynamic for p in parts):
                 candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
             # else no channel took the poles: the quasi-static candidate, already scored
-    least = min(c.score for c in candidates)
-    tied = [c for c in candidates if c.score <= least * (1 + TIE)]
-    chosen = min(tied, key=lambda c: (c.structure.n_parameters(), c.score))
-    fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
-    return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
+    data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    while True:
+        open_ = [c for c in candidates if c.rejected is None]
+        least = min(c.score for c in open_)
+        chosen = min(
+            (c for c in open_ if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
+        )
+        fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
+        held = [] if allow_out_of_band else modes_on_damping_floor(fit.poles, data_omega)
+        if not held:
+            return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
+        modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
+        candidates[candidates.index(chosen)] = replace(
+            chosen, rejected=f"its mode ({modes}) sits on the damping floor: the data cannot place it"
+        )

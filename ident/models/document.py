@@ -262,6 +262,9 @@ class GroupCandidate(_Strict):
     n_parameters: int = Field(ge=0)
     cv_rel_err: dict[str, float]
     score: float = Field(ge=0, description="Σ over channels of cv_rel_err")
+    rejected: str | None = Field(
+        None, description="why a candidate that scored best was not chosen: a mode of its fit sits on the damping floor"
+    )
 
 
 class GroupSelectionBlock(_Strict):
