@@ -287,21 +287,22 @@ def test_a_structure_whose_mode_sits_on_the_damping_floor_is_not_chosen(
     resonance: the candidates that score best place the mode as lightly as the credibility floor
     lets them, so they are rejected, and the one chosen predicts the deleted runs within the
     0.45 that issue #11 asks of the roll Fsy and Msz."""
-    from ident.fit.group import minimum_damping as floor_of
-    from ident.pipeline import fit_group_documents, load_source
-
     table = load_harmonic_csv(SHIPPED)
     drop = (table["tank"] == "kerosene") & (table["motion"] == "roll") & (table["omega_rad_s"] == 3.7)
     reduced = tmp_path / "without_3.7.csv"
     table.loc[~drop].to_csv(reduced, index=False)
-    documents = fit_group_documents(load_source(reduced), "kerosene", "roll")
+    args = ["fit", "--tank", "kerosene", "--motion", "roll", "--data", str(reduced), "--out-dir", str(tmp_path)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "sits on the damping floor: the data cannot place it" in result.output
+    documents = [load_model(tmp_path / f"kerosene_{c}.json") for c in ("Fsy", "Msx", "Msz")]
     selection = documents[0].group.selection
     rejected = [c for c in selection.candidates if c.rejected]
     assert rejected and all("sits on the damping floor" in c.rejected for c in rejected)
     assert selection.candidates[selection.chosen].rejected is None
     data = np.array([1.57, 2.09, 3.14, 6.28])
     for mode in documents[0].group.modes:
-        assert mode.zeta > floor_of(mode.omega_n_rad_s, data)[0] + 1e-3
+        assert mode.zeta > minimum_damping(mode.omega_n_rad_s, data)[0] + 1e-3
     for document in documents:
         if document.channel in ("Fsy", "Msz"):
             rows = table.loc[drop & (table["channel"] == document.channel)]

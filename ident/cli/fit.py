@@ -123,9 +123,14 @@ def group_candidate_table(document: ModelDocument) -> list[str]:
     for k, c in enumerate(selection.candidates):
         parts = " ".join(_short(c.parts[n]) for n in names) + " (" + " ".join(_short(c.pole_parts[n]) for n in names)
         errors = " ".join(f"{c.cv_rel_err[n]:8.4f}" for n in names)
-        mark = " <" if k == selection.chosen else ""
+        mark = " <" if k == selection.chosen else (" rejected" if c.rejected else "")
         lines.append(f"    {c.modes:5d} {c.real_poles:4d}  {parts + ')':34} {errors} {c.score:7.4f}{mark}")
     lines.append("    parts: M = modes + polynomial of that order (−1: none), P = polynomial alone, τ = delay")
+    lines += [
+        f"    rejected {' '.join(_short(c.parts[n]) for n in names)}: {c.rejected}"
+        for c in selection.candidates
+        if c.rejected
+    ]
     return lines
 
 

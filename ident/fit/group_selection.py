@@ -244,7 +244,7 @@ def select_group(
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
             # to poles placed without one trades with their phase (kerosene roll, held-out Fsy
-            # 0.55 with the choice free, 0.47 kept)
+            # 0.55 with the choice free, 0.47 kept, measured before the damping-floor rule below)
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
             if any(p.dynamic for p in parts):
