@@ -252,10 +252,10 @@ def select_group(
             # else no channel took the poles: the quasi-static candidate, already scored
     data_omega = np.unique(np.concatenate([c.omega for c in channels]))
     while True:
-        open_ = [c for c in candidates if c.rejected is None]
-        least = min(c.score for c in open_)
+        standing = [c for c in candidates if c.rejected is None]
+        least = min(c.score for c in standing)
         chosen = min(
-            (c for c in open_ if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
+            (c for c in standing if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
         )
         fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
         held = [] if allow_out_of_band else modes_on_damping_floor(fit.poles, data_omega)
