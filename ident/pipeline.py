@@ -27,6 +27,7 @@ from ident.fit.group import (
     ChannelPart,
     GroupFit,
     GroupStructure,
+    data_frequencies,
     default_max_delay,
     delay_grid,
     fit_group,
@@ -341,7 +342,7 @@ def fit_group_documents(
     settings = settings or FitSettings()
     names = group_channel_names(source, tank, motion)
     channels = [_channel_data(source.rows(tank, name), settings) for name in names]
-    data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    data_omega = data_frequencies(channels)
     for name, channel in zip(names, channels, strict=True):
         missing = np.setdiff1d(data_omega, channel.omega)
         if missing.size:  # the loads of one run share its frequencies; a fold would have nothing to predict

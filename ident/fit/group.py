@@ -190,6 +190,11 @@ class GroupFit:
         return self.poles.real_poles
 
 
+def data_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
+    """The distinct frequencies (rad/s) of a group's rows, ascending: where its data can place poles."""
+    return np.unique(np.concatenate([c.omega for c in channels]))
+
+
 def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
     """ζ_min of a mode at ``omega_n`` given the data frequencies (see the module docstring)."""
     data = np.asarray(data_omega, dtype=float).tolist()
@@ -607,7 +612,7 @@ def fit_poles(
             f"too few points for {pairs} mode(s) and {reals} real pole(s): the channels that carry them have "
             f"{unknowns} parameters, but their frequencies determine at most {known}"
         )
-    data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    data_omega = data_frequencies(channels)
     problem = GroupProblem(
         [channels[k] for k in carriers],
         pairs,

@@ -54,6 +54,7 @@ from ident.fit.group import (
     GroupFit,
     GroupStructure,
     PoleFit,
+    data_frequencies,
     default_max_delay,
     fit_group,
     fit_poles,
@@ -250,7 +251,7 @@ def select_group(
             if any(p.dynamic for p in parts):
                 candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
             # else no channel took the poles: the quasi-static candidate, already scored
-    data_omega = np.unique(np.concatenate([c.omega for c in channels]))
+    data_omega = data_frequencies(channels)
     while True:
         standing = [c for c in candidates if c.rejected is None]
         least = min(c.score for c in standing)
