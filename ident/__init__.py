@@ -10,9 +10,7 @@ line start without loading the numerical libraries that a command does not need.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from ident._lazy import lazy_getattr
 from ident.errors import DataError as DataError
 from ident.errors import FitError as FitError
 from ident.errors import IdentError as IdentError
@@ -57,12 +55,7 @@ __all__ = sorted(
 )
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'ident' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 
 def __dir__() -> list[str]:

@@ -10,11 +10,18 @@ from typing import Any
 
 from ident._cache import cached_text
 from ident._parallel import available_cores, map_in_processes
-from ident.errors import DataError
+from ident.documents import model_filename
+from ident.errors import DataError, IdentError
 from ident.fit.structure import table2_preset
 from ident.models.document import ModelDocument, model_files, parse_model
 from ident.models.transfer_function import format_transfer_function
-from ident.pipeline import DataSource, FitSettings, fit_channel, model_filename, paper_documents
+from ident.paper.documents import paper_documents
+from ident.source import DataSource
+
+#: Below a models folder: the paper's structures fitted channel by channel at their optimum
+#: (``--poles independent``), which ``ident table`` and the report compare with. Not the
+#: default models; shipped so that neither has to refit them (12 fits and lmfit's import, 0.9 s).
+INDEPENDENT_SUBDIR = "independent"
 
 
 def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
@@ -44,6 +51,8 @@ def fitted_models(
 def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
     """The independent fit of one channel at the paper's structure (``--poles independent``),
     cached by data and code (:mod:`ident._cache`); a task for a worker process."""
+    from ident.pipeline import FitSettings, fit_channel  # the fitters: scipy.optimize, lmfit
+
     source, tank, channel = task
     settings = FitSettings(poles="independent")
     text = cached_text(
@@ -55,13 +64,50 @@ def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
 
 
 def independent_fits(
-    source: DataSource, on_done: Callable[[], None] | None = None
+    source: DataSource,
+    models_dir: str | os.PathLike[str] | None = None,
+    on_done: Callable[[], None] | None = None,
 ) -> dict[tuple[str, str], ModelDocument]:
     """:func:`independent_fit` of every channel of ``source`` that Table 2 has a structure for,
-    on all cores; ``ident table`` and the report compare with these."""
+    on all cores; ``ident table`` and the report compare with these. Those that
+    ``<models_dir>/independent/`` holds for the same data (:func:`shipped_independent_fits`) are
+    read, not refitted."""
     keys = independent_fit_keys(source)
-    fits = map_in_processes(independent_fit, [(source, *key) for key in keys], available_cores(), on_done)
-    return dict(zip(keys, fits, strict=True))
+    found = shipped_independent_fits(models_dir, source, keys) if models_dir is not None else {}
+    missing = [key for key in keys if key not in found]
+    fits = map_in_processes(independent_fit, [(source, *key) for key in missing], available_cores(), on_done)
+    found.update(zip(missing, fits, strict=True))
+    return {key: found[key] for key in keys}
+
+
+def shipped_independent_fits(
+    models_dir: str | os.PathLike[str], source: DataSource, keys: list[tuple[str, str]]
+) -> dict[tuple[str, str], ModelDocument]:
+    """The independent fits of ``keys`` in ``<models_dir>/independent/`` that can stand for a refit.
+
+    A file stands for one when it is an independent fit (no shared-mode group) at the paper's
+    structure (the ``table2`` preset) of the same data (its provenance's sha256 is that of
+    ``source``): the fit is deterministic, so it is what a refit would give with this version
+    of ident (``ident rebuild`` writes them, and a test fails when the shipped ones are stale).
+    Any other file there, or none, means a refit: a wrong file is never an error, only slower.
+    """
+    folder = Path(models_dir) / INDEPENDENT_SUBDIR
+    found = {}
+    for key in keys:
+        path = folder / model_filename(*key)
+        try:
+            document = parse_model(json.loads(path.read_text(encoding="utf-8")), str(path))
+        except (OSError, ValueError, IdentError):
+            continue
+        settings = document.fit.settings if document.fit is not None else None
+        if (
+            (document.tank, document.channel) == key
+            and document.provenance.data_sha256 == source.sha256
+            and document.group is None
+            and getattr(settings, "preset", None) == "table2"
+        ):
+            found[key] = document
+    return found
 
 
 def independent_fit_keys(source: DataSource) -> list[tuple[str, str]]:
@@ -111,7 +157,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
     shipped = fitted_models(models_dir, source)
-    alone = independent_fits(source)
+    alone = independent_fits(source, models_dir)
     records = []
     for tank, channel in source.channels():
         paper = papers.get((tank, channel))

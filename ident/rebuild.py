@@ -5,6 +5,9 @@
 * ``cfd_data/appendix_b.csv`` — Tables A2–A5 parsed from the extracted text;
 * ``fitted_models/paper/<tank>_<channel>.json`` — the paper's 12 models, signs restored;
 * ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``);
+* ``fitted_models/independent/<tank>_<channel>.json`` — the paper's structures fitted channel by
+  channel at their optimum (``ident fit --all --poles independent``), which ``ident table`` and
+  the report compare with (not the default models);
 * ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies differ.
@@ -16,6 +19,7 @@ import os
 from pathlib import Path
 
 from ident._files import write_text_atomic
+from ident.comparison import INDEPENDENT_SUBDIR, independent_fits
 from ident.data.harmonic import harmonic_csv_text
 from ident.models.document import ModelDocument
 from ident.paper.appendix_b import parse_appendix_b
@@ -25,6 +29,7 @@ from ident.report.html import render_report
 SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
 MODELS_DIR = Path("fitted_models")
 PAPER_MODELS_DIR = MODELS_DIR / "paper"
+INDEPENDENT_MODELS_DIR = MODELS_DIR / INDEPENDENT_SUBDIR
 REPORT = Path("reports") / "index.html"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
 
@@ -35,12 +40,15 @@ def appendix_b_csv_text() -> str:
 
 
 def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
-    """The paper's models and ours for every channel of ``source``, by relative output path."""
+    """The paper's models, ours and our independent fits of every channel of ``source``, by
+    relative output path."""
     outputs: dict[Path, ModelDocument] = {}
     for document in paper_documents(source):
         outputs[PAPER_MODELS_DIR / model_filename(document.tank, document.channel)] = document
     for document in fit_all(source):
         outputs[MODELS_DIR / model_filename(document.tank, document.channel)] = document
+    for document in independent_fits(source).values():
+        outputs[INDEPENDENT_MODELS_DIR / model_filename(document.tank, document.channel)] = document
     return outputs
 
 

@@ -28,6 +28,7 @@ def rebuilt(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _shipped(root: Path) -> list[Path]:
     files = [root / "cfd_data" / "appendix_b.csv"]
     files += sorted((root / "fitted_models" / "paper").glob("*.json"))
+    files += sorted((root / "fitted_models" / "independent").glob("*.json"))
     files += sorted((root / "fitted_models").glob("*.json"))
     files += sorted((root / "reports").glob("*.html"))
     return [f.relative_to(root) for f in files]
@@ -66,7 +67,7 @@ def _assert_same_document(fresh: object, committed: object, where: str) -> None:
 
 def test_the_same_files_are_shipped(rebuilt: Path) -> None:
     assert _shipped(rebuilt) == _shipped(ROOT)
-    assert len(_shipped(ROOT)) == 1 + 12 + 12 + 1
+    assert len(_shipped(ROOT)) == 1 + 12 + 12 + 12 + 1
 
 
 def test_shipped_data_and_paper_models_are_current(rebuilt: Path) -> None:
@@ -103,3 +104,16 @@ def test_fit_all_twice_gives_byte_identical_files(rebuilt: Path, tmp_path: Path,
     for path in first:
         assert path.read_bytes() == (tmp_path / "second" / path.name).read_bytes(), path.name
         assert path.read_bytes() == (rebuilt / "fitted_models" / path.name).read_bytes(), path.name
+
+
+def test_shipped_independent_fits_are_what_fit_all_poles_independent_writes(tmp_path: Path, monkeypatch) -> None:
+    # the README and ident.rebuild name this command as the one that makes them
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "independent"
+    result = runner.invoke(app, ["fit", "--all", "--poles", "independent", "--out-dir", str(out)])
+    assert result.exit_code == 0, result.output
+    shipped = sorted((ROOT / "fitted_models" / "independent").glob("*.json"))
+    assert [p.name for p in shipped] == sorted(p.name for p in out.glob("*.json"))
+    for path in shipped:
+        fresh = json.loads((out / path.name).read_text())
+        _assert_same_document(fresh, json.loads(path.read_text()), path.name)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import json
 import os
 import re
 import shutil
@@ -239,3 +240,36 @@ def test_table_plot_and_report_run_on_a_users_own_tanks_and_channels(tmp_path: P
     assert report.exit_code == 0, report.output
     page = (tmp_path / "index.html").read_text()
     assert 'id="aft-Fx"' in page or "aft/Fx" in page
+
+
+def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
+    """The report reads fitted_models/independent/ rather than refitting: the page is the one a
+    refit gives (that folder left out of the copy); a file there is used only when it is an
+    independent fit of the same data, and anything else there is refitted, not an error."""
+    models = _models_copy(tmp_path)
+    refitted = build_report(SHIPPED_DATA, models, tmp_path / "refit").read_text()
+    assert build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "shipped").read_text() == refitted
+    assert "<td>1.51</td>" in refitted  # kerosene Fsy: held-out error of its independent fit, 1.513 (README)
+
+    (models / "independent").mkdir()
+    original = (ROOT / "fitted_models" / "independent" / "kerosene_Fsy.json").read_text()
+    edited = models / "independent" / "kerosene_Fsy.json"
+    edited.write_text(original.replace('"cv_rel_err": 1.5126', '"cv_rel_err": 7.7776', 1))
+    assert "<td>7.78</td>" in build_report(SHIPPED_DATA, models, tmp_path / "read").read_text()
+
+    sha = json.loads(original)["provenance"]["data_sha256"]
+    stale = original.replace('"cv_rel_err": 1.5126', '"cv_rel_err": 7.7776', 1).replace(sha, "0" * 64)
+    for name, text in {"kerosene_Fsy.json": stale, "lox_Fsy.json": "{ not json",
+                       "lox_Msz.json": (ROOT / "fitted_models" / "lox_Msz.json").read_text()}.items():  # fmt: skip
+        (models / "independent" / name).write_text(text)
+    assert build_report(SHIPPED_DATA, models, tmp_path / "ignored").read_text() == refitted
+
+
+def test_a_bad_vehicle_file_fails_the_report_with_one_line_and_writes_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "vehicle.yaml"
+    bad.write_text("tanks: {lox: {position_m: [1, 2]}}\n")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["report", "--vehicle", str(bad), "--out", str(out)])
+    assert result.exit_code == 1
+    assert result.stderr.strip() == f"error: {bad}, field name: Field required"
+    assert not out.exists()

@@ -13,8 +13,8 @@ HEAVY = ("lmfit", "matplotlib", "pandas", "scipy.stats")
 PROBE = "import sys; {code}\nprint('loaded:' + ','.join(m for m in {heavy!r} if m in sys.modules))"
 
 
-def _loaded(code: str) -> list[str]:
-    script = PROBE.format(code=code, heavy=HEAVY)
+def _loaded(code: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    script = PROBE.format(code=code, heavy=heavy)
     result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, check=True)
     line = next(line for line in result.stdout.splitlines() if line.startswith("loaded:"))
     return [m for m in line.removeprefix("loaded:").split(",") if m]
@@ -41,3 +41,13 @@ def test_the_public_names_load_when_used() -> None:
 def test_python_dash_m_ident_is_the_command() -> None:
     result = subprocess.run([sys.executable, "-m", "ident", "--version"], cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0 and result.stdout.startswith("ident "), result.stderr
+
+
+def test_the_report_process_loads_no_fitter() -> None:
+    # the report's parent process reads models and hands figures to workers: the fitters
+    # (scipy.optimize 0.3 s, lmfit 0.4 s) load only where a fit runs, in a worker, and only
+    # when the models folder does not ship the independent fits or a vehicle section is asked for
+    fitters = ("lmfit", "scipy.optimize", "scipy.stats", "ident.pipeline", "ident.fit.optimize")
+    assert _loaded("import ident.report.html, ident.comparison, ident.analysis.resultant", fitters) == []
+    assert _loaded("from ident.fit import Structure, table2_preset", fitters) == []
+    assert "scipy.optimize" in _loaded("from ident.fit import fit_rational", fitters)

@@ -15,18 +15,13 @@ from markupsafe import Markup
 from ident._cache import cached_text
 from ident._files import read_text, write_text_atomic
 from ident._parallel import available_cores, map_in_processes
-from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
-from ident.analysis.resultant import (
-    destabilising_bands,
-    load_vehicle,
-    local_maxima,
-    resultant_response,
-)
-from ident.comparison import fitted_models, independent_fit, independent_fit_keys
+from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
+from ident.comparison import fitted_models, independent_fit, independent_fit_keys, shipped_independent_fits
 from ident.models.document import ModelDocument
 from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
-from ident.pipeline import DataSource, load_source, paper_documents
+from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
+from ident.source import DataSource, load_source
 from ident.version import __version__
 
 
@@ -109,11 +104,26 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
     )
 
 
+def _vehicle_text(task: tuple[Any, ...]) -> str:
+    """The vehicle section as JSON text, cached by everything it depends on (a task for a worker)."""
+    vehicle, text, label, fitted, papers, source = task
+    inputs = [label, text, source.path, source.sha256, *(d.dumps() for d in fitted.values()),
+              *(d.dumps() for d in papers.values())]  # fmt: skip
+    return cached_text(
+        "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
+    )
+
+
 def _report_task(task: tuple[str, Any]) -> Any:
-    """One unit of the report's parallel work: a channel's figures, or all the independent fits
-    (in series, on one worker: lmfit's import, 0.6 s, is then paid once, not on every core)."""
+    """One unit of the report's parallel work: a channel's figures, the vehicle section, or all
+    the independent fits (in series, on one worker: lmfit's import, 0.6 s, is then paid once,
+    not on every core)."""
     kind, item = task
-    return _figures(item) if kind == "figures" else [independent_fit(fit) for fit in item]
+    if kind == "figures":
+        return _figures(item)
+    if kind == "vehicle":
+        return _vehicle_text(item)
+    return [independent_fit(fit) for fit in item]
 
 
 def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[str, str]) -> dict[str, Any]:
@@ -156,12 +166,13 @@ def _environment() -> jinja2.Environment:
 Models = dict[tuple[str, str], ModelDocument]
 
 
-def _vehicle_section(
-    vehicle_path: str | os.PathLike[str], label: str, ours: Models, papers: Models, source: DataSource
-) -> dict[str, Any]:
+def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models, source: DataSource) -> dict[str, Any]:
     """Resultant pitch moment, its damping for our models and the paper's beside the CFD means',
     and an FSC model scored where it was not fitted."""
-    vehicle = load_vehicle(vehicle_path)
+    # here, not at the top: the vehicle analysis loads scipy.optimize (0.3 s), which a report
+    # without a vehicle does not need in its parent process
+    from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
+
     omega = damping_grid()
     moment_ours = resultant_response(vehicle, ours, "pitch", omega)
     moment_paper = resultant_response(vehicle, papers, "pitch", omega)
@@ -237,38 +248,36 @@ def render_report(
 ) -> str:
     """The report page for the data in ``source`` and the fitted models in ``models_dir``.
 
-    ``on_done`` is called once per channel figure pair and once for the independent fits (a progress bar).
+    ``on_done`` is called once per channel figure pair, once for the vehicle section and once
+    for the independent fits that ``<models_dir>/independent/`` does not hold (a progress bar).
 
     With a ``vehicle`` file it adds the resultant moment about the CG, the damping curve with
     its destabilising band shaded, and an FSC model of G_Ms.
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
     fitted = fitted_models(models_dir, source, exhaustive=True)
-    # the figures and the independent fits (the paper's structures, where the group view
-    # compares with them) are independent of each other: one pool runs them all on all cores,
-    # the fits first, as the longest task; each is deterministic, so the page does not depend
-    # on how many cores there are
+    # the group view compares with the independent fits (the paper's structures): read where
+    # the models folder ships them, else refitted. Those fits, the vehicle section and the
+    # figures are independent of each other: one pool runs them all on all cores, the longest
+    # tasks first; each is deterministic, so the page does not depend on how many cores there are
     grouped = any(d.group is not None for d in fitted.values())
     compared = independent_fit_keys(source) if grouped else []
-    tasks = [("fits", [(source, *k) for k in compared])] if compared else []
+    independent = shipped_independent_fits(models_dir, source, compared)
+    missing = [key for key in compared if key not in independent]
+    tasks = [("fits", [(source, *k) for k in missing])] if missing else []
+    if vehicle is not None:
+        # read and checked here, so that a bad file fails before any work starts
+        label = vehicle_label or Path(vehicle).as_posix()
+        tasks.append(("vehicle", (load_vehicle(vehicle), read_text(vehicle), label, fitted, papers, source)))
     tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
-    results = map_in_processes(_report_task, tasks, available_cores(), on_done)
-    fits, figures = (results[0], results[1:]) if compared else ([], results)
-    independent = dict(zip(compared, fits, strict=True))
+    figures = map_in_processes(_report_task, tasks, available_cores(), on_done)
+    independent.update(zip(missing, figures.pop(0) if missing else [], strict=True))
+    vehicle_section = json.loads(figures.pop(0)) if vehicle is not None else None
     channels = [
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
     ]
     fits = [c["ours"].fit for c in channels if c["ours"].fit]
     settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
-    vehicle_section = None
-    if vehicle is not None:
-        label = vehicle_label or Path(vehicle).as_posix()
-        inputs = [label, read_text(vehicle), source.path, source.sha256, *(d.dumps() for d in fitted.values()),
-                  *(d.dumps() for d in papers.values())]  # fmt: skip
-        text = cached_text(
-            "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
-        )
-        vehicle_section = json.loads(text)
     groups = _groups(fitted, independent) if grouped else []
     return (
         _environment()

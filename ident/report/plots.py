@@ -113,8 +113,12 @@ def bode(
 
     def draw(omega: np.ndarray, g: np.ndarray, label: str | None = None, **style: object) -> None:
         """One series on both axes: |G| in dB (with the label, for the legend) and its phase."""
-        ax_mag.semilogx(omega, 20 * np.log10(np.abs(g)), label=label, **style)
-        ax_phase.semilogx(omega, phase_of(omega, g), **style)
+        ax_mag.plot(omega, 20 * np.log10(np.abs(g)), label=label, **style)
+        ax_phase.plot(omega, phase_of(omega, g), **style)
+
+    # once, not per series as semilogx does: each call makes a new scale with its locators
+    for axis in (ax_mag, ax_phase):
+        axis.set_xscale("log")
 
     for model, style in ((paper, PAPER), (ours, OURS)):
         if model is not None:
