@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -73,6 +74,16 @@ def run() -> None:
     The exception unwinds through every ``finally``, so temporary files are removed and no
     output is left half-written (see :func:`ident._files.write_text_atomic`).
     """
+    try:
+        _run_app()
+    finally:
+        # the command is over: the interpreter's final garbage collection would now walk every
+        # object that numpy, pandas, matplotlib and pydantic made (0.15-0.2 s, measured, of a
+        # 1.5 s `ident report`). Frozen objects are not walked; the exit frees them all anyway.
+        gc.freeze()
+
+
+def _run_app() -> None:
     # typer vendors its own click (typer._click) in newer versions: take the classes from typer
     usage_error, click_exception = (
         next(c for c in typer.BadParameter.__mro__ if c.__name__ == name) for name in ("UsageError", "ClickException")
