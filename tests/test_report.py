@@ -273,3 +273,27 @@ def test_a_bad_vehicle_file_fails_the_report_with_one_line_and_writes_nothing(tm
     assert result.exit_code == 1
     assert result.stderr.strip() == f"error: {bad}, field name: Field required"
     assert not out.exists()
+
+
+def test_the_report_lists_each_groups_candidates_with_the_chosen_and_the_rejected(tmp_path: Path) -> None:
+    """Every structure a group's selection tried, with its held-out errors as its JSON has them,
+    the chosen one marked, and a rejected one named with the reason (as `ident fit` prints them)."""
+    page = build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "shipped").read_text()
+    assert page.count('<table class="candidates">') == 4  # one per tank and motion
+    selection = json.loads((ROOT / "fitted_models" / "kerosene_Fsy.json").read_text())["group"]["selection"]
+    chosen = selection["candidates"][selection["chosen"]]
+    section = page[page.index("Structures tried for kerosene / roll") :]
+    row = section[section.index('<tr class="chosen">') :]
+    row = row[: row.index("</tr>")]
+    assert f"<td>{chosen['n_parameters']}</td>" in row and "<b>chosen</b>" in row
+    assert f"<td>{number_html(chosen['score'], 3)}</td>" in row  # 0.632: the held-out table in the README
+    assert "rejected:" not in page  # no shipped group had to reject its best
+
+    reason = "a mode of its fit to all rows sits on the damping floor (ωn 4.11 rad/s, ζ 0.118)"
+    models = _models_copy(tmp_path)
+    for name in ("kerosene_Fsy.json", "kerosene_Msx.json", "kerosene_Msz.json"):
+        document = json.loads((models / name).read_text())
+        document["group"]["selection"]["candidates"][1]["rejected"] = reason
+        (models / name).write_text(json.dumps(document))
+    edited = build_report(SHIPPED_DATA, models, tmp_path / "edited").read_text()
+    assert edited.count(f"rejected: {reason}") == 1

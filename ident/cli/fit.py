@@ -13,7 +13,7 @@ from ident.errors import ModelSpecError
 if TYPE_CHECKING:  # the library is imported where a command runs, so that start-up stays short
     import numpy as np
 
-    from ident.models.document import ChannelPartBlock, ModelDocument
+    from ident.models.document import ModelDocument
 
 
 def describe_poles(poles: np.ndarray) -> str:
@@ -87,11 +87,6 @@ def summary(document: ModelDocument) -> str:
     return "\n".join(lines)
 
 
-def _part(block: ChannelPartBlock) -> str:
-    poly = "no polynomial" if block.poly_order < 0 else f"polynomial order {block.poly_order}"
-    return ("modes + " if block.carries_modes else "quasi-static, ") + poly + (" + τ" if block.delay else "")
-
-
 def _group_lines(document: ModelDocument) -> list[str]:
     group = document.group
     if group is None:
@@ -101,14 +96,9 @@ def _group_lines(document: ModelDocument) -> list[str]:
     lines = [
         f"  group {group.tank}/{group.motion} ({', '.join(group.channels)}): shared modes {modes}"
         + (f"; real poles at −{reals} rad/s" if reals else ""),
-        f"  this channel: {_part(group.part)}",
+        f"  this channel: {group.part.description}",
     ]
     return lines
-
-
-def _short(block: ChannelPartBlock) -> str:
-    """A channel part in a few characters: M (modes) or P (polynomial), its order, τ."""
-    return ("M" if block.carries_modes else "P") + str(block.poly_order) + ("τ" if block.delay else "")
 
 
 def group_candidate_table(document: ModelDocument) -> list[str]:
@@ -121,13 +111,13 @@ def group_candidate_table(document: ModelDocument) -> list[str]:
     header = "    modes real  parts (poles fitted with)          " + " ".join(f"{n:>8}" for n in names) + "     sum"
     lines = [f"  {group.tank}/{group.motion}: structure selection ({selection.rule}):", header]
     for k, c in enumerate(selection.candidates):
-        parts = " ".join(_short(c.parts[n]) for n in names) + " (" + " ".join(_short(c.pole_parts[n]) for n in names)
+        parts = " ".join(c.parts[n].code for n in names) + " (" + " ".join(c.pole_parts[n].code for n in names)
         errors = " ".join(f"{c.cv_rel_err[n]:8.4f}" for n in names)
         mark = " <" if k == selection.chosen else (" rejected" if c.rejected else "")
         lines.append(f"    {c.modes:5d} {c.real_poles:4d}  {parts + ')':34} {errors} {c.score:7.4f}{mark}")
     lines.append("    parts: M = modes + polynomial of that order (−1: none), P = polynomial alone, τ = delay")
     lines += [
-        f"    rejected {' '.join(_short(c.parts[n]) for n in names)}: {c.rejected}"
+        f"    rejected {' '.join(c.parts[n].code for n in names)}: {c.rejected}"
         for c in selection.candidates
         if c.rejected
     ]

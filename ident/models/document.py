@@ -243,6 +243,18 @@ class ChannelPartBlock(_Strict):
     poly_order: int = Field(ge=-1, description="order of its polynomial part in s, −1 for none")
     delay: bool = Field(description="a delay τ ≥ 0 is fitted")
 
+    @property
+    def code(self) -> str:
+        """The part in a few characters, for tables: M (modes + a polynomial) or P (a polynomial
+        alone), then the polynomial's order (−1: none), then τ if a delay is fitted."""
+        return ("M" if self.carries_modes else "P") + str(self.poly_order) + ("τ" if self.delay else "")
+
+    @property
+    def description(self) -> str:
+        """The part in words, e.g. "modes + polynomial of order 0 + τ"."""
+        poly = "no polynomial" if self.poly_order < 0 else f"polynomial of order {self.poly_order}"
+        return ("modes + " if self.carries_modes else "quasi-static, ") + poly + (" + τ" if self.delay else "")
+
 
 class GroupMode(_Strict):
     """A pole pair shared by the channels of a group: s² + 2ζωn s + ωn²."""

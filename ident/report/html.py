@@ -226,6 +226,7 @@ def _groups(fitted: Models, independent: Models) -> list[dict[str, Any]]:
         entry = groups.setdefault((group.tank, group.motion), {
             "tank": group.tank, "motion": group.motion, "modes": group.modes,
             "real_poles": group.real_poles_rad_s, "real_pole_channels": group.real_pole_channels, "rows": [],
+            "channels": group.channels, "selection": group.selection,
         })  # fmt: skip
         alone = independent.get((tank, channel))
         entry["rows"].append({
