@@ -17,6 +17,7 @@ from ident.models.document import ModelDocument, model_files, parse_model
 from ident.models.transfer_function import format_transfer_function
 from ident.paper.documents import paper_documents
 from ident.source import DataSource
+from ident.version import __version__
 
 #: Below a models folder: the paper's structures fitted channel by channel at their optimum
 #: (``--poles independent``), which ``ident table`` and the report compare with. Not the
@@ -87,8 +88,8 @@ def shipped_independent_fits(
 
     A file stands for one when it is an independent fit (no shared-mode group) at the paper's
     structure (the ``table2`` preset) of the same data (its provenance's sha256 is that of
-    ``source``): the fit is deterministic, so it is what a refit would give with this version
-    of ident (``ident rebuild`` writes them, and a test fails when the shipped ones are stale).
+    ``source``) by this version of ident: the fit is deterministic, so it is what a refit would
+    give (``ident rebuild`` writes them, and a test fails when the shipped ones are stale).
     Any other file there, or none, means a refit: a wrong file is never an error, only slower.
     """
     folder = Path(models_dir) / INDEPENDENT_SUBDIR
@@ -103,6 +104,7 @@ def shipped_independent_fits(
         if (
             (document.tank, document.channel) == key
             and document.provenance.data_sha256 == source.sha256
+            and document.provenance.ident_version == __version__
             and document.group is None
             and getattr(settings, "preset", None) == "table2"
         ):

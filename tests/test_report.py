@@ -245,7 +245,7 @@ def test_table_plot_and_report_run_on_a_users_own_tanks_and_channels(tmp_path: P
 def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
     """The report reads fitted_models/independent/ rather than refitting: the page is the one a
     refit gives (that folder left out of the copy); a file there is used only when it is an
-    independent fit of the same data, and anything else there is refitted, not an error."""
+    independent fit of the same data by this version, and anything else there is refitted, not an error."""
     models = _models_copy(tmp_path)
     refitted = build_report(SHIPPED_DATA, models, tmp_path / "refit").read_text()
     assert build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "shipped").read_text() == refitted
@@ -259,7 +259,13 @@ def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
 
     sha = json.loads(original)["provenance"]["data_sha256"]
     stale = original.replace('"cv_rel_err": 1.5126', '"cv_rel_err": 7.7776', 1).replace(sha, "0" * 64)
-    for name, text in {"kerosene_Fsy.json": stale, "lox_Fsy.json": "{ not json",
+    other_version = (
+        (ROOT / "fitted_models" / "independent" / "lox_Msy.json")
+        .read_text()
+        .replace('"ident_version": "', '"ident_version": "0.0.1+', 1)
+        .replace('"cv_rel_err": 0.40', '"cv_rel_err": 7.70', 1)
+    )
+    for name, text in {"kerosene_Fsy.json": stale, "lox_Fsy.json": "{ not json", "lox_Msy.json": other_version,
                        "lox_Msz.json": (ROOT / "fitted_models" / "lox_Msz.json").read_text()}.items():  # fmt: skip
         (models / "independent" / name).write_text(text)
     assert build_report(SHIPPED_DATA, models, tmp_path / "ignored").read_text() == refitted
