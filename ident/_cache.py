@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import time
 from collections.abc import Callable
 from functools import cache
@@ -36,6 +37,8 @@ MAX_BYTES = 500 * 2**20
 #: The cache is pruned at most this often (a file's modification time records the last pruning).
 PRUNE_INTERVAL_S = 3600.0
 PRUNED_MARKER = ".pruned"
+#: An entry's file name: the hex SHA-256 of its key. Pruning touches no other file.
+ENTRY_NAME = re.compile("[0-9a-f]{64}")
 
 
 def cache_folder() -> Path | None:
@@ -94,7 +97,8 @@ def prune(folder: Path, now: float | None = None, force: bool = False) -> list[P
     then the least recently used while the rest exceed :data:`MAX_BYTES`; returns those removed.
 
     Does nothing if the cache was pruned less than :data:`PRUNE_INTERVAL_S` ago, unless
-    ``force``. Entries that vanish meanwhile (another process pruning) are skipped.
+    ``force``. Only entries (:data:`ENTRY_NAME`, one folder down) are considered; those that
+    vanish meanwhile (another process pruning) are skipped.
     """
     now = time.time() if now is None else now
     marker = folder / PRUNED_MARKER
@@ -105,6 +109,8 @@ def prune(folder: Path, now: float | None = None, force: bool = False) -> list[P
         pass  # never pruned
     entries = []
     for path in folder.glob("*/*"):
+        if not ENTRY_NAME.fullmatch(path.name):
+            continue  # not ours: $IDENT_CACHE_DIR may point at a folder that holds other files
         try:
             stat = path.stat()
         except OSError:

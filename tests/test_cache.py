@@ -23,10 +23,13 @@ def test_entries_unused_for_a_month_go_then_the_least_recently_used(tmp_path: Pa
     now = time.time()
     old, recent, newest = (_entry(tmp_path, name, name * 100, age, now)
                            for name, age in (("a", 31), ("b", 2), ("c", 0)))  # fmt: skip
+    other = tmp_path / "figure" / "notes.txt"  # not an entry: never touched, however old
+    other.write_text("mine")
+    os.utime(other, (now - 400 * DAY, now - 400 * DAY))
     assert _cache.prune(tmp_path, now=now, force=True) == [old]
     monkeypatch.setattr(_cache, "MAX_BYTES", 150)  # room for one entry of 100 bytes
     assert _cache.prune(tmp_path, now=now, force=True) == [recent]
-    assert [p.name for p in tmp_path.glob("figure/*")] == [newest.name]
+    assert sorted(p.name for p in tmp_path.glob("figure/*")) == sorted([newest.name, other.name])
 
 
 def test_pruning_runs_at_most_once_an_interval_and_a_hit_marks_its_entry_used(tmp_path: Path, monkeypatch) -> None:
