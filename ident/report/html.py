@@ -116,7 +116,7 @@ def _vehicle_text(task: tuple[Any, ...]) -> str:
 
 def _report_task(task: tuple[str, Any]) -> Any:
     """One unit of the report's parallel work: a channel's figures, the vehicle section, or all
-    the independent fits (in series, on one worker: lmfit's import, 0.6 s, is then paid once,
+    the independent fits (in series, on one worker: lmfit's import, 0.4 s, is then paid once,
     not on every core)."""
     kind, item = task
     if kind == "figures":
@@ -271,11 +271,12 @@ def render_report(
         label = vehicle_label or Path(vehicle).as_posix()
         tasks.append(("vehicle", (load_vehicle(vehicle), read_text(vehicle), label, fitted, papers, source)))
     tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
-    figures = map_in_processes(_report_task, tasks, available_cores(), on_done)
-    independent.update(zip(missing, figures.pop(0) if missing else [], strict=True))
-    vehicle_section = json.loads(figures.pop(0)) if vehicle is not None else None
-    channels = [
-        _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), figures, strict=True)
+    results = map_in_processes(_report_task, tasks, available_cores(), on_done)
+    if missing:
+        independent.update(zip(missing, results.pop(0), strict=True))
+    vehicle_section = json.loads(results.pop(0)) if vehicle is not None else None
+    channels = [  # what remains are the figures
+        _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), results, strict=True)
     ]
     fits = [c["ours"].fit for c in channels if c["ours"].fit]
     settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
