@@ -49,5 +49,8 @@ def test_the_report_process_loads_no_fitter() -> None:
     # when the models folder does not ship the independent fits or a vehicle section is asked for
     fitters = ("lmfit", "scipy.optimize", "scipy.stats", "ident.pipeline", "ident.fit.optimize")
     assert _loaded("import ident.report.html, ident.comparison, ident.analysis.resultant", fitters) == []
+    render = "from ident.report.html import render_report; from ident.source import load_source\n" \
+             "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models')"  # fmt: skip
+    assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
     assert _loaded("from ident.fit import Structure, table2_preset", fitters) == []
     assert "scipy.optimize" in _loaded("from ident.fit import fit_rational", fitters)
