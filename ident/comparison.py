@@ -13,7 +13,7 @@ from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
 from ident.errors import DataError, IdentError
 from ident.fit.structure import table2_preset
-from ident.models.document import ModelDocument, model_files, parse_model
+from ident.models.document import IndependentSettings, ModelDocument, load_model, model_files, parse_model
 from ident.models.transfer_function import format_transfer_function
 from ident.paper.documents import paper_documents
 from ident.source import DataSource
@@ -95,10 +95,9 @@ def shipped_independent_fits(
     folder = Path(models_dir) / INDEPENDENT_SUBDIR
     found = {}
     for key in keys:
-        path = folder / model_filename(*key)
         try:
-            document = parse_model(json.loads(path.read_text(encoding="utf-8")), str(path))
-        except (OSError, ValueError, IdentError):
+            document = load_model(folder / model_filename(*key))
+        except IdentError:
             continue
         settings = document.fit.settings if document.fit is not None else None
         if (
@@ -106,7 +105,8 @@ def shipped_independent_fits(
             and document.provenance.data_sha256 == source.sha256
             and document.provenance.ident_version == __version__
             and document.group is None
-            and getattr(settings, "preset", None) == "table2"
+            and isinstance(settings, IndependentSettings)
+            and settings.preset == "table2"
         ):
             found[key] = document
     return found
@@ -131,18 +131,24 @@ def _checked(
     return document
 
 
+def _model_record(document: ModelDocument, **extra: Any) -> dict[str, Any]:
+    """A model's record in the comparison: its transfer function, ``extra``, then its metrics."""
+    return {
+        "transfer_function": format_transfer_function(document.transfer_function),
+        "num": document.num,
+        "den": document.den,
+        "delay_s": document.delay_s,
+        **extra,
+        "metrics": document.metrics.model_dump(),
+    }
+
+
 def _paper_record(paper: ModelDocument) -> dict[str, Any]:
     reference = paper.reference
     assert reference is not None
-    return {
-        "transfer_function": format_transfer_function(paper.transfer_function),
-        "num": paper.num,
-        "den": paper.den,
-        "delay_s": paper.delay_s,
-        "printed_R_pct": reference.printed_R_pct,
-        "printed_r_sigma_pct": reference.printed_r_sigma_pct,
-        "metrics": paper.metrics.model_dump(),
-    }
+    return _model_record(
+        paper, printed_R_pct=reference.printed_R_pct, printed_r_sigma_pct=reference.printed_r_sigma_pct
+    )
 
 
 def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -170,15 +176,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
                 "tank": tank,
                 "channel": channel,
                 "paper": None if paper is None else _paper_record(paper),
-                "ours": None
-                if ours is None
-                else {
-                    "transfer_function": format_transfer_function(ours.transfer_function),
-                    "num": ours.num,
-                    "den": ours.den,
-                    "delay_s": ours.delay_s,
-                    "metrics": ours.metrics.model_dump(),
-                },
+                "ours": None if ours is None else _model_record(ours),
                 "shipped": {
                     "transfer_function": format_transfer_function(kept.transfer_function),
                     "file": str(Path(models_dir) / model_filename(tank, channel)),
