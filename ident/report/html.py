@@ -13,7 +13,7 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._cache import cached_text
-from ident._files import read_text, write_text_atomic
+from ident._files import write_text_atomic
 from ident._parallel import available_cores, map_in_processes
 from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
 from ident.comparison import fitted_models, independent_fit, independent_fit_keys, shipped_independent_fits
@@ -106,8 +106,8 @@ def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str
 
 def _vehicle_text(task: tuple[Any, ...]) -> str:
     """The vehicle section as JSON text, cached by everything it depends on (a task for a worker)."""
-    vehicle, text, label, fitted, papers, source = task
-    inputs = [label, text, source.path, source.sha256, *(d.dumps() for d in fitted.values()),
+    vehicle, label, fitted, papers, source = task
+    inputs = [label, vehicle.model_dump_json(), source.path, source.sha256, *(d.dumps() for d in fitted.values()),
               *(d.dumps() for d in papers.values())]  # fmt: skip
     return cached_text(
         "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
@@ -269,7 +269,7 @@ def render_report(
     if vehicle is not None:
         # read and checked here, so that a bad file fails before any work starts
         label = vehicle_label or Path(vehicle).as_posix()
-        tasks.append(("vehicle", (load_vehicle(vehicle), read_text(vehicle), label, fitted, papers, source)))
+        tasks.append(("vehicle", (load_vehicle(vehicle), label, fitted, papers, source)))
     tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
     if missing:
