@@ -266,6 +266,7 @@ def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
         .replace('"cv_rel_err": 0.40', '"cv_rel_err": 7.70', 1)
     )
     for name, text in {"kerosene_Fsy.json": stale, "lox_Fsy.json": "{ not json", "lox_Msy.json": other_version,
+                       "lox_Fsx.json": "[" * 100_000 + "]" * 100_000,
                        "lox_Msz.json": (ROOT / "fitted_models" / "lox_Msz.json").read_text()}.items():  # fmt: skip
         (models / "independent" / name).write_text(text)
     assert build_report(SHIPPED_DATA, models, tmp_path / "ignored").read_text() == refitted
