@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import os
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from typing import TypeVar
 
 Item = TypeVar("Item")
@@ -28,6 +29,40 @@ def _ignore_interrupts() -> None:
     # them, must simply end them, without the parent's one-line message or a traceback
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+_STOPS = {signal.SIGINT, signal.SIGTERM}
+_starting_workers = False
+
+
+def _in_a_new_worker() -> None:
+    # the parent holds SIGINT and SIGTERM while it forks (see map_in_processes), and a worker is
+    # born with them held: it takes its own handlers first, and only then lets them in
+    if _starting_workers:
+        _ignore_interrupts()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
+
+
+os.register_at_fork(after_in_child=_in_a_new_worker)
+
+
+@contextmanager
+def _forking_workers() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM while the pool forks its workers, and deliver them afterwards.
+
+    A signal that lands during a fork meets the parent in the middle of it: in an at-fork
+    callback, where the exception of :mod:`ident.cli.main`'s handler is ignored, and the signal
+    with it; and the new worker runs the parent's handler until the pool's initializer replaces
+    it. Held, the signal reaches the parent once the workers exist, as an ordinary interruption.
+    """
+    global _starting_workers
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+    _starting_workers = True
+    try:
+        yield
+    finally:
+        _starting_workers = False
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def map_in_processes(
@@ -50,7 +85,8 @@ def map_in_processes(
         return results
     pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_ignore_interrupts)
     try:
-        futures = [pool.submit(task, item) for item in items]
+        with _forking_workers():  # the workers are forked on the first submit
+            futures = [pool.submit(task, item) for item in items]
         for _ in as_completed(futures):
             done()
         results = [future.result() for future in futures]

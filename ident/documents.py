@@ -19,6 +19,7 @@ from ident.models.document import (
     Provenance,
     Signal,
 )
+from ident.models.rounding import round_floats
 from ident.models.transfer_function import TransferFunction
 from ident.source import DataSource
 
@@ -46,9 +47,14 @@ def model_document(
     cv_rel_err: float | None = None,
     group: GroupBlock | None = None,
 ) -> ModelDocument:
-    """A model document for ``model``, with its metrics on the channel's ``rows``."""
+    """A model document for ``model``, with its metrics on the channel's ``rows``.
+
+    Every float is written to :data:`ident.models.rounding.SIGNIFICANT_DIGITS` significant
+    digits, the model's coefficients before it is scored (see :mod:`ident.models.rounding`).
+    """
     input_signal, output_signal = _signals(rows, channel)
-    return ModelDocument(
+    model = model.rounded()
+    document = ModelDocument(
         tank=tank,
         channel=channel,
         input=input_signal,
@@ -63,6 +69,7 @@ def model_document(
         reference=reference,
         provenance=provenance,
     )
+    return ModelDocument.model_validate(round_floats(document.model_dump(mode="json", by_alias=True)))
 
 
 def source_document(

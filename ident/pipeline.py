@@ -157,7 +157,6 @@ def fit_info(result: FitResult, settings: FitSettings, preset_used: bool) -> Fit
             "starts": result.starts,
         },
         success=result.success,
-        nfev=result.nfev,
         message=result.message,
         parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in result.parameters],
         correlation=correlation,
@@ -230,6 +229,12 @@ def fit_channel(source: DataSource, tank: str, channel: str, settings: FitSettin
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})
     cv = independent_cv(omega, response, result.structure, settings.options, weights)
+    if cv is None and np.unique(omega).size <= SPARSE_MAX_FREQUENCIES:
+        note = (
+            "no held-out error (cv_rel_err): with some interior frequency left out, the structure cannot be "
+            "fitted or its search does not converge, so the data do not place it there"
+        )
+        info = info.model_copy(update={"warnings": [*info.warnings, note]})
     return source_document(result.model, source, tank, channel, fit=info, cv_rel_err=cv)
 
 
@@ -276,8 +281,8 @@ def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
         parts={n: _part_block(p) for n, p in zip(names, structure.parts, strict=True)},
         pole_parts={n: _part_block(p) for n, p in zip(names, structure.pole_parts, strict=True)},
         n_parameters=structure.n_parameters(),
-        cv_rel_err={n: e for n, e in zip(names, score.cv_rel_errors, strict=True)},
-        score=score.score,
+        cv_rel_err={n: e if score.converged else None for n, e in zip(names, score.cv_rel_errors, strict=True)},
+        score=score.score if score.converged else None,
         rejected=score.rejected,
     )
 
@@ -312,9 +317,8 @@ def _group_fit_info(
             "max_delay_s": max_delay_s,
             "starts": fit.poles.starts,
         },
-        success=True,
-        nfev=fit.poles.nfev,
-        message="converged local search",
+        success=fit.poles.converged,
+        message="converged local search" if fit.poles.converged else "the local search stopped before it converged",
         parameters=parameters,
         confidence_band=_band_block(uncertainty.bands[index]),
         delay_search=(

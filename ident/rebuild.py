@@ -10,18 +10,24 @@
   the report compare with (not the default models);
 * ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml``).
 
-The test suite rebuilds into a temporary folder and fails when the committed copies differ.
+The test suite rebuilds into a temporary folder and fails when the committed copies are stale
+(:func:`stale_fields`): another structure, another data hash, or a number more than one unit of
+its last written digit away. A single digit's flip at a rounding boundary, the one trace another
+CPU's arithmetic can leave (:mod:`ident.models.rounding`), is not staleness.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
+from typing import Any
 
 from ident._files import write_text_atomic
 from ident.comparison import INDEPENDENT_SUBDIR, independent_fits
 from ident.data.harmonic import harmonic_csv_text
 from ident.models.document import ModelDocument
+from ident.models.rounding import SIGNIFICANT_DIGITS
 from ident.paper.appendix_b import parse_appendix_b
 from ident.pipeline import DataSource, fit_all, load_source, model_filename, paper_documents
 from ident.report.html import render_report
@@ -70,3 +76,53 @@ def rebuild(root: str | os.PathLike[str] = ".", inputs: str | os.PathLike[str] |
     page = render_report(source, root / MODELS_DIR, vehicle, vehicle_label=EXAMPLE_VEHICLE.as_posix())
     written.append(write_text_atomic(root / REPORT, page))
     return written
+
+
+def stale_fields(fresh: Any, committed: Any, where: str = "") -> list[str]:
+    """Where two decoded JSON documents differ beyond noise, as ``"field: fresh ≠ committed"``.
+
+    Keys, list lengths, strings, integers and booleans must be equal; floats may differ by one
+    unit in their last written digit, :math:`10^{\\lfloor\\log_{10}m\\rfloor - (d-1)}` with m the
+    larger magnitude and d = :data:`~ident.models.rounding.SIGNIFICANT_DIGITS`.
+
+    Examples
+    --------
+    >>> stale_fields({"num": [1183.05, -722.3]}, {"num": [1183.06, -722.3]})
+    []
+    >>> stale_fields({"num": [1183.05], "n": 18}, {"num": [1183.07], "n": 17})
+    ['num[0]: 1183.05 ≠ 1183.07', 'n: 18 ≠ 17']
+    """
+    if isinstance(fresh, dict) and isinstance(committed, dict):
+        if list(fresh) != list(committed):
+            return [f"{where or '(document)'}: keys {list(fresh)} ≠ {list(committed)}"]
+        return [line for key in fresh for line in stale_fields(fresh[key], committed[key], _join(where, key))]
+    if isinstance(fresh, list) and isinstance(committed, list):
+        if len(fresh) != len(committed):
+            return [f"{where}: {len(fresh)} entries ≠ {len(committed)}"]
+        return [
+            line
+            for k, (a, b) in enumerate(zip(fresh, committed, strict=True))
+            for line in stale_fields(a, b, f"{where}[{k}]")
+        ]
+    floats = isinstance(fresh, float) or isinstance(committed, float)
+    if floats and _is_number(fresh) and _is_number(committed) and _within_last_digit(fresh, committed):
+        return []
+    if not floats and type(fresh) is type(committed) and fresh == committed:
+        return []
+    return [f"{where}: {fresh!r} ≠ {committed!r}"]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _within_last_digit(a: float, b: float) -> bool:
+    largest = max(abs(a), abs(b))
+    if a == b or largest == 0.0:
+        return a == b
+    unit = 10.0 ** (math.floor(math.log10(largest)) - (SIGNIFICANT_DIGITS - 1))
+    return abs(a - b) <= unit * (1 + 1e-9)

@@ -54,10 +54,17 @@ def test_fit_one_channel_writes_json_and_prints_the_model(tmp_path: Path) -> Non
 
 
 def test_fit_prints_poles_with_frequency_and_damping(tmp_path: Path) -> None:
+    """LOX Fsx alone, in the paper's structure: its pole pair printed as ωn and ζ, which must be
+    those of Table 2's denominator s² + 0.9815 s + 3.43 (ωn = √3.43 = 1.852 rad/s, ζ = 0.265), to
+    what refitting the same data may move them (2 %, and 0.02 in ζ)."""
     args = ["fit", "--tank", "lox", "--channel", "Fsx", "--poles", "independent"]
     result = _run(*args, "--data", SHIPPED_DATA, "--out-dir", tmp_path)
     assert result.exit_code == 0, result.output
-    assert "± " in result.stdout and "ωn 1.8" in result.stdout and "ζ 0.26" in result.stdout
+    printed = re.search(r"ωn ([0-9.]+) rad/s, ζ ([0-9.]+)", result.stdout)
+    assert printed and "± " in result.stdout, result.stdout
+    paper_omega, paper_zeta = np.sqrt(3.43), 0.9815 / (2 * np.sqrt(3.43))
+    assert float(printed[1]) == pytest.approx(paper_omega, rel=0.02)
+    assert float(printed[2]) == pytest.approx(paper_zeta, abs=0.02)
 
 
 def test_user_channels_are_free_text_and_need_orders_only_when_fitted_alone(tmp_path: Path) -> None:
@@ -107,7 +114,13 @@ def test_table_side_by_side_and_json() -> None:
     result = _run("table", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models")
     assert result.exit_code == 0, result.output
     assert "lox       Msy" in result.stdout and "paper: e^(−1 s)" in result.stdout
-    assert "not reproduce" in result.stdout or "reproduced on the" in result.stdout
+    # the paper's models scored on its own data, beside the R it prints (Table A6): reproduced for
+    # LOX Fsz (94.1 %), not for LOX Fsy (93.8 % printed), as the footer says of pitch and roll
+    rows = {tuple(line.split()[:2]): line.split("|") for line in result.stdout.splitlines() if "|" in line}
+    printed, paper = (float(v) for v in rows["lox", "Fsz"][1].split()[:2])
+    assert printed == 94.1 and abs(paper - 94.1) <= 1.5
+    printed, paper = (float(v) for v in rows["lox", "Fsy"][1].split()[:2])
+    assert printed == 93.8 and paper < 93.8 - 10
     records = json.loads(_run("table", "--json", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models").stdout)
     assert len(records) == 12
     assert records[2]["paper"]["printed_R_pct"] == 78.9

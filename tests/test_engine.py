@@ -24,6 +24,8 @@ from ident.models import load_model
 from ident.models.transfer_function import ParallelForm, TransferFunction
 from ident.pipeline import DataSource
 
+from .conftest import WRITTEN
+
 runner = CliRunner()
 
 
@@ -86,7 +88,9 @@ def test_the_reported_parameters_jacobian_matches_finite_differences(num_order, 
     np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-8 * np.abs(numeric).max())
 
 
-def test_a_high_order_fit_keeps_machine_precision_through_the_command_line_and_json(tmp_path: Path) -> None:
+def test_a_high_order_fit_keeps_its_written_precision_through_the_command_line_and_json(tmp_path: Path) -> None:
+    """The JSON writes 6 significant digits (ident.models.rounding); in parallel form an 18-pole
+    model over five decades keeps about that precision, its num/den alone far less."""
     omega = 2 * np.pi * np.linspace(1.0, 1e5, 100)
     exact = gustavsen_ex2_model()
     np.testing.assert_allclose(exact.freqresp(omega), gustavsen_ex2(omega), rtol=1e-14)
@@ -98,9 +102,10 @@ def test_a_high_order_fit_keeps_machine_precision_through_the_command_line_and_j
     document = load_model(tmp_path / "sim_F.json")
     assert document.parallel_form is not None and len(document.parallel_form.sections) == 9
     g = gustavsen_ex2(omega)
-    assert np.linalg.norm(document.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
+    written = np.linalg.norm(document.freqresp(omega) - g) / np.linalg.norm(g)
+    assert written < 10 * WRITTEN and document.metrics.rel_err == pytest.approx(written, rel=WRITTEN)
     coefficients_only = TransferFunction(document.num, document.den)  # what num/den alone can do
-    assert np.linalg.norm(coefficients_only.freqresp(omega) - g) / np.linalg.norm(g) > 1e-12
+    assert np.linalg.norm(coefficients_only.freqresp(omega) - g) / np.linalg.norm(g) > 1000 * written
 
 
 def test_a_high_order_fit_reports_its_parallel_form_parameters() -> None:
@@ -232,7 +237,7 @@ def test_known_systems_are_recovered_from_the_command_line(name: str, tmp_path: 
     delay = next(p for p in document["fit"]["parameters"] if p["name"] == "delay_s")
     assert delay["stderr"] is not None and delay["stderr"] > 0
     assert delay["value"] == document["delay_s"]
-    assert document["fit"]["delay_search"]["range_s"] == [0.0, pytest.approx(2 * np.pi / 6.0)]
+    assert document["fit"]["delay_search"]["range_s"] == [0.0, pytest.approx(2 * np.pi / 6.0, rel=WRITTEN)]
 
 
 def test_a_four_resonance_system_with_delay_is_recovered_in_parallel_form(tmp_path: Path) -> None:
@@ -384,16 +389,20 @@ def test_cross_validation_scores_do_not_depend_on_the_method(shipped_source: Dat
     """Kerosene Fsx: each fold is refitted from scratch with the method's own starts, and the three
     methods reach the same fold optima, to 10⁻⁴ (the flatness of the delay valley). Before, the
     folds were refitted from the full fit, and once from the method's poles too, when the CV
-    error of 4/3 + τ was 0.188 with SK and 0.245 with vector fitting."""
+    error of 4/3 + τ was 0.188 with SK and 0.245 with vector fitting. Now 4/3 + τ has a fold
+    whose search does not converge (a pole and the numerator drift off together along a valley):
+    with every method, it is not cross-validated, rather than scored where its search stopped."""
     rows = shipped_source.rows("kerosene", "Fsx")
     omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)
-    candidates = [Structure(2, 2, "auto"), Structure(4, 3, "auto")]
+    candidates = [Structure(2, 2, "auto"), Structure(3, 2, "auto"), Structure(4, 3, "auto")]
     scores = {
         method: [s.cv_rel_err for s in select_structure(omega, g, candidates, FitOptions(method=method))[1]]
         for method in ("vf", "sk", "levy")
     }
-    np.testing.assert_allclose(scores["sk"], scores["vf"], rtol=1e-4)
-    np.testing.assert_allclose(scores["levy"], scores["vf"], rtol=1e-4)
+    assert scores["vf"][2] is None and None not in scores["vf"][:2]
+    for method in ("sk", "levy"):
+        assert scores[method][2] is None
+        np.testing.assert_allclose(scores[method][:2], scores["vf"][:2], rtol=1e-4)
 
 
 def test_a_candidate_structure_never_fits_worse_than_one_nested_in_it(shipped_source: DataSource) -> None:
@@ -423,7 +432,7 @@ def test_nonlinearity_floor_ratio_is_reported(shipped_source: DataSource) -> Non
 
     document = fit_channel(shipped_source, "kerosene", "Msz")
     metrics = document.metrics
-    assert metrics.rel_err_over_floor == pytest.approx(metrics.rel_err / metrics.nonlinearity_floor)
+    assert metrics.rel_err_over_floor == pytest.approx(metrics.rel_err / metrics.nonlinearity_floor, rel=WRITTEN)
     assert 1.0 <= metrics.rel_err_over_floor < 1.01  # the fit is as good as a linear model can be here
 
 

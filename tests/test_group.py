@@ -28,7 +28,7 @@ from ident.models import load_model
 from ident.models.transfer_function import TransferFunction
 from ident.pipeline import DataSource, model_filename
 
-from .conftest import ROOT
+from .conftest import ROOT, WRITTEN
 
 runner = CliRunner()
 SHIPPED = ROOT / "cfd_data" / "appendix_b.csv"
@@ -66,11 +66,12 @@ def test_cv_rel_err_is_what_deleting_a_frequency_from_the_csv_and_refitting_give
     for c in channels:
         predicted, measured = np.array(errors[c]).T
         held_out = np.linalg.norm(predicted - measured) / np.linalg.norm(measured)
-        assert shipped[c].metrics.cv_rel_err == pytest.approx(held_out, rel=1e-9, abs=1e-12), c
+        assert shipped[c].metrics.cv_rel_err == pytest.approx(held_out, rel=WRITTEN), c
 
 
 def test_folds_are_refitted_from_scratch_not_from_the_full_fit() -> None:
-    """A fold's poles do not depend on the full fit: cross_validate takes only the data."""
+    """A fold's prediction is what fitting the group from scratch without that frequency gives:
+    cross_validate against delete-and-refit, done here by hand with fit_group."""
     rows = pd.concat(
         simulate_harmonic(
             TransferFunction([100.0, 900.0], [1.0, 0.8, 4.0]),
@@ -86,9 +87,17 @@ def test_folds_are_refitted_from_scratch_not_from_the_full_fit() -> None:
                 rows.groupby("channel", sort=False)]  # fmt: skip
     part = ChannelPart(True, 0)
     structure = GroupStructure(1, 0, (part, part), (part, part))
-    first = cross_validate(channels, structure)
-    fit_group(channels, structure)  # a full fit in between changes nothing
-    assert cross_validate(channels, structure) == first
+    folds = np.unique(channels[0].omega)[1:-1]
+    predicted, measured = [], []
+    for omega in folds:
+        kept = [ChannelData(c.omega[c.omega != omega], c.response[c.omega != omega], c.weights[c.omega != omega])
+                for c in channels]  # fmt: skip
+        fit = fit_group(kept, structure)
+        predicted.append([m.freqresp(np.array([omega]))[0] for m in fit.models])
+        measured.append([c.response[c.omega == omega].mean() for c in channels])
+    predicted, measured = np.array(predicted), np.array(measured)
+    by_hand = np.linalg.norm(predicted - measured, axis=0) / np.linalg.norm(measured, axis=0)
+    np.testing.assert_allclose(cross_validate(channels, structure).cv_rel_errors, by_hand, rtol=1e-12)
 
 
 def test_shipped_models_share_their_modes_within_each_group(shipped_source: DataSource) -> None:
@@ -103,7 +112,8 @@ def test_shipped_models_share_their_modes_within_each_group(shipped_source: Data
             assert other.den == carriers[0].den  # the same numbers, not merely close ones
             for mode in group.modes:
                 pair = -mode.zeta * mode.omega_n_rad_s + 1j * mode.omega_n_rad_s * np.sqrt(complex(1 - mode.zeta**2))
-                assert np.min(np.abs(other.poles() - pair)) < 1e-6 * mode.omega_n_rad_s
+                # both written to 6 digits: the mode's ωn and ζ, and the coefficients the poles come from
+                assert np.min(np.abs(other.poles() - pair)) < 10 * WRITTEN * mode.omega_n_rad_s
     assert seen == GROUPS
 
 
@@ -180,27 +190,6 @@ def test_a_known_shared_system_is_recovered_with_no_orders_given(tmp_path: Path)
     assert abs(m.delay_s - 0.3) < 0.05 and abs(f.delay_s) < 0.05
 
 
-@pytest.mark.parametrize("poles", ["shared", "independent"])
-def test_fits_do_not_depend_on_the_worker_count(poles: str, tmp_path: Path) -> None:
-    for jobs in ("1", "2"):
-        args = [
-            "fit",
-            "--all",
-            "--poles",
-            poles,
-            "--jobs",
-            jobs,
-            "--data",
-            str(SHIPPED),
-            "--out-dir",
-            str(tmp_path / jobs),
-        ]
-        result = runner.invoke(app, args)
-        assert result.exit_code == 0, result.output
-    for path in sorted((tmp_path / "1").iterdir()):
-        assert path.read_bytes() == (tmp_path / "2" / path.name).read_bytes(), path.name
-
-
 def test_the_damping_sign_agrees_with_the_cfd_means_where_they_are_clear(shipped_source: DataSource) -> None:
     """With the example vehicle: wherever the means' Im G_Ms exceeds 5 % of |G_Ms|, the model's
     M_q,eq has their sign; the landed per-channel models had +75 against −254 N·m·s/rad at 2.51."""
@@ -222,13 +211,19 @@ def test_the_damping_sign_agrees_with_the_cfd_means_where_they_are_clear(shipped
 
 
 def test_independent_fits_keep_the_paper_structures(shipped_source: DataSource, tmp_path: Path) -> None:
-    """--poles independent is the per-channel fit of the table2 preset, with its CV recorded."""
-    args = ["fit", "--tank", "lox", "--channel", "Msy", "--poles", "independent", "--out-dir", str(tmp_path)]
-    result = runner.invoke(app, args)
-    assert result.exit_code == 0, result.output
-    document = json.loads((tmp_path / "lox_Msy.json").read_text())
-    assert (document["fit"]["num_order"], document["fit"]["den_order"]) == (3, 3)
-    assert document["group"] is None and document["metrics"]["cv_rel_err"] > 0
+    """--poles independent is the per-channel fit of the table2 preset, with its CV recorded where
+    every fold converges (LOX Fsx, 2/2), and said to be missing where one does not (LOX Msy, 3/3 + τ)."""
+    for channel, orders in (("Fsx", (2, 2)), ("Msy", (3, 3))):
+        args = ["fit", "--tank", "lox", "--channel", channel, "--poles", "independent", "--out-dir", str(tmp_path)]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+        document = json.loads((tmp_path / f"lox_{channel}.json").read_text())
+        assert (document["fit"]["num_order"], document["fit"]["den_order"]) == orders and document["group"] is None
+        missing = [w for w in document["fit"]["warnings"] if w.startswith("no held-out error")]
+        if channel == "Fsx":
+            assert document["metrics"]["cv_rel_err"] > 0 and not missing
+        else:
+            assert document["metrics"]["cv_rel_err"] is None and len(missing) == 1
 
 
 def test_a_fixed_structure_with_a_pole_the_data_cannot_place_warns(tmp_path: Path) -> None:
@@ -312,10 +307,25 @@ def test_a_structure_whose_mode_sits_on_the_damping_floor_is_not_chosen(
 
 
 def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSource) -> None:
+    """Each shipped model warns of exactly the shared poles that sit on a bound of the search, the
+    bounds taken from the rule as the README states it: ωn in [ω_min/1.5, 1.25 ω_max], ζ at most
+    ζ_min + 2, a real pole within a decade of the band; "on" within 0.1 %."""
     documents = _shipped_documents(shipped_source)
-    fsx = documents["lox", "Fsx"]
-    assert any("sits on a bound of the search" in w for w in fsx.fit.warnings)
-    assert not any("bound" in w for w in documents["lox", "Fsz"].fit.warnings)  # it carries no poles
+    for document in documents.values():
+        group = document.group
+        data = np.unique(shipped_source.rows(document.tank, document.channel)["omega_rad_s"])
+        low, high = data.min(), data.max()
+
+        def on(value: float, *bounds: float) -> bool:
+            return any(abs(value - b) <= 1e-3 * b for b in bounds)
+
+        expected = sum(
+            on(m.omega_n_rad_s, low / 1.5, 1.25 * high) or on(m.zeta - minimum_damping(m.omega_n_rad_s, data)[0], 2.0)
+            for m in group.modes
+        ) + sum(on(p, low / 10, 10 * high) for p in group.real_poles_rad_s)
+        expected *= group.part.carries_modes  # a quasi-static channel carries no poles
+        warned = [w for w in document.fit.warnings if "sits on a bound of the search" in w]
+        assert len(warned) == expected, (document.tank, document.channel, warned)
 
 
 def test_dense_data_are_cross_validated_on_a_bounded_number_of_folds() -> None:

@@ -156,6 +156,16 @@ def test_concurrent_plots_to_one_file_leave_one_good_file(tmp_path: Path) -> Non
 # --- signals and usage errors -------------------------------------------------------------------
 
 
+def _wait_for_workers(process: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Return once ``process`` has started a child process (its pool's first worker)."""
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
+    deadline = time.monotonic() + timeout
+    while not children.read_text().split():
+        assert process.poll() is None, "the command ended before it started a worker"
+        assert time.monotonic() < deadline, "no worker started"
+        time.sleep(0.01)
+
+
 @pytest.mark.parametrize(("sent", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_during_fit_all_is_one_line_and_leaves_no_file(tmp_path: Path, sent: int, code: int) -> None:
     out = tmp_path / "models"
@@ -163,7 +173,7 @@ def test_a_signal_during_fit_all_is_one_line_and_leaves_no_file(tmp_path: Path, 
         [sys.executable, "-m", "ident", "fit", "--all", "--out-dir", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    time.sleep(2.0)  # start-up is 0.3 s, the fits take seconds
+    _wait_for_workers(process)  # the fits have started: the signal lands mid-run, not at start-up
     process.send_signal(sent)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == code, stderr
@@ -185,11 +195,19 @@ def test_importing_the_plots_leaves_the_users_matplotlib_backend_alone() -> None
 
 
 def test_progress_shows_on_a_terminal_and_never_in_a_pipe(tmp_path: Path) -> None:
+    """One command through a terminal draws the bar; the same command into a pipe does not. The
+    data are two quasi-static channels, which fit in milliseconds: the wiring is what is tested."""
     import pty
 
+    rows = SHIPPED_DATA.read_text().splitlines()
+    data = tmp_path / "quick.csv"
+    data.write_text("\n".join([rows[0], *(r for r in rows[1:] if ",Fsz," in r or ",Msx," in r)]) + "\n")
+    command = ["fit", "--all", "--poles", "independent", "--data", str(data)]
     controller, terminal = pty.openpty()
-    args = [sys.executable, "-m", "ident", "fit", "--all", "--out-dir", str(tmp_path / "a")]
-    process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=terminal)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "ident", *command, "--out-dir", str(tmp_path / "a")],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=terminal,
+    )  # fmt: skip
     os.close(terminal)
     shown = b""
     while True:
@@ -203,8 +221,18 @@ def test_progress_shows_on_a_terminal_and_never_in_a_pipe(tmp_path: Path) -> Non
     process.wait(timeout=300)
     os.close(controller)
     assert process.returncode == 0 and b"fitting" in shown and b"\x1b[" in shown  # a drawn bar
-    piped = _ident("fit", "--all", "--out-dir", str(tmp_path / "b"))
-    assert piped.returncode == 0 and "\x1b[" not in piped.stderr
+    piped = _ident(*command, "--out-dir", str(tmp_path / "b"))
+    assert piped.returncode == 0 and "fitting" in piped.stderr and "\x1b[" not in piped.stderr
+
+
+def test_the_progress_bar_only_counts_when_stderr_is_not_a_terminal(monkeypatch) -> None:
+    from ident.cli.progress import progress_bar
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
+    with progress_bar("fitting", 3) as bar:
+        for _ in range(3):
+            bar.advance()
+    assert bar.done == 3 and bar._progress is None
 
 
 def test_a_failing_group_on_a_worker_is_one_error_line_and_no_worker_traceback(tmp_path: Path) -> None:
@@ -249,25 +277,27 @@ def test_a_record_sampled_coarser_than_the_period_is_an_error_not_a_singular_mat
 
 
 def test_phases_in_radians_are_warned_about(tmp_path: Path) -> None:
+    """The rule on three tables (all radians, one amplitude in radians, none), then one command:
+    the warning reaches the user's terminal."""
+    from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings
+
+    table = load_harmonic_csv(SHIPPED_DATA).query("tank == 'lox' and motion == 'pitch' and channel == 'Fsx'")
+    in_radians = table.assign(output_phase_deg=np.deg2rad(table["output_phase_deg"]))
+    one = table.assign(output_phase_deg=table["output_phase_deg"].where(table["input_amplitude_deg"] != 10,
+                                                                           in_radians["output_phase_deg"]))  # fmt: skip
+    assert ["are they radians?" in w for w in phase_unit_warnings(in_radians)] == [True]
+    assert ["radians among degrees?" in w for w in phase_unit_warnings(one)] == [True]
+    assert phase_unit_warnings(table) == []
+
+    path = tmp_path / "all.csv"
     rows = SHIPPED_DATA.read_text().splitlines()
-    header, lox = rows[0], [r for r in rows[1:] if r.startswith("lox,pitch") and ",Fsx," in r]
-
-    def in_radians(row: str) -> str:
-        cells = row.split(",")
-        cells[6] = f"{np.deg2rad(float(cells[6])):.4f}"
-        return ",".join(cells)
-
-    for name, body, expected in (
-        ("all.csv", [in_radians(r) for r in lox], "are they radians?"),
-        ("one.csv", [in_radians(r) if r.split(",")[2] == "10" else r for r in lox], "radians among degrees?"),
-        ("none.csv", lox, None),
-    ):
-        path = tmp_path / name
-        path.write_text("\n".join([header, *body]) + "\n")
-        result = _ident("fit", "--tank", "lox", "--channel", "Fsx", "--poles", "independent", "--num-order", "2",
-                        "--den-order", "2", "--data", str(path), "--out-dir", str(tmp_path / "m"))  # fmt: skip
-        assert result.returncode == 0, result.stderr
-        assert (expected in result.stderr) if expected else ("radians" not in result.stderr)
+    lines = [r.split(",") for r in rows[1:] if r.startswith("lox,pitch") and ",Fsx," in r]
+    path.write_text(
+        "\n".join([rows[0], *(",".join([*c[:6], f"{np.deg2rad(float(c[6])):.4f}", *c[7:]]) for c in lines)])
+    )
+    result = _ident("fit", "--tank", "lox", "--channel", "Fsx", "--poles", "independent", "--num-order", "2",
+                    "--den-order", "2", "--data", str(path), "--out-dir", str(tmp_path / "m"))  # fmt: skip
+    assert result.returncode == 0 and "are they radians?" in result.stderr, result.stderr
 
 
 def test_two_models_of_one_channel_in_a_folder_are_refused_naming_both(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ from scipy import signal
 from ident.errors import ModelSpecError, PadeWarning, SchemaError
 from ident.models import TransferFunction, format_transfer_function, json_schema, load_model, save_model
 from ident.models.document import parse_model
-from ident.models.transfer_function import ParallelForm
+from ident.models.transfer_function import PARALLEL_RTOL, ParallelForm
 
 from .conftest import ROOT
 
@@ -83,8 +83,10 @@ def test_parallel_form_expands_to_the_same_num_and_den() -> None:
 def test_a_parallel_form_that_disagrees_with_num_den_is_refused() -> None:
     parallel = ParallelForm([([1.0], [1.0, 1.0])])
     assert TransferFunction([1.0], [1.0, 1.0], parallel=parallel).parallel is parallel
+    # within the digits a document writes, num/den agree; beyond them, they do not
+    assert TransferFunction([1.0 + 0.9 * PARALLEL_RTOL], [1.0, 1.0], parallel=parallel).parallel is parallel
     with pytest.raises(ModelSpecError, match=r"the parallel form disagrees with num"):
-        TransferFunction([1.0 + 1e-6], [1.0, 1.0], parallel=parallel)
+        TransferFunction([1.0 + 2 * PARALLEL_RTOL], [1.0, 1.0], parallel=parallel)
     with pytest.raises(ModelSpecError, match=r"sections\[0\] must have a denominator of order 1 or 2"):
         ParallelForm([([1.0], [1.0, 1.0, 1.0, 1.0])])
 

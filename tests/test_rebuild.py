@@ -1,28 +1,21 @@
-"""The shipped outputs are up to date, and fitting is reproducible to the byte."""
+"""The shipped outputs are up to date, and fitting gives the same bytes every time.
+
+Staleness is judged by :func:`ident.rebuild.stale_fields`: the same structure, strings and data
+hash, and every number within one unit of its last written digit. Another CPU's arithmetic can
+flip a digit at a rounding boundary (:mod:`ident.models.rounding`), which is not staleness; a
+model refitted to other data, or with another structure, is. On one machine, the bytes agree.
+"""
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 from pathlib import Path
 
-import numpy as np
-import pytest
-from typer.testing import CliRunner
-
-from ident.cli.main import app
-from ident.rebuild import rebuild
+from ident.rebuild import stale_fields
 
 from .conftest import ROOT
-
-runner = CliRunner()
-
-
-@pytest.fixture(scope="module")
-def rebuilt(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("rebuilt")
-    rebuild(root, inputs=ROOT)
-    return root
 
 
 def _shipped(root: Path) -> list[Path]:
@@ -40,51 +33,51 @@ def _without_figures(html: str) -> str:
     return re.sub(r"<svg.*?</svg>", "<svg/>", html, flags=re.DOTALL)
 
 
-def _assert_same_document(fresh: object, committed: object, where: str) -> None:
-    """Equal, with floats compared to 1e-9 relative to the largest number of their list or value.
-
-    Bit-level noise from another BLAS build must not fail the check; a stale model must.
-    """
-    if isinstance(fresh, dict):
-        assert isinstance(committed, dict) and list(fresh) == list(committed), where
-        for key in fresh:
-            _assert_same_document(fresh[key], committed[key], f"{where}.{key}")
-    elif isinstance(fresh, list) and fresh and all(isinstance(v, float) for v in fresh):
-        assert isinstance(committed, list) and len(fresh) == len(committed), where
-        scale = max(abs(v) for v in fresh) or 1.0
-        np.testing.assert_allclose(fresh, committed, rtol=0, atol=1e-9 * scale, err_msg=where)
-    elif isinstance(fresh, list):
-        assert isinstance(committed, list) and len(fresh) == len(committed), where
-        for k, (a, b) in enumerate(zip(fresh, committed, strict=True)):
-            _assert_same_document(a, b, f"{where}[{k}]")
-    elif isinstance(fresh, float) and not isinstance(committed, bool):
-        assert committed == pytest.approx(fresh, rel=1e-9, abs=1e-12), where
-    elif where.endswith(".nfev") or where.endswith(".message"):
-        pass  # optimiser bookkeeping, not a number of the model
-    else:
-        assert fresh == committed, where
-
-
 def test_the_same_files_are_shipped(rebuilt: Path) -> None:
     assert _shipped(rebuilt) == _shipped(ROOT)
     assert len(_shipped(ROOT)) == 1 + 12 + 12 + 12 + 1
 
 
-def test_shipped_data_and_paper_models_are_current(rebuilt: Path) -> None:
-    for relative in _shipped(rebuilt):
-        if relative.parts[1:2] != ("paper",) and relative.suffix in (".json", ".html"):
-            continue
-        assert (rebuilt / relative).read_text() == (ROOT / relative).read_text(), (
-            f"{relative} is stale: run `ident rebuild`"
-        )
+def test_shipped_data_is_current(rebuilt: Path) -> None:
+    relative = Path("cfd_data") / "appendix_b.csv"  # parsed from text: no arithmetic, so bytes
+    assert (rebuilt / relative).read_bytes() == (ROOT / relative).read_bytes(), (
+        f"{relative} is stale: run `ident rebuild`"
+    )
 
 
-def test_shipped_fitted_models_are_current(rebuilt: Path) -> None:
+def test_shipped_models_are_current(rebuilt: Path) -> None:
     for relative in _shipped(rebuilt):
-        if relative.suffix == ".json" and "paper" not in relative.parts:
-            fresh = json.loads((rebuilt / relative).read_text())
-            committed = json.loads((ROOT / relative).read_text())
-            _assert_same_document(fresh, committed, str(relative))
+        if relative.suffix == ".json":
+            fresh, committed = (json.loads((root / relative).read_text()) for root in (rebuilt, ROOT))
+            stale = stale_fields(fresh, committed)
+            assert not stale, f"{relative} is stale: run `ident rebuild`\n" + "\n".join(stale[:20])
+
+
+def test_staleness_tells_a_flipped_digit_from_a_stale_model() -> None:
+    committed = json.loads((ROOT / "fitted_models" / "lox_Msy.json").read_text())
+    assert stale_fields(committed, committed) == []
+
+    def edited(change) -> dict:
+        document = copy.deepcopy(committed)
+        change(document)
+        return document
+
+    num = committed["num"][0]  # 6 significant digits: one unit of the last is 10^(e − 5)
+    unit = 10.0 ** (len(str(int(abs(num)))) - 6)
+    flipped = edited(lambda d: d["num"].__setitem__(0, num + unit))
+    assert stale_fields(flipped, committed) == []  # noise: another CPU's rounding boundary
+    moved = edited(lambda d: d["num"].__setitem__(0, num + 3 * unit))
+    assert stale_fields(moved, committed) == [f"num[0]: {num + 3 * unit!r} ≠ {num!r}"]
+    other_data = edited(lambda d: d["provenance"].__setitem__("data_sha256", "0" * 64))
+    assert stale_fields(other_data, committed) == [
+        f"provenance.data_sha256: {'0' * 64!r} ≠ {committed['provenance']['data_sha256']!r}"
+    ]
+    other_structure = edited(lambda d: d.__setitem__("den", d["den"][:-1]))
+    assert stale_fields(other_structure, committed)[0].startswith("den: ")
+    other_part = edited(lambda d: d["group"]["part"].__setitem__("poly_order", 7))
+    assert stale_fields(other_part, committed) == [
+        f"group.part.poly_order: 7 ≠ {committed['group']['part']['poly_order']}"
+    ]
 
 
 def test_shipped_report_is_current(rebuilt: Path) -> None:
@@ -94,26 +87,15 @@ def test_shipped_report_is_current(rebuilt: Path) -> None:
     assert _without_figures(fresh) == _without_figures(committed), "reports/index.html is stale: run `ident rebuild`"
 
 
-def test_fit_all_twice_gives_byte_identical_files(rebuilt: Path, tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.chdir(rebuilt)
-    for run in ("first", "second"):
-        result = runner.invoke(app, ["fit", "--all", "--out-dir", str(tmp_path / run)], catch_exceptions=False)
-        assert result.exit_code == 0, result.output
-    first = sorted((tmp_path / "first").iterdir())
-    assert len(first) == 12
-    for path in first:
-        assert path.read_bytes() == (tmp_path / "second" / path.name).read_bytes(), path.name
-        assert path.read_bytes() == (rebuilt / "fitted_models" / path.name).read_bytes(), path.name
-
-
-def test_shipped_independent_fits_are_what_fit_all_poles_independent_writes(tmp_path: Path, monkeypatch) -> None:
-    # the README and ident.rebuild name this command as the one that makes them
-    monkeypatch.chdir(ROOT)
-    out = tmp_path / "independent"
-    result = runner.invoke(app, ["fit", "--all", "--poles", "independent", "--out-dir", str(out)])
-    assert result.exit_code == 0, result.output
-    shipped = sorted((ROOT / "fitted_models" / "independent").glob("*.json"))
-    assert [p.name for p in shipped] == sorted(p.name for p in out.glob("*.json"))
-    for path in shipped:
-        fresh = json.loads((out / path.name).read_text())
-        _assert_same_document(fresh, json.loads(path.read_text()), path.name)
+def test_fit_all_writes_the_same_bytes_on_two_workers_as_rebuild_on_one(
+    rebuilt: Path, cli_fits: dict[str, Path]
+) -> None:
+    """Two runs on this machine, with 1 and 2 worker processes: the files are byte-identical.
+    The README and ident.rebuild name `ident fit --all [--poles independent]` as what writes them."""
+    for poles, subfolder in (("shared", ""), ("independent", "independent")):
+        written = sorted(cli_fits[poles].iterdir())
+        assert [p.name for p in written] == sorted(
+            p.name for p in (rebuilt / "fitted_models" / subfolder).glob("*.json")
+        )
+        for path in written:
+            assert path.read_bytes() == (rebuilt / "fitted_models" / subfolder / path.name).read_bytes(), path.name

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import html
 import json
 import os
 import re
@@ -249,22 +250,23 @@ def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
     models = _models_copy(tmp_path)
     refitted = build_report(SHIPPED_DATA, models, tmp_path / "refit").read_text()
     assert build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "shipped").read_text() == refitted
-    assert "<td>1.51</td>" in refitted  # kerosene Fsy: held-out error of its independent fit, 1.513 (README)
+    held = json.loads((ROOT / "fitted_models" / "independent" / "lox_Fsx.json").read_text())["metrics"]["cv_rel_err"]
+    assert f"<td>{number_html(held, 3)}</td>" in refitted  # LOX Fsx: the held-out error of its independent fit
 
     (models / "independent").mkdir()
-    original = (ROOT / "fitted_models" / "independent" / "kerosene_Fsy.json").read_text()
-    edited = models / "independent" / "kerosene_Fsy.json"
-    edited.write_text(original.replace('"cv_rel_err": 1.5126', '"cv_rel_err": 7.7776', 1))
+    original = (ROOT / "fitted_models" / "independent" / "lox_Fsx.json").read_text()
+    held_out = f'"cv_rel_err": {json.loads(original)["metrics"]["cv_rel_err"]}'
+    assert held_out in original
+    edited = models / "independent" / "lox_Fsx.json"
+    edited.write_text(original.replace(held_out, '"cv_rel_err": 7.7776', 1))
     assert "<td>7.78</td>" in build_report(SHIPPED_DATA, models, tmp_path / "read").read_text()
 
     sha = json.loads(original)["provenance"]["data_sha256"]
-    stale = original.replace('"cv_rel_err": 1.5126', '"cv_rel_err": 7.7776', 1).replace(sha, "0" * 64)
-    other_version = (
-        (ROOT / "fitted_models" / "independent" / "lox_Msy.json")
-        .read_text()
-        .replace('"ident_version": "', '"ident_version": "0.0.1+', 1)
-        .replace('"cv_rel_err": 0.40', '"cv_rel_err": 7.70', 1)
-    )
+    stale = original.replace(held_out, '"cv_rel_err": 7.7776', 1).replace(sha, "0" * 64)
+    msy = (ROOT / "fitted_models" / "independent" / "lox_Msy.json").read_text()
+    rel_err = f'"rel_err": {json.loads(msy)["metrics"]["rel_err"]}'
+    assert rel_err in msy
+    other_version = msy.replace('"ident_version": "', '"ident_version": "0.0.1+', 1).replace(rel_err, '"rel_err": 7.70')
     for name, text in {"kerosene_Fsy.json": stale, "lox_Fsy.json": "{ not json", "lox_Msy.json": other_version,
                        "lox_Fsx.json": "[" * 100_000 + "]" * 100_000,
                        "lox_Msz.json": (ROOT / "fitted_models" / "lox_Msz.json").read_text()}.items():  # fmt: skip
@@ -294,7 +296,14 @@ def test_the_report_lists_each_groups_candidates_with_the_chosen_and_the_rejecte
     row = row[: row.index("</tr>")]
     assert f"<td>{chosen['n_parameters']}</td>" in row and "<b>chosen</b>" in row
     assert f"<td>{number_html(chosen['score'], 3)}</td>" in row  # 0.632: the held-out table in the README
-    assert "rejected:" not in page  # no shipped group had to reject its best
+    rejections = [
+        c["rejected"]
+        for name in ("lox_Fsx", "kerosene_Fsx", "lox_Fsy", "kerosene_Fsy")  # one channel of each group
+        for c in json.loads((ROOT / "fitted_models" / f"{name}.json").read_text())["group"]["selection"]["candidates"]
+        if c["rejected"]
+    ]
+    assert page.count("rejected: ") == len(rejections)  # each with its reason, as the JSON has it
+    assert all(f"rejected: {html.escape(reason)}" in page for reason in rejections)
 
     reason = "a mode of its fit to all rows sits on the damping floor (ωn 4.11 rad/s, ζ 0.118)"
     models = _models_copy(tmp_path)

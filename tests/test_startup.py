@@ -53,4 +53,4 @@ def test_the_report_process_loads_no_fitter() -> None:
              "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models')"  # fmt: skip
     assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
     assert _loaded("from ident.fit import Structure, table2_preset", fitters) == []
-    assert "scipy.optimize" in _loaded("from ident.fit import fit_rational", fitters)
+    assert "ident.fit.optimize" in _loaded("from ident.fit import fit_rational", fitters)

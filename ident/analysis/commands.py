@@ -248,7 +248,6 @@ def _document_from(
             ],
         },
         success=fit.result.success,
-        nfev=fit.result.nfev,
         message=fit.result.message,
         parameters=[Parameter(name=p.name, value=p.value, stderr=p.stderr) for p in fit.result.parameters],
     )

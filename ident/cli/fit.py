@@ -101,6 +101,11 @@ def _group_lines(document: ModelDocument) -> list[str]:
     return lines
 
 
+def _error_cell(value: float | None, width: int) -> str:
+    """A held-out error for the candidate table; n/a where none was written."""
+    return f"{'n/a':>{width}}" if value is None else f"{value:{width}.4f}"
+
+
 def group_candidate_table(document: ModelDocument) -> list[str]:
     """The structures the group's selection tried, with each channel's held-out error."""
     group = document.group
@@ -112,9 +117,9 @@ def group_candidate_table(document: ModelDocument) -> list[str]:
     lines = [f"  {group.tank}/{group.motion}: structure selection ({selection.rule}):", header]
     for k, c in enumerate(selection.candidates):
         parts = " ".join(c.parts[n].code for n in names) + " (" + " ".join(c.pole_parts[n].code for n in names)
-        errors = " ".join(f"{c.cv_rel_err[n]:8.4f}" for n in names)
+        errors = " ".join(_error_cell(c.cv_rel_err[n], 8) for n in names)
         mark = " <" if k == selection.chosen else (" rejected" if c.rejected else "")
-        lines.append(f"    {c.modes:5d} {c.real_poles:4d}  {parts + ')':34} {errors} {c.score:7.4f}{mark}")
+        lines.append(f"    {c.modes:5d} {c.real_poles:4d}  {parts + ')':34} {errors} {_error_cell(c.score, 7)}{mark}")
     lines.append("    parts: M = modes + polynomial of that order (−1: none), P = polynomial alone, τ = delay")
     lines += [
         f"    rejected {' '.join(c.parts[n].code for n in names)}: {c.rejected}"

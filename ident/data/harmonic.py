@@ -172,10 +172,30 @@ def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<
     return rows.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
 
 
+def unit_phasor(phase_deg: ArrayLike) -> NDArray[np.complex128]:
+    """:math:`e^{j\\varphi}` for phases in degrees, exact at whole multiples of 90°.
+
+    ``np.exp(1j * np.deg2rad(180))`` has an imaginary part of 1.2·10⁻¹⁶: a load measured in
+    phase (0°) or in antiphase (180°), as Fsz and Msx are, would carry a quadrature part that
+    the fits then model. Here the phase is split into whole quarter turns, applied exactly, and
+    a rest within ±45°.
+
+    Examples
+    --------
+    >>> unit_phasor([180.0, -90.0, 45.0]).round(12).tolist()
+    [(-1+0j), -1j, (0.707106781187+0.707106781187j)]
+    """
+    degrees = np.asarray(phase_deg, dtype=float)
+    quarters = np.round(degrees / 90.0)
+    rest = np.deg2rad(degrees - 90.0 * quarters)
+    turns = np.array([1.0, 1j, -1.0, -1j])[(quarters % 4).astype(int)]
+    return turns * (np.cos(rest) + 1j * np.sin(rest))
+
+
 def complex_response(rows: pd.DataFrame) -> NDArray[np.complex128]:
     """Complex response G (output unit per rad) of each row, see the module docstring."""
     gain = rows["output_amplitude"].to_numpy(float) / np.deg2rad(rows["input_amplitude_deg"].to_numpy(float))
-    return gain * np.exp(1j * np.deg2rad(rows["output_phase_deg"].to_numpy(float)))
+    return gain * unit_phasor(rows["output_phase_deg"].to_numpy(float))
 
 
 class FrequencyGroups:

@@ -27,9 +27,10 @@ Credible poles are built into the parametrisation (unless ``allow_out_of_band``)
 - a mode's :math:`\\omega_k` lies in :math:`[\\omega_{min}/1.5,\\ 1.25\\,\\omega_{max}]` of the data;
 - a mode with :math:`\\zeta < 0.3` has a data frequency within :math:`\\max(2\\zeta, 0.1)\\,\\omega_k`
   of its :math:`\\omega_k`: with *d* the relative distance to the nearest data frequency, its
-  damping is :math:`\\zeta = \\zeta_{min}(d) + \\Delta\\zeta`, :math:`\\Delta\\zeta \\ge 0`, where
-  :math:`\\zeta_{min}` is :data:`ZETA_FLOOR` up to d = 0.08, rises linearly to 0.05 at d = 0.1
-  and is :math:`\\min(d/2, 0.3)` beyond (continuous, and never below the rule);
+  damping is :math:`\\zeta = \\zeta_{min} + \\Delta\\zeta`, :math:`\\Delta\\zeta \\ge 0`, where
+  :math:`\\zeta_{min}` is :data:`ZETA_FLOOR` up to d = 0.08, rises to 0.05 at d = 0.1 and is
+  d/2 from there to d = 0.5, and 0.3 from d = 0.6 (:func:`minimum_damping`: never below the rule,
+  and continuously differentiable in ωn, so that the search converges on a gradient);
 - a real pole lies within a decade of the data band.
 
 So the data can place every pole a fit reports: no lightly damped mode sits past the last data
@@ -43,10 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 from ident.errors import ModelSpecError
-from ident.fit.minpack import levenberg_marquardt
+from ident.fit.search import SearchResult, least_squares_in_box
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
 #: Least damping ratio of any mode the search may take.
@@ -61,6 +61,9 @@ REAL_POLE_BAND = 10.0
 OUT_OF_BAND_FACTOR = 100.0
 #: A mode is "lightly damped" below this ζ, and then needs a data frequency near its ωn.
 RESONANCE_ZETA = 0.3
+#: Where the floors of the two nearest data frequencies are within this of each other, the
+#: damping floor blends them (:func:`minimum_damping`).
+FLOOR_BLEND = 0.01
 #: Modes with ζ below this and ωn outside the band are not credible.
 OUT_OF_BAND_ZETA = 0.5
 #: A pole within this fraction of a bound of the search sits on it (the sin² map of the bounds
@@ -73,13 +76,9 @@ FLOOR_TOLERANCE = 1e-3
 START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
 #: Starts refined by a short screening search (of SCREENING_NFEV evaluations), best first; the
-#: best of them is then converged, to a relative change of CONVERGED_TOLERANCE in the cost or the
-#: step, within CONVERGED_NFEV evaluations. Where a delay trades with a mode the valley is flat:
-#: the cost changes in its fourth digit over the last few hundred evaluations.
+#: best of them is then converged (:mod:`ident.fit.search`).
 LOCAL_SEARCHES = 3
 SCREENING_NFEV = 20
-CONVERGED_TOLERANCE = 1e-7
-CONVERGED_NFEV = 200
 
 
 @dataclass(frozen=True)
@@ -162,13 +161,15 @@ class Mode:
 
 @dataclass(frozen=True)
 class PoleFit:
-    """The shared poles found in stage 1, and what the search spent."""
+    """The shared poles found in stage 1, what the search spent, and whether it converged
+    (:mod:`ident.fit.search`; False: it stopped where no step improves, short of its tolerance)."""
 
     modes: tuple[Mode, ...]
     real_poles: tuple[float, ...]
     cost: float
     nfev: int
     starts: int
+    converged: bool = True
 
 
 @dataclass(frozen=True)
@@ -196,16 +197,56 @@ def data_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
 
 
 def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
-    """ζ_min of a mode at ``omega_n`` given the data frequencies (see the module docstring)."""
+    """ζ_min of a mode at ``omega_n`` given the data frequencies (see the module docstring).
+
+    The rule's floor at relative distance d from a data frequency is piecewise linear in d
+    (ZETA_FLOOR up to d = 0.1, then min(d/2, 0.3)), and the nearest data frequency changes
+    between two of them: both make corners in ωn, where a search stalls (its gradient does not
+    vanish at a corner). So the corners are rounded, each from above, never below the rule: cubic
+    Hermite pieces over d ∈ [0.08, 0.1] and [0.5, 0.6], and, with a and b the floors of the two
+    nearest frequencies (a ≤ b), :math:`\\zeta_{min} = a + \\tfrac{u}{2}(1 - u/k)^2` for
+    u = b − a < k = :data:`FLOOR_BLEND` (else a), which is continuously differentiable where the
+    two swap.
+
+    Examples
+    --------
+    >>> omega = [1.57, 2.09, 3.14, 6.28]
+    >>> minimum_damping([1.57, 4.11], omega).round(4).tolist()  # on a data frequency; 23.6 % from 3.14
+    [0.005, 0.118]
+    """
     data = np.asarray(data_omega, dtype=float).tolist()
     floors = []
     for wn in np.atleast_1d(np.asarray(omega_n, dtype=float)).tolist():  # a mode or two: plain floats are faster
-        d = min(abs(w - wn) for w in data) / wn
-        if d <= 0.1:
-            floors.append(ZETA_FLOOR + (0.05 - ZETA_FLOOR) * min(max((d - 0.08) / 0.02, 0.0), 1.0))
-        else:
-            floors.append(min(d / 2, RESONANCE_ZETA))
+        nearest = sorted(_floor_at_distance(abs(w - wn) / wn) for w in data)
+        u = nearest[1] - nearest[0] if len(nearest) > 1 else FLOOR_BLEND
+        floors.append(nearest[0] + (0.5 * u * (1 - u / FLOOR_BLEND) ** 2 if u < FLOOR_BLEND else 0.0))
     return np.array(floors)
+
+
+def _floor_at_distance(d: float) -> float:
+    """The floor at relative distance d from one data frequency, with its corners rounded from above."""
+    if d <= 0.08:
+        return ZETA_FLOOR
+    if d <= 0.1:
+        return _hermite(d, (0.08, ZETA_FLOOR, 0.0), (0.1, 0.05, 0.5))
+    if d <= 0.5:
+        return d / 2
+    if d <= 0.6:
+        return _hermite(d, (0.5, 0.25, 0.5), (0.6, RESONANCE_ZETA, 0.0))
+    return RESONANCE_ZETA
+
+
+def _hermite(x: float, start: tuple[float, float, float], end: tuple[float, float, float]) -> float:
+    """The cubic through (x0, y0) with slope m0 and (x1, y1) with slope m1, at x."""
+    (x0, y0, m0), (x1, y1, m1) = start, end
+    h = x1 - x0
+    t = (x - x0) / h
+    return (
+        (2 * t**3 - 3 * t**2 + 1) * y0
+        + (t**3 - 2 * t**2 + t) * h * m0
+        + (-2 * t**3 + 3 * t**2) * y1
+        + (t**3 - t**2) * h * m1
+    )
 
 
 def forbidden_poles(poles: ArrayLike, data_omega: ArrayLike) -> list[complex]:
@@ -522,8 +563,8 @@ def fit_to_poles(
     max_delay_s: float,
 ) -> TransferFunction:
     """One channel's part fitted with the poles held: its linear parameters by least squares and,
-    for a delayed part, τ on :func:`delay_grid` and then refined between the grid
-    points beside the best one."""
+    for a delayed part, τ from the best point of :func:`delay_grid`, converged by the search of
+    :mod:`ident.fit.search`."""
     omega_n = np.array([m.omega_n for m in modes])
     zeta = np.array([m.zeta for m in modes])
     reals = np.array(real_poles, dtype=float)
@@ -531,18 +572,27 @@ def fit_to_poles(
     basis = basis * channel.weights[:, None]
     a = np.vstack([basis.real, basis.imag])
 
-    def residual(tau: float) -> tuple[NDArray, float]:
-        y = channel.weights * channel.response * np.exp(1j * channel.omega * tau)
-        x, r = solve_stacked(a, np.concatenate([y.real, y.imag]))
-        return x, float(r @ r)
+    def delayed(tau: float) -> NDArray:
+        return channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+
+    def residual(tau: float) -> tuple[NDArray, NDArray]:
+        y = delayed(tau)
+        return solve_stacked(a, np.concatenate([y.real, y.imag]))
 
     tau = 0.0
     if part.delay:
         grid = delay_grid(max_delay_s, channel.omega.max())
-        best = int(np.argmin([residual(t)[1] for t in grid]))
-        low, high = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
+        best = int(np.argmin([float(r @ r) for r in (residual(t)[1] for t in grid)]))
+        orthonormal = np.linalg.qr(a)[0] if a.shape[1] else np.zeros((a.shape[0], 0))
+
+        def jacobian(t: NDArray) -> NDArray:
+            # Kaufman: ∂r/∂τ = −P⊥ ∂b/∂τ, with b the delayed data
+            d = 1j * channel.omega * delayed(float(t[0]))
+            d = -np.concatenate([d.real, d.imag])[:, None]
+            return d - orthonormal @ (orthonormal.T @ d)
+
         tau = float(
-            minimize_scalar(lambda t: residual(t)[1], bounds=(low, high), method="bounded", options={"xatol": 1e-6}).x
+            least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
         )
     return channel_model(residual(tau)[0], part, omega_n, zeta, reals, omega_scale, tau)
 
@@ -553,28 +603,10 @@ def delay_grid(max_delay_s: float, omega_max: float) -> NDArray:
     return np.linspace(0.0, max_delay_s, max(2, int(np.ceil(max_delay_s / step)) + 1))
 
 
-def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> tuple[NDArray, int]:
-    r"""Levenberg–Marquardt (MINPACK) from ``z0``, with the bounds built in as
-    :math:`z = l + (u - l)\\sin^2 v`, which keeps every z inside them for every v."""
-    span = problem.upper - problem.lower
-
-    def to_z(v: NDArray) -> NDArray:
-        return problem.lower + span * np.sin(v) ** 2
-
-    def jacobian(v: NDArray) -> NDArray:
-        return problem.jacobian(to_z(v)) * (span * np.sin(2 * v))[None, :]
-
-    # off the bounds, where dz/dv = 0 would pin the parameter
-    v0 = np.arcsin(np.sqrt(np.clip((z0 - problem.lower) / span, 1e-6, 1 - 1e-6)))
-    result = levenberg_marquardt(
-        lambda v: problem.residual(to_z(v)),
-        jacobian,
-        v0,
-        max_nfev or CONVERGED_NFEV,
-        ftol=CONVERGED_TOLERANCE,
-        xtol=CONVERGED_TOLERANCE,
-    )
-    return to_z(result.x), result.nfev
+def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
+    """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``z0``: a short
+    screening search with ``max_nfev``, else converged."""
+    return least_squares_in_box(problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev)
 
 
 def group_scale(channels: Sequence[ChannelData]) -> float:
@@ -631,12 +663,12 @@ def fit_poles(
     nfev = len(scored)
     # short searches from the best starts pick the basin; the best one is then converged
     for _, z0 in scored[:LOCAL_SEARCHES]:
-        z, used = _local_search(problem, z0, SCREENING_NFEV)
-        nfev += used
-        cost = problem.cost(z)
-        if cost < best_cost:
-            best_cost, best = cost, z
-    best, used = _local_search(problem, best)
+        screened = _local_search(problem, z0, SCREENING_NFEV)
+        nfev += screened.nfev
+        if screened.cost < best_cost:
+            best_cost, best = screened.cost, screened.x
+    final = _local_search(problem, best)
+    best, used = final.x, final.nfev
     omega_n, zeta, real_poles = problem.modes(best)
     order = np.argsort(omega_n)
     return PoleFit(
@@ -645,6 +677,7 @@ def fit_poles(
         cost=problem.cost(best),
         nfev=nfev + used,
         starts=len(scored),
+        converged=final.converged,
     )
 
 

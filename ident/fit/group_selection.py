@@ -34,8 +34,11 @@ The search:
    floor of :mod:`ident.fit.group` (:func:`ident.fit.group.modes_on_damping_floor`), the
    candidate is rejected and the choice is made again among the others. A mode held there is
    as light as the nearest data frequency allows: its damping, which decides a closed loop, is
-   the credibility rule's and not the data's. The quasi-static candidate has no modes, so a
-   choice is always made.
+   the credibility rule's and not the data's. A candidate whose search does not converge in a
+   fold (:mod:`ident.fit.search`: where two of its modes merge, no step improves on a point far
+   from stationary) is rejected too: the data do not place its poles, and its held-out error,
+   which depends on where such a search happens to stop, is not a number they determine. The
+   quasi-static candidate has no modes, so a choice is always made.
 """
 
 from __future__ import annotations
@@ -78,7 +81,7 @@ TIE_ABSOLUTE = 0.01
 RULE = (
     "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
     f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters; a candidate whose fit to all rows "
-    "has a mode on the damping floor is rejected"
+    "has a mode on the damping floor, or whose search does not converge in a fold, is rejected"
 )
 
 
@@ -88,7 +91,8 @@ class GroupScore:
 
     structure: GroupStructure
     cv_rel_errors: tuple[float, ...]
-    rejected: str | None = None  # why it was not chosen though it scored best
+    rejected: str | None = None  # why it may not be chosen
+    converged: bool = True  # every fold's search converged; else its errors are not numbers the data determine
 
     @property
     def score(self) -> float:
@@ -248,8 +252,16 @@ def select_group(
             # 0.55 with the choice free, 0.47 kept, measured before the damping-floor rule below)
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
+            unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
+            rejected = None
+            if unconverged:
+                rejected = (
+                    f"its search did not converge without ω = {', '.join(f'{w:g}' for w in unconverged)} rad/s: "
+                    "the data do not place its poles there (its held-out errors are not written)"
+                )
             if any(p.dynamic for p in parts):
-                candidates.append(GroupScore(GroupStructure(pairs, reals, parts, pole_parts), errors))
+                structure = GroupStructure(pairs, reals, parts, pole_parts)
+                candidates.append(GroupScore(structure, errors, rejected, converged=not unconverged))
             # else no channel took the poles: the quasi-static candidate, already scored
     data_omega = data_frequencies(channels)
     while True:

@@ -12,7 +12,7 @@ residual the fit minimises, each channel's rows weighted by :math:`w/\\lVert wG_
 
 .. math:: \\mathrm{cov}(\\theta) = s^2 (J^T J)^{-1}, \\qquad s^2 = \\lVert r\\rVert^2/(n - k),
 
-with J by central differences, n the real residuals and k the parameters. Every parameter moves
+with J analytic, n the real residuals and k the parameters. Every parameter moves
 together, so a channel's standard errors include what the other channels leave uncertain in
 the shared poles. The pooled :math:`s^2` assumes the channels scatter alike relative to their
 size. The band of :math:`|\\hat G_c|` and :math:`\\angle\\hat G_c` follows by the delta method,
@@ -21,7 +21,7 @@ as for the independent fits (:func:`ident.fit.uncertainty.response_band`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,8 +30,10 @@ from numpy.typing import NDArray
 from ident.fit.group import ChannelData, GroupFit
 from ident.fit.uncertainty import ResponseBand, band_from_derivatives, band_grid
 
-#: Relative step of the central differences.
-STEP = 1e-6
+#: Singular values of J below this fraction of the largest are directions the data do not
+#: determine, left out of the covariance (as ``pinv`` of JᵀJ leaves out its eigenvalues below
+#: 10⁻¹⁵ of the largest).
+RCOND = float(np.sqrt(1e-15))
 
 
 @dataclass(frozen=True)
@@ -71,32 +73,58 @@ class _Parameters:
         size = part.n_linear(self.structure.pairs, self.structure.reals)
         return [f"num[{i}]" for i in range(size)] + (["delay_s"] if part.delay else [])
 
-    def response(self, theta: NDArray, channel: int, omega: NDArray) -> NDArray:
+    def response(self, theta: NDArray, channel: int, omega: NDArray) -> tuple[NDArray, NDArray]:
+        """Channel ``channel``'s response at ``omega`` and its derivatives (len ω, len θ):
+
+        .. math:: \\frac{\\partial G}{\\partial n_i} = \\frac{s^{m-i}}{D}e^{-\\tau s},\\quad
+                  \\frac{\\partial G}{\\partial\\omega_k} = -G\\frac{2\\zeta_k s + 2\\omega_k}{q_k},\\quad
+                  \\frac{\\partial G}{\\partial\\zeta_k} = -G\\frac{2\\omega_k s}{q_k},\\quad
+                  \\frac{\\partial G}{\\partial p_j} = -\\frac{G}{s + p_j},\\quad
+                  \\frac{\\partial G}{\\partial\\tau} = -sG,
+
+        with :math:`q_k = s^2 + 2\\zeta_k\\omega_k s + \\omega_k^2` and m the numerator's order.
+        """
         s = 1j * omega
         part = self.structure.parts[channel]
         own = theta[self.slices[channel]]
         size = part.n_linear(self.structure.pairs, self.structure.reals)
         num, tau = own[:size], (own[size] if part.delay else 0.0)
         den = np.ones(s.size, dtype=complex)
+        ratios = []  # (column of θ, ∂ log D/∂θ)
         if part.dynamic:
             pairs = self.structure.pairs
             for k in range(pairs):
                 wn, zeta = theta[2 * k], theta[2 * k + 1]
-                den = den * (s * s + 2 * zeta * wn * s + wn * wn)
-            for p in theta[2 * pairs : self.n_shared]:
+                q = s * s + 2 * zeta * wn * s + wn * wn
+                ratios += [(2 * k, (2 * zeta * s + 2 * wn) / q), (2 * k + 1, 2 * wn * s / q)]
+                den = den * q
+            for j, p in enumerate(theta[2 * pairs : self.n_shared]):
+                ratios.append((2 * pairs + j, 1.0 / (s + p)))
                 den = den * (s + p)
-        return np.polyval(num, s) / den * np.exp(-s * tau)
+        delay = np.exp(-s * tau)
+        response = np.polyval(num, s) / den * delay
+        derivatives = np.zeros((s.size, theta.size), dtype=complex)
+        for column, ratio in ratios:
+            derivatives[:, column] = -response * ratio
+        start = self.slices[channel].start
+        for i in range(size):
+            derivatives[:, start + i] = s ** (size - 1 - i) / den * delay
+        if part.delay:
+            derivatives[:, start + size] = -s * response
+        return response, derivatives
 
 
-def _central_differences(function: Callable[[NDArray], NDArray], theta: NDArray) -> NDArray:
-    """∂f/∂θ (len f, len θ) by central differences, a step of :data:`STEP` relative to each θ."""
-    columns = []
-    for i, step in enumerate(STEP * np.maximum(np.abs(theta), STEP)):
-        up, down = theta.copy(), theta.copy()
-        up[i] += step
-        down[i] -= step
-        columns.append((function(up) - function(down)) / (2 * step))
-    return np.stack(columns, axis=-1)
+def _covariance(jacobian: NDArray, residual: NDArray) -> NDArray | None:
+    """:math:`s^2 (J^T J)^+` from the singular values of J (not from JᵀJ, which squares their
+    spread); those below :data:`RCOND` times the largest are left out."""
+    dof = residual.size - jacobian.shape[1]
+    if dof <= 0:
+        return None
+    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    keep = singular > RCOND * singular[0]
+    inverse = np.zeros_like(singular)
+    inverse[keep] = 1.0 / singular[keep] ** 2
+    return float(residual @ residual / dof) * (vt.T * inverse) @ vt
 
 
 def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
@@ -106,20 +134,13 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
     theta = parameters.values
     scales = [c.weights / (np.linalg.norm(c.weights * c.response) or 1.0) for c in channels]
 
-    def residual(t: NDArray) -> NDArray:
-        parts = []
-        for k, (c, scale) in enumerate(zip(channels, scales, strict=True)):
-            r = scale * (parameters.response(t, k, c.omega) - c.response)
-            parts += [r.real, r.imag]
-        return np.concatenate(parts)
-
-    jacobian = _central_differences(residual, theta)
-    r = residual(theta)
-    dof = r.size - theta.size
-    covariance = None
-    if dof > 0:
-        with np.errstate(all="ignore"):
-            covariance = float(r @ r / dof) * np.linalg.pinv(jacobian.T @ jacobian)
+    residuals, blocks = [], []
+    for k, (c, scale) in enumerate(zip(channels, scales, strict=True)):
+        response, derivatives = parameters.response(theta, k, c.omega)
+        r, d = scale * (response - c.response), scale[:, None] * derivatives
+        residuals += [r.real, r.imag]
+        blocks += [d.real, d.imag]
+    covariance = _covariance(np.vstack(blocks), np.concatenate(residuals))
     stderr = None if covariance is None else np.sqrt(np.maximum(np.diag(covariance), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
@@ -140,5 +161,5 @@ def _band(
     parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, covariance: NDArray
 ) -> ResponseBand:
     omega = band_grid(data.omega)
-    derivatives = _central_differences(lambda t: parameters.response(t, channel, omega), theta)
-    return band_from_derivatives(omega, parameters.response(theta, channel, omega), derivatives, covariance)
+    response, derivatives = parameters.response(theta, channel, omega)
+    return band_from_derivatives(omega, response, derivatives, covariance)

@@ -51,8 +51,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import FitError, ModelSpecError
 from ident.fit.linear import levy, sanathanan_koerner
-from ident.fit.minpack import DEFAULT_TOLERANCE, SearchResult, levenberg_marquardt
-from ident.fit.problem import LOG_BOUND, FitProblem
+from ident.fit.problem import FitProblem
+from ident.fit.search import LM_BUDGET, least_squares_in_box
 from ident.fit.stable import reflect_unstable
 from ident.fit.structure import Structure
 from ident.fit.uncertainty import (
@@ -83,10 +83,6 @@ VF_START_ITERATIONS = 8
 #: A start whose weighted relative error is below this fits the data to round-off: the global
 #: optimum (its cost is ≥ 0) can improve on it by no more, so the global search is skipped.
 EXACT_START_ERROR = 1e-8
-#: Relative step (xtol) at which the converging search stops. MINPACK's 1e-8 stops a noise-free
-#: 18-pole fit at a relative error of 1e-13 instead of 2e-14; ftol and gtol keep their 1e-8, which
-#: end the search in the flat valleys of a confounded delay.
-CONVERGED_TOLERANCE = 1e-12
 #: A stall-stopped search (``FitOptions.stop_stalled``) runs in rounds of this many × (p + 1)
 #: evaluations, and stops when a round improves the cost by less than this relative amount.
 STALL_ROUND = 10
@@ -215,62 +211,35 @@ def _starts(problem: FitProblem, options: FitOptions, delays: NDArray) -> list[t
 
 def _local_search(
     problem: FitProblem, x0: NDArray, max_nfev: int | None = None, stall: bool = False
-) -> tuple[NDArray, float, int]:
-    r"""Levenberg–Marquardt (MINPACK) from ``x0`` with the analytic Jacobian.
+) -> tuple[NDArray, float, int, bool]:
+    """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``x0``, with the
+    analytic Jacobian and the bounds of :meth:`FitProblem.bounds`: parameters, cost,
+    evaluations and whether it converged.
 
-    With ``max_nfev`` it is a short screening search with MINPACK's tolerances; without, it
-    converges to a relative step of :data:`CONVERGED_TOLERANCE`. With ``stall`` a converging
-    search runs in rounds of :data:`STALL_ROUND` × (p + 1) evaluations and stops when a round
-    lowers the cost by less than :data:`STALL_IMPROVEMENT` (relative): a search that creeps
-    along a valley (a pole drifting off to infinity) otherwise spends its whole budget there.
-
-    LM takes no bounds, so a free delay is searched as :math:`\tau = \tau_{max}\sin^2 u`,
-    which keeps it inside :math:`[0, \tau_{max}]` for every u.
+    With ``max_nfev`` it is a short screening search; without, it converges. With ``stall`` a
+    converging search runs in rounds of :data:`STALL_ROUND` × (p + 1) evaluations and stops when
+    a round lowers the cost by less than :data:`STALL_IMPROVEMENT` (relative): a search that
+    creeps along a valley otherwise spends its whole budget there (a screening candidate of the
+    automatic structure needs its basin, not its last digits).
     """
     if x0.size == 0:
-        return x0, problem.cost(x0), 1
-    free = problem.structure.delay_is_free
-    tau_max = problem.max_delay_s
-
-    def to_x(z: NDArray) -> NDArray:
-        if not free:
-            return z
-        return np.concatenate([z[:-1], [tau_max * np.sin(z[-1]) ** 2]])
-
-    def jacobian(z: NDArray) -> NDArray:
-        j = problem.jacobian(to_x(z))
-        if free:
-            j[:, -1] *= tau_max * np.sin(2 * z[-1])
-        return j
-
-    z0 = x0.copy()
-    if free:
-        # off the ends, where dτ/du = 0 would pin τ
-        z0[-1] = np.clip(np.arcsin(np.sqrt(np.clip(x0[-1] / tau_max, 0.0, 1.0))), 1e-3, np.pi / 2 - 1e-3)
-
-    def search(z: NDArray, budget: int) -> SearchResult:
-        xtol = DEFAULT_TOLERANCE if max_nfev else CONVERGED_TOLERANCE
-        return levenberg_marquardt(lambda u: problem.residual(to_x(u)), jacobian, z, budget, xtol=xtol)
-
-    budget = max_nfev or 100 * (x0.size + 1)
+        return x0, problem.cost(x0), 1, True
+    lower, upper = problem.bounds()
     if max_nfev or not stall:
-        z, _, used, _ = search(z0, budget)
-    else:
-        used, z, cost = 0, z0, float("inf")
-        while used < budget:
-            z, round_cost, evaluations, exhausted = search(z, min(STALL_ROUND * (x0.size + 1), budget - used))
-            used += evaluations
-            stalled = cost - round_cost <= STALL_IMPROVEMENT * round_cost
-            cost = round_cost
-            if not exhausted or stalled:
-                break
-    x = to_x(z)
-    if not problem.allow_unstable:
-        x[problem.m1 : problem.m1 + problem.n] = np.clip(x[problem.m1 : problem.m1 + problem.n], -LOG_BOUND, LOG_BOUND)
-    return x, problem.cost(x), used
+        result = least_squares_in_box(problem.residual, problem.jacobian, x0, lower, upper, max_nfev)
+        return result.x, result.cost, result.nfev, result.converged
+    used, x, cost, converged = 0, x0, float("inf"), False
+    for _ in range(LM_BUDGET // STALL_ROUND):
+        result = least_squares_in_box(problem.residual, problem.jacobian, x, lower, upper, STALL_ROUND * (x0.size + 1))
+        used += result.nfev
+        stalled = cost - result.cost <= STALL_IMPROVEMENT * result.cost
+        x, cost, converged = result.x, result.cost, result.converged
+        if converged or stalled:
+            break
+    return x, cost, used, converged
 
 
-def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | None, bool, int, str]:
+def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | None, int, str]:
     """lmfit's trust-region least squares from the converged search, for its covariance.
 
     Only the delay is bounded (to its search range, which lmfit hands to scipy as it is; a delay
@@ -283,7 +252,7 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
 
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
     if not names and not problem.structure.delay_is_free:
-        return x, None, True, 1, "no free parameters"
+        return x, None, 1, "no free parameters"
     params = lmfit.Parameters()
     for name, value in zip(names, x[: len(names)], strict=True):
         params.add(name, value=float(value))
@@ -308,8 +277,8 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
     if not inside or problem.cost(polished) > problem.cost(x):
         # the search's optimum stays, and so must everything reported with it
         message = "lmfit polish not taken (it left the bounds or raised the cost); covariance at the search's optimum"
-        return x, _gauss_newton_covariance(problem, x), True, int(result.nfev), message
-    return polished, getattr(result, "covar", None), bool(result.success), int(result.nfev), str(result.message)
+        return x, _gauss_newton_covariance(problem, x), int(result.nfev), message
+    return polished, getattr(result, "covar", None), int(result.nfev), "polished by lmfit (least_squares)"
 
 
 def _gauss_newton_covariance(problem: FitProblem, x: NDArray) -> NDArray | None:
@@ -390,16 +359,17 @@ def fit_rational(
         # short searches from the best starts pick the basin; the best one is then converged
         # (a single start has no basin to pick)
         for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
-            candidate, candidate_cost, used = _local_search(problem, x0, SCREENING_NFEV)
+            candidate, candidate_cost, used, _ = _local_search(problem, x0, SCREENING_NFEV)
             nfev += used
             if candidate_cost < cost:
                 x, cost = candidate, candidate_cost
-        x, cost, used = _local_search(problem, x, stall=options.stop_stalled)
+        x, cost, used, success = _local_search(problem, x, stall=options.stop_stalled)
         nfev += used
-        message = "converged local search, not polished"
+        message = "converged local search" if success else "the local search stopped before it converged"
         if options.polish:
-            x, covariance, success, used, message = _lmfit_polish(problem, x)
+            x, covariance, used, polish_message = _lmfit_polish(problem, x)
             nfev += used
+            message += f"; {polish_message}"
         elif options.uncertainty:
             covariance = _gauss_newton_covariance(problem, x)
         if not options.uncertainty:
@@ -408,8 +378,6 @@ def fit_rational(
     order = problem.section_order(x)
     x = x[order]
     covariance = None if covariance is None else covariance[np.ix_(order, order)]
-    if structure.delay_is_free and x[-1] < 1e-5 * problem.max_delay_s:
-        x[-1] = 0.0  # at the bound: the search floor (u ≥ 1e-3 gives τ ≈ 1e-6 τmax) is not a delay
     num, den, tau = problem.physical(x)
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")

@@ -113,19 +113,23 @@ def cross_validation_error(
     structure: Structure,
     options: FitOptions,
 ) -> tuple[float, float] | None:
-    """CV error and its one-standard-error upper end, or None if a fold cannot be fitted.
+    """CV error and its one-standard-error upper end, or None if a fold cannot be fitted or its
+    search does not converge (:mod:`ident.fit.search`: where it stops is then not a number the
+    data determine).
 
     Each interior frequency is left out in turn and the structure refitted from scratch, with
     the same starts and search as the full fit; it predicts the complex mean there.
     """
     losses, scale = [], 0.0
-    quiet = replace(options, uncertainty=False, polish=False, stop_stalled=True)
+    quiet = replace(options, uncertainty=False, polish=False)
     for w in held_out_frequencies(omega):
         train = omega != w
         try:
             result = fit_rational(omega[train], response[train], structure, quiet, weights[train])
         except (FitError, ModelSpecError):
             return None
+        if not result.success:
+            return None  # the search did not converge: the data do not place the structure without w
         mean = response[~train].mean()
         losses.append(float(abs(result.model.freqresp(np.array([w]))[0] - mean) ** 2))
         scale += float(abs(mean) ** 2)

@@ -224,8 +224,7 @@ class FitInfo(_Strict):
     settings: SharedSettings | IndependentSettings | FscSettings = Field(
         description="the settings of the kind of fit that ``method`` names"
     )
-    success: bool
-    nfev: int = Field(ge=0)
+    success: bool = Field(description="the search converged (its optimality cosine reached its tolerance)")
     message: str = ""
     parameters: list[Parameter] = Field(default_factory=list)
     correlation: Correlation | None = None
@@ -272,10 +271,14 @@ class GroupCandidate(_Strict):
     parts: dict[str, ChannelPartBlock]
     pole_parts: dict[str, ChannelPartBlock] = Field(description="each channel's part while the poles are fitted")
     n_parameters: int = Field(ge=0)
-    cv_rel_err: dict[str, float]
-    score: float = Field(ge=0, description="Σ over channels of cv_rel_err")
+    cv_rel_err: dict[str, float | None] = Field(
+        description="held-out error per channel; None where a fold's search did not converge (see rejected)"
+    )
+    score: float | None = Field(ge=0, description="Σ over channels of cv_rel_err; None as cv_rel_err")
     rejected: str | None = Field(
-        None, description="why a candidate that scored best was not chosen: a mode of its fit sits on the damping floor"
+        None,
+        description="why the candidate may not be chosen: a mode of its fit sits on the damping floor, or its "
+        "search did not converge in a fold",
     )
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import ModelSpecError, PadeWarning
+from ident.models.rounding import SIGNIFICANT_DIGITS, round_float, round_floats
 
 #: The band (rad/s) on which a Padé approximation is chosen and bounded when the model has no
 #: data band: half of 0.5 to twice 10 rad/s, the slosh and short-period band with margin.
@@ -195,6 +196,24 @@ class TransferFunction:
         num, den = parallel.num_den()
         return cls(num, den, delay_s, parallel)
 
+    def rounded(self) -> TransferFunction:
+        """The model as a model document writes it (:mod:`ident.models.rounding`): coefficients
+        and delay to :data:`~ident.models.rounding.SIGNIFICANT_DIGITS` significant digits. A
+        parallel form is rounded section by section, and ``num``/``den`` are expanded from it.
+
+        Examples
+        --------
+        >>> TransferFunction([1183.04871, 4.1e-13, -722.3], [1.0]).rounded().num.tolist()
+        [1183.05, 0.0, -722.3]
+        """
+        delay = round_float(self.delay_s)
+        if self.parallel is None:
+            return TransferFunction(round_floats(self.num.tolist()), round_floats(self.den.tolist()), delay)
+        sections = [(round_floats(b.tolist()), round_floats(a.tolist())) for b, a in self.parallel.sections]
+        parallel = ParallelForm(sections, round_floats(self.parallel.polynomial.tolist()))
+        num, den = parallel.num_den()
+        return TransferFunction(round_floats(num.tolist()), round_floats(den.tolist()), delay, parallel)
+
     @property
     def num_order(self) -> int:
         return self.num.size - 1
@@ -339,8 +358,8 @@ def _sorted(roots: NDArray) -> NDArray[np.complex128]:
 
 
 #: Largest difference allowed between ``num``/``den`` and those expanded from a parallel form,
-#: relative to the largest coefficient of each: the expansion is exact to round-off.
-PARALLEL_RTOL = 1e-9
+#: relative to the largest coefficient of each: the expansion is exact to the digits written.
+PARALLEL_RTOL = 10.0 ** (1 - SIGNIFICANT_DIGITS)
 
 
 def _check_agreement(num: NDArray, den: NDArray, parallel: ParallelForm) -> None:

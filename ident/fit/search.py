@@ -1,0 +1,326 @@
+"""One bounded Levenberg–Marquardt search, for every fitter of the package.
+
+Every nonlinear fit in ``ident`` (one channel's rational model, a group's shared poles) ends in
+the same problem: minimise :math:`\\tfrac12\\lVert r(x)\\rVert^2` over a box
+:math:`l \\le x \\le u`, from a start, with the Jacobian :math:`J = \\partial r/\\partial x`. This
+module solves it by a projected Levenberg–Marquardt method (Kanzow, Yamashita & Fukushima 2004,
+doi:10.1016/j.cam.2004.02.013). At each iterate the *free* parameters are those not held by a
+bound, a parameter being held when it sits on a bound and the gradient
+:math:`g = J^T r` pushes it outwards. The step solves, over the free parameters,
+
+.. math:: \\min_\\delta\\ \\lVert J_F\\,\\delta + r\\rVert^2 + \\lambda\\lVert D\\delta\\rVert^2,
+          \\qquad D = \\mathrm{diag}\\,\\lVert J_{F,i}\\rVert,
+
+and the new point is projected onto the box. A step that lowers the cost is taken and λ shrinks
+(Nielsen's rule); one that does not is refused and λ grows.
+
+Why not MINPACK behind a change of variables: with :math:`x = l + (u-l)\\sin^2 v` a parameter
+that the data push onto a bound creeps towards it, since :math:`dx/dv \\to 0` there. Such
+searches spent their whole budget without converging, and where they stopped depended on the
+last bits of the arithmetic, so another CPU gave other digits. Here a parameter that reaches a
+bound is set on it exactly, and the search converges on the others.
+
+The search has converged when the largest cosine between r and a free column of J is at most
+``gtol``: the first-order optimality condition, measured scale-free as MINPACK's ``gtol``; or
+when a taken step changes the cost by less than ``ftol`` (relative) and moves every parameter
+by less than ``xtol`` of its scale. The scale of a bounded parameter is its range; of an
+unbounded one, max(|x|, 1). The Jacobian may drop second-order terms (Kaufman's variable
+projection does) as long as :math:`J^T r` is the exact gradient.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+#: A converging search ends when the optimality cosine is at most this; a screening search,
+#: which only picks a basin, at most SCREENING_GTOL. Where no step improves on a point whose
+#: cosine is within STATIONARY_GTOL (round-off in an ill-conditioned problem keeps some from
+#: going lower), it has converged as far as the arithmetic can tell.
+GTOL = 1e-13
+SCREENING_GTOL = 1e-8
+STATIONARY_GTOL = 1e-8
+#: Levenberg–Marquardt stalls when a taken step changes the cost by less than FTOL (relative) and
+#: every parameter by less than XTOL of its scale; the Newton stage then takes over.
+FTOL = 1e-13
+XTOL = 1e-11
+#: Budget of the Levenberg–Marquardt stage of a converging search, × (P + 1) evaluations.
+LM_BUDGET = 100
+#: Levenberg–Marquardt hands over to the Newton stage once the optimality cosine is below
+#: NEWTON_SWITCH and falls by less than SLOW_RATE per step, or once a step's predicted gain is
+#: below ROUND_OFF of the cost, which the cost cannot resolve.
+NEWTON_SWITCH = 1e-4
+SLOW_RATE = 0.1
+ROUND_OFF = 1e-14
+#: The Newton stage: at most this many steps, its Hessian by central differences of the gradient
+#: with steps of NEWTON_STEP times each parameter's scale, and the range of its damping μ.
+NEWTON_STEPS = 30
+NEWTON_STEP = 1e-6
+NEWTON_DAMPING_MIN = 1e-8
+NEWTON_DAMPING_MAX = 1e8
+#: The range of λ (the free columns of J scaled to unit norm): below, the step is Gauss–Newton's to
+#: round-off; beyond, no step can lower the cost any more.
+LAMBDA_MIN = 1e-16
+LAMBDA_MAX = 1e16
+
+
+class SearchResult(NamedTuple):
+    """Where a search stopped: parameters, cost ½‖r‖², evaluations of r, and whether it converged
+    (its optimality cosine is at most ``gtol``; a screening search that ran out of budget has not)."""
+
+    x: NDArray
+    cost: float
+    nfev: int
+    converged: bool
+
+
+class _Bounds(NamedTuple):
+    lower: NDArray
+    upper: NDArray
+
+    def project(self, x: NDArray) -> NDArray:
+        return np.minimum(np.maximum(x, self.lower), self.upper)
+
+    def free(self, x: NDArray, gradient: NDArray) -> NDArray:
+        """The parameters not held by a bound: one is held when it sits on a bound and the
+        gradient pushes it outwards."""
+        held = ((x <= self.lower) & (gradient > 0)) | ((x >= self.upper) & (gradient < 0))
+        return ~held
+
+    def scales(self, x: NDArray) -> NDArray:
+        """A bounded parameter's range; an unbounded one's max(|x|, 1)."""
+        span = self.upper - self.lower
+        return np.where(np.isfinite(span), span, np.maximum(np.abs(x), 1.0))
+
+
+def optimality(jacobian: NDArray, residual: NDArray, free: NDArray) -> float:
+    """The largest cosine between r and a free column of J: 0 at a stationary point."""
+    r_norm = float(np.linalg.norm(residual))
+    if not free.any() or r_norm == 0.0:
+        return 0.0
+    columns = jacobian[:, free]
+    norms = np.linalg.norm(columns, axis=0)
+    norms[norms == 0] = 1.0
+    return float(np.max(np.abs(columns.T @ residual) / norms) / r_norm)
+
+
+def least_squares_in_box(
+    residual: Callable[[NDArray], NDArray],
+    jacobian: Callable[[NDArray], NDArray],
+    x0: ArrayLike,
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    max_nfev: int | None = None,
+    gtol: float | None = None,
+) -> SearchResult:
+    """Minimise :math:`\\tfrac12\\lVert r(x)\\rVert^2` subject to ``lower ≤ x ≤ upper``.
+
+    Parameters
+    ----------
+    residual
+        r(x), shape (M,), real.
+    jacobian
+        ∂r/∂x at x, shape (M, P); called only after ``residual`` at the same x. It may drop
+        second-order terms as long as :math:`J^T r` is the exact gradient.
+    x0
+        Start, shape (P,); projected onto the box.
+    lower, upper
+        Bounds, shape (P,); ±inf (the default) for none.
+    max_nfev
+        A screening search: Levenberg–Marquardt alone, with this budget of evaluations of r.
+        None (the default) converges: Levenberg–Marquardt, then Newton steps where it stalls.
+    gtol
+        The optimality cosine at which the search has converged (default :data:`GTOL`, or
+        :data:`SCREENING_GTOL` for a screening search).
+
+    Returns
+    -------
+    SearchResult
+
+    Examples
+    --------
+    The line through (0, 1), (1, 2), (2, 2.9), with its slope held below 0.8:
+
+    >>> import numpy as np
+    >>> t, y = np.array([0.0, 1.0, 2.0]), np.array([1.0, 2.0, 2.9])
+    >>> fit = least_squares_in_box(lambda x: x[0] + x[1] * t - y,
+    ...                            lambda x: np.stack([np.ones(3), t], axis=1),
+    ...                            [0.0, 0.0], upper=[np.inf, 0.8])
+    >>> fit.converged, round(float(fit.x[1]), 12)
+    (True, 0.8)
+    """
+    x = np.asarray(x0, dtype=float).copy()
+    size = x.size
+    bounds = _Bounds(
+        np.full(size, -np.inf) if lower is None else np.asarray(lower, dtype=float),
+        np.full(size, np.inf) if upper is None else np.asarray(upper, dtype=float),
+    )
+    budget = max_nfev or LM_BUDGET * (size + 1)
+    gtol = gtol if gtol is not None else (GTOL if max_nfev is None else SCREENING_GTOL)
+    screening = max_nfev is not None
+    x, cost, nfev, converged = _levenberg_marquardt(
+        residual, jacobian, bounds.project(x), bounds, budget, gtol, hand_over=not screening
+    )
+    if converged or screening:
+        return SearchResult(x, cost, nfev, converged)
+    x, cost, used, converged = _newton(residual, jacobian, x, bounds, gtol)
+    return SearchResult(x, cost, nfev + used, converged)
+
+
+def _levenberg_marquardt(
+    residual: Callable[[NDArray], NDArray],
+    jacobian: Callable[[NDArray], NDArray],
+    x: NDArray,
+    bounds: _Bounds,
+    budget: int,
+    gtol: float,
+    hand_over: bool,
+) -> SearchResult:
+    """The projected Levenberg–Marquardt stage (see the module docstring); ``converged`` is
+    False where it ran out of budget or stalled, or, with ``hand_over``, where it converges
+    too slowly near the optimum (:data:`NEWTON_SWITCH`).
+
+    The free columns of J are scaled to unit norm (D = diag ‖J_i‖), so one singular value
+    decomposition :math:`J D^{-1} = U S V^T` per iterate gives the step for every λ tried there:
+    :math:`D\\delta = -V\\,\\mathrm{diag}(s_i/(s_i^2 + \\lambda))\\,U^T r`.
+    """
+    r = residual(x)
+    nfev = 1
+    cost = 0.5 * float(r @ r)
+    if x.size == 0 or cost == 0.0:
+        return SearchResult(x, cost, nfev, True)
+    j = jacobian(x)
+    damping, growth, stalled, previous = 1e-3, 2.0, False, np.inf
+    while True:
+        free = bounds.free(x, j.T @ r)
+        if not free.any() or cost == 0.0:
+            return SearchResult(x, cost, nfev, True)
+        measure = optimality(j, r, free)
+        if measure <= gtol:
+            return SearchResult(x, cost, nfev, True)
+        # near the optimum and converging linearly (a residual that stays large): Newton's turn
+        slow = hand_over and measure <= NEWTON_SWITCH and measure > SLOW_RATE * previous
+        if stalled or slow:
+            return SearchResult(x, cost, nfev, False)
+        previous = measure
+        norms = np.linalg.norm(j[:, free], axis=0)
+        norms[norms == 0] = 1.0
+        left, singular, right = np.linalg.svd(j[:, free] / norms, full_matrices=False)
+        rotated = left.T @ r
+        damping = max(damping, LAMBDA_MIN)
+        while True:
+            if nfev >= budget or damping > LAMBDA_MAX:
+                return SearchResult(x, cost, nfev, False)
+            step = np.zeros(x.size)
+            step[free] = -(right.T @ (singular * rotated / (singular**2 + damping))) / norms
+            trial = bounds.project(x + step)
+            moved = trial - x
+            linear = r + j @ moved
+            predicted = cost - 0.5 * float(linear @ linear)
+            r_trial = residual(trial)
+            nfev += 1
+            cost_trial = 0.5 * float(r_trial @ r_trial)
+            if cost_trial < cost and predicted > 0:
+                ratio = (cost - cost_trial) / predicted
+                damping *= max(1 / 3, 1 - (2 * ratio - 1) ** 3)  # Nielsen's update
+                growth = 2.0
+                break
+            if predicted <= ROUND_OFF * cost:
+                return SearchResult(x, cost, nfev, False)  # the cost cannot tell a better point
+            damping *= growth
+            growth *= 2.0
+        stalled = cost - cost_trial <= FTOL * cost and bool(np.all(np.abs(moved) <= XTOL * bounds.scales(x)))
+        x, r, cost = trial, r_trial, cost_trial
+        j = jacobian(x)
+
+
+def _newton(
+    residual: Callable[[NDArray], NDArray],
+    jacobian: Callable[[NDArray], NDArray],
+    x: NDArray,
+    bounds: _Bounds,
+    gtol: float,
+) -> SearchResult:
+    """Damped Newton steps, from where Levenberg–Marquardt handed over.
+
+    Gauss–Newton drops :math:`\\sum_i r_i \\nabla^2 r_i` from the Hessian, so where the residual
+    stays large at the optimum (a load that changes with amplitude leaves one) it converges
+    linearly, and slowly along a valley that the data barely bend. Here the whole Hessian is
+    taken, by central differences of the exact gradient :math:`g = J^T r`, and the step solves
+    :math:`(H + \\mu D^2)\\delta = -g` over the free parameters, D² the diagonal of JᵀJ. A step is
+    taken when it lowers the cost, or, where the cost no longer resolves the difference (within
+    :data:`ROUND_OFF`), when it lowers the optimality cosine; μ then shrinks tenfold (to 0, pure
+    Newton), else it grows tenfold, up to :data:`NEWTON_DAMPING_MAX`. Converges quadratically
+    near the optimum.
+    """
+    nfev = 0
+
+    def evaluate(point: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        nonlocal nfev
+        nfev += 1
+        r = residual(point)
+        j = jacobian(point)
+        return r, j, j.T @ r
+
+    r, j, g = evaluate(x)
+    cost = 0.5 * float(r @ r)
+    mu = 0.0
+    for _ in range(NEWTON_STEPS):
+        free = bounds.free(x, g)
+        measure = optimality(j, r, free)
+        if measure <= gtol:
+            return SearchResult(x, cost, nfev, True)
+        index = np.flatnonzero(free)
+        steps = NEWTON_STEP * bounds.scales(x)
+        hessian = np.empty((index.size, index.size))
+        for column, i in enumerate(index):
+            up, down = x.copy(), x.copy()
+            up[i] = min(x[i] + steps[i], bounds.upper[i])
+            down[i] = max(x[i] - steps[i], bounds.lower[i])
+            hessian[:, column] = (evaluate(up)[2][index] - evaluate(down)[2][index]) / (up[i] - down[i])
+        hessian = 0.5 * (hessian + hessian.T)
+        diagonal = np.diag(np.maximum(np.sum(j[:, index] ** 2, axis=0), np.finfo(float).tiny))
+        while True:
+            try:
+                factor = np.linalg.cholesky(hessian + mu * diagonal)
+            except np.linalg.LinAlgError:
+                factor = None  # not positive definite: more damping
+            if factor is not None:
+                step = _newton_step(hessian + mu * diagonal, g, x, index, bounds)
+                trial = bounds.project(x + step)
+                r_trial, j_trial, g_trial = evaluate(trial)
+                cost_trial = 0.5 * float(r_trial @ r_trial)
+                lower = cost_trial < cost * (1 - ROUND_OFF)
+                level = cost_trial <= cost * (1 + ROUND_OFF)
+                if lower or (level and optimality(j_trial, r_trial, bounds.free(trial, g_trial)) < measure):
+                    x, r, j, g, cost = trial, r_trial, j_trial, g_trial, cost_trial
+                    mu = mu / 10 if mu > NEWTON_DAMPING_MIN else 0.0
+                    break
+            mu = max(10 * mu, NEWTON_DAMPING_MIN)
+            if mu > NEWTON_DAMPING_MAX:
+                # no step improves: stationary as far as round-off tells, if the gradient is small
+                return SearchResult(x, cost, nfev, measure <= STATIONARY_GTOL)
+    return SearchResult(x, cost, nfev, optimality(j, r, bounds.free(x, g)) <= gtol)
+
+
+def _newton_step(matrix: NDArray, g: NDArray, x: NDArray, index: NDArray, bounds: _Bounds) -> NDArray:
+    """−matrix⁻¹ g over the parameters ``index`` (matrix over ``index``, positive definite), none
+    pushing a parameter on a bound outwards.
+
+    A Newton step can point out of the box where the gradient points in; projected, it is then
+    no longer a descent direction. Such a parameter is held on its bound and the step is solved
+    again without it (Bertsekas 1982, doi:10.1137/0320018), until none points out.
+    """
+    keep = np.ones(index.size, dtype=bool)
+    while keep.any():
+        rows = np.flatnonzero(keep)
+        step = np.zeros(x.size)
+        step[index[rows]] = -np.linalg.solve(matrix[np.ix_(rows, rows)], g[index[rows]])
+        outwards = ((x <= bounds.lower) & (step < 0)) | ((x >= bounds.upper) & (step > 0))
+        if not outwards[index].any():
+            return step
+        keep &= ~outwards[index]
+    return np.zeros(x.size)
