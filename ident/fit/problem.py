@@ -139,7 +139,7 @@ class FitProblem:
 
     def _factors_at_data(self, den_params: NDArray, tau: float) -> tuple[list[NDArray], NDArray | None]:
         """:meth:`inverse_factors` and the delay at the data's frequencies, kept for the last
-        parameters: MINPACK asks for the Jacobian at the point whose residual it has just had."""
+        parameters: the search asks for the Jacobian at the point whose residual it has just had."""
         key = den_params.tobytes()
         cached = self._cached_factors
         if cached is None or cached[0] != key or cached[1] != tau:

@@ -20,12 +20,21 @@ searches spent their whole budget without converging, and where they stopped dep
 last bits of the arithmetic, so another CPU gave other digits. Here a parameter that reaches a
 bound is set on it exactly, and the search converges on the others.
 
+A converging search has two stages. Gauss–Newton drops :math:`\\sum_i r_i\\nabla^2 r_i` from
+the Hessian, so where the residual stays large at the optimum (loads that change with amplitude
+leave one) Levenberg–Marquardt converges linearly, and slowly along a valley. Once it is near the
+optimum and slow, damped Newton steps take over, with the whole Hessian from central differences
+of the gradient (:func:`_newton`); they converge quadratically. The Jacobian may drop
+second-order terms (Kaufman's variable projection does) as long as :math:`J^T r` is the exact
+gradient, which the stationarity test and the Newton stage rest on.
+
 The search has converged when the largest cosine between r and a free column of J is at most
-``gtol``: the first-order optimality condition, measured scale-free as MINPACK's ``gtol``; or
-when a taken step changes the cost by less than ``ftol`` (relative) and moves every parameter
-by less than ``xtol`` of its scale. The scale of a bounded parameter is its range; of an
-unbounded one, max(|x|, 1). The Jacobian may drop second-order terms (Kaufman's variable
-projection does) as long as :math:`J^T r` is the exact gradient.
+:data:`GTOL` (the first-order optimality condition, scale-free, as MINPACK's ``gtol``), or,
+where round-off keeps an ill-conditioned problem above that, when no step improves on a point
+whose cosine is at most :data:`STATIONARY_GTOL`. A search that runs out of steps before either
+(two modes merging, a pole drifting off along a valley) reports that it did not converge, and
+its callers do not write the numbers that would rest on where it happened to stop. Scales: a
+bounded parameter's is its range; an unbounded one's, max(|x|, 1).
 """
 
 from __future__ import annotations

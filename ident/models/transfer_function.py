@@ -203,8 +203,8 @@ class TransferFunction:
 
         Examples
         --------
-        >>> TransferFunction([1183.04871, 4.1e-13, -722.3], [1.0]).rounded().num.tolist()
-        [1183.05, 0.0, -722.3]
+        >>> TransferFunction([1183.04871, 0.0, -722.34567], [1.0]).rounded().num.tolist()
+        [1183.05, 0.0, -722.346]
         """
         delay = round_float(self.delay_s)
         if self.parallel is None:

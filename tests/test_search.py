@@ -1,0 +1,74 @@
+"""The bounded least-squares search every fitter uses (ident.fit.search), on problems whose
+optimum is known or can be found independently (scipy's least_squares at tight tolerances)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from ident.fit.search import GTOL, least_squares_in_box
+
+
+def _rosenbrock(x: np.ndarray) -> np.ndarray:
+    return np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+
+
+def _rosenbrock_jacobian(x: np.ndarray) -> np.ndarray:
+    return np.array([[-20 * x[0], 10.0], [-1.0, 0.0]])
+
+
+def test_rosenbrock_converges_to_its_minimum() -> None:
+    fit = least_squares_in_box(_rosenbrock, _rosenbrock_jacobian, [-1.2, 1.0])
+    assert fit.converged and fit.cost == pytest.approx(0.0, abs=1e-20)
+    np.testing.assert_allclose(fit.x, [1.0, 1.0], atol=1e-10)
+
+
+def test_a_minimum_outside_the_box_is_held_exactly_on_its_bound() -> None:
+    # unconstrained minimum (1, 1); with x0 ≤ 0.5 the constrained one is x0 = 0.5, x1 = 0.25
+    fit = least_squares_in_box(_rosenbrock, _rosenbrock_jacobian, [-1.2, 1.0], upper=[0.5, 10.0])
+    assert fit.converged and fit.x[0] == 0.5
+    assert fit.x[1] == pytest.approx(0.25, abs=1e-12)
+
+
+_T = np.linspace(0.0, 2.0, 12)
+_Y = np.where(_T < 1.0, 1.0, 3.0) + 0.2 * np.sin(7 * _T)  # no exponential fits it: a large residual
+
+
+def _exponential(x: np.ndarray) -> np.ndarray:
+    return x[0] * np.exp(x[1] * _T) - _Y
+
+
+def _exponential_jacobian(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x[1] * _T)
+    return np.stack([e, x[0] * _T * e], axis=1)
+
+
+def test_a_large_residual_problem_reaches_the_optimum_that_scipy_finds() -> None:
+    """Gauss–Newton converges linearly here; the Newton stage takes the cosine to 10⁻¹³."""
+    fit = least_squares_in_box(_exponential, _exponential_jacobian, [1.0, 0.1])
+    reference = least_squares(_exponential, [1.0, 0.1], jac=_exponential_jacobian, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    assert fit.converged and fit.cost > 0.1  # far from a zero residual
+    np.testing.assert_allclose(fit.x, reference.x, rtol=1e-7)  # scipy stops at a cosine of 10⁻⁹
+    gradient = _exponential_jacobian(fit.x).T @ _exponential(fit.x)
+    columns = np.linalg.norm(_exponential_jacobian(fit.x), axis=0)
+    assert np.max(np.abs(gradient) / columns) / np.linalg.norm(_exponential(fit.x)) <= GTOL
+
+
+def test_a_screening_search_stops_at_its_budget_and_says_so() -> None:
+    fit = least_squares_in_box(_rosenbrock, _rosenbrock_jacobian, [-1.2, 1.0], max_nfev=3)
+    assert not fit.converged and fit.nfev <= 3
+
+
+def test_a_direction_the_data_do_not_determine_still_converges() -> None:
+    # r depends on x0 + x1 only: every point of the line x0 + x1 = 1 is optimal
+    fit = least_squares_in_box(
+        lambda x: np.array([x[0] + x[1] - 1.0, 0.5]), lambda x: np.array([[1.0, 1.0], [0.0, 0.0]]), [3.0, -7.0]
+    )
+    assert fit.converged and fit.x.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_the_same_problem_gives_the_same_bits() -> None:
+    first = least_squares_in_box(_exponential, _exponential_jacobian, [1.0, 0.1])
+    second = least_squares_in_box(_exponential, _exponential_jacobian, [1.0, 0.1])
+    assert first.x.tobytes() == second.x.tobytes() and first.nfev == second.nfev
