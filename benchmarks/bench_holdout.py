@@ -34,8 +34,8 @@ import numpy as np
 import pandas as pd
 
 from ident.data.harmonic import complex_response, load_harmonic_csv
+from ident.documents import model_filename
 from ident.models.document import load_model
-from ident.pipeline import model_filename
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "cfd_data" / "appendix_b.csv"

@@ -2,7 +2,12 @@
 
 Public API::
 
-    from ident import load_harmonic_csv, fit_rational, load_model, TransferFunction
+    from ident import fit, fit_all, FitSettings, load_model, save_model
+
+``fit`` fits one channel and ``fit_all`` every channel of a harmonic CSV, into model documents
+(:class:`ModelDocument`: the transfer function, its scores and provenance); ``load_model`` and
+``save_model`` read and write them. ``ident.fit`` is the function: the package of the same name,
+its engines, is reached as ``from ident.fit.… import …``.
 
 The names are imported when first used (PEP 562), so that ``import ident`` and the command
 line start without loading the numerical libraries that a command does not need.
@@ -17,6 +22,8 @@ from ident.errors import IdentError as IdentError
 from ident.errors import ModelSpecError as ModelSpecError
 from ident.errors import PadeWarning as PadeWarning
 from ident.errors import SchemaError as SchemaError
+from ident.fit import fit as fit
+from ident.fit import fit_all as fit_all
 from ident.version import __version__ as __version__
 
 #: Public name → the module that defines it.
@@ -27,6 +34,8 @@ _LAZY = {
     "select_channel": "ident.data",
     "FitOptions": "ident.fit",
     "FitResult": "ident.fit",
+    "FitSettings": "ident.fit",
+    "ModelKind": "ident.fit",
     "Structure": "ident.fit",
     "fit_rational": "ident.fit",
     "levy": "ident.fit",
@@ -36,7 +45,6 @@ _LAZY = {
     "load_model": "ident.models",
     "load_models": "ident.models",
     "save_model": "ident.models",
-    "fit_channel": "ident.pipeline",
     "load_source": "ident.source",
     "paper_documents": "ident.paper.documents",
 }
@@ -51,6 +59,8 @@ __all__ = sorted(
         "PadeWarning",
         "SchemaError",
         "__version__",
+        "fit",
+        "fit_all",
     ]
 )
 

@@ -12,10 +12,10 @@ from ident._cache import cached_text
 from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
 from ident.errors import DataError, IdentError
-from ident.fit.structure import table2_preset
 from ident.models.document import IndependentSettings, ModelDocument, load_model, model_files, parse_model
-from ident.models.transfer_function import format_transfer_function
+from ident.models.formatting import format_transfer_function
 from ident.paper.documents import paper_documents
+from ident.paper.table2 import table2_preset
 from ident.source import DataSource
 from ident.version import __version__
 
@@ -52,14 +52,15 @@ def fitted_models(
 def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
     """The independent fit of one channel at the paper's structure (``--poles independent``),
     cached by data and code (:mod:`ident._cache`); a task for a worker process."""
-    from ident.pipeline import FitSettings, fit_channel  # the fitters: scipy.optimize, lmfit
+    from ident.fit.engine import fit_document
+    from ident.fit.settings import FitSettings
 
     source, tank, channel = task
-    settings = FitSettings(poles="independent")
+    settings = FitSettings(kind="independent")
     text = cached_text(
         "independent-fit",
         [source.path, source.sha256, tank, channel, repr(settings)],
-        lambda: fit_channel(source, tank, channel, settings).dumps(),
+        lambda: fit_document(source, tank, channel, settings).dumps(),
     )
     return parse_model(json.loads(text), f"cached fit of {tank}/{channel}")
 
@@ -104,7 +105,7 @@ def shipped_independent_fits(
             (document.tank, document.channel) == key
             and document.provenance.data_sha256 == source.sha256
             and document.provenance.ident_version == __version__
-            and document.group is None
+            and document.fit.kind == "independent"
             and isinstance(settings, IndependentSettings)
             and settings.preset == "table2"
         ):
@@ -180,7 +181,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
                 "shipped": {
                     "transfer_function": format_transfer_function(kept.transfer_function),
                     "file": str(Path(models_dir) / model_filename(tank, channel)),
-                    "poles": "shared" if kept.group is not None else "independent",
+                    "poles": kept.kind,
                     "metrics": kept.metrics.model_dump(),
                 },
             }

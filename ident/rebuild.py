@@ -25,12 +25,14 @@ from typing import Any
 
 from ident._files import write_text_atomic
 from ident.comparison import INDEPENDENT_SUBDIR, independent_fits
-from ident.data.harmonic import harmonic_csv_text
+from ident.documents import model_filename
+from ident.fit import fit_all
 from ident.models.document import ModelDocument
 from ident.models.rounding import SIGNIFICANT_DIGITS
-from ident.paper.appendix_b import parse_appendix_b
-from ident.pipeline import DataSource, fit_all, load_source, model_filename, paper_documents
+from ident.paper.appendix_b import appendix_b_csv_text
+from ident.paper.documents import paper_documents
 from ident.report.html import render_report
+from ident.source import DataSource, load_source
 
 SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
 MODELS_DIR = Path("fitted_models")
@@ -38,11 +40,6 @@ PAPER_MODELS_DIR = MODELS_DIR / "paper"
 INDEPENDENT_MODELS_DIR = MODELS_DIR / INDEPENDENT_SUBDIR
 REPORT = Path("reports") / "index.html"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
-
-
-def appendix_b_csv_text() -> str:
-    """Tables A2–A5 as CSV text, numbers as the paper prints them (2.09, 230, −56.25)."""
-    return harmonic_csv_text(parse_appendix_b())
 
 
 def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from ident.models.rounding import SIGNIFICANT_DIGITS
-from ident.pipeline import DataSource, load_source
+from ident.source import DataSource, load_source
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_DATA = ROOT / "cfd_data" / "appendix_b.csv"

@@ -15,14 +15,14 @@ from ident.data import complex_response
 from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model, gustavsen_ex2_poles, simulate_harmonic
 from ident.errors import ModelSpecError
 from ident.fit import FitOptions, Structure, fit_rational
-from ident.fit.problem import FitProblem
-from ident.fit.selection import candidate_structures, select_structure
-from ident.fit.structure import table2_preset
-from ident.fit.uncertainty import reported_parameters
+from ident.fit.channel.problem import FitProblem
+from ident.fit.channel.selection import candidate_structures, select_structure
+from ident.fit.channel.uncertainty import reported_parameters
 from ident.fit.weighting import row_weights
 from ident.models import load_model
 from ident.models.transfer_function import ParallelForm, TransferFunction
-from ident.pipeline import DataSource
+from ident.paper.table2 import table2_preset
+from ident.source import DataSource
 
 from .conftest import WRITTEN
 
@@ -428,9 +428,9 @@ def test_impossible_structures_are_refused() -> None:
 
 
 def test_nonlinearity_floor_ratio_is_reported(shipped_source: DataSource) -> None:
-    from ident.pipeline import fit_channel
+    from ident.fit.engine import fit_document
 
-    document = fit_channel(shipped_source, "kerosene", "Msz")
+    document = fit_document(shipped_source, "kerosene", "Msz")
     metrics = document.metrics
     assert metrics.rel_err_over_floor == pytest.approx(metrics.rel_err / metrics.nonlinearity_floor, rel=WRITTEN)
     assert 1.0 <= metrics.rel_err_over_floor < 1.01  # the fit is as good as a linear model can be here

@@ -8,12 +8,13 @@ import pytest
 from ident.data import complex_response
 from ident.data.synthetic import simulate_harmonic
 from ident.errors import ModelSpecError
-from ident.fit import Structure, fit_rational, levy, sanathanan_koerner
-from ident.fit.stable import log_params_from_poles, stable_polynomial
+from ident.fit import Structure, fit_all, fit_rational, levy, sanathanan_koerner
+from ident.fit.channel.stable import log_params_from_poles, stable_polynomial
 from ident.metrics import channel_metrics
 from ident.models.transfer_function import TransferFunction
+from ident.paper.documents import paper_model
 from ident.paper.table2 import paper_formulas
-from ident.pipeline import DataSource, fit_all, paper_model
+from ident.source import DataSource
 
 from .conftest import PAPER_CHANNELS
 
@@ -96,9 +97,9 @@ def test_fits_are_deterministic() -> None:
 @pytest.fixture(scope="module")
 def our_fits(shipped_source: DataSource) -> dict[tuple[str, str], object]:
     """The paper's structures fitted alone (``--poles independent``), as ``ident table`` shows them."""
-    from ident.pipeline import FitSettings
+    from ident.fit.settings import FitSettings
 
-    return {(d.tank, d.channel): d for d in fit_all(shipped_source, FitSettings(poles="independent"))}
+    return {(d.tank, d.channel): d for d in fit_all(shipped_source, FitSettings(kind="independent"))}
 
 
 @pytest.mark.parametrize("key", PAPER_CHANNELS, ids="/".join)
@@ -129,10 +130,10 @@ def test_our_fits_beat_the_paper_clearly_where_the_paper_is_far_from_the_optimum
 
 def test_with_a_free_delay_on_every_channel_no_channel_is_worse_than_the_paper(shipped_source: DataSource) -> None:
     """``ident fit --all --delay auto``: τ = 0 is inside the search range, so freeing it never loses."""
-    from ident.pipeline import FitSettings
+    from ident.fit.settings import FitSettings
 
     formulas = {(f.tank, f.channel): f for f in paper_formulas()}
-    for document in fit_all(shipped_source, FitSettings(delay="auto", poles="independent")):
+    for document in fit_all(shipped_source, FitSettings(delay="auto", kind="independent")):
         formula = formulas[document.tank, document.channel]
         paper = channel_metrics(paper_model(formula), shipped_source.rows(document.tank, document.channel))
         assert document.metrics.rel_err <= paper["rel_err"] * (1 + 1e-9), (document.tank, document.channel)

@@ -14,19 +14,15 @@ from ident.analysis.commands import resultant_analysis, resultant_structure
 from ident.cli.main import app
 from ident.data.harmonic import complex_response, load_harmonic_csv
 from ident.data.synthetic import simulate_harmonic
-from ident.fit.group import (
-    ChannelData,
-    ChannelPart,
-    GroupProblem,
-    GroupStructure,
-    fit_group,
-    forbidden_poles,
-    minimum_damping,
-)
-from ident.fit.group_selection import cross_validate
+from ident.documents import model_filename
+from ident.fit.credible import forbidden_poles, minimum_damping
+from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
+from ident.fit.group.problem import GroupProblem
+from ident.fit.group.selection import cross_validate
+from ident.fit.group.solve import fit_group
 from ident.models import load_model
 from ident.models.transfer_function import TransferFunction
-from ident.pipeline import DataSource, model_filename
+from ident.source import DataSource
 
 from .conftest import ROOT, WRITTEN
 
@@ -255,24 +251,27 @@ def test_options_of_a_fit_alone_are_refused_with_shared_poles(option: list[str],
 
 
 def test_a_pole_held_by_a_bound_of_the_search_is_named() -> None:
-    from ident.fit.group import Mode, PoleFit, poles_on_bounds
+    """The bounds as the README states them: ωn ≤ 1.25 ω_max = 3.925, ζ ≤ ζ_min + 2, a real pole
+    within a decade (≤ 31.4 rad/s)."""
+    from ident.fit.credible import Mode, poles_on_bounds
 
     omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
-    inside = PoleFit((Mode(1.94, 0.30),), (0.9,), 0.0, 0, 0)
-    assert poles_on_bounds(inside, omega) == []
-    held = PoleFit((Mode(3.9249, 2.0999), Mode(1.94, 0.3)), (31.39,), 0.0, 0, 0)
-    notes = poles_on_bounds(held, omega)
-    assert len(notes) == 2 and "ωn = 3.925 rad/s, ζ = 2.1" in notes[0] and "−31.39" in notes[1]
+    assert poles_on_bounds([Mode(1.94, 0.30)], [0.9], omega) == []
+    top = 1.25 * 3.14
+    floor = minimum_damping(top, omega)[0]
+    notes = poles_on_bounds([Mode(top * (1 - 1e-5), floor + 2.0 - 1e-5), Mode(1.94, 0.3)], [10 * 3.14 - 1e-4], omega)
+    assert len(notes) == 2
+    assert f"ωn = {top:.4g} rad/s, ζ = {floor + 2:.3g}" in notes[0] and f"−{10 * 3.14:.4g}" in notes[1]
 
 
 def test_a_mode_on_the_damping_floor_is_named() -> None:
-    from ident.fit.group import Mode, PoleFit, modes_on_damping_floor
+    from ident.fit.credible import Mode, modes_on_damping_floor
 
-    # kerosene roll without its 3.7 rad/s runs: 4.11 rad/s is 23.6 % from 3.14, so ζ_min = 0.118
+    # kerosene roll without its 3.7 rad/s runs: 4.11 rad/s is 23.6 % from 3.14, so ζ_min = 0.236/2
     omega = np.array([1.57, 2.09, 3.14, 6.28])
-    assert minimum_damping(4.11, omega)[0] == pytest.approx(0.118, abs=1e-3)
-    held = PoleFit((Mode(4.11, 0.1180), Mode(3.78, 0.168)), (), 0.0, 0, 0)
-    assert modes_on_damping_floor(held, omega) == [Mode(4.11, 0.1180)]
+    floor = (4.11 - 3.14) / 4.11 / 2
+    assert minimum_damping(4.11, omega)[0] == pytest.approx(floor, abs=1e-9)
+    assert modes_on_damping_floor((Mode(4.11, floor), Mode(3.78, 0.168)), omega) == [Mode(4.11, floor)]
 
 
 def test_a_structure_whose_mode_sits_on_the_damping_floor_is_not_chosen(
@@ -329,7 +328,7 @@ def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSo
 
 
 def test_dense_data_are_cross_validated_on_a_bounded_number_of_folds() -> None:
-    from ident.fit.folds import MAX_FOLDS, held_out_frequencies
+    from ident.fit.validation import MAX_FOLDS, held_out_frequencies
 
     sparse = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
     assert held_out_frequencies(np.repeat(sparse, 3)).tolist() == [1.26, 1.57, 2.09, 2.51]

@@ -251,15 +251,15 @@ def test_a_failing_group_on_a_worker_is_one_error_line_and_no_worker_traceback(t
 
 def test_the_library_names_its_parameters_and_the_cli_its_flags() -> None:
     from ident.errors import ModelSpecError
-    from ident.fit.structure import parse_delay
-    from ident.pipeline import FitSettings
+    from ident.fit.delay import parse_delay
+    from ident.fit.settings import FitSettings
 
     with pytest.raises(ModelSpecError) as caught:
         parse_delay("soon")
     assert str(caught.value).startswith("delay must be") and "--" not in str(caught.value)
     with pytest.raises(ModelSpecError) as caught:
-        FitSettings(bootstrap=10, poles="shared")
-    assert str(caught.value) == "bootstrap needs poles independent"
+        FitSettings(bootstrap=10, kind="shared")
+    assert str(caught.value) == "bootstrap needs kind independent"
     result = _ident("fit", "--tank", "lox", "--channel", "Fsz", "--delay", "soon")
     _one_error_line(result)
     assert "error: --delay must be 'auto', 'none' or a number of seconds" in result.stderr
@@ -339,8 +339,8 @@ def test_wording_of_gains_and_of_an_axis_without_adverse_damping(tmp_path: Path)
 
 def test_the_report_and_resultant_find_the_same_destabilising_bands() -> None:
     from ident.analysis.commands import resultant_analysis, resultant_structure
-    from ident.pipeline import load_source
     from ident.report.html import render_report
+    from ident.source import load_source
 
     vehicle = ROOT / "cfd_data" / "example_vehicle.yaml"
     source = load_source(SHIPPED_DATA, name="cfd_data/appendix_b.csv")
@@ -353,7 +353,7 @@ def test_the_report_and_resultant_find_the_same_destabilising_bands() -> None:
 
 def test_the_uncertainty_flag_does_not_change_the_fit() -> None:
     from ident.fit import FitOptions, Structure, fit_rational
-    from ident.pipeline import load_source
+    from ident.source import load_source
 
     rows = load_source(SHIPPED_DATA).rows("lox", "Msy")
     omega, g = rows.omega_rad_s.to_numpy(), complex_response(rows)

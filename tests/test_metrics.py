@@ -13,8 +13,9 @@ from ident.metrics import (
     nonlinearity_floor,
     relative_error,
 )
+from ident.paper.documents import paper_model
 from ident.paper.table2 import paper_formulas
-from ident.pipeline import DataSource, paper_model
+from ident.source import DataSource
 
 from .conftest import PAPER_CHANNELS, PRINTED_R_AND_R_SIGMA
 

@@ -11,8 +11,9 @@ import pytest
 from scipy import signal
 
 from ident.errors import ModelSpecError, PadeWarning, SchemaError
-from ident.models import TransferFunction, format_transfer_function, json_schema, load_model, save_model
+from ident.models import TransferFunction, json_schema, load_model, save_model
 from ident.models.document import parse_model
+from ident.models.formatting import format_transfer_function
 from ident.models.transfer_function import PARALLEL_RTOL, ParallelForm
 
 from .conftest import ROOT
@@ -194,7 +195,7 @@ def test_fit_settings_are_typed_by_the_kind_of_fit() -> None:
     from ident.models.document import SharedSettings
 
     shared = load_model(ROOT / "fitted_models" / "lox_Msy.json")
-    assert isinstance(shared.fit.settings, SharedSettings) and shared.fit.settings.poles == "shared"
+    assert isinstance(shared.fit.settings, SharedSettings) and shared.fit.kind == "shared"
     raw = json.loads((ROOT / "fitted_models" / "lox_Msy.json").read_text())
     raw["fit"]["settings"]["colour"] = "blue"  # fits none of the three kinds
     with pytest.raises(SchemaError, match=r"fit\.settings"):

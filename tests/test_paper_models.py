@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from ident.data import complex_response
+from ident.paper.documents import paper_model
 from ident.paper.table2 import PaperFormula, paper_formulas, parse_formula, table_2_text
-from ident.pipeline import DataSource, paper_model
+from ident.source import DataSource
 
 from .conftest import PAPER_CHANNELS, PRINTED_R_AND_R_SIGMA
 

@@ -15,9 +15,10 @@ import pytest
 from typer.testing import CliRunner
 
 from ident.cli.main import app
-from ident.pipeline import load_source
-from ident.report.html import build_report, number_html, polynomial_html
+from ident.models.formatting import format_number, format_polynomial
+from ident.report.html import build_report
 from ident.report.plots import blank_axes, bode, nyquist, svg_text
+from ident.source import load_source
 
 from .conftest import ROOT, SHIPPED_DATA
 
@@ -108,9 +109,9 @@ def test_report_content(report: Path) -> None:
 
 
 def test_math_formatting() -> None:
-    assert number_html(-3.9e-13) == "−3.9×10<sup>−13</sup>"
-    assert number_html(18274.99) == "18270"
-    assert polynomial_html([1183.0, 3.9e-13, -722.3]) == "1183&#8201;<i>s</i><sup>2</sup> − 722.3"
+    assert format_number(-3.9e-13, html=True) == "−3.9×10<sup>−13</sup>"
+    assert format_number(18274.99, html=True) == "18270"
+    assert format_polynomial([1183.0, 3.9e-13, -722.3], html=True) == "1183&#8201;<i>s</i><sup>2</sup> − 722.3"
 
 
 def test_plot_functions_take_axes_and_return_the_figure(shipped_source) -> None:
@@ -127,7 +128,7 @@ def test_figures_on_reused_axes_are_byte_identical_to_figures_on_new_axes(shippe
     # the report draws every channel on one pair of wiped axes per process; nothing of the
     # channel drawn before (lines, band, legend, limits, the Nyquist aspect) may show
     from ident.comparison import load_fitted
-    from ident.pipeline import paper_documents
+    from ident.paper.documents import paper_documents
 
     papers = {(p.tank, p.channel): p for p in paper_documents(shipped_source)}
     keys = [("lox", "Msy"), ("kerosene", "Fsy"), ("lox", "Msx"), ("kerosene", "Fsz")]
@@ -251,7 +252,7 @@ def test_the_shipped_independent_fits_stand_for_refits(tmp_path: Path) -> None:
     refitted = build_report(SHIPPED_DATA, models, tmp_path / "refit").read_text()
     assert build_report(SHIPPED_DATA, ROOT / "fitted_models", tmp_path / "shipped").read_text() == refitted
     held = json.loads((ROOT / "fitted_models" / "independent" / "lox_Fsx.json").read_text())["metrics"]["cv_rel_err"]
-    assert f"<td>{number_html(held, 3)}</td>" in refitted  # LOX Fsx: the held-out error of its independent fit
+    assert f"<td>{format_number(held, 3, html=True)}</td>" in refitted  # LOX Fsx: its independent fit
 
     (models / "independent").mkdir()
     original = (ROOT / "fitted_models" / "independent" / "lox_Fsx.json").read_text()
@@ -295,7 +296,7 @@ def test_the_report_lists_each_groups_candidates_with_the_chosen_and_the_rejecte
     row = section[section.index('<tr class="chosen">') :]
     row = row[: row.index("</tr>")]
     assert f"<td>{chosen['n_parameters']}</td>" in row and "<b>chosen</b>" in row
-    assert f"<td>{number_html(chosen['score'], 3)}</td>" in row  # 0.632: the held-out table in the README
+    assert f"<td>{format_number(chosen['score'], 3, html=True)}</td>" in row  # 0.632: the held-out table in the README
     rejections = [
         c["rejected"]
         for name in ("lox_Fsx", "kerosene_Fsx", "lox_Fsy", "kerosene_Fsy")  # one channel of each group

@@ -47,10 +47,10 @@ def test_the_report_process_loads_no_fitter() -> None:
     # the report's parent process reads models and hands figures to workers: the fitters
     # (scipy.optimize 0.3 s, lmfit 0.4 s) load only where a fit runs, in a worker, and only
     # when the models folder does not ship the independent fits or a vehicle section is asked for
-    fitters = ("lmfit", "scipy.optimize", "scipy.stats", "ident.pipeline", "ident.fit.optimize")
+    fitters = ("lmfit", "scipy.optimize", "scipy.stats", "ident.fit.engine", "ident.fit.channel.optimize")
     assert _loaded("import ident.report.html, ident.comparison, ident.analysis.resultant", fitters) == []
     render = "from ident.report.html import render_report; from ident.source import load_source\n" \
              "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models')"  # fmt: skip
     assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
-    assert _loaded("from ident.fit import Structure, table2_preset", fitters) == []
-    assert "ident.fit.optimize" in _loaded("from ident.fit import fit_rational", fitters)
+    assert _loaded("from ident.fit import Structure; from ident.paper.table2 import table2_preset", fitters) == []
+    assert "ident.fit.channel.optimize" in _loaded("from ident.fit import fit_rational", fitters)

@@ -27,9 +27,12 @@ from ident.analysis.resultant import (
 )
 from ident.data.harmonic import frequency_means
 from ident.data.schema import COLUMNS
+from ident.documents import model_document
 from ident.errors import DataError
-from ident.fit.optimize import FitOptions, fit_rational
-from ident.fit.structure import FREE, Structure
+from ident.fit.channel.optimize import fit_rational
+from ident.fit.channel.structure import Structure
+from ident.fit.delay import FREE
+from ident.fit.settings import FitOptions
 from ident.metrics import relative_error
 from ident.models.document import (
     FitInfo,
@@ -39,7 +42,7 @@ from ident.models.document import (
     load_models,
 )
 from ident.models.transfer_function import TransferFunction
-from ident.pipeline import DataSource, model_document
+from ident.source import DataSource
 from ident.version import __version__
 
 RESULTANT_CHANNEL = {"pitch": "G_Ms", "roll": "G_Ls"}
@@ -230,6 +233,7 @@ def _document_from(
 ) -> ModelDocument:  # fmt: skip
     structure = fit.result.structure
     info = FitInfo(
+        kind="fsc",
         method="fsc",
         refined=True,
         weighting="unweighted",

@@ -16,8 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import FitError, ModelSpecError
-from ident.fit.optimize import FitOptions, FitResult, fit_rational
-from ident.fit.structure import FREE, NONE, Structure
+from ident.fit.channel.optimize import FitResult, fit_rational
+from ident.fit.channel.structure import Structure
+from ident.fit.delay import FREE, NONE
+from ident.fit.settings import FitOptions
+from ident.fit.validation import parameter_budget
 from ident.metrics import relative_error
 
 TIE = 0.01
@@ -89,7 +92,7 @@ def fit_fsc(
         for m in range(max_order + 1):
             for delay in delays:
                 structure = Structure(m, n, delay)
-                if structure.n_real_parameters > 2 * np.unique(w).size:
+                if structure.n_real_parameters > parameter_budget(np.unique(w).size):
                     continue
                 try:
                     result = fit_rational(w, g, structure, FitOptions(uncertainty=False, polish=False))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -12,6 +12,9 @@ from ident._files import write_text_atomic
 from ident.cli.fit import summary
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
 from ident.errors import ModelSpecError
+
+if TYPE_CHECKING:
+    from ident.models.document import ModelDocument
 
 AXES = ("pitch", "roll")
 
@@ -61,7 +64,7 @@ def resultant(
     CFD means themselves give."""
     from ident.analysis.commands import resultant_analysis, resultant_structure
     from ident.analysis.fsc import parse_band, parse_points
-    from ident.pipeline import load_source
+    from ident.source import load_source
 
     with exit_on_error():
         mode_list = None if modes is None else parse_points(modes, "modes", least=1).tolist()
@@ -102,6 +105,26 @@ def resultant(
             typer.echo(f"  wrote {write_text_atomic(out, json.dumps(record, indent=2, ensure_ascii=False) + chr(10))}")
 
 
+def _fsc_line(document: ModelDocument) -> str:
+    """Where an FSC model was fitted, and how it scores there and beyond."""
+    from ident.models.document import FscSettings
+
+    settings = document.fit.settings  # type: ignore[union-attr]
+    assert isinstance(settings, FscSettings)
+    departure = settings.out_of_band_max_rel_dev
+    outside = "n/a" if departure is None else f"{departure:.3f}"
+    points_text = ", ".join(f"{w:.4g}" for w in settings.points_rad_s)
+    in_band = f"in-band rel. error {settings.in_band_rel_err:.4f}"
+    if settings.interpolates:
+        in_band += " (as many parameters as points or more: it nearly interpolates them, so this checks little)"
+    unseen = settings.unseen_rel_err
+    unseen_text = "" if unseen is None else f"; rel. error at the data frequencies it did not see {unseen:.4f}"
+    return (
+        f"  FSC: fitted to {points_text} rad/s; {in_band}{unseen_text}; "
+        f"largest relative departure from the full model outside the band {outside}"
+    )
+
+
 def fsc(
     tank: Annotated[str | None, typer.Option(help="Tank of the channel.")] = None,
     channel: Annotated[str | None, typer.Option(help="Channel to model.")] = None,
@@ -122,8 +145,8 @@ def fsc(
     """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
     from ident.analysis.commands import fsc_channel, fsc_resultant
     from ident.analysis.fsc import parse_band, parse_points
-    from ident.models.document import FscSettings
-    from ident.pipeline import load_source, output_path
+    from ident.documents import output_path
+    from ident.source import load_source
 
     with exit_on_error():
         if (points is None) == (band is None):
@@ -147,19 +170,6 @@ def fsc(
             if tank is None or channel is None:
                 raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")
             document = fsc_channel(load_source(data), tank, channel, models, chosen, span, max_order, not no_delay)
-        settings = document.fit.settings  # type: ignore[union-attr]
-        assert isinstance(settings, FscSettings)
         typer.echo(summary(document))
-        departure = settings.out_of_band_max_rel_dev
-        outside = "n/a" if departure is None else f"{departure:.3f}"
-        points_text = ", ".join(f"{w:.4g}" for w in settings.points_rad_s)
-        in_band = f"in-band rel. error {settings.in_band_rel_err:.4f}"
-        if settings.interpolates:
-            in_band += " (as many parameters as points or more: it nearly interpolates them, so this checks little)"
-        unseen = settings.unseen_rel_err
-        unseen_text = "" if unseen is None else f"; rel. error at the data frequencies it did not see {unseen:.4f}"
-        typer.echo(
-            f"  FSC: fitted to {points_text} rad/s; {in_band}{unseen_text}; "
-            f"largest relative departure from the full model outside the band {outside}"
-        )
+        typer.echo(_fsc_line(document))
         typer.echo(f"  wrote {write_text_atomic(output_path(out_dir, document), document.dumps())}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -9,21 +10,12 @@ import typer
 
 from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error
 from ident.errors import ModelSpecError
+from ident.fit.settings import ModelKind
 
 if TYPE_CHECKING:  # the library is imported where a command runs, so that start-up stays short
-    import numpy as np
-
+    from ident.fit.settings import FitSettings
     from ident.models.document import ModelDocument
-
-
-def describe_poles(poles: np.ndarray) -> str:
-    """Poles with natural frequency (rad/s) and damping ratio, conjugate pairs once."""
-    from ident.models.transfer_function import format_root, natural_frequencies
-
-    parts = []
-    for p, wn, zeta in natural_frequencies(poles):
-        parts.append(f"{format_root(p)} (ωn {wn:.4g} rad/s, ζ {zeta:.3g})")
-    return "; ".join(parts) or "none"
+    from ident.source import DataSource
 
 
 def _percent(value: float | None, digits: int) -> str:
@@ -31,14 +23,10 @@ def _percent(value: float | None, digits: int) -> str:
 
 
 def _delay_line(document: ModelDocument) -> str | None:
-    fit = document.fit
-    if fit is None or fit.delay_search is None:
-        return None
-    stderr = document.delay_stderr
-    low, high = fit.delay_search.range_s
-    spread = "" if stderr is None else f" ± {stderr:.3g}"
-    searched = f"searched {low:g}–{high:.3g} s on {fit.delay_search.grid_points} grid points, then refined"
-    return f"  delay τ = {document.delay_s:.4g}{spread} s ({searched})"
+    from ident.models.formatting import format_delay
+
+    delay = format_delay(document)
+    return None if delay is None else f"  delay τ = {delay}"
 
 
 def _candidate_table(document: ModelDocument) -> list[str]:
@@ -57,7 +45,8 @@ def _candidate_table(document: ModelDocument) -> list[str]:
 
 
 def summary(document: ModelDocument) -> str:
-    from ident.models.transfer_function import format_transfer_function
+    """A model document as ``ident fit`` prints it: its formula, poles, delay and scores."""
+    from ident.models.formatting import format_poles, format_transfer_function
 
     m = document.metrics
     model = document.transfer_function
@@ -65,7 +54,7 @@ def summary(document: ModelDocument) -> str:
         f"{document.tank}/{document.channel}  [{document.output.unit}/{document.input.unit}]",
         *_candidate_table(document),
         f"  G(s) = {format_transfer_function(model)}",
-        f"  poles: {describe_poles(model.poles())}",
+        f"  poles: {format_poles(model.poles()) or 'none'}",
     ]
     delay = _delay_line(document)
     if delay:
@@ -138,132 +127,160 @@ def _order(text: str | None, name: str) -> int | str | None:
         raise ModelSpecError(f"{name} must be a whole number or 'auto', got {text!r}") from None
 
 
-def fit(
-    tank: Annotated[str | None, typer.Option(help="Tank name as it appears in the data (e.g. lox).")] = None,
-    channel: Annotated[str | None, typer.Option(help="Channel name as it appears in the data (e.g. Fsz).")] = None,
-    motion: Annotated[
-        str | None, typer.Option(help="Fit every channel of --tank under this motion (pitch or roll) jointly.")
-    ] = None,
-    all_channels: Annotated[bool, typer.Option("--all", help="Fit every channel in the data file.")] = False,
-    data: DataOption = DEFAULT_DATA,
-    out_dir: Annotated[Path, typer.Option(help="Folder for the JSON models.")] = DEFAULT_MODELS,
-    num_order: Annotated[
-        str | None, typer.Option(help="Numerator order, or 'auto' (overrides the table2 preset).")
-    ] = None,
-    den_order: Annotated[
-        str | None, typer.Option(help="Denominator order, or 'auto' (overrides the table2 preset).")
-    ] = None,
-    delay: Annotated[
-        str | None, typer.Option(help="'auto' (fit τ ≥ 0), 'none', or seconds; default: the preset's.")
-    ] = None,
-    method: Annotated[
-        str | None, typer.Option(help="Linear start of an independent fit: levy, sk or vf (default).")
-    ] = None,
-    no_refine: Annotated[bool, typer.Option("--no-refine", help="Keep the linear start; no lmfit refinement.")] = False,
-    weighting: Annotated[
-        str, typer.Option(help="unweighted, relative, inverse-variance or user (with --weights).")
-    ] = "unweighted",
-    weights: Annotated[
-        Path | None, typer.Option(help="CSV with columns omega_rad_s and weight, for --weighting user.")
-    ] = None,
-    allow_unstable: Annotated[bool, typer.Option("--allow-unstable", help="Do not enforce stable poles.")] = False,
-    max_delay: Annotated[
-        float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")
-    ] = None,
-    bootstrap: Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")] = 0,
-    poles: Annotated[
-        str | None,
-        typer.Option(
-            help="shared: the channels of a tank under a motion share their poles (the default); independent: each "
-            "channel alone (the default when --num-order, --den-order, a fixed --delay or --bootstrap is given)."
-        ),
-    ] = None,
-    allow_out_of_band: Annotated[
-        bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
-    ] = False,
-    structure_of: Annotated[
-        Path | None,
-        typer.Option(
-            help="Refit the group structure of this shared-mode model (with --tank and --motion), e.g. to data "
-            "with a run removed."
-        ),
-    ] = None,
-    jobs: Annotated[
-        int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
-    ] = None,
-) -> None:
-    """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
+class Method(StrEnum):
+    """The linear start of an independent fit."""
+
+    levy = "levy"
+    sk = "sk"
+    vf = "vf"
+
+
+class WeightingChoice(StrEnum):
+    """The row weights (ident.fit.weighting)."""
+
+    unweighted = "unweighted"
+    relative = "relative"
+    inverse_variance = "inverse-variance"
+    user = "user"
+
+
+def _check_what(all_channels: bool, tank: str | None, channel: str | None, motion: str | None) -> None:
+    """One of --all, --tank with --channel, or --tank with --motion."""
+    if all_channels == (tank is not None or channel is not None or motion is not None):
+        raise ModelSpecError("give either --all, or both --tank and --channel (or --tank and --motion)")
+    if not all_channels and (tank is None or (channel is None) == (motion is None)):
+        raise ModelSpecError("give both --tank and --channel, or --tank and --motion (or --all)")
+
+
+def _fit(
+    source: DataSource,
+    settings: FitSettings,
+    what: tuple[str | None, str | None, str | None],
+    structure_of: Path | None,
+    jobs: int | None,
+) -> list[ModelDocument]:
+    """The documents of what was asked: every channel (tank None), a group (motion), or one channel."""
     from ident._parallel import available_cores
     from ident.cli.progress import progress_bar
-    from ident.fit.optimize import FitOptions
-    from ident.fit.structure import parse_delay
-    from ident.fit.weighting import WEIGHTINGS, load_user_weights
-    from ident.models.document import load_model, save_model
-    from ident.pipeline import (
-        FitSettings,
-        data_warnings,
-        fit_all,
-        fit_channel,
-        fit_group_documents,
-        group_structure,
-        load_source,
-        output_path,
-    )
+    from ident.fit import fit, fit_all
+    from ident.fit.group.documents import fit_group_documents, group_structure
+    from ident.models.document import load_model
+
+    tank, channel, motion = what
+    if tank is None:
+        typer.echo(f"fitting {len(source.channels())} channels ({settings.kind} poles) …", err=True)
+        units = len(source.groups() if settings.kind == "shared" else source.channels())
+        with progress_bar("fitting", units) as bar:
+            return fit_all(source, settings, jobs or available_cores(), bar.advance)
+    if motion is not None:
+        if settings.kind != "shared":
+            raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
+        typer.echo(f"fitting {tank}/{motion} …", err=True)
+        structure = None if structure_of is None else group_structure(load_model(structure_of))
+        return fit_group_documents(source, tank, motion, settings, structure)
+    typer.echo(f"fitting {tank}/{channel} …", err=True)
+    return [fit(source, tank, channel, settings)]
+
+
+def _write(documents: list[ModelDocument], out_dir: Path) -> None:
+    """Each document's file, after its group's candidates (once per group), with its summary."""
+    from ident.documents import output_path
+    from ident.models.document import save_model
+
+    shown = set()
+    for document in documents:
+        group = document.group
+        if group is not None and (group.tank, group.motion) not in shown:
+            shown.add((group.tank, group.motion))
+            typer.echo("\n".join(group_candidate_table(document)))
+        path = save_model(document, output_path(out_dir, document))
+        typer.echo(summary(document))
+        typer.echo(f"  wrote {path}")
+
+
+TankOption = Annotated[str | None, typer.Option(help="Tank name as it appears in the data (e.g. lox).")]
+ChannelOption = Annotated[str | None, typer.Option(help="Channel name as it appears in the data (e.g. Fsz).")]
+MotionOption = Annotated[
+    str | None, typer.Option(help="Fit every channel of --tank under this motion (pitch or roll) jointly.")
+]
+AllOption = Annotated[bool, typer.Option("--all", help="Fit every channel in the data file.")]
+OutDirOption = Annotated[Path, typer.Option(help="Folder for the JSON models.")]
+DelayOption = Annotated[str | None, typer.Option(help="'auto' (fit τ ≥ 0), 'none', or seconds; default: the preset's.")]
+MethodOption = Annotated[Method, typer.Option(help="Linear start of an independent fit.")]
+NoRefineOption = Annotated[bool, typer.Option("--no-refine", help="Keep the linear start; no lmfit refinement.")]
+WeightingOption = Annotated[WeightingChoice, typer.Option(help="Row weights; user needs --weights.")]
+WeightsOption = Annotated[Path | None, typer.Option(help="CSV with columns omega_rad_s and weight (--weighting user).")]
+UnstableOption = Annotated[bool, typer.Option("--allow-unstable", help="Do not enforce stable poles.")]
+MaxDelayOption = Annotated[float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")]
+BootstrapOption = Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")]
+PolesOption = Annotated[
+    ModelKind | None,
+    typer.Option(
+        help="shared: a tank's channels under a motion share their poles (the default); independent: each channel "
+        "alone (the default with --num-order, --den-order, a fixed --delay or --bootstrap)."
+    ),
+]
+OutOfBandOption = Annotated[
+    bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
+]
+StructureOfOption = Annotated[
+    Path | None, typer.Option(help="Refit the group structure of this shared-mode model (with --tank and --motion).")
+]
+JobsOption = Annotated[
+    int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
+]
+
+
+def fit(
+    tank: TankOption = None,
+    channel: ChannelOption = None,
+    motion: MotionOption = None,
+    all_channels: AllOption = False,
+    data: DataOption = DEFAULT_DATA,
+    out_dir: OutDirOption = DEFAULT_MODELS,
+    num_order: Annotated[str | None, typer.Option(help="Numerator order, or 'auto' (overrides the preset).")] = None,
+    den_order: Annotated[str | None, typer.Option(help="Denominator order, or 'auto' (overrides the preset).")] = None,
+    delay: DelayOption = None,
+    method: MethodOption = Method.vf,
+    no_refine: NoRefineOption = False,
+    weighting: WeightingOption = WeightingChoice.unweighted,
+    weights: WeightsOption = None,
+    allow_unstable: UnstableOption = False,
+    max_delay: MaxDelayOption = None,
+    bootstrap: BootstrapOption = 0,
+    poles: PolesOption = None,
+    allow_out_of_band: OutOfBandOption = False,
+    structure_of: StructureOfOption = None,
+    jobs: JobsOption = None,
+) -> None:
+    """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
+    from ident.fit.delay import parse_delay
+    from ident.fit.settings import FitOptions, FitSettings
+    from ident.fit.weighting import load_user_weights
+    from ident.source import data_warnings, load_source
 
     with exit_on_error():
-        if all_channels == (tank is not None or channel is not None or motion is not None):
-            raise ModelSpecError("give either --all, or both --tank and --channel (or --tank and --motion)")
-        if not all_channels and (tank is None or (channel is None) == (motion is None)):
-            raise ModelSpecError("give both --tank and --channel, or --tank and --motion (or --all)")
+        _check_what(all_channels, tank, channel, motion)
         if structure_of is not None and motion is None:
             raise ModelSpecError("--structure-of refits a group: give it with --tank and --motion")
-        if motion is not None and poles == "independent":
-            raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
-        if weighting not in WEIGHTINGS:
-            raise ModelSpecError(f"--weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
-        if (weights is not None) != (weighting == "user"):
-            raise ModelSpecError("--weights FILE goes with --weighting user, and only with it")
+        options = FitOptions(
+            method=method.value, refine=not no_refine, allow_unstable=allow_unstable, max_delay_s=max_delay
+        )
         settings = FitSettings(
             num_order=_order(num_order, "--num-order"),
             den_order=_order(den_order, "--den-order"),
             delay=None if delay is None else parse_delay(delay),
-            weighting=weighting,  # type: ignore[arg-type]
+            weighting=weighting.value,
             user_weights=None if weights is None else load_user_weights(weights),
-            options=FitOptions(
-                method=method or "vf",  # type: ignore[arg-type]
-                refine=not no_refine,
-                allow_unstable=allow_unstable,
-                max_delay_s=max_delay,
-            ),
+            options=options,
             bootstrap=bootstrap,
-            poles=poles,  # type: ignore[arg-type]
+            kind=ModelKind.SHARED if motion is not None and poles is None else poles,
             allow_out_of_band=allow_out_of_band,
-        )
-        alone = [name for name, given in (("--method", method), ("--no-refine", no_refine),
-                                          ("--allow-unstable", allow_unstable)) if given]  # fmt: skip
-        if settings.poles == "shared" and alone:
-            raise ModelSpecError(f"{', '.join(alone)} set how one channel is fitted alone: add --poles independent")
+        )  # fmt: skip
         source = load_source(data)
         for warning in data_warnings(source):
             typer.echo(f"warning: {warning}", err=True)
-        if all_channels:
-            typer.echo(f"fitting {len(source.channels())} channels ({settings.poles} poles) …", err=True)
-            units = len(source.groups() if settings.poles == "shared" else source.channels())
-            with progress_bar("fitting", units) as bar:
-                documents = fit_all(source, settings, jobs or available_cores(), bar.advance)
-        elif motion is not None:
-            typer.echo(f"fitting {tank}/{motion} …", err=True)
-            structure = None if structure_of is None else group_structure(load_model(structure_of))
-            documents = fit_group_documents(source, tank, motion, settings, structure)
-        else:
-            typer.echo(f"fitting {tank}/{channel} …", err=True)
-            documents = [fit_channel(source, tank, channel, settings)]
-        shown = set()
-        for document in documents:  # each group's candidates once, before its first channel
-            group = document.group
-            if group is not None and (group.tank, group.motion) not in shown:
-                shown.add((group.tank, group.motion))
-                typer.echo("\n".join(group_candidate_table(document)))
-            path = save_model(document, output_path(out_dir, document))
-            typer.echo(summary(document))
-            typer.echo(f"  wrote {path}")
+        _write(
+            _fit(source, settings, (None, None, None) if all_channels else (tank, channel, motion), structure_of, jobs),
+            out_dir,
+        )

@@ -22,7 +22,7 @@ ModelsOption = Annotated[Path, typer.Option("--models", help="Folder of fitted m
 
 
 #: Library parameter names whose flag is not ``--`` + the name with ``_`` as ``-``.
-FLAGS = {"file_format": "--format"}
+FLAGS = {"file_format": "--format", "kind": "--poles", "user_weights": "--weights", "refine": "--no-refine"}
 
 
 class _Flags(dict):

@@ -17,7 +17,7 @@ def table(
 ) -> None:
     """Print the paper's Table 2 models beside ours, with R, r̄σ and errors on the same data."""
     from ident.comparison import format_comparison, table2_comparison
-    from ident.pipeline import load_source
+    from ident.source import load_source
 
     with exit_on_error():
         records = table2_comparison(load_source(data), models)

@@ -23,17 +23,15 @@ Schemes
 from __future__ import annotations
 
 import os
-from typing import Literal
 
 import numpy as np
+import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from ident._files import load_csv
-from ident.data.harmonic import FrequencyGroups
+from ident.data.harmonic import FrequencyGroups, complex_response
 from ident.errors import DataError, ModelSpecError
-
-Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
-WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "user")
+from ident.fit.settings import WEIGHTINGS, Weighting
 
 
 def spread_by_frequency(omega: NDArray, response: NDArray) -> NDArray:
@@ -100,3 +98,12 @@ def row_weights(
             raise ModelSpecError(f"the weights file has no weight for ω = {', '.join(map(str, missing))} rad/s")
         return np.array([user[float(x)] for x in w])
     raise ModelSpecError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {scheme!r}")
+
+
+def weighted_rows(
+    rows: pd.DataFrame, weighting: Weighting = "unweighted", user: dict[float, float] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.complex128], NDArray[np.float64]]:
+    """A channel's rows as a fit takes them: frequencies (rad/s), complex responses and weights."""
+    omega = rows["omega_rad_s"].to_numpy(float)
+    response = complex_response(rows)
+    return omega, response, row_weights(omega, response, weighting, user)

@@ -24,7 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ident._files import check_nesting, read_text, write_text_atomic
 from ident._validation import first_error
 from ident.errors import ModelSpecError, SchemaError
-from ident.models.transfer_function import DEFAULT_OMEGA_RANGE, ParallelForm, TransferFunction
+from ident.models.export import DEFAULT_OMEGA_RANGE
+from ident.models.transfer_function import ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
 SCHEMA_VERSION = 1
@@ -180,7 +181,6 @@ class IndependentSettings(_Strict):
 class SharedSettings(_Strict):
     """How a shared-mode group fit ran (:mod:`ident.fit.group`)."""
 
-    poles: Literal["shared"]
     stages: str
     stability: str
     credible_poles: str
@@ -210,19 +210,25 @@ class FscSettings(_Strict):
     candidates: list[FscCandidate]
 
 
+#: The kinds of fitted model (:class:`ident.fit.settings.ModelKind`, and the FSC models of
+#: :mod:`ident.analysis.fsc`).
+FitKind = Literal["shared", "independent", "fsc"]
+
+
 class FitInfo(_Strict):
     """How a fitted model was obtained."""
 
-    method: str = Field(
-        description="levy, sk or vf: the linear start of an independent fit; shared: a shared-mode group fit "
-        "(ident.fit.group); fsc: a low-order FSC model"
+    kind: FitKind = Field(
+        description="shared: a shared-mode group fit (ident.fit.group); independent: one channel alone "
+        "(ident.fit.channel); fsc: a low-order FSC model"
     )
+    method: str = Field(description="levy, sk or vf: the linear start of an independent fit; shared; fsc")
     refined: bool = Field(description="whether the start was refined by nonlinear least squares (lmfit)")
     weighting: str
     num_order: int = Field(ge=0)
     den_order: int = Field(ge=0)
     settings: SharedSettings | IndependentSettings | FscSettings = Field(
-        description="the settings of the kind of fit that ``method`` names"
+        description="the settings of the kind of fit that ``kind`` names"
     )
     success: bool = Field(description="the search converged (its optimality cosine reached its tolerance)")
     message: str = ""
@@ -376,6 +382,12 @@ class ModelDocument(_Strict):
         """The model as a :class:`TransferFunction`."""
         parallel = None if self.parallel_form is None else self.parallel_form.parallel_form()
         return TransferFunction(self.num, self.den, self.delay_s, parallel)
+
+    @property
+    def kind(self) -> str:
+        """How the model was obtained: ``shared``, ``independent`` or ``fsc`` (``fit.kind``), or
+        ``paper`` for a model printed in the paper."""
+        return "paper" if self.fit is None else self.fit.kind
 
     @property
     def delay_stderr(self) -> float | None:

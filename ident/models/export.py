@@ -24,15 +24,21 @@ an improper one only as num/den.
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import block_diag
 
-from ident.errors import ModelSpecError
-from ident.models.transfer_function import TransferFunction
+from ident.errors import ModelSpecError, PadeWarning
+
+if TYPE_CHECKING:  # the model imports this module: its type is only named here
+    from ident.models.transfer_function import TransferFunction
+
+#: The band (rad/s) on which a Padé approximation is chosen and bounded when the model has no
+#: data band: half of 0.5 to twice 10 rad/s, the slosh and short-period band with margin.
+DEFAULT_OMEGA_RANGE = (0.25, 20.0)
 
 ExportFormat = Literal["control", "scipy", "matlab", "statespace"]
 EXPORT_FORMATS: tuple[str, ...] = ("control", "scipy", "matlab", "statespace")
@@ -92,6 +98,8 @@ def _modal(model: TransferFunction) -> StateSpace:
             blocks.append(np.array([[-a[1]]]))
             inputs.append(1.0)
             outputs.append(float(b[-1]))
+    from scipy.linalg import block_diag  # here: the model imports this module, and scipy is slow to load
+
     a_matrix = block_diag(*blocks) if blocks else np.zeros((0, 0))
     polynomial = parallel.polynomial[::-1]  # e_0, e_1, …
     return StateSpace(
@@ -135,7 +143,7 @@ def pade_error(model: TransferFunction, order: int, omega: ArrayLike) -> float:
     num, den = control.pade(model.delay_s, order)
     w = np.asarray(omega, dtype=float)
     exact = model.freqresp(w)
-    rational = TransferFunction(model.num, model.den, parallel=model.parallel).freqresp(w)
+    rational = type(model)(model.num, model.den, parallel=model.parallel).freqresp(w)
     approximated = rational * np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
     return float(np.max(np.abs(approximated - exact) / np.abs(exact)))
 
@@ -264,3 +272,91 @@ def export_text(
         )
         + "\n"
     )
+
+
+def pade_approximation(
+    model: TransferFunction, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int, float]:
+    """Padé (n, n) approximation of the delay, :math:`e^{-\\tau s} \\approx P_n(s)/Q_n(s)`.
+
+    ``pade_order=None`` takes the least n whose relative error of the whole model on
+    ``omega_range`` (rad/s) is at most 10⁻³, as ``ident export`` does.
+
+    Returns
+    -------
+    tuple
+        ``(P, Q, n, bound)``: coefficients in descending powers of s, the order, and the
+        largest relative error on ``omega_range``, rounded up.
+    """
+    import control
+
+    band = np.geomspace(omega_range[0], omega_range[1], 400)
+    if pade_order is None:
+        pade_order = pade_order_for(model, band)
+    if not 1 <= pade_order <= MAX_PADE_ORDER:
+        raise ModelSpecError(
+            f"pade_order must be 1 to {MAX_PADE_ORDER} (None chooses it); {pade_order} would drop or "
+            "distort the delay: use TransferFunction(num, den) for the rational part alone"
+        )
+    num, den = control.pade(model.delay_s, pade_order)
+    return np.asarray(num, float), np.asarray(den, float), pade_order, pade_bound(model, pade_order, band)
+
+
+def _with_pade(
+    model: TransferFunction, pade_order: int | None, omega_range: tuple[float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(P, Q) of the delay, with a :class:`PadeWarning` stating the bound; None without a delay."""
+    if model.delay_s == 0.0:
+        if pade_order is not None and pade_order < 1:
+            raise ModelSpecError(f"pade_order must be at least 1, got {pade_order}")
+        return None
+    p, q, order, bound = pade_approximation(model, pade_order, omega_range)
+    warnings.warn(
+        f"the delay e^(-{model.delay_s:.6g} s) is a Padé ({order},{order}) approximation: relative error of "
+        f"the model ≤ {bound:.3g} on {omega_range[0]:g}–{omega_range[1]:g} rad/s",
+        PadeWarning,
+        stacklevel=4,
+    )
+    return p, q
+
+
+def to_scipy(
+    model: TransferFunction, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
+) -> Any:
+    """The model as ``scipy.signal.TransferFunction``, improper models included.
+
+    scipy has no delay element: a delay becomes a Padé approximation multiplied in series
+    (:func:`pade_approximation`; ``pade_order=None`` chooses the order), with a
+    :class:`PadeWarning` that states its error bound on ``omega_range``.
+    """
+    from scipy import signal
+
+    num, den = model.num, model.den
+    pade = _with_pade(model, pade_order, omega_range)
+    if pade is not None:
+        num, den = np.polymul(num, pade[0]), np.polymul(den, pade[1])
+    return signal.TransferFunction(num, den)
+
+
+def to_control(
+    model: TransferFunction, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
+) -> Any:
+    """The model as a python-control ``TransferFunction``, or ``StateSpace`` in parallel form.
+
+    A proper model with a parallel form becomes the block-diagonal realisation of its
+    sections (:func:`state_space`), which keeps every digit; num/den of
+    an 18-pole model keep about 11. Improper models stay transfer functions. python-control
+    has no delay element: a delay becomes a Padé approximation in series, as in
+    :func:`to_scipy`.
+    """
+    import control
+
+    if exports_as_state_space(model):
+        realisation = state_space(model)
+        rational = control.ss(realisation.A, realisation.B, realisation.C, realisation.D)
+    else:
+        rational = control.tf(model.num.tolist(), model.den.tolist())
+    pade = _with_pade(model, pade_order, omega_range)
+    if pade is None:
+        return rational
+    return rational * control.tf(pade[0].tolist(), pade[1].tolist())

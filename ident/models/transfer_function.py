@@ -14,7 +14,6 @@ from the sections.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -22,13 +21,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ident.errors import ModelSpecError, PadeWarning
+from ident.errors import ModelSpecError
+from ident.models.export import DEFAULT_OMEGA_RANGE
+from ident.models.formatting import format_transfer_function
 from ident.models.rounding import SIGNIFICANT_DIGITS, round_float, round_floats
-
-#: The band (rad/s) on which a Padé approximation is chosen and bounded when the model has no
-#: data band: half of 0.5 to twice 10 rad/s, the slosh and short-period band with margin.
-DEFAULT_OMEGA_RANGE = (0.25, 20.0)
-
 
 #: Limits of a model, far beyond any sloshing model (order ≤ 6, |c| ≤ 10⁶, τ ≤ 2 s) and tight
 #: enough that a corrupt or hostile file is refused instead of hanging or overflowing an export.
@@ -60,7 +56,7 @@ class ParallelForm:
 
     with each :math:`a_k` monic of order 1 or 2 and :math:`b_k` of lower order (a partial
     fraction expansion in real arithmetic, Gustavsen & Semlyen 1999), all in descending powers
-    of s. It is what the fits of :mod:`ident.fit.optimize` produce above denominator order 6
+    of s. It is what the fits of :mod:`ident.fit.channel.optimize` produce above denominator order 6
     when the numerator order is at least the denominator order − 1.
 
     Parameters
@@ -266,86 +262,22 @@ class TransferFunction:
     def pade_approximation(
         self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], int, float]:
-        """Padé (n, n) approximation of the delay, :math:`e^{-\\tau s} \\approx P_n(s)/Q_n(s)`.
+        """Padé (n, n) approximation of the delay (:func:`ident.models.export.pade_approximation`)."""
+        from ident.models.export import pade_approximation
 
-        ``pade_order=None`` takes the least n whose relative error of the whole model on
-        ``omega_range`` (rad/s) is at most 10⁻³, as ``ident export`` does.
-
-        Returns
-        -------
-        tuple
-            ``(P, Q, n, bound)``: coefficients in descending powers of s, the order, and the
-            largest relative error on ``omega_range``, rounded up.
-        """
-        import control
-
-        from ident.models.export import MAX_PADE_ORDER, pade_bound, pade_order_for
-
-        band = np.geomspace(omega_range[0], omega_range[1], 400)
-        if pade_order is None:
-            pade_order = pade_order_for(self, band)
-        if not 1 <= pade_order <= MAX_PADE_ORDER:
-            raise ModelSpecError(
-                f"pade_order must be 1 to {MAX_PADE_ORDER} (None chooses it); {pade_order} would drop or "
-                "distort the delay: use TransferFunction(num, den) for the rational part alone"
-            )
-        num, den = control.pade(self.delay_s, pade_order)
-        return np.asarray(num, float), np.asarray(den, float), pade_order, pade_bound(self, pade_order, band)
-
-    def _with_pade(
-        self, pade_order: int | None, omega_range: tuple[float, float]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """(P, Q) of the delay, with a :class:`PadeWarning` stating the bound; None without a delay."""
-        if self.delay_s == 0.0:
-            if pade_order is not None and pade_order < 1:
-                raise ModelSpecError(f"pade_order must be at least 1, got {pade_order}")
-            return None
-        p, q, order, bound = self.pade_approximation(pade_order, omega_range)
-        warnings.warn(
-            f"the delay e^(-{self.delay_s:.6g} s) is a Padé ({order},{order}) approximation: relative error of "
-            f"the model ≤ {bound:.3g} on {omega_range[0]:g}–{omega_range[1]:g} rad/s",
-            PadeWarning,
-            stacklevel=3,
-        )
-        return p, q
+        return pade_approximation(self, pade_order, omega_range)
 
     def to_scipy(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
-        """The model as ``scipy.signal.TransferFunction``, improper models included.
+        """The model as ``scipy.signal.TransferFunction`` (:func:`ident.models.export.to_scipy`)."""
+        from ident.models.export import to_scipy
 
-        scipy has no delay element: a delay becomes a Padé approximation multiplied in series
-        (:meth:`pade_approximation`; ``pade_order=None`` chooses the order), with a
-        :class:`PadeWarning` that states its error bound on ``omega_range``.
-        """
-        from scipy import signal
-
-        num, den = self.num, self.den
-        pade = self._with_pade(pade_order, omega_range)
-        if pade is not None:
-            num, den = np.polymul(num, pade[0]), np.polymul(den, pade[1])
-        return signal.TransferFunction(num, den)
+        return to_scipy(self, pade_order, omega_range)
 
     def to_control(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
-        """The model as a python-control ``TransferFunction``, or ``StateSpace`` in parallel form.
+        """The model as a python-control system (:func:`ident.models.export.to_control`)."""
+        from ident.models.export import to_control
 
-        A proper model with a parallel form becomes the block-diagonal realisation of its
-        sections (:func:`ident.models.export.state_space`), which keeps every digit; num/den of
-        an 18-pole model keep about 11. Improper models stay transfer functions. python-control
-        has no delay element: a delay becomes a Padé approximation in series, as in
-        :meth:`to_scipy`.
-        """
-        import control
-
-        from ident.models.export import exports_as_state_space, state_space  # export builds on this module
-
-        if exports_as_state_space(self):
-            realisation = state_space(self)
-            rational = control.ss(realisation.A, realisation.B, realisation.C, realisation.D)
-        else:
-            rational = control.tf(self.num.tolist(), self.den.tolist())
-        pade = self._with_pade(pade_order, omega_range)
-        if pade is None:
-            return rational
-        return rational * control.tf(pade[0].tolist(), pade[1].tolist())
+        return to_control(self, pade_order, omega_range)
 
     def __str__(self) -> str:
         return format_transfer_function(self)
@@ -371,61 +303,3 @@ def _check_agreement(num: NDArray, den: NDArray, parallel: ParallelForm) -> None
         scale = max(np.max(np.abs(a)), np.max(np.abs(b)), np.finfo(float).tiny)
         if np.max(np.abs(a - b)) > PARALLEL_RTOL * scale:
             raise ModelSpecError(f"the parallel form disagrees with {name}: it expands to {b.tolist()}")
-
-
-def natural_frequencies(roots: ArrayLike) -> list[tuple[complex, float, float]]:
-    r"""``(root, ωn, ζ)`` for each real root and each conjugate pair (upper member once).
-
-    :math:`\omega_n = |p|` and :math:`\zeta = -\mathrm{Re}\,p/|p|`; ζ < 0 marks a right
-    half-plane root, ζ is NaN for a root at the origin.
-    """
-    table = []
-    for root in np.asarray(roots, dtype=complex):
-        if root.imag < 0:
-            continue
-        natural = float(abs(root))
-        table.append((complex(root), natural, -root.real / natural if natural else float("nan")))
-    return table
-
-
-def format_root(root: complex, digits: int = 4) -> str:
-    """A real root, or the upper member of a conjugate pair as ``re ± imj``: ``-0.2 ± 3.46j``."""
-    root = complex(root)
-    return f"{root.real:.{digits}g} ± {abs(root.imag):.{digits}g}j" if root.imag else f"{root.real:.{digits}g}"
-
-
-#: Coefficients this small against the largest are round-off (a fitted s term of 4·10⁻¹³ beside
-#: 1186 s²), left out of displayed formulas; the stored coefficients keep them.
-NEGLIGIBLE = 1e-12
-
-
-def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int = 4) -> str:
-    """A polynomial as text, highest power first: ``1183 s^2 − 722.3``; round-off terms left out."""
-    coefficients = np.asarray(coefficients, dtype=float)
-    degree = coefficients.size - 1
-    negligible = NEGLIGIBLE * np.max(np.abs(coefficients))
-    parts: list[str] = []
-    for k, c in enumerate(coefficients):
-        power = degree - k
-        if abs(c) <= negligible and coefficients.size > 1:
-            continue
-        magnitude = f"{abs(c):.{digits}g}"
-        if power > 0 and magnitude == "1":
-            magnitude = ""
-        term = magnitude + (f" {variable}" if power and magnitude else variable if power else "")
-        term += f"^{power}" if power > 1 else ""
-        sign = "−" if c < 0 else "+"
-        parts.append((("−" if c < 0 else "") + term) if not parts else f" {sign} {term}")
-    return "".join(parts) or "0"
-
-
-def format_transfer_function(model: TransferFunction, digits: int = 4) -> str:
-    """One-line text form, e.g. ``e^(−1 s)·(1.109e+04 s^3 + …)/(s^3 + …)``."""
-    text = format_polynomial(model.num, digits=digits)
-    if model.den_order > 0:
-        text = f"({text}) / ({format_polynomial(model.den, digits=digits)})"
-    elif model.delay_s and np.count_nonzero(model.num) > 1:
-        text = f"({text})"
-    if model.delay_s:
-        text = f"e^(−{model.delay_s:.{digits}g} s) · {text}"
-    return text

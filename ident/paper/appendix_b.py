@@ -41,6 +41,7 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 
+from ident.data.harmonic import harmonic_csv_text
 from ident.data.schema import COLUMNS
 from ident.errors import DataError
 
@@ -223,3 +224,9 @@ def parse_appendix_b(text: str | None = None) -> pd.DataFrame:
     """All of Tables A2–A5 as one tidy table (198 rows), table by table (see :func:`parse_table`)."""
     text = raw_text() if text is None else text
     return pd.concat([parse_table(text, spec) for spec in TABLES], ignore_index=True)
+
+
+def appendix_b_csv_text() -> str:
+    """Tables A2–A5 as CSV text in the harmonic format, numbers as the paper prints them
+    (2.09, 230, −56.25): what ``cfd_data/appendix_b.csv`` holds."""
+    return harmonic_csv_text(parse_appendix_b())

@@ -18,77 +18,19 @@ from ident._parallel import available_cores, map_in_processes
 from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
 from ident.comparison import fitted_models, independent_fit, independent_fit_keys, shipped_independent_fits
 from ident.models.document import ModelDocument
-from ident.models.transfer_function import NEGLIGIBLE, TransferFunction, natural_frequencies
+from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
 from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
 from ident.source import DataSource, load_source
 from ident.version import __version__
 
 
-def number_html(value: float, digits: int = 4) -> str:
-    """A number to ``digits`` significant figures, real minus sign, ×10ⁿ only when very large or small."""
-    if value != 0 and not 1e-4 <= abs(value) < 1e6:
-        mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
-        mantissa = mantissa.rstrip("0").rstrip(".")
-        return f"{mantissa}×10<sup>{int(exponent)}</sup>".replace("-", "−")
-    text = np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
-    return text.replace("-", "−")
-
-
-def polynomial_html(coefficients: list[float] | np.ndarray, digits: int = 4) -> str:
-    """A polynomial in s, highest power first, with superscripts and real minus signs."""
-    coefficients = np.asarray(coefficients, dtype=float)
-    degree = coefficients.size - 1
-    negligible = NEGLIGIBLE * np.max(np.abs(coefficients))
-    terms = []
-    for k, c in enumerate(coefficients):
-        power = degree - k
-        if abs(c) <= negligible and coefficients.size > 1:
-            continue
-        magnitude = number_html(abs(c), digits)
-        if power and magnitude == "1":
-            magnitude = ""
-        variable = "" if power == 0 else ("<i>s</i>" if power == 1 else f"<i>s</i><sup>{power}</sup>")
-        term = f"{magnitude}&#8201;{variable}" if magnitude and variable else magnitude + variable
-        sign = "−" if c < 0 else "+"
-        terms.append(("−" if c < 0 else "") + term if not terms else f" {sign} {term}")
-    return "".join(terms) or "0"
-
-
-def transfer_function_html(model: TransferFunction) -> str:
-    """:math:`e^{-\\tau s} N(s)/D(s)` as HTML, with the fraction set as numerator over denominator."""
-    numerator = polynomial_html(model.num)
-    if model.den_order:
-        body = (
-            f'<span class="frac"><span class="num">{numerator}</span>'
-            f'<span class="den">{polynomial_html(model.den)}</span></span>'
-        )
-    else:
-        body = numerator if not model.delay_s or np.count_nonzero(model.num) == 1 else f"({numerator})"
-    if model.delay_s:
-        return f"<i>e</i><sup>−{number_html(model.delay_s)}&#8201;<i>s</i></sup>&#8201;·&#8201;{body}"
-    return body
+def _html_number(value: float | None, digits: int) -> str:
+    return "n/a" if value is None else format_number(value, digits, html=True)
 
 
 def _roots(values: np.ndarray) -> list[dict[str, str]]:
-    return [
-        {
-            "value": number_html(root.real) + (f" ± {number_html(root.imag)}j" if root.imag > 0 else ""),
-            "natural": number_html(natural),
-            "damping": number_html(damping, 3),
-        }
-        for root, natural, damping in natural_frequencies(values)
-    ]
-
-
-def _delay(document: ModelDocument) -> str | None:
-    fit = document.fit
-    if fit is None or fit.delay_search is None:
-        return f"{number_html(document.delay_s)} s (fixed)" if document.delay_s else None
-    stderr = document.delay_stderr
-    spread = "" if stderr is None else f" ± {number_html(stderr, 2)}"
-    low, high = fit.delay_search.range_s
-    return f"{number_html(document.delay_s)}{spread} s (searched {number_html(low)}–{number_html(high, 3)} s)"
+    return [{"value": r, "natural": w, "damping": z} for r, w, z in describe_roots(values, html=True)]
 
 
 def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str, str]:
@@ -138,12 +80,12 @@ def _channel(paper: ModelDocument | None, ours: ModelDocument, figures: tuple[st
         "unit": f"{ours.output.unit.replace('*', '·')}/{ours.input.unit}",
         "paper": paper,
         "ours": ours,
-        "paper_tf": transfer_function_html(paper.transfer_function) if paper else None,
-        "ours_tf": transfer_function_html(ours.transfer_function),
+        "paper_tf": format_transfer_function(paper.transfer_function, html=True) if paper else None,
+        "ours_tf": format_transfer_function(ours.transfer_function, html=True),
         "improvement": ratio,
         "poles": _roots(ours.transfer_function.poles()),
         "zeros": _roots(ours.transfer_function.zeros()),
-        "delay": _delay(ours),
+        "delay": format_delay(ours, html=True),
         "bode": figures[0],
         "nyquist": figures[1],
     }
@@ -157,9 +99,13 @@ def _environment() -> jinja2.Environment:
         keep_trailing_newline=True,
     )
     environment.filters["ratio"] = lambda value: Markup("n/a" if value is None else f"{value:.2f}×")
-    environment.filters["num"] = lambda value, digits=4: Markup("n/a" if value is None else number_html(value, digits))
+    environment.filters["num"] = lambda value, digits=4: Markup(
+        "n/a" if value is None else format_number(value, digits, html=True)
+    )
     # None: undefined (R of a pure gain, r̄σ of one amplitude), which a "%" would dress as a number
-    environment.filters["pct"] = lambda value: Markup("undefined" if value is None else f"{number_html(value, 3)} %")
+    environment.filters["pct"] = lambda value: Markup(
+        "undefined" if value is None else f"{format_number(value, 3, html=True)} %"
+    )
     return environment
 
 
@@ -208,7 +154,7 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
         "bands_paper": bands_paper,
         "peaks_ours": local_maxima(omega, moment_ours.damping),
         "damping_svg": svg_text(figure, "vehicle-damping"),
-        "fsc_tf": transfer_function_html(fsc.result.model),
+        "fsc_tf": format_transfer_function(fsc.result.model, html=True),
         "fsc_points": points.tolist(),
         "fsc_in_band": fsc.in_band_rel_err,
         "fsc_outside": fsc.out_of_band_max_rel_dev,

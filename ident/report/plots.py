@@ -21,7 +21,7 @@ from matplotlib.transforms import Bbox
 
 from ident._files import write_bytes_atomic
 from ident.data.harmonic import complex_response, frequency_means
-from ident.fit.uncertainty import band_grid
+from ident.fit.band import band_grid
 from ident.models.document import ModelDocument
 
 #: Figure margins in inches: room for tick labels such as −12000 and the axis labels, and for
@@ -198,7 +198,8 @@ def svg_text(figure: Figure, salt: str) -> str:
 def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str, target: str | Path) -> Path:
     """Write the Bode figure of one channel to an .svg or .png file, atomically."""
     from ident.comparison import load_fitted
-    from ident.pipeline import load_source, paper_documents
+    from ident.paper.documents import paper_documents
+    from ident.source import load_source
 
     source = load_source(data)
     rows = source.rows(tank, channel)

@@ -17,7 +17,7 @@ reflected into the left half-plane after each iteration.
 The classic method carries a polynomial part :math:`d + es` (q ≤ 1). Here *q* is any order ≥ 0,
 so improper models such as Fsz = 1183 s² − 722.3 (n = 0, q = 2) are covered too. The caller
 fits the numerator of the order it wants on the poles found, in the same partial-fraction basis
-where it can (see :mod:`ident.fit.optimize`).
+where it can (see :mod:`ident.fit.channel.optimize`).
 
 Real-valued basis. A real pole contributes :math:`1/(s-a)`; a complex pair
 :math:`a = \\alpha + j\\beta` contributes :math:`1/(s-a) + 1/(s-\\bar a)` and
@@ -40,8 +40,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ident.fit.linear import solve_real
-from ident.fit.stable import reflect_unstable
+from ident.fit.channel.stable import reflect_unstable
+from ident.fit.least_squares import solve_complex
 
 
 def starting_poles(omega: ArrayLike, n_poles: int) -> NDArray[np.complex128]:
@@ -143,7 +143,7 @@ def vector_fitting(
         reduced = np.vstack([r[n_fit:, n_fit:], constraint[None, :]])
         target = np.zeros(reduced.shape[0])
         target[-1] = scale * s.size
-        y = solve_real(reduced.astype(complex), target.astype(complex))
+        y = solve_complex(reduced.astype(complex), target.astype(complex))
         c_tilde, d_tilde = y[:-1], y[-1]
         if abs(d_tilde) < 1e-8:
             d_tilde = 1e-8 if d_tilde >= 0 else -1e-8

@@ -16,7 +16,7 @@ with J analytic, n the real residuals and k the parameters. Every parameter move
 together, so a channel's standard errors include what the other channels leave uncertain in
 the shared poles. The pooled :math:`s^2` assumes the channels scatter alike relative to their
 size. The band of :math:`|\\hat G_c|` and :math:`\\angle\\hat G_c` follows by the delta method,
-as for the independent fits (:func:`ident.fit.uncertainty.response_band`).
+as for the independent fits (:mod:`ident.fit.band`).
 """
 
 from __future__ import annotations
@@ -27,13 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ident.fit.group import ChannelData, GroupFit
-from ident.fit.uncertainty import ResponseBand, band_from_derivatives, band_grid
-
-#: Singular values of J below this fraction of the largest are directions the data do not
-#: determine, left out of the covariance (as ``pinv`` of JᵀJ leaves out its eigenvalues below
-#: 10⁻¹⁵ of the largest).
-RCOND = float(np.sqrt(1e-15))
+from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance
+from ident.fit.group.model import ChannelData, GroupFit
 
 
 @dataclass(frozen=True)
@@ -114,22 +109,9 @@ class _Parameters:
         return response, derivatives
 
 
-def _covariance(jacobian: NDArray, residual: NDArray) -> NDArray | None:
-    """:math:`s^2 (J^T J)^+` from the singular values of J (not from JᵀJ, which squares their
-    spread); those below :data:`RCOND` times the largest are left out."""
-    dof = residual.size - jacobian.shape[1]
-    if dof <= 0:
-        return None
-    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
-    keep = singular > RCOND * singular[0]
-    inverse = np.zeros_like(singular)
-    inverse[keep] = 1.0 / singular[keep] ** 2
-    return float(residual @ residual / dof) * (vt.T * inverse) @ vt
-
-
 def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
     """The covariance of the joint parameters at ``fit`` (see the module docstring), as standard
-    errors, and each channel's delta-method band on :func:`ident.fit.uncertainty.band_grid`."""
+    errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`."""
     parameters = _Parameters(fit)
     theta = parameters.values
     scales = [c.weights / (np.linalg.norm(c.weights * c.response) or 1.0) for c in channels]
@@ -140,8 +122,8 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
         r, d = scale * (response - c.response), scale[:, None] * derivatives
         residuals += [r.real, r.imag]
         blocks += [d.real, d.imag]
-    covariance = _covariance(np.vstack(blocks), np.concatenate(residuals))
-    stderr = None if covariance is None else np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    joint = parameter_covariance(np.vstack(blocks), np.concatenate(residuals))
+    stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
         return tuple(
@@ -153,13 +135,11 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
     own, bands = [], []
     for k, c in enumerate(channels):
         own.append(named(parameters.own_names(k), range(theta.size)[parameters.slices[k]]))
-        bands.append(None if covariance is None else _band(parameters, theta, k, c, covariance))
+        bands.append(None if joint is None else _band(parameters, theta, k, c, joint))
     return GroupUncertainty(shared, tuple(own), tuple(bands))
 
 
-def _band(
-    parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, covariance: NDArray
-) -> ResponseBand:
+def _band(parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, joint: NDArray) -> ResponseBand:
     omega = band_grid(data.omega)
     response, derivatives = parameters.response(theta, channel, omega)
-    return band_from_derivatives(omega, response, derivatives, covariance)
+    return band_from_derivatives(omega, response, derivatives, joint)

@@ -24,50 +24,47 @@ Stages
 2. *Local searches* (the refinement): short Levenberg–Marquardt searches from the best few
    starts pick the basin, and the best of them is converged (a single start is converged
    directly). Every parameter (numerator, denominator, τ) moves, with an analytic Jacobian.
-3. *lmfit* (scipy's trust-region least squares, with the same Jacobian) polishes that optimum
-   and supplies the covariance behind the standard errors, the correlations and the confidence band.
+3. *lmfit* (scipy's trust-region least squares, with the same Jacobian) polishes that optimum.
+   The covariance behind the standard errors, the correlations and the confidence band is
+   computed at the point kept (:mod:`ident.fit.band`).
 
 With ``refine=False`` the result is the best start: the method's poles (reflected into the
 left half-plane unless unstable poles are allowed) with its least-squares numerator.
 
-Stability is enforced by the parametrisation of :mod:`ident.fit.stable`: every model tried has
+Stability is enforced by the parametrisation of :mod:`ident.fit.channel.stable`: every model tried has
 its poles in the open left half-plane. ``allow_unstable=True`` lets the coefficients of the
 denominator's factors take any sign.
 
-High orders (denominator order above :data:`ident.fit.problem.PARALLEL_MIN_ORDER`, numerator
+High orders (denominator order above :data:`ident.fit.channel.problem.PARALLEL_MIN_ORDER`, numerator
 order at least the denominator's − 1) are fitted and returned in parallel form (see
-:class:`ident.fit.problem.FitProblem`), because the coefficients of N and D cannot hold them to
-round-off. The model and its Jacobian live in :mod:`ident.fit.problem`; the standard errors,
-the band and the warnings in :mod:`ident.fit.uncertainty`.
+:class:`ident.fit.channel.problem.FitProblem`), because the coefficients of N and D cannot hold them to
+round-off. The model and its Jacobian live in :mod:`ident.fit.channel.problem`; the standard errors,
+the band and the warnings in :mod:`ident.fit.channel.uncertainty`.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import FitError, ModelSpecError
-from ident.fit.linear import levy, sanathanan_koerner
-from ident.fit.problem import FitProblem
+from ident.fit.band import ResponseBand, parameter_covariance
+from ident.fit.channel.linear import levy, sanathanan_koerner
+from ident.fit.channel.problem import FitProblem
+from ident.fit.channel.stable import reflect_unstable
+from ident.fit.channel.structure import Structure
+from ident.fit.channel.uncertainty import FittedParameter, delay_warnings, response_band, standard_errors
+from ident.fit.channel.vector_fitting import vector_fitting
+from ident.fit.credible import pole_warnings
+from ident.fit.delay import default_max_delay, delay_grid
 from ident.fit.search import LM_BUDGET, least_squares_in_box
-from ident.fit.stable import reflect_unstable
-from ident.fit.structure import Structure
-from ident.fit.uncertainty import (
-    FittedParameter,
-    ResponseBand,
-    delay_warnings,
-    pole_warnings,
-    response_band,
-    standard_errors,
-)
-from ident.fit.vector_fitting import vector_fitting
-from ident.models.transfer_function import MAX_DELAY_S, TransferFunction
+from ident.fit.settings import FitOptions
+from ident.fit.validation import parameter_budget
+from ident.models.transfer_function import TransferFunction
 
-Method = Literal["levy", "sk", "vf"]
-METHODS: tuple[str, ...] = ("levy", "sk", "vf")
 #: Random starts are added for low orders on sparse data, where the linear start can miss the
 #: global optimum; dense data pin the linear start in the right basin.
 RANDOM_START_MAX_ORDER = 6
@@ -92,33 +89,6 @@ START_MIN_DAMPING = 1e-3
 
 
 @dataclass(frozen=True)
-class FitOptions:
-    """How to fit; every field is recorded in the model's JSON."""
-
-    method: Method = "vf"
-    refine: bool = True
-    allow_unstable: bool = False
-    random_starts: int = 8
-    local_searches: int = 4
-    seed: int = 0
-    max_delay_s: float | None = None
-    uncertainty: bool = True  # report standard errors and the confidence band; the fit is the same either way
-    polish: bool = True  # lmfit's trust-region polish of the converged search (step 3); it can move the fit
-    stop_stalled: bool = False  # stop a converging search that no longer improves (see _local_search)
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ModelSpecError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and 0 < self.max_delay_s <= MAX_DELAY_S):
-            raise ModelSpecError(
-                f"max_delay_s must be a number of seconds > 0 and ≤ {MAX_DELAY_S:g}, got {self.max_delay_s!r}"
-            )
-
-    def as_dict(self) -> dict[str, object]:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
 class FitResult:
     """What a fit returns: the model and how it was found. Nothing is stored on a fitter."""
 
@@ -137,13 +107,12 @@ class FitResult:
     warnings: tuple[str, ...]
 
 
-def _delay_grid(problem: FitProblem) -> NDArray:
-    """τ values a quarter period apart at ω_max, from 0 to τ_max (or the fixed τ)."""
+def _delays(problem: FitProblem) -> NDArray:
+    """The fixed τ, or the grid of :func:`ident.fit.delay.delay_grid` from 0 to τ_max."""
     structure = problem.structure
     if not structure.delay_is_free:
         return np.array([structure.fixed_delay_s])
-    step = (np.pi / 2) / problem.omega.max()
-    return np.linspace(0.0, problem.max_delay_s, max(2, int(np.ceil(problem.max_delay_s / step)) + 1))
+    return delay_grid(problem.max_delay_s, float(problem.omega.max()))
 
 
 def _method_poles(problem: FitProblem, method: str, undelayed: NDArray, searched: bool) -> NDArray:
@@ -239,20 +208,20 @@ def _local_search(
     return x, cost, used, converged
 
 
-def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | None, int, str]:
-    """lmfit's trust-region least squares from the converged search, for its covariance.
+def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, int, str]:
+    """lmfit's trust-region least squares from the converged search: the refinement the design
+    card names, a second solver's look at the optimum.
 
-    Only the delay is bounded (to its search range, which lmfit hands to scipy as it is; a delay
-    at 0 keeps its standard error). Without a delay scipy runs its unbounded trust-region solver,
-    about 1.5× faster than the bounded one here, and unlike MINPACK through lmfit it gives a
-    covariance at every exit. A polish that takes a denominator parameter out of its range, or
-    makes the fit worse, is not taken.
+    Only the delay is bounded (to its search range, which lmfit hands to scipy as it is). A
+    polish that takes a denominator parameter out of its range, or makes the fit worse, is not
+    taken. The covariance is computed afterwards, at the point kept, as for every fit
+    (:func:`ident.fit.band.parameter_covariance`).
     """
     import lmfit  # here, not at the top: it costs 0.7 s, which every command would pay at start-up
 
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
     if not names and not problem.structure.delay_is_free:
-        return x, None, 1, "no free parameters"
+        return x, 1, "no free parameters"
     params = lmfit.Parameters()
     for name, value in zip(names, x[: len(names)], strict=True):
         params.add(name, value=float(value))
@@ -276,23 +245,9 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, NDArray | N
     inside = bool(np.all(polished >= lower) and np.all(polished <= upper))
     if not inside or problem.cost(polished) > problem.cost(x):
         # the search's optimum stays, and so must everything reported with it
-        message = "lmfit polish not taken (it left the bounds or raised the cost); covariance at the search's optimum"
-        return x, _gauss_newton_covariance(problem, x), int(result.nfev), message
-    return polished, getattr(result, "covar", None), int(result.nfev), "polished by lmfit (least_squares)"
-
-
-def _gauss_newton_covariance(problem: FitProblem, x: NDArray) -> NDArray | None:
-    """:math:`s^2 (J^T J)^{-1}` at ``x``, :math:`s^2 = \\|r\\|^2/(N - p)`: what lmfit reports at its optimum."""
-    residual, jacobian = problem.residual(x), problem.jacobian(x)
-    dof = residual.size - x.size
-    if dof <= 0:
-        return None
-    return float(residual @ residual / dof) * np.linalg.pinv(jacobian.T @ jacobian)
-
-
-def default_max_delay(omega: ArrayLike) -> float:
-    """Upper end of the delay search: one full period of phase at the highest frequency, 2π/ω_max."""
-    return float(2.0 * np.pi / np.max(omega))
+        message = "lmfit polish not taken (it left the bounds or raised the cost)"
+        return x, int(result.nfev), message
+    return polished, int(result.nfev), "polished by lmfit (least_squares)"
 
 
 def fit_rational(
@@ -312,7 +267,7 @@ def fit_rational(
     response
         Complex samples :math:`G(j\\omega_i)`, shape (N,), output unit per rad.
     structure
-        Orders and delay; see :class:`ident.fit.structure.Structure`.
+        Orders and delay; see :class:`ident.fit.channel.structure.Structure`.
     options
         Method, refinement, stability and search settings; see :class:`FitOptions`.
     weights
@@ -335,10 +290,10 @@ def fit_rational(
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     distinct = np.unique(w).size
-    if structure.n_real_parameters > 2 * distinct:
+    if structure.n_real_parameters > parameter_budget(distinct):
         raise ModelSpecError(
             f"too few points for the model order: {structure.describe()} has {structure.n_real_parameters} real "
-            f"parameters, but {distinct} frequencies determine at most {2 * distinct}"
+            f"parameters, but {distinct} frequencies determine at most {parameter_budget(distinct)}"
         )
     row_weights = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float)
     if row_weights.shape != w.shape or not np.all(np.isfinite(row_weights)) or np.any(row_weights <= 0):
@@ -346,7 +301,7 @@ def fit_rational(
     row_weights = row_weights / np.sqrt(np.mean(row_weights**2))
     max_delay = options.max_delay_s if options.max_delay_s is not None else default_max_delay(w)
     problem = FitProblem(w, g, row_weights, structure, max_delay, options.allow_unstable)
-    delays = _delay_grid(problem)
+    delays = _delays(problem)
     if initial is None:
         starts = _starts(problem, options, delays)
     else:
@@ -367,13 +322,11 @@ def fit_rational(
         nfev += used
         message = "converged local search" if success else "the local search stopped before it converged"
         if options.polish:
-            x, covariance, used, polish_message = _lmfit_polish(problem, x)
+            x, used, polish_message = _lmfit_polish(problem, x)
             nfev += used
             message += f"; {polish_message}"
-        elif options.uncertainty:
-            covariance = _gauss_newton_covariance(problem, x)
-        if not options.uncertainty:
-            covariance = None
+        if options.uncertainty:
+            covariance = parameter_covariance(problem.jacobian(x), problem.residual(x))
         cost = problem.cost(x)
     order = problem.section_order(x)
     x = x[order]

@@ -24,7 +24,7 @@ parameters wins, and BIC breaks ties. With a handful of frequencies CV is noisy,
 keeps it from rewarding a structure that got one lucky fold.
 
 Each candidate is fitted from the data (the global search of
-:func:`ident.fit.optimize.fit_rational`) and also refitted from the fits of the candidates nested
+:func:`ident.fit.channel.optimize.fit_rational`) and also refitted from the fits of the candidates nested
 in it, and the better fit is kept. One more numerator coefficient keeps the smaller fit's poles,
 whose least-squares numerator can only fit better; one more pole is started far above the data,
 where it hardly changes the response. So a structure never scores worse than one it contains;
@@ -36,7 +36,7 @@ full fit, never from the full fit's parameters: a refit started from the full fi
 basin, so the full fit's shape leaks into every fold and the CV error falls far below what a
 user gets by deleting that frequency and refitting. The fold predicts the complex mean of the
 left-out rows. A candidate with a pole that the data cannot place
-(:func:`ident.fit.group.forbidden_poles`) is not eligible.
+(:func:`ident.fit.credible.forbidden_poles`) is not eligible.
 """
 
 from __future__ import annotations
@@ -47,10 +47,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ident.errors import FitError, ModelSpecError
-from ident.fit.folds import held_out_frequencies
-from ident.fit.group import forbidden_poles
-from ident.fit.optimize import FitOptions, FitResult, fit_rational
-from ident.fit.structure import Structure
+from ident.fit.channel.optimize import FitResult, fit_rational
+from ident.fit.channel.structure import Structure
+from ident.fit.credible import forbidden_poles
+from ident.fit.settings import FitOptions
+from ident.fit.validation import held_out_error, held_out_frequencies, parameter_budget
 from ident.metrics import relative_error
 from ident.models.transfer_function import TransferFunction
 
@@ -88,7 +89,7 @@ def candidate_structures(
         for m in nums:
             structure = Structure(m, n, delay)
             # leaving one frequency out must still leave enough data for the structure
-            if structure.n_real_parameters <= 2 * (n_frequencies - 1):
+            if structure.n_real_parameters <= parameter_budget(n_frequencies, left_out=1):
                 candidates.append(structure)
     if not candidates:
         raise ModelSpecError(
@@ -120,7 +121,7 @@ def cross_validation_error(
     Each interior frequency is left out in turn and the structure refitted from scratch, with
     the same starts and search as the full fit; it predicts the complex mean there.
     """
-    losses, scale = [], 0.0
+    predicted, measured = [], []
     quiet = replace(options, uncertainty=False, polish=False)
     for w in held_out_frequencies(omega):
         train = omega != w
@@ -130,14 +131,14 @@ def cross_validation_error(
             return None
         if not result.success:
             return None  # the search did not converge: the data do not place the structure without w
-        mean = response[~train].mean()
-        losses.append(float(abs(result.model.freqresp(np.array([w]))[0] - mean) ** 2))
-        scale += float(abs(mean) ** 2)
-    if not losses:
+        predicted.append(result.model.freqresp(np.array([w]))[0])
+        measured.append(response[~train].mean())
+    if not predicted:
         return None
-    total = float(np.sum(losses))
-    spread = float(np.sqrt(len(losses)) * np.std(losses, ddof=1)) if len(losses) > 1 else 0.0
-    return float(np.sqrt(total / scale)), float(np.sqrt((total + spread) / scale))
+    losses = np.abs(np.array(predicted) - np.array(measured)) ** 2
+    spread = float(np.sqrt(losses.size) * np.std(losses, ddof=1)) if losses.size > 1 else 0.0
+    scale = float(np.sum(np.abs(np.array(measured)) ** 2))
+    return held_out_error(predicted, measured), float(np.sqrt((float(np.sum(losses)) + spread) / scale))
 
 
 def _nested_starts(
@@ -169,7 +170,7 @@ def select_structure(
 ) -> tuple[FitResult, list[CandidateScore]]:
     """Fit every candidate, score it, and return the chosen fit with all the scores.
 
-    A candidate whose fit has a pole that :func:`ident.fit.group.forbidden_poles` names is not
+    A candidate whose fit has a pole that :func:`ident.fit.credible.forbidden_poles` names is not
     cross-validated, and so never chosen, unless ``allow_out_of_band``.
     """
     options = options or FitOptions()

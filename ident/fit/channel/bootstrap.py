@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ident.errors import FitError
-from ident.fit.optimize import FitOptions, fit_rational
-from ident.fit.structure import Structure
+from ident.fit.channel.optimize import fit_rational
+from ident.fit.channel.structure import Structure
+from ident.fit.settings import FitOptions
 
 SCHEME = "rows redrawn with replacement within each frequency (stratified by ω)"
 

@@ -3,7 +3,7 @@
 A *fold* leaves out every row of the group at one interior frequency (all but the lowest and
 the highest: leaving out an end would test extrapolation, and would move the band in which
 :mod:`ident.fit.group` lets the poles lie). The group is refitted from scratch on the other
-rows, with the same starts and search as the full fit (:func:`ident.fit.group.fit_group`),
+rows, with the same starts and search as the full fit (:func:`ident.fit.group.solve.fit_group`),
 never from the full fit's parameters, and each channel's model predicts the complex mean of
 the left-out rows. Per channel,
 
@@ -21,7 +21,7 @@ The search:
    estimating the poles (Fsz = m x s² + …, the roll moments Msx).
 2. For each shared denominator of :data:`DENOMINATORS` and each pole-estimation part of
    :data:`POLE_PARTS`, the poles are fitted in every fold (stage 1 of
-   :func:`ident.fit.group.fit_group`). Stage 2 fits each channel to the poles on its own, so
+   :func:`ident.fit.group.solve.fit_group`). Stage 2 fits each channel to the poles on its own, so
    the CV of every part of every channel follows from those fold poles at the cost of a linear
    solve and a delay search: each channel takes its part of least CV among
    :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, with a
@@ -31,7 +31,7 @@ The search:
    than a fold's frequencies determine is not tried.
 3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
    the fewest parameters. It is fitted to all rows; if a mode of that fit sits on the damping
-   floor of :mod:`ident.fit.group` (:func:`ident.fit.group.modes_on_damping_floor`), the
+   floor (:func:`ident.fit.credible.modes_on_damping_floor`), the
    candidate is rejected and the choice is made again among the others. A mode held there is
    as light as the nearest data frequency allows: its damping, which decides a closed loop, is
    the credibility rule's and not the data's. A candidate whose search does not converge in a
@@ -50,21 +50,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.errors import ModelSpecError
-from ident.fit.folds import held_out_frequencies
-from ident.fit.group import (
-    ChannelData,
-    ChannelPart,
-    GroupFit,
-    GroupStructure,
-    PoleFit,
-    data_frequencies,
-    default_max_delay,
-    fit_group,
-    fit_poles,
-    fit_to_poles,
-    group_scale,
-    modes_on_damping_floor,
-)
+from ident.fit.credible import modes_on_damping_floor
+from ident.fit.delay import default_max_delay
+from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
+from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
+from ident.fit.validation import held_out_error, held_out_frequencies, parameter_budget
 
 #: Shared denominators tried: (modes, real poles).
 DENOMINATORS = ((1, 0), (1, 1), (2, 0))
@@ -111,7 +101,7 @@ class GroupSelection:
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
-    """The group's frequencies that the folds leave out (:func:`ident.fit.folds.held_out_frequencies`)."""
+    """The group's frequencies that the folds leave out (:func:`ident.fit.validation.held_out_frequencies`)."""
     return held_out_frequencies(np.concatenate([c.omega for c in channels]))
 
 
@@ -125,8 +115,7 @@ def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[Cha
 
 def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
     """A channel's CV error from its predictions at the left-out frequencies ``folds``."""
-    measured = np.array([np.mean(channel.response[channel.omega == w]) for w in folds])
-    return float(np.linalg.norm(predicted - measured) / (np.linalg.norm(measured) or 1.0))
+    return held_out_error(predicted, [np.mean(channel.response[channel.omega == w]) for w in folds])
 
 
 def _channel_cv(
@@ -175,7 +164,7 @@ def cross_validate(
     folds = interior_frequencies(channels)
     if folds.size == 0:
         raise ModelSpecError("cross-validation needs at least 3 frequencies in the group")
-    max_delay_s = default_max_delay(channels) if max_delay_s is None else max_delay_s
+    max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
     predicted = np.zeros((len(channels), folds.size), dtype=complex)
     for f, omega in enumerate(folds):
         fit = fit_group(without_frequency(channels, omega), structure, max_delay_s, allow_out_of_band)
@@ -189,7 +178,7 @@ def channel_options(n_frequencies: int, pairs: int, reals: int, allow_delay: boo
     if pairs + reals:
         delays = (False, True) if allow_delay else (False,)
         options += [ChannelPart(True, p, d) for p in (-1, 0, 1) for d in delays]
-    budget = 2 * (n_frequencies - 1) - 1
+    budget = parameter_budget(n_frequencies, left_out=1, spare=1)
     return [o for o in options if o.n_linear(pairs, reals) + int(o.delay) <= budget]
 
 
@@ -230,7 +219,7 @@ def select_group(
     folds = interior_frequencies(channels)
     if folds.size == 0:
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
-    max_delay_s = default_max_delay(channels) if max_delay_s is None else max_delay_s
+    max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
     n_frequencies = min(np.unique(c.omega).size for c in channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
     static, static_cv = _best_parts(channels, channel_options(n_frequencies, 0, 0, False), no_poles, max_delay_s)
@@ -271,7 +260,7 @@ def select_group(
             (c for c in standing if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
         )
         fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
-        held = [] if allow_out_of_band else modes_on_damping_floor(fit.poles, data_omega)
+        held = [] if allow_out_of_band else modes_on_damping_floor(fit.modes, data_omega)
         if not held:
             return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
         modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)

@@ -2,7 +2,7 @@
 
 A :class:`FitProblem` holds one fit's data (in scaled units), weights and structure, and maps a
 real parameter vector to the model's response, its derivatives and its physical coefficients.
-The searches of :mod:`ident.fit.optimize` move that vector; :mod:`ident.fit.uncertainty` turns
+The searches of :mod:`ident.fit.channel.optimize` move that vector; :mod:`ident.fit.channel.uncertainty` turns
 its covariance into standard errors and a confidence band.
 """
 
@@ -12,9 +12,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.errors import ModelSpecError
-from ident.fit.linear import solve_real
-from ident.fit.stable import log_params_from_poles, parameter_names, product, section_params_from_poles, sections
-from ident.fit.structure import Structure
+from ident.fit.channel.stable import (
+    log_params_from_poles,
+    parameter_names,
+    product,
+    section_params_from_poles,
+    sections,
+)
+from ident.fit.channel.structure import Structure
+from ident.fit.least_squares import solve_complex
 from ident.models.transfer_function import ParallelForm, TransferFunction, expand_parallel
 
 #: Bound on the log-parameters of the factors: their coefficients stay within 10^±8 (scaled units).
@@ -49,7 +55,7 @@ class FitProblem:
     """Scaled data, weights and structure of one fit, with the model and its Jacobian.
 
     The denominator is a product of sections :math:`\\tilde s^2 + a_k\\tilde s + b_k` (and
-    :math:`\\tilde s + c`), parametrised by :func:`ident.fit.stable.sections`. The model is linear
+    :math:`\\tilde s + c`), parametrised by :func:`ident.fit.channel.stable.sections`. The model is linear
     in the remaining parameters. When the numerator order *m* is at least *n* − 1 and *n* exceeds
     :data:`PARALLEL_MIN_ORDER` they are those of the parallel form
     (:class:`ident.models.transfer_function.ParallelForm`),
@@ -175,7 +181,7 @@ class FitProblem:
     def projected(self, den_params: NDArray, tau: float) -> tuple[NDArray, float]:
         """Least-squares linear parameters for fixed poles and τ, and the cost ½‖w r‖²."""
         basis = self.linear_basis(den_params, tau, self.s, self.omega) * self.weights[:, None]
-        linear = solve_real(basis, self.target * self.weights)
+        linear = solve_complex(basis, self.target * self.weights)
         residual = basis @ linear - self.target * self.weights
         return linear, 0.5 * float(np.vdot(residual, residual).real)
 

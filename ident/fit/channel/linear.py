@@ -24,20 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-
-def _vandermonde(s: NDArray[np.complex128], order: int) -> NDArray[np.complex128]:
-    """Columns s^order … s^0 (descending powers)."""
-    return s[:, None] ** np.arange(order, -1, -1)[None, :]
-
-
-def solve_real(matrix: NDArray[np.complex128], target: NDArray[np.complex128]) -> NDArray[np.float64]:
-    """Real x minimising ‖matrix·x − target‖₂ for complex matrix and target."""
-    stacked = np.vstack([matrix.real, matrix.imag])
-    rhs = np.concatenate([target.real, target.imag])
-    scale = np.linalg.norm(stacked, axis=0)
-    scale[scale == 0] = 1.0
-    solution, *_ = np.linalg.lstsq(stacked / scale, rhs, rcond=None)
-    return solution / scale
+from ident.fit.least_squares import solve_complex
 
 
 def levy(
@@ -61,12 +48,12 @@ def levy(
     s = 1j * np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     w = np.ones(s.size) if weights is None else np.asarray(weights, dtype=float)
-    num_columns = _vandermonde(s, num_order)
-    den_columns = _vandermonde(s, den_order)
+    num_columns = np.vander(s, num_order + 1)
+    den_columns = np.vander(s, den_order + 1)
     # unknowns: N's m+1 coefficients, then D's n coefficients below the monic leading one
     matrix = np.hstack([num_columns, -g[:, None] * den_columns[:, 1:]]) * w[:, None]
     target = g * den_columns[:, 0] * w
-    x = solve_real(matrix, target)
+    x = solve_complex(matrix, target)
     return x[: num_order + 1], np.concatenate([[1.0], x[num_order + 1 :]])
 
 

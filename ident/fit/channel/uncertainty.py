@@ -1,10 +1,11 @@
-"""What a fit reports besides its model: standard errors, a confidence band, and warnings.
+"""What a channel's fit reports besides its model: standard errors, a confidence band, and the
+delay's warnings.
 
-The covariance of the fitted parameter vector (from lmfit, :mod:`ident.fit.optimize`) is carried
-to the reported parameters and to the response by the delta method,
+The covariance of the fitted parameter vector (:mod:`ident.fit.band`) is carried to the
+reported parameters and to the response by the delta method,
 :math:`\\Sigma_y = J\\,\\Sigma_x J^T` with :math:`J = \\partial y/\\partial x`. The warnings say
-what the data cannot determine: a delay that trades with the phase of the rational part, and
-poles far outside the data's frequencies.
+what the data cannot determine: a delay that trades with the phase of the rational part (the
+poles the data cannot place: :mod:`ident.fit.credible`).
 """
 
 from __future__ import annotations
@@ -12,18 +13,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from ident.fit.problem import FitProblem
-from ident.fit.stable import product
-from ident.models.transfer_function import TransferFunction, format_root, natural_frequencies
+from ident.fit.band import ResponseBand, band_from_derivatives, band_grid
+from ident.fit.channel.problem import FitProblem
+from ident.fit.channel.stable import product
 
-#: A pole whose natural frequency is this many times above the highest data frequency (or below
-#: the lowest) is reported as not located by the data: a decade out, its phase is ≤ 0.1 rad.
-OUT_OF_BAND = 10.0
 #: A delay whose multiple correlation with the rational parameters exceeds this is reported as
 #: not separable from the phase of the rational part.
 CONFOUNDED_DELAY_R2 = 0.99
+#: A correlation this small is round-off, written as 0.
+ROUND_OFF_CORRELATION = 1e-12
 
 
 @dataclass(frozen=True)
@@ -33,17 +33,6 @@ class FittedParameter:
     name: str
     value: float
     stderr: float | None
-
-
-@dataclass(frozen=True)
-class ResponseBand:
-    """Model response on a frequency grid with its delta-method standard errors."""
-
-    omega: NDArray[np.float64]
-    magnitude: NDArray[np.float64]
-    magnitude_stderr: NDArray[np.float64]
-    phase_deg: NDArray[np.float64]
-    phase_stderr_deg: NDArray[np.float64]
 
 
 def reported_parameters(problem: FitProblem, x: NDArray) -> tuple[list[str], NDArray, NDArray]:
@@ -127,16 +116,11 @@ def standard_errors(
     stderr = np.sqrt(np.maximum(np.diag(physical), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         correlation = physical / np.outer(stderr, stderr)
-    correlation = np.where(np.isfinite(correlation), correlation, 0.0)
+    # a correlation the data make exactly 0 (even and odd powers of jω on real data) comes out of
+    # the arithmetic at 1e-16, and its digits would differ from one CPU to another
+    correlation = np.where(np.isfinite(correlation) & (np.abs(correlation) > ROUND_OFF_CORRELATION), correlation, 0.0)
     parameters = tuple(FittedParameter(n, float(v), float(e)) for n, v, e in zip(names, values, stderr, strict=True))
     return parameters, np.clip(correlation, -1.0, 1.0)
-
-
-def band_grid(omega: ArrayLike, points: int = 80) -> NDArray[np.float64]:
-    """Log-spaced frequencies from half the lowest to twice the highest data frequency."""
-    w = np.asarray(omega, dtype=float)
-    w = w[w > 0]
-    return np.geomspace(w.min() / 2.0, w.max() * 2.0, points)
 
 
 def response_band(problem: FitProblem, x: NDArray, covariance: NDArray) -> ResponseBand:
@@ -149,25 +133,6 @@ def response_band(problem: FitProblem, x: NDArray, covariance: NDArray) -> Respo
     omega = band_grid(problem.omega)
     h, derivatives = problem.model_derivatives(x, omega)
     return band_from_derivatives(omega, h, derivatives, covariance, problem.gain_scale)
-
-
-def band_from_derivatives(
-    omega: NDArray, h: NDArray, derivatives: NDArray, covariance: NDArray, gain: float = 1.0
-) -> ResponseBand:
-    """The band of a response ``h`` (len ω) whose derivatives (len ω, len x) are known, for a
-    parameter covariance ``covariance``; ``gain`` rescales h to physical units."""
-    magnitude = np.abs(h)
-    d_magnitude = (np.conj(h)[:, None] * derivatives).real / magnitude[:, None]
-    d_phase = (derivatives / h[:, None]).imag
-    magnitude_var = np.einsum("ij,jk,ik->i", d_magnitude, covariance, d_magnitude)
-    phase_var = np.einsum("ij,jk,ik->i", d_phase, covariance, d_phase)
-    return ResponseBand(
-        omega=omega,
-        magnitude=gain * magnitude,
-        magnitude_stderr=gain * np.sqrt(np.maximum(magnitude_var, 0.0)),
-        phase_deg=np.degrees(np.unwrap(np.angle(h))),
-        phase_stderr_deg=np.degrees(np.sqrt(np.maximum(phase_var, 0.0))),
-    )
 
 
 def delay_warnings(problem: FitProblem, covariance: NDArray | None, tau: float) -> list[str]:
@@ -196,25 +161,5 @@ def delay_warnings(problem: FitProblem, covariance: NDArray | None, tau: float) 
         messages.append(
             f"the delay sits at the upper end of its search range ({problem.max_delay_s:.3g} s); "
             "a larger --max-delay may fit better"
-        )
-    return messages
-
-
-def pole_warnings(omega: NDArray, model: TransferFunction) -> list[str]:
-    """Say which poles lie more than :data:`OUT_OF_BAND` times outside the data's frequencies.
-
-    Above the band such a pole only adds a small phase lag (≈ ω/|p|), which trades with the delay
-    and the gain; below it, the data see only its asymptote. Either way the data cannot place it.
-    """
-    low, high = float(omega.min()), float(omega.max())
-    messages = []
-    for pole, natural, _ in natural_frequencies(model.poles()):
-        if low / OUT_OF_BAND <= natural <= OUT_OF_BAND * high:
-            continue
-        above = natural > high
-        where = f"{natural / high:.3g}× above the highest" if above else f"{low / natural:.3g}× below the lowest"
-        messages.append(
-            f"the pole {format_root(pole)} (ωn {natural:.4g} rad/s) lies {where} data frequency "
-            f"({low:.3g}–{high:.3g} rad/s): the data cannot place it, and a structure with fewer poles may fit as well"
         )
     return messages

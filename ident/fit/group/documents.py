@@ -1,0 +1,196 @@
+"""The shared-mode engine's model documents: every channel of one tank under one motion, fitted
+jointly with shared poles, one document each, which records the group, its modes and why its
+structure was chosen.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ident.documents import source_document
+from ident.errors import ModelSpecError
+from ident.fit.band import confidence_band_block
+from ident.fit.credible import forbidden_pole_warnings, poles_on_bounds
+from ident.fit.delay import NONE, default_max_delay, delay_grid
+from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, data_frequencies
+from ident.fit.group.selection import RULE, GroupScore, cross_validate, select_group
+from ident.fit.group.solve import fit_group
+from ident.fit.group.uncertainty import GroupUncertainty, group_uncertainty
+from ident.fit.settings import FitSettings, ModelKind
+from ident.fit.weighting import weighted_rows
+from ident.models.document import (
+    ChannelPartBlock,
+    DelaySearch,
+    FitInfo,
+    GroupBlock,
+    GroupCandidate,
+    GroupMode,
+    GroupSelectionBlock,
+    ModelDocument,
+    Parameter,
+)
+from ident.source import DataSource
+
+
+def group_channel_names(source: DataSource, tank: str, motion: str) -> list[str]:
+    """The channels of ``tank`` under ``motion``, in file order."""
+    table = source.table
+    rows = table[(table["tank"] == tank) & (table["motion"] == motion)]
+    if rows.empty:
+        motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
+        raise ModelSpecError(
+            f"{source.path}: no rows for tank {tank!r} under motion {motion!r} "
+            f"(its motions: {', '.join(motions) or 'none; no such tank'})"
+        )
+    return [str(c) for c in dict.fromkeys(rows["channel"])]
+
+
+def _channel_data(rows: pd.DataFrame, settings: FitSettings) -> ChannelData:
+    return ChannelData(*weighted_rows(rows, settings.weighting, settings.user_weights))
+
+
+def _part_block(part: ChannelPart) -> ChannelPartBlock:
+    return ChannelPartBlock(carries_modes=part.dynamic, poly_order=part.poly_order, delay=part.delay)
+
+
+def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
+    structure = score.structure
+    return GroupCandidate(
+        modes=structure.pairs,
+        real_poles=structure.reals,
+        parts={n: _part_block(p) for n, p in zip(names, structure.parts, strict=True)},
+        pole_parts={n: _part_block(p) for n, p in zip(names, structure.pole_parts, strict=True)},
+        n_parameters=structure.n_parameters(),
+        cv_rel_err={n: e if score.converged else None for n, e in zip(names, score.cv_rel_errors, strict=True)},
+        score=score.score if score.converged else None,
+        rejected=score.rejected,
+    )
+
+
+def _group_fit_info(
+    fit: GroupFit,
+    index: int,
+    settings: FitSettings,
+    max_delay_s: float,
+    data_omega: np.ndarray,
+    uncertainty: GroupUncertainty,
+) -> FitInfo:
+    model = fit.models[index]
+    part = fit.structure.parts[index]
+    shared = uncertainty.shared if part.dynamic else ()
+    parameters = [Parameter(name=n, value=v, stderr=e) for n, v, e in (*shared, *uncertainty.own[index])]
+    warnings = forbidden_pole_warnings(model.poles(), data_omega)  # possible with --allow-out-of-band only
+    if part.dynamic:
+        warnings += poles_on_bounds(fit.modes, fit.real_poles, data_omega, settings.allow_out_of_band)
+    return FitInfo(
+        kind=ModelKind.SHARED.value,
+        method="shared",
+        refined=True,
+        weighting=settings.weighting,
+        num_order=model.num_order,
+        den_order=model.den_order,
+        settings={
+            "stages": "poles fitted jointly (variable projection, grid starts, Levenberg–Marquardt), "
+            "then each channel's part to them",
+            "stability": "enforced: poles parametrised by ωn > 0, ζ > 0 and real p > 0",
+            "credible_poles": "off (--allow-out-of-band)" if settings.allow_out_of_band else "enforced",
+            "max_delay_s": max_delay_s,
+            "starts": fit.poles.starts,
+        },
+        success=fit.poles.converged,
+        message="converged local search" if fit.poles.converged else "the local search stopped before it converged",
+        parameters=parameters,
+        confidence_band=confidence_band_block(uncertainty.bands[index]),
+        delay_search=(
+            DelaySearch(range_s=[0.0, max_delay_s], grid_points=delay_grid(max_delay_s, data_omega.max()).size)
+            if part.delay
+            else None
+        ),
+        warnings=warnings,
+    )
+
+
+def fit_group_documents(
+    source: DataSource,
+    tank: str,
+    motion: str,
+    settings: FitSettings | None = None,
+    structure: GroupStructure | None = None,
+) -> list[ModelDocument]:
+    """Fit the channels of ``tank`` under ``motion`` with shared poles; one document each.
+
+    The structure (modes, real poles, each channel's part) is chosen by honest cross-validation
+    (:func:`ident.fit.group.selection.select_group`) unless ``structure`` is given, in channel
+    order; each document records the group, its modes, the candidates and its ``cv_rel_err``.
+    """
+    settings = settings or FitSettings()
+    names = group_channel_names(source, tank, motion)
+    channels = [_channel_data(source.rows(tank, name), settings) for name in names]
+    data_omega = data_frequencies(channels)
+    for name, channel in zip(names, channels, strict=True):
+        missing = np.setdiff1d(data_omega, channel.omega)
+        if missing.size:  # the loads of one run share its frequencies; a fold would have nothing to predict
+            raise ModelSpecError(
+                f"{source.path}: {tank}/{name} has no rows at ω = {', '.join(f'{w:g}' for w in missing)} rad/s, "
+                f"where other channels of {tank}/{motion} have: shared modes need the channels of a group measured "
+                "at the same frequencies (fit it with --poles independent, or add the rows)"
+            )
+    max_delay = settings.options.max_delay_s or default_max_delay(data_omega)
+    allow_delay = settings.delay != NONE
+    selection_block = None
+    if structure is None:
+        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay)
+        fit, cv_errors = selection.fit, selection.chosen.cv_rel_errors
+        selection_block = GroupSelectionBlock(
+            rule=RULE,
+            folds_omega_rad_s=list(selection.folds_omega),
+            candidates=[_group_candidate(c, names) for c in selection.candidates],
+            chosen=selection.candidates.index(selection.chosen),
+        )
+    else:
+        fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band)
+        try:
+            cv_errors: tuple[float | None, ...] = cross_validate(
+                channels, structure, max_delay, settings.allow_out_of_band
+            ).cv_rel_errors
+        except ModelSpecError:  # a fold has too few frequencies for the structure
+            cv_errors = (None,) * len(names)
+    carriers = [n for n, p in zip(names, fit.structure.parts, strict=True) if p.dynamic]
+    uncertainty = group_uncertainty(fit, channels)
+    documents = []
+    for index, name in enumerate(names):
+        group = GroupBlock(
+            tank=tank,
+            motion=motion,
+            channels=names,
+            modes=[GroupMode(omega_n_rad_s=m.omega_n, zeta=m.zeta, channels=carriers) for m in fit.modes],
+            real_poles_rad_s=list(fit.real_poles),
+            real_pole_channels=carriers if fit.real_poles else [],
+            part=_part_block(fit.structure.parts[index]),
+            parts={n: _part_block(p) for n, p in zip(names, fit.structure.parts, strict=True)},
+            pole_parts={n: _part_block(p) for n, p in zip(names, fit.structure.pole_parts, strict=True)},
+            selection=selection_block,
+        )
+        info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
+        documents.append(
+            source_document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
+        )
+    return documents
+
+
+def _part(block: ChannelPartBlock) -> ChannelPart:
+    return ChannelPart(block.carries_modes, block.poly_order, block.delay)
+
+
+def group_structure(document: ModelDocument) -> GroupStructure:
+    """The group structure a shared-mode model was fitted with, to refit it to other data."""
+    group = document.group
+    if group is None:
+        raise ModelSpecError(f"{document.tank}/{document.channel} was not fitted with shared poles: it has no group")
+    return GroupStructure(
+        pairs=len(group.modes),
+        reals=len(group.real_poles_rad_s),
+        parts=tuple(_part(group.parts[n]) for n in group.channels),
+        pole_parts=tuple(_part(group.pole_parts[n]) for n in group.channels),
+    )

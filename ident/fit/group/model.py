@@ -1,0 +1,148 @@
+"""The shared-mode model: its structure, its data, its fitted poles, and the basis of a channel.
+
+Channel *c* of a group is modelled in partial fractions over the group's sections,
+
+.. math:: G_c(s) = e^{-\\tau_c s}\\Big[\\sum_k \\frac{u_{ck}\\,s + v_{ck}}{s^2 + 2\\zeta_k\\omega_k s + \\omega_k^2}
+          + \\sum_j \\frac{w_{cj}}{s + p_j} + \\sum_{i=0}^{m_c} e_{ci}\\,s^i\\Big],
+
+where the modes :math:`(\\omega_k, \\zeta_k)` and the real poles :math:`p_j` are common to the
+channels that carry them (a channel may carry none: a quasi-static load is the polynomial
+alone, e.g. Fsz = m x s² + …), and each channel has its own residues, polynomial part of
+order :math:`m_c` (−1 for none) and delay :math:`\\tau_c \\ge 0` where it needs one. See
+:mod:`ident.fit.group` for how it is fitted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ident.errors import ModelSpecError
+from ident.fit.credible import Mode
+from ident.models.transfer_function import TransferFunction
+
+
+@dataclass(frozen=True)
+class ChannelPart:
+    """A channel's share of a group model.
+
+    ``dynamic``: the channel carries the group's poles (else it is the polynomial alone);
+    ``poly_order``: order of the polynomial part, −1 for none (a dynamic channel only);
+    ``delay``: a delay τ ≥ 0 is fitted.
+    """
+
+    dynamic: bool
+    poly_order: int
+    delay: bool = False
+
+    def __post_init__(self) -> None:
+        if self.poly_order < (-1 if self.dynamic else 0):
+            raise ModelSpecError(
+                f"a {'dynamic' if self.dynamic else 'quasi-static'} channel needs a polynomial "
+                f"order >= {-1 if self.dynamic else 0}, got {self.poly_order}"
+            )
+
+    def n_linear(self, pairs: int, reals: int) -> int:
+        return (2 * pairs + reals if self.dynamic else 0) + self.poly_order + 1
+
+    def describe(self) -> str:
+        kind = "modes + " if self.dynamic else ""
+        poly = "no polynomial" if self.poly_order < 0 else f"polynomial order {self.poly_order}"
+        return kind + poly + (" + τ" if self.delay else "")
+
+
+@dataclass(frozen=True)
+class GroupStructure:
+    """The shape of a group model, in two stages.
+
+    ``pole_parts``: the part each channel takes in estimating the shared poles (stage 1: the
+    channels whose part there is dynamic are fitted jointly); ``parts``: each channel's part in
+    the final model, fitted to those poles (stage 2). Both in channel order.
+    """
+
+    pairs: int
+    reals: int
+    parts: tuple[ChannelPart, ...]
+    pole_parts: tuple[ChannelPart, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.parts) != len(self.pole_parts):
+            raise ModelSpecError(f"{len(self.parts)} channel parts but {len(self.pole_parts)} pole-estimation parts")
+        if self.pairs < 0 or self.reals < 0:
+            raise ModelSpecError("the numbers of modes and of real poles must be >= 0")
+        if self.pairs + self.reals and not any(p.dynamic for p in self.pole_parts):
+            raise ModelSpecError("a group with poles needs at least one channel that carries them")
+
+    @property
+    def n_poles(self) -> int:
+        return 2 * self.pairs + self.reals
+
+    def n_parameters(self) -> int:
+        """Real parameters of the final model: 2 per mode, 1 per real pole, and each channel's
+        linear ones and delay."""
+        return self.n_poles + sum(p.n_linear(self.pairs, self.reals) + int(p.delay) for p in self.parts)
+
+
+@dataclass(frozen=True)
+class ChannelData:
+    """One channel's rows: frequencies (rad/s), complex responses and weights, shape (N,)."""
+
+    omega: NDArray[np.float64]
+    response: NDArray[np.complex128]
+    weights: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PoleFit:
+    """The shared poles found in stage 1, what the search spent, and whether it converged
+    (:mod:`ident.fit.search`; False: it stopped where no step improves, short of its tolerance)."""
+
+    modes: tuple[Mode, ...]
+    real_poles: tuple[float, ...]
+    cost: float
+    nfev: int
+    starts: int
+    converged: bool = True
+
+
+@dataclass(frozen=True)
+class GroupFit:
+    """A fitted group: one model per channel (in channel order), the shared poles, and each
+    channel's relative error ‖w(G − Ĝ)‖/‖wG‖ over its rows."""
+
+    structure: GroupStructure
+    models: tuple[TransferFunction, ...]
+    poles: PoleFit
+    rel_errors: tuple[float, ...]
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        return self.poles.modes
+
+    @property
+    def real_poles(self) -> tuple[float, ...]:
+        return self.poles.real_poles
+
+
+def data_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
+    """The distinct frequencies (rad/s) of a group's rows, ascending: where its data can place poles."""
+    return np.unique(np.concatenate([c.omega for c in channels]))
+
+
+def channel_basis(
+    s: NDArray, part: ChannelPart, omega_n: NDArray, zeta: NDArray, reals: NDArray, omega_scale: float
+) -> NDArray:
+    """Columns (N, linear parameters) of which a channel's response is a real combination:
+    s̃/q_k and 1/q_k per mode (q_k = s̃² + 2ζ_k ω̃_k s̃ + ω̃_k²), 1/(s̃ + p̃_j) per real pole
+    (a dynamic channel only), then s̃^m … s̃^0; s̃ = s/ω₀ and ω̃ = ω/ω₀."""
+    columns = []
+    if part.dynamic:
+        for wn, ze in zip(omega_n / omega_scale, zeta, strict=True):
+            inverse = 1.0 / (s * s + 2 * ze * wn * s + wn * wn)
+            columns += [s * inverse, inverse]
+        columns += [1.0 / (s + p) for p in reals / omega_scale]
+    columns += [s**i for i in range(part.poly_order, -1, -1)]
+    return np.array(columns).T.reshape(s.size, len(columns))

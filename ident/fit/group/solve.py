@@ -1,0 +1,246 @@
+"""Fitting a shared-mode group, in two stages, as multi-output vector fitting does.
+
+Stage 1 (:func:`fit_poles`) fits the poles jointly to the channels that carry them, minimising
+:math:`\\sum_c \\lVert w (G_c - \\hat G_c)\\rVert^2 / \\lVert w G_c\\rVert^2`: each channel
+normalised by its own norm, so channels in N and N·m weigh alike and the cost is the sum of the
+channels' squared relative errors. The residues and polynomial coefficients enter linearly and
+are solved for at every step (variable projection, :mod:`ident.fit.group.problem`); the search
+moves only the poles and the delays, from a fixed grid of starts, by the search of
+:mod:`ident.fit.search`. Stage 2 (:func:`fit_to_poles`) fits each channel's own part to those
+poles: its residues and polynomial by least squares, its delay by the same search.
+
+The poles are credible by construction (:mod:`ident.fit.credible`, unless
+``allow_out_of_band``): no lightly damped mode sits past the last data point, where a closed
+loop would take it for physics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ident.errors import ModelSpecError
+from ident.fit.credible import Mode
+from ident.fit.delay import default_max_delay, delay_grid
+from ident.fit.group.model import (
+    ChannelData,
+    ChannelPart,
+    GroupFit,
+    GroupStructure,
+    PoleFit,
+    channel_basis,
+    data_frequencies,
+)
+from ident.fit.group.problem import GroupProblem
+from ident.fit.least_squares import solve_scaled
+from ident.fit.search import SearchResult, least_squares_in_box
+from ident.fit.validation import parameter_budget
+from ident.models.transfer_function import ParallelForm, TransferFunction
+
+#: Starts refined by a short screening search (of SCREENING_NFEV evaluations), best first; the
+#: best of them is then converged (:mod:`ident.fit.search`).
+LOCAL_SEARCHES = 3
+SCREENING_NFEV = 20
+
+
+def channel_model(
+    x: NDArray,
+    part: ChannelPart,
+    omega_n: NDArray,
+    zeta: NDArray,
+    reals: NDArray,
+    omega_scale: float,
+    delay_s: float,
+) -> TransferFunction:
+    """The physical model of a channel whose linear parameters over :func:`channel_basis` are x."""
+    s0 = omega_scale
+    sections, k = [], 0
+    if part.dynamic:
+        for wn, ze in zip(omega_n, zeta, strict=True):
+            # (u s̃ + v)/(s̃² + 2ζω̃ s̃ + ω̃²) = (u s0 s + v s0²)/(s² + 2ζω s + ω²)
+            sections.append((np.array([x[k] * s0, x[k + 1] * s0**2]), np.array([1.0, 2 * ze * wn, wn**2])))
+            k += 2
+        for p in reals:
+            sections.append((np.array([x[k] * s0]), np.array([1.0, p])))
+            k += 1
+    poly = x[k:] * s0 ** -np.arange(part.poly_order, -1, -1.0)
+    num, den = ParallelForm(sections, poly if poly.size else [0.0]).num_den()
+    return TransferFunction(num, den, delay_s)
+
+
+def fit_to_poles(
+    channel: ChannelData,
+    part: ChannelPart,
+    modes: Sequence[Mode],
+    real_poles: Sequence[float],
+    omega_scale: float,
+    max_delay_s: float,
+) -> TransferFunction:
+    """One channel's part fitted with the poles held: its linear parameters by least squares and,
+    for a delayed part, τ from the best point of :func:`delay_grid`, converged by the search of
+    :mod:`ident.fit.search`."""
+    omega_n = np.array([m.omega_n for m in modes])
+    zeta = np.array([m.zeta for m in modes])
+    reals = np.array(real_poles, dtype=float)
+    basis = channel_basis(1j * channel.omega / omega_scale, part, omega_n, zeta, reals, omega_scale)
+    basis = basis * channel.weights[:, None]
+    a = np.vstack([basis.real, basis.imag])
+
+    def delayed(tau: float) -> NDArray:
+        return channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+
+    def residual(tau: float) -> tuple[NDArray, NDArray]:
+        y = delayed(tau)
+        b = np.concatenate([y.real, y.imag])
+        x = solve_scaled(a, b)
+        return x, a @ x - b
+
+    tau = 0.0
+    if part.delay:
+        grid = delay_grid(max_delay_s, channel.omega.max())
+        best = int(np.argmin([float(r @ r) for r in (residual(t)[1] for t in grid)]))
+        orthonormal = np.linalg.qr(a)[0] if a.shape[1] else np.zeros((a.shape[0], 0))
+
+        def jacobian(t: NDArray) -> NDArray:
+            # Kaufman: ∂r/∂τ = −P⊥ ∂b/∂τ, with b the delayed data
+            d = 1j * channel.omega * delayed(float(t[0]))
+            d = -np.concatenate([d.real, d.imag])[:, None]
+            return d - orthonormal @ (orthonormal.T @ d)
+
+        tau = float(
+            least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
+        )
+    return channel_model(residual(tau)[0], part, omega_n, zeta, reals, omega_scale, tau)
+
+
+def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
+    """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``z0``: a short
+    screening search with ``max_nfev``, else converged."""
+    return least_squares_in_box(problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev)
+
+
+def group_scale(channels: Sequence[ChannelData]) -> float:
+    """ω₀, the geometric mean of a group's lowest and highest data frequency (rad/s)."""
+    return float(np.sqrt(min(c.omega.min() for c in channels) * max(c.omega.max() for c in channels)))
+
+
+def fit_poles(
+    channels: Sequence[ChannelData],
+    pairs: int,
+    reals: int,
+    parts: Sequence[ChannelPart],
+    max_delay_s: float,
+    allow_out_of_band: bool = False,
+) -> PoleFit:
+    """Stage 1: the shared poles, fitted jointly to the channels whose part is dynamic.
+
+    The global search scores every point of a fixed grid over the poles (:meth:`GroupProblem.
+    start_points`), with each delay set to its best on a grid, runs short Levenberg–Marquardt
+    searches from the :data:`LOCAL_SEARCHES` best and converges the best of those. The grid
+    depends only on the data band, so the fit is deterministic.
+    """
+    carriers = [k for k, part in enumerate(parts) if part.dynamic]
+    if not pairs + reals or not carriers:
+        return PoleFit((), (), 0.0, 0, 0)
+    unknowns = 2 * pairs + reals + sum(parts[k].n_linear(pairs, reals) + int(parts[k].delay) for k in carriers)
+    known = sum(parameter_budget(np.unique(channels[k].omega).size, spare=1) for k in carriers)
+    if unknowns > known:
+        raise ModelSpecError(
+            f"too few points for {pairs} mode(s) and {reals} real pole(s): the channels that carry them have "
+            f"{unknowns} parameters, but their frequencies determine at most {known}"
+        )
+    data_omega = data_frequencies(channels)
+    problem = GroupProblem(
+        [channels[k] for k in carriers],
+        pairs,
+        reals,
+        [parts[k] for k in carriers],
+        max_delay_s,
+        allow_out_of_band,
+        data_omega,
+    )
+    scored = []
+    for z in problem.start_points():
+        z = np.clip(problem.profile_delays(np.clip(z, problem.lower, problem.upper)), problem.lower, problem.upper)
+        scored.append((problem.cost(z), z))
+    scored.sort(key=lambda item: item[0])
+    best_cost, best = scored[0]
+    nfev = len(scored)
+    # short searches from the best starts pick the basin; the best one is then converged
+    for _, z0 in scored[:LOCAL_SEARCHES]:
+        screened = _local_search(problem, z0, SCREENING_NFEV)
+        nfev += screened.nfev
+        if screened.cost < best_cost:
+            best_cost, best = screened.cost, screened.x
+    final = _local_search(problem, best)
+    best, used = final.x, final.nfev
+    omega_n, zeta, real_poles = problem.modes(best)
+    order = np.argsort(omega_n)
+    return PoleFit(
+        modes=tuple(Mode(float(omega_n[k]), float(zeta[k])) for k in order),
+        real_poles=tuple(float(p) for p in np.sort(real_poles)),
+        cost=problem.cost(best),
+        nfev=nfev + used,
+        starts=len(scored),
+        converged=final.converged,
+    )
+
+
+def check_determined(channels: Sequence[ChannelData], structure: GroupStructure) -> None:
+    """Raise :class:`ModelSpecError` if a channel has more parameters of its own than its
+    frequencies determine beside the poles (:func:`ident.fit.validation.parameter_budget`, one spare)."""
+    for c, part in [*zip(channels, structure.parts, strict=True), *zip(channels, structure.pole_parts, strict=True)]:
+        distinct = np.unique(c.omega).size
+        needed = part.n_linear(structure.pairs, structure.reals) + int(part.delay)
+        budget = parameter_budget(distinct, spare=1)
+        if needed > budget:
+            raise ModelSpecError(
+                f"too few points for the group structure: a channel part with {part.describe()} has {needed} "
+                f"parameters of its own, but {distinct} frequencies determine at most {budget} beside the poles"
+            )
+
+
+def fit_group(
+    channels: Sequence[ChannelData],
+    structure: GroupStructure,
+    max_delay_s: float | None = None,
+    allow_out_of_band: bool = False,
+) -> GroupFit:
+    """Fit one group model with shared poles (see the module docstring).
+
+    Stage 1 (:func:`fit_poles`) finds the poles with each channel in its ``pole_parts``; stage 2
+    (:func:`fit_to_poles`) fits each channel's ``parts`` to them, channel by channel: its
+    residues and polynomial by least squares, and its delay.
+
+    Parameters
+    ----------
+    channels
+        The group's channels, in the order of ``structure.parts``.
+    structure
+        Modes, real poles and each channel's parts.
+    max_delay_s
+        Upper end of every delay (default :func:`default_max_delay`).
+    allow_out_of_band
+        Lift the credible-pole limits (poles may then lie up to 100× outside the data band).
+    """
+    if len(channels) != len(structure.parts):
+        raise ModelSpecError(f"{len(channels)} channels but {len(structure.parts)} channel parts")
+    check_determined(channels, structure)
+    if max_delay_s is None:
+        max_delay_s = default_max_delay(data_frequencies(channels))
+    poles = fit_poles(channels, structure.pairs, structure.reals, structure.pole_parts, max_delay_s, allow_out_of_band)
+    scale = group_scale(channels)
+    models = tuple(
+        fit_to_poles(c, part, poles.modes, poles.real_poles, scale, max_delay_s)
+        for c, part in zip(channels, structure.parts, strict=True)
+    )
+    errors = tuple(weighted_rel_error(c, m) for c, m in zip(channels, models, strict=True))
+    return GroupFit(structure, models, poles, errors)
+
+
+def weighted_rel_error(channel: ChannelData, model: TransferFunction) -> float:
+    """‖w(G − Ĝ)‖/‖wG‖ over a channel's rows."""
+    scale = np.linalg.norm(channel.weights * channel.response) or 1.0
+    return float(np.linalg.norm(channel.weights * (model.freqresp(channel.omega) - channel.response)) / scale)

@@ -1,0 +1,133 @@
+"""What a user chooses about a fit, validated once: the model kind, and the settings of each engine.
+
+:class:`ModelKind` names the kinds of model ``ident`` fits (each has its engine,
+:mod:`ident.fit.engine`); it is written into every model file (``fit.kind``). :class:`FitOptions`
+holds how one channel's rational model is searched (:func:`ident.fit.channel.optimize.fit_rational`);
+:class:`FitSettings`, everything ``ident fit`` takes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Literal
+
+import numpy as np
+
+from ident.errors import ModelSpecError
+from ident.fit.delay import FREE, NONE
+from ident.models.transfer_function import MAX_DELAY_S
+
+#: Row weights of the output error (:mod:`ident.fit.weighting`).
+Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
+WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "user")
+
+
+class ModelKind(StrEnum):
+    """The kinds of model: ``shared``, each tank under each motion fitted jointly with shared
+    poles (:mod:`ident.fit.group`); ``independent``, each channel alone
+    (:mod:`ident.fit.channel`)."""
+
+    SHARED = "shared"
+    INDEPENDENT = "independent"
+
+
+Method = Literal["levy", "sk", "vf"]
+METHODS: tuple[str, ...] = ("levy", "sk", "vf")
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How to fit; every field is recorded in the model's JSON."""
+
+    method: Method = "vf"
+    refine: bool = True
+    allow_unstable: bool = False
+    random_starts: int = 8
+    local_searches: int = 4
+    seed: int = 0
+    max_delay_s: float | None = None
+    uncertainty: bool = True  # report standard errors and the confidence band; the fit is the same either way
+    polish: bool = True  # lmfit's trust-region polish of the converged search (step 3); it can move the fit
+    stop_stalled: bool = False  # stop a converging search that no longer improves (see _local_search)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ModelSpecError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and 0 < self.max_delay_s <= MAX_DELAY_S):
+            raise ModelSpecError(
+                f"max_delay_s must be a number of seconds > 0 and ≤ {MAX_DELAY_S:g}, got {self.max_delay_s!r}"
+            )
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Everything ``ident fit`` lets a user choose, with the library's defaults; validated here,
+    once, for the library and the command line alike.
+
+    ``kind`` is the model kind (:class:`ModelKind`). None (the default) is shared poles unless
+    an order, a fixed delay or a bootstrap describes one channel's own fit: then independent.
+    In independent fits ``num_order``/``den_order``/``delay`` of None take the ``table2``
+    preset; an order of ``"auto"`` is chosen by cross-validation (:mod:`ident.fit.channel.selection`).
+
+    Examples
+    --------
+    >>> FitSettings().kind, FitSettings(num_order=2, den_order=2).kind
+    (<ModelKind.SHARED: 'shared'>, <ModelKind.INDEPENDENT: 'independent'>)
+    >>> FitSettings(kind="shared", bootstrap=10)
+    Traceback (most recent call last):
+    ...
+    ident.errors.ModelSpecError: bootstrap needs kind independent
+    """
+
+    num_order: int | Literal["auto"] | None = None
+    den_order: int | Literal["auto"] | None = None
+    delay: str | float | None = None
+    weighting: Weighting = "unweighted"
+    user_weights: dict[float, float] | None = None
+    options: FitOptions = field(default_factory=FitOptions)
+    bootstrap: int = 0
+    kind: ModelKind | str | None = None
+    allow_out_of_band: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind is None:  # orders or a fixed delay describe one channel's own structure
+            own = self.num_order is not None or self.den_order is not None or self.delay not in (None, FREE, NONE)
+            object.__setattr__(self, "kind", ModelKind.INDEPENDENT if own or self.bootstrap else ModelKind.SHARED)
+        try:
+            object.__setattr__(self, "kind", ModelKind(self.kind))
+        except ValueError:
+            kinds = ", ".join(k.value for k in ModelKind)
+            raise ModelSpecError(f"{{k}} must be one of {kinds}, got {self.kind!r}", k="kind") from None
+        if self.kind is ModelKind.SHARED:
+            if self.num_order is not None or self.den_order is not None:
+                raise ModelSpecError(
+                    "{n} and {d} set one channel's own structure, which {k} shared does not take: shared-mode "
+                    "fits choose their modes and each channel's part by cross-validation",
+                    n="num_order",
+                    d="den_order",
+                    k="kind",
+                )
+            if self.delay not in (None, FREE, NONE):
+                raise ModelSpecError(
+                    "a fixed {d} needs {k} independent; shared fits take 'auto' or 'none'", d="delay", k="kind"
+                )
+            if self.bootstrap:
+                raise ModelSpecError("{b} needs {k} independent", b="bootstrap", k="kind")
+            default = FitOptions()
+            alone = [name for name in ("method", "refine", "allow_unstable")
+                     if getattr(self.options, name) != getattr(default, name)]  # fmt: skip
+            if alone:
+                raise ModelSpecError(
+                    ", ".join("{" + name + "}" for name in alone) + " set how one channel is fitted alone: add {k} "
+                    "independent",
+                    **{name: name for name in alone},
+                    k="kind",
+                )
+        if self.weighting not in WEIGHTINGS:
+            raise ModelSpecError(f"{{w}} must be one of {', '.join(WEIGHTINGS)}, got {self.weighting!r}", w="weighting")
+        if (self.user_weights is not None) != (self.weighting == "user"):
+            raise ModelSpecError("{u} go with {w} user, and only with it", u="user_weights", w="weighting")
