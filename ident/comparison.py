@@ -11,8 +11,8 @@ from typing import Any
 from ident._cache import cached_text
 from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
-from ident.errors import DataError, IdentError
-from ident.models.document import IndependentSettings, ModelDocument, load_model, model_files, parse_model
+from ident.errors import IdentError
+from ident.models.document import IndependentSettings, ModelDocument, load_model, load_models, parse_model
 from ident.models.formatting import format_transfer_function
 from ident.paper.documents import paper_documents
 from ident.paper.table2 import table2_preset
@@ -23,30 +23,6 @@ from ident.version import __version__
 #: (``--poles independent``), which ``ident table`` and the report compare with. Not the
 #: default models; shipped so that neither has to refit them (12 fits and lmfit's import, 0.9 s).
 INDEPENDENT_SUBDIR = "independent"
-
-
-def load_fitted(models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource) -> ModelDocument:
-    """Our fitted model of one channel, checked to come from the same data as ``source``."""
-    return fitted_models(models_dir, source, [(tank, channel)])[tank, channel]
-
-
-def fitted_models(
-    models_dir: str | os.PathLike[str],
-    source: DataSource,
-    keys: list[tuple[str, str]] | None = None,
-    exhaustive: bool = False,
-) -> dict[tuple[str, str], ModelDocument]:
-    """Our fitted models of ``keys`` (default: every channel of ``source``), the folder read once,
-    each checked to come from the same data as ``source``. With ``exhaustive``, a model in the
-    folder of a channel that ``source`` does not have is an error too (the report shows them all)."""
-    files = model_files(models_dir)
-    if exhaustive:
-        channels = set(source.channels())
-        for (tank, channel), (path, _) in files.items():
-            if (tank, channel) not in channels:
-                raise DataError(f"{path}: model of {tank}/{channel} has no matching data in {source.path}")
-    models = {key: document for key, (_, document) in files.items()}
-    return {key: _checked(models.get(key), models_dir, *key, source) for key in keys or source.channels()}
 
 
 def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
@@ -118,20 +94,6 @@ def independent_fit_keys(source: DataSource) -> list[tuple[str, str]]:
     return [key for key in source.channels() if key in table2_preset()]
 
 
-def _checked(
-    document: ModelDocument | None, models_dir: str | os.PathLike[str], tank: str, channel: str, source: DataSource
-) -> ModelDocument:
-    path = Path(models_dir) / model_filename(tank, channel)
-    if document is None:
-        raise DataError(f"{models_dir}: no fitted model for {tank}/{channel}; run `ident fit --all` first")
-    if document.provenance.data_sha256 != source.sha256:
-        raise DataError(
-            f"{path}: fitted on data with sha256 {document.provenance.data_sha256[:12]}…, "
-            f"but {source.path} has {source.sha256[:12]}…; refit with `ident fit --all --data {source.path}`"
-        )
-    return document
-
-
 def _model_record(document: ModelDocument, **extra: Any) -> dict[str, Any]:
     """A model's record in the comparison: its transfer function, ``extra``, then its metrics."""
     return {
@@ -165,7 +127,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     ``source`` (see :mod:`ident.metrics` for which of them are reproduced).
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
-    shipped = fitted_models(models_dir, source)
+    shipped = load_models(models_dir, source, source.channels())
     alone = independent_fits(source, models_dir)
     records = []
     for tank, channel in source.channels():

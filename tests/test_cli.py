@@ -207,7 +207,7 @@ def test_model_fitted_on_other_data_is_refused(tmp_path: Path) -> None:
     other = tmp_path / "other.csv"
     other.write_text(SHIPPED_DATA.read_text().replace("lox,pitch,5,1.05,Fsx,230,", "lox,pitch,5,1.05,Fsx,231,"))
     result = _run("table", "--data", other, "--models", ROOT / "fitted_models")
-    _assert_clean_failure(result, "lox_Fsx.json: fitted on data with sha256", "refit")
+    _assert_clean_failure(result, "lox_Fsx.json: lox/Fsx was fitted on", "refit")
 
 
 def test_atomic_write_leaves_the_old_file_when_the_rename_fails(tmp_path: Path, monkeypatch) -> None:

@@ -127,7 +127,7 @@ def test_plot_functions_take_axes_and_return_the_figure(shipped_source) -> None:
 def test_figures_on_reused_axes_are_byte_identical_to_figures_on_new_axes(shipped_source) -> None:
     # the report draws every channel on one pair of wiped axes per process; nothing of the
     # channel drawn before (lines, band, legend, limits, the Nyquist aspect) may show
-    from ident.comparison import load_fitted
+    from ident.models.document import load_models
     from ident.paper.documents import paper_documents
 
     papers = {(p.tank, p.channel): p for p in paper_documents(shipped_source)}
@@ -135,7 +135,7 @@ def test_figures_on_reused_axes_are_byte_identical_to_figures_on_new_axes(shippe
 
     def figures(key: tuple[str, str], reuse: bool) -> tuple[str, str]:
         rows, paper = shipped_source.rows(*key), papers.get(key)
-        ours = load_fitted(ROOT / "fitted_models", *key, shipped_source)
+        ours = load_models(ROOT / "fitted_models", shipped_source, [key])[key]
         bode_axes = blank_axes("bode") if reuse else None
         nyquist_axis = blank_axes("nyquist")[0] if reuse else None
         return (

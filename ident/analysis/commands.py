@@ -102,20 +102,9 @@ def data_checks(
     channels, the damping from the per-frequency means with the same geometry, and the lever arms
     implied by Fsz (pitch), each with its warnings.
 
-    Raises
-    ------
-    DataError
-        when a contributing model was fitted to other data than ``source``: its checks would
-        compare it with runs it never saw.
+    The contributing models must have been fitted on ``source`` (:func:`ident.models.document.load_models`
+    checks it).
     """
-    for (tank, channel), document in models.items():
-        if tank in vehicle.tanks and channel in CHANNELS[axis] and document.provenance.data_sha256 != source.sha256:
-            raise DataError(
-                f"the model of {tank}/{channel} was fitted on {document.provenance.data_file} (sha256 "
-                f"{document.provenance.data_sha256[:12]}…), not on {source.path} ({source.sha256[:12]}…): give "
-                "{d} the file it was fitted on",
-                d="data",
-            )
     measured = means_by_channel(vehicle, source, axis)
     lows = [min(m.values) for m in measured.values()]
     highs = [max(m.values) for m in measured.values()]
@@ -214,6 +203,8 @@ def resultant_analysis(
         },
     }
     if source is not None:
+        contributing = [key for key in models if key[0] in vehicle.tanks and key[1] in CHANNELS[axis]]
+        load_models(models_dir, source, contributing)  # fitted on source, or an error that names the model
         checks = data_checks(vehicle, models, source, axis)
         record.update(checks)
         if checks["data_band_rad_s"] is not None:

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ident._files import check_nesting, read_text, write_text_atomic
 from ident._validation import first_error
-from ident.errors import ModelSpecError, SchemaError
+from ident.errors import DataError, ModelSpecError, SchemaError
 from ident.models.export import DEFAULT_OMEGA_RANGE
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
@@ -449,33 +450,75 @@ def load_model(path: str | os.PathLike[str]) -> ModelDocument:
     return parse_model(raw, source)
 
 
-def load_models(folder: str | os.PathLike[str]) -> dict[tuple[str, str], ModelDocument]:
-    """Every model JSON in a folder (not its subfolders), by (tank, channel); see :func:`model_files`."""
-    return {key: document for key, (_, document) in model_files(folder).items()}
+class FittedOn(Protocol):
+    """The data a folder of models should have been fitted on (an :class:`ident.source.DataSource`)."""
+
+    path: str
+    sha256: str
+
+    def channels(self) -> list[tuple[str, str]]: ...
 
 
-def model_files(folder: str | os.PathLike[str]) -> dict[tuple[str, str], tuple[Path, ModelDocument]]:
-    """Every model JSON in a folder, by (tank, channel): its path and its document (:func:`load_model`).
+def load_models(
+    folder: str | os.PathLike[str],
+    fitted_on: FittedOn | None = None,
+    channels: Sequence[tuple[str, str]] | None = None,
+    exhaustive: bool = False,
+) -> dict[tuple[str, str], ModelDocument]:
+    """The model JSON files of a folder (not its subfolders), by (tank, channel), the folder read
+    once: the one loader of every command that reads a folder of models.
+
+    Parameters
+    ----------
+    folder
+        The folder.
+    fitted_on
+        The data the models must have been fitted on: each model returned is checked against it
+        (the sha256 in its provenance), since scoring a model on runs it never saw misleads.
+    channels
+        The (tank, channel) wanted, each of which must have a model; default: every model there.
+    exhaustive
+        With ``fitted_on``, a model of a channel that the data do not have is an error too.
 
     Raises
     ------
     SchemaError
         for a missing folder, a file that does not load, or two files that claim the same
         tank and channel (a stale copy beside the current model): both are named.
+    DataError
+        for a wanted channel without a model, or a model fitted on other data.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise SchemaError(f"{folder}: no such folder of models")
-    models: dict[tuple[str, str], tuple[Path, ModelDocument]] = {}
+    models: dict[tuple[str, str], ModelDocument] = {}
+    paths: dict[tuple[str, str], Path] = {}
     for path in sorted(folder.glob("*.json")):
         document = load_model(path)
         key = (document.tank, document.channel)
         if key in models:
             raise SchemaError(
-                f"{models[key][0]} and {path} are both models of {key[0]}/{key[1]}; keep one (move the other away)"
+                f"{paths[key]} and {path} are both models of {key[0]}/{key[1]}; keep one (move the other away)"
             )
-        models[key] = (path, document)
-    return models
+        models[key], paths[key] = document, path
+    if exhaustive and fitted_on is not None:
+        known = set(fitted_on.channels())
+        for key, path in paths.items():
+            if key not in known:
+                raise DataError(f"{path}: model of {key[0]}/{key[1]} has no matching data in {fitted_on.path}")
+    wanted = list(models) if channels is None else list(channels)
+    for key in wanted:
+        if key not in models:
+            raise DataError(f"{folder}: no fitted model for {key[0]}/{key[1]}; run `ident fit --all` first")
+        provenance = models[key].provenance
+        if fitted_on is not None and provenance.data_sha256 != fitted_on.sha256:
+            raise DataError(
+                f"{paths[key]}: {key[0]}/{key[1]} was fitted on {provenance.data_file} (sha256 "
+                f"{provenance.data_sha256[:12]}…), not on {fitted_on.path} ({fitted_on.sha256[:12]}…): give {{d}} "
+                f"the file it was fitted on, or refit with `ident fit --all --data {fitted_on.path}`",
+                d="data",
+            )
+    return {key: models[key] for key in wanted}
 
 
 def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:

@@ -16,8 +16,8 @@ from ident._cache import cached_text
 from ident._files import write_text_atomic
 from ident._parallel import available_cores, map_in_processes
 from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
-from ident.comparison import fitted_models, independent_fit, independent_fit_keys, shipped_independent_fits
-from ident.models.document import ModelDocument
+from ident.comparison import independent_fit, independent_fit_keys, shipped_independent_fits
+from ident.models.document import ModelDocument, load_models
 from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
 from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
@@ -202,7 +202,7 @@ def render_report(
     its destabilising band shaded, and an FSC model of G_Ms.
     """
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
-    fitted = fitted_models(models_dir, source, exhaustive=True)
+    fitted = load_models(models_dir, source, source.channels(), exhaustive=True)
     # the group view compares with the independent fits (the paper's structures): read where
     # the models folder ships them, else refitted. Those fits, the vehicle section and the
     # figures are independent of each other: one pool runs them all on all cores, the longest

@@ -197,13 +197,13 @@ def svg_text(figure: Figure, salt: str) -> str:
 
 def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str, target: str | Path) -> Path:
     """Write the Bode figure of one channel to an .svg or .png file, atomically."""
-    from ident.comparison import load_fitted
+    from ident.models.document import load_models
     from ident.paper.documents import paper_documents
     from ident.source import load_source
 
     source = load_source(data)
     rows = source.rows(tank, channel)
-    ours = load_fitted(models_dir, tank, channel, source)
+    ours = load_models(models_dir, source, [(tank, channel)])[tank, channel]
     paper = next((p for p in paper_documents(source) if (p.tank, p.channel) == (tank, channel)), None)
     figure = bode(rows, ours, paper)
     figure.suptitle(f"{tank}/{channel}")
