@@ -175,17 +175,16 @@ def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
 
 
 def sha256_of_file(path: str | os.PathLike[str]) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    update_digest(digest, path)
-    return digest.hexdigest()
+    """Hex SHA-256 of a file's bytes, read in blocks (:func:`hashlib.file_digest`)."""
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
 def update_digest(digest: hashlib._Hash, path: str | os.PathLike[str]) -> None:
-    """Feed a file's bytes into ``digest`` in blocks: a history can be larger than the memory to spare."""
+    """Feed a file's bytes into ``digest``, in blocks (a history can be larger than the memory to
+    spare): several files make one digest of a run."""
     with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
+        hashlib.file_digest(handle, lambda: digest)
 
 
 @contextmanager

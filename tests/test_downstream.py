@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import control
@@ -130,8 +132,10 @@ def test_export_and_schema_commands(tmp_path: Path) -> None:
     )
     schema = runner.invoke(app, ["schema"])
     assert schema.exit_code == 0 and json.loads(schema.stdout)["title"] == "ModelDocument"
-    bad = runner.invoke(app, ["export", str(ROOT / "fitted_models" / "lox_Fsz.json"), "--format", "excel"])
-    assert bad.exit_code == 1 and "--format must be one of control, scipy, matlab, statespace" in bad.stderr
+    # a choice the command does not have is a usage error (exit 2), naming the flag and the choices
+    bad = _ident("export", str(ROOT / "fitted_models" / "lox_Fsz.json"), "--format", "excel")
+    assert bad.returncode == 2 and "'--format'" in bad.stderr
+    assert "'excel' is not one of 'control', 'scipy', 'matlab', 'statespace'" in bad.stderr
 
 
 def test_monte_carlo_is_reproducible_and_matches_the_requested_spread(tmp_path: Path) -> None:
@@ -268,11 +272,21 @@ def test_a_tank_with_no_model_or_a_unit_error_is_refused(tmp_path: Path) -> None
     assert result.exit_code == 1 and "none.yaml: no such file" in result.stderr
 
 
+def _ident(*args: str) -> subprocess.CompletedProcess:
+    """The command as a user runs it (its usage errors on one line, not in typer's test box)."""
+    return subprocess.run([sys.executable, "-m", "ident", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+def test_an_axis_that_is_not_pitch_or_roll_is_a_usage_error() -> None:
+    result = _ident("resultant", "--vehicle", str(VEHICLE), "--axis", "yaw")
+    assert result.returncode == 2 and "'--axis'" in result.stderr
+    assert "'yaw' is not one of 'pitch', 'roll'" in result.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
         (["resultant", "--vehicle", str(VEHICLE), "--modes", "abc"], "--modes must be comma-separated"),
-        (["resultant", "--vehicle", str(VEHICLE), "--axis", "yaw"], "--axis must be pitch or roll"),
         (["fsc", "--tank", "lox", "--channel", "Msy", "--points", "1.57"], "--points needs 2 or more"),
         (["fsc", "--tank", "lox", "--channel", "Msy", "--band", "3:2"], "--band needs 0 < LOW < HIGH"),
         (["fsc", "--tank", "lox", "--channel", "Msy", "--points", "1.6,2.0"], "the data have no frequency 1.6"),

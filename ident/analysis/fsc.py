@@ -27,6 +27,23 @@ TIE = 0.01
 
 
 @dataclass(frozen=True)
+class FscPlan:
+    """Where and how an FSC model is fitted: its frequency points (rad/s), its highest order,
+    and whether a delay is fitted."""
+
+    points_rad_s: tuple[float, ...]
+    max_order: int = 2
+    allow_delay: bool = True
+
+
+#: The report's FSC model of the resultant pitch moment: four points about evenly spaced in log ω
+#: over 1.5–3.2 rad/s, around the closed-loop dominant modes of the paper (2.1–2.6 rad/s, Tables 4
+#: and 6), as Section 4.2 takes "3~4 frequency points around the typical short-period flight
+#: modes"; order ≤ 2, with a delay.
+REPORT_PITCH_FSC = FscPlan((1.5, 1.93, 2.49, 3.2))
+
+
+@dataclass(frozen=True)
 class FscFit:
     """The chosen low-order model and how it does in and out of the band."""
 

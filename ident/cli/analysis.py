@@ -10,19 +10,11 @@ import typer
 
 from ident._files import write_text_atomic
 from ident.cli.fit import summary
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, Axis, DataOption, ModelsOption, exit_on_error
 from ident.errors import ModelSpecError
 
 if TYPE_CHECKING:
     from ident.models.document import ModelDocument
-
-AXES = ("pitch", "roll")
-
-
-def _axis(value: str) -> str:
-    if value not in AXES:
-        raise ModelSpecError(f"--axis must be pitch or roll, got {value!r}")
-    return value
 
 
 def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
@@ -52,7 +44,7 @@ def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
 def resultant(
     vehicle: Annotated[Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.")],
     models: ModelsOption = DEFAULT_MODELS,
-    axis: Annotated[str, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = "pitch",
+    axis: Annotated[Axis, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = Axis.pitch,
     band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s (the report uses the default).")] = "0.8:4",
     modes: Annotated[str | None, typer.Option(help="Closed-loop mode frequencies, rad/s, e.g. 2.55,1.35.")] = None,
     num_order: Annotated[int, typer.Option(help="Numerator order of the rational fit.")] = 4,
@@ -71,7 +63,7 @@ def resultant(
         record = resultant_analysis(
             vehicle,
             models,
-            _axis(axis),  # type: ignore[arg-type]
+            axis.value,  # type: ignore[arg-type]
             parse_band(band),
             mode_list,
             resultant_structure(num_order, den_order),
@@ -129,7 +121,7 @@ def fsc(
     tank: Annotated[str | None, typer.Option(help="Tank of the channel.")] = None,
     channel: Annotated[str | None, typer.Option(help="Channel to model.")] = None,
     resultant_axis: Annotated[
-        str | None, typer.Option("--resultant", help="Model G_Ms (pitch) or G_Ls (roll) instead of a channel.")
+        Axis | None, typer.Option("--resultant", help="Model G_Ms (pitch) or G_Ls (roll) instead of a channel.")
     ] = None,
     vehicle: Annotated[Path | None, typer.Option(help="Vehicle file, with --resultant.")] = None,
     points: Annotated[str | None, typer.Option(help="Frequencies to fit, rad/s: 1.57,2.09,2.51.")] = None,
@@ -159,7 +151,7 @@ def fsc(
             document = fsc_resultant(
                 vehicle,
                 models,
-                _axis(resultant_axis),  # type: ignore[arg-type]
+                resultant_axis.value,  # type: ignore[arg-type]
                 chosen,
                 span,
                 max_order,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -10,7 +11,6 @@ import typer
 
 from ident._files import write_text_atomic
 from ident.cli.options import exit_on_error
-from ident.errors import DataError
 
 
 def _emit(text: str, out: Path | None) -> None:
@@ -20,9 +20,18 @@ def _emit(text: str, out: Path | None) -> None:
         typer.echo(f"wrote {write_text_atomic(out, text)}")
 
 
+class ExportFormat(StrEnum):
+    """The forms a model is exported in (ident.models.export)."""
+
+    control = "control"
+    scipy = "scipy"
+    matlab = "matlab"
+    statespace = "statespace"
+
+
 def export(
     model: Annotated[Path, typer.Argument(help="Model JSON file.")],
-    file_format: Annotated[str, typer.Option("--format", help="control, scipy, matlab or statespace.")],
+    file_format: Annotated[ExportFormat, typer.Option("--format", help="What to write the model as.")],
     pade_order: Annotated[
         int | None, typer.Option(min=1, max=20, help="Padé order for a delay (default: least with error ≤ 1e-3).")
     ] = None,
@@ -36,34 +45,38 @@ def export(
         document = load_model(model)
         description = f"{document.tank}/{document.channel}: {document.output.name} [{document.output.unit}] per " \
             f"{document.input.name} [{document.input.unit}], from {model.name}"  # fmt: skip
-        text = export_text(document.transfer_function, file_format, document.omega_range(),  # type: ignore[arg-type]
+        text = export_text(document.transfer_function, file_format.value, document.omega_range(),  # type: ignore[arg-type]
                            pade_order, description)  # fmt: skip
         _emit(text, out)
 
 
+class SchemaKind(StrEnum):
+    """The published schemas: a model file, a campaign manifest row, a resultant record, a model set."""
+
+    model = "model"
+    manifest = "manifest"
+    resultant = "resultant"
+    model_set = "model-set"
+
+
 def schema(
-    kind: Annotated[
-        str,
-        typer.Option(help="model (a model JSON), manifest (a campaign manifest row), resultant or model-set."),
-    ] = "model",
+    kind: Annotated[SchemaKind, typer.Option(help="Which document's schema.")] = SchemaKind.model,
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
     """Print a JSON Schema: the model document (schema version 1) or a campaign manifest row."""
     with exit_on_error():
-        if kind == "model":
+        if kind is SchemaKind.model:
             from ident.models.document import json_schema
 
             published = json_schema()
-        elif kind == "manifest":
+        elif kind is SchemaKind.manifest:
             from ident.campaign import manifest_schema
 
             published = manifest_schema()
-        elif kind in ("resultant", "model-set"):
+        else:
             from ident.analysis.records import record_schema
 
-            published = record_schema(kind)
-        else:
-            raise DataError(f"--kind must be model, manifest, resultant or model-set, got {kind!r}")
+            published = record_schema(kind.value)
         _emit(json.dumps(published, indent=2, ensure_ascii=False) + "\n", out)
 
 

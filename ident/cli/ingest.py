@@ -2,18 +2,31 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from ident.cli.options import exit_on_error
-from ident.errors import DataError
+
+
+class HistoryFormat(StrEnum):
+    """The tool that wrote a force or moment history (ident.data.timeseries)."""
+
+    starccm = "starccm"
+    openfoam = "openfoam"
+    csv = "csv"
+
+
+class AngleUnit(StrEnum):
+    deg = "deg"
+    rad = "rad"
 
 
 def ingest(
     files: Annotated[list[Path], typer.Argument(help="History files of one run (restart segments are joined).")],
-    file_format: Annotated[str, typer.Option("--format", help="starccm, openfoam or csv.")],
+    file_format: Annotated[HistoryFormat, typer.Option("--format", help="The tool that wrote the history.")],
     column: Annotated[
         str, typer.Option(help="Signal column: a STAR-CCM+ header (or a unique part), force.total_z, or a CSV name.")
     ],
@@ -26,7 +39,7 @@ def ingest(
     motion_column: Annotated[
         str | None, typer.Option(help="Read θ(t) from this column instead of --amplitude-deg.")
     ] = None,
-    motion_unit: Annotated[str, typer.Option(help="Unit of the motion column: deg or rad.")] = "deg",
+    motion_unit: Annotated[AngleUnit, typer.Option(help="Unit of the motion column.")] = AngleUnit.deg,
     time_origin: Annotated[float, typer.Option(help="t0 of the motion θ = A sin ω(t − t0), s.")] = 0.0,
     transient: Annotated[
         float | None, typer.Option(help="Seconds of start-up transient to discard (default: detected).")
@@ -37,17 +50,22 @@ def ingest(
     replace: Annotated[bool, typer.Option("--replace", help="Replace a row already in the CSV.")] = False,
 ) -> None:
     """Extract amplitude and phase at ω from CFD histories and append one row to a harmonic CSV."""
-    from ident.data.timeseries import FORMATS
     from ident.ingest import Motion, append_row, harmonic_row
 
     with exit_on_error():
-        if file_format not in FORMATS:
-            raise DataError(f"--format must be one of {', '.join(FORMATS)}, got {file_format!r}")
-        if motion_unit not in ("deg", "rad"):
-            raise DataError(f"--motion-unit must be deg or rad, got {motion_unit!r}")
-        excitation = Motion(omega_rad_s, amplitude_deg, motion_column, motion_unit, time_origin)
+        excitation = Motion(omega_rad_s, amplitude_deg, motion_column, motion_unit.value, time_origin)
         row, estimate, history = harmonic_row(
-            list(files), file_format, column, tank, channel, motion, excitation, unit, time_column, transient, harmonics
+            list(files),
+            file_format.value,
+            column,
+            tank,
+            channel,
+            motion,
+            excitation,
+            unit,
+            time_column,
+            transient,
+            harmonics,
         )
         path = append_row(out, row, replace)
         typer.echo(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -19,6 +20,13 @@ DataOption = Annotated[
     typer.Option("--data", help="Harmonic CSV in the Appendix-B format (see cfd_data/README.md).", show_default=True),
 ]
 ModelsOption = Annotated[Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)]
+
+
+class Axis(StrEnum):
+    """The motion whose resultant moment is analysed: pitch (G_Ms) or roll (G_Ls)."""
+
+    pitch = "pitch"
+    roll = "roll"
 
 
 #: Library parameter names whose flag is not ``--`` + the name with ``_`` as ``-``.

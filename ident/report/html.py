@@ -118,6 +118,7 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
     # here, not at the top: the vehicle analysis loads scipy.optimize (0.3 s), which a report
     # without a vehicle does not need in its parent process
     from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
+    from ident.analysis.fsc import REPORT_PITCH_FSC
 
     omega = damping_grid()
     moment_ours = resultant_response(vehicle, ours, "pitch", omega)
@@ -134,8 +135,9 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
         measured=measured if rows else None,
         data_band=checks["data_band_rad_s"],
     )
-    points = np.array([1.5, 1.93, 2.49, 3.2])
-    fsc = fsc_of_resultant(vehicle, ours, "pitch", points, 2, True, source)
+    plan = REPORT_PITCH_FSC
+    points = np.array(plan.points_rad_s)
+    fsc = fsc_of_resultant(vehicle, ours, "pitch", points, plan.max_order, plan.allow_delay, source)
     inside, outside = split_bands(bands_ours, checks["data_band_rad_s"]) if checks["data_band_rad_s"] else (
         bands_ours, [])  # fmt: skip
     clear = [r for r in rows if r["data_im_over_abs"] > CLEAR_IMAGINARY]
