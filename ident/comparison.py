@@ -21,7 +21,7 @@ from ident.version import __version__
 
 #: Below a models folder: the paper's structures fitted channel by channel at their optimum
 #: (``--poles independent``), which ``ident table`` and the report compare with. Not the
-#: default models; shipped so that neither has to refit them (12 fits and lmfit's import, 0.9 s).
+#: default models; shipped so that neither has to refit them (and import lmfit).
 INDEPENDENT_SUBDIR = "independent"
 
 

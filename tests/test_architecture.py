@@ -141,3 +141,14 @@ def test_no_command_is_longer_than_sixty_lines() -> None:
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.FunctionDef):
                 assert node.end_lineno - node.lineno + 1 <= 60, f"{path.name}: {node.name}"
+
+
+def test_the_front_door_is_three_names_and_its_help_has_an_example() -> None:
+    import pydoc
+
+    import ident
+    from ident import FitSettings, fit, load_model
+
+    assert ident.fit is fit and callable(fit) and FitSettings().kind == "shared" and callable(load_model)
+    text = pydoc.render_doc(ident.fit, renderer=pydoc.plaintext)
+    assert "Examples" in text and ">>> model = fit(" in text  # run by tests/test_doctests.py

@@ -78,8 +78,8 @@ def run() -> None:
         _run_app()
     finally:
         # the command is over: the interpreter's final garbage collection would now walk every
-        # object that numpy, pandas, matplotlib and pydantic made (0.15-0.2 s, measured, of a
-        # 1.5 s `ident report`). Frozen objects are not walked; the exit frees them all anyway.
+        # object that numpy, pandas, matplotlib and pydantic made, a noticeable share of a short
+        # command. Frozen objects are not walked; the exit frees them all anyway.
         gc.freeze()
 
 

@@ -294,7 +294,7 @@ def _old_openfoam_table(path: Path) -> tuple[NDArray, int]:
     """All numbers of an old ``forces.dat`` as rows, and the vectors per load (2 or 3)."""
     width = len(_first_data_line(path).replace("(", " ").replace(")", " ").split())
     if width in (13, 19):
-        # bytes, not text: a 10⁶-sample file is 270 MB, and decoding it into a StringIO cost 2.5 s
+        # bytes, not text: a long history is hundreds of MB, and decoding it into a StringIO would copy it
         plain = Path(path).read_bytes().translate(_PARENTHESES_TO_SPACES)
         try:
             table = pd.read_csv(io.BytesIO(plain), sep=r"\s+", comment="#", header=None, dtype=float).to_numpy()

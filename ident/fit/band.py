@@ -24,6 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ident.models.document import ConfidenceBand
 
+__all__ = ["ResponseBand", "band_from_derivatives", "band_grid", "confidence_band_block", "parameter_covariance"]
+
 #: Singular values of J below this fraction of the largest are directions the data do not
 #: determine, left out of the covariance (as ``pinv`` of JᵀJ leaves out its eigenvalues below
 #: 10⁻¹⁵ of the largest).

@@ -29,6 +29,17 @@ from numpy.typing import ArrayLike, NDArray
 from ident.models.formatting import format_root, natural_frequencies
 from ident.models.transfer_function import TransferFunction
 
+__all__ = [
+    "Mode",
+    "forbidden_pole_warnings",
+    "forbidden_poles",
+    "minimum_damping",
+    "modes_on_damping_floor",
+    "pole_warnings",
+    "poles_on_bounds",
+    "search_bands",
+]
+
 #: Least damping ratio of any mode the search may take.
 ZETA_FLOOR = 0.005
 #: Largest damping ratio above the floor (ζ ≤ 2: an overdamped pair is two real poles).
@@ -48,11 +59,10 @@ RESONANCE_ZETA = 0.3
 FLOOR_BLEND = 0.01
 #: Modes with ζ below this and ωn outside the band are not credible.
 OUT_OF_BAND_ZETA = 0.5
-#: A pole within this fraction of a bound of the search sits on it (the sin² map of the bounds
-#: approaches them without reaching them: 1e-6 to 1e-4 on the paper's groups).
+#: A pole within this fraction of a bound of the search sits on it (the search holds a
+#: parameter exactly on its bound; this also names one that stops just inside).
 BOUND_TOLERANCE = 1e-3
-#: A mode's ζ within this of its floor ζ_min sits on it (on the paper's data the modes held
-#: there are within 1e-9 of it, and the next closest is 0.011 above).
+#: A mode's ζ within this of its floor ζ_min sits on it (the search holds Δζ = 0 exactly).
 FLOOR_TOLERANCE = 1e-3
 #: A pole whose natural frequency is this many times above the highest data frequency (or below
 #: the lowest) is reported as not located by the data: a decade out, its phase is ≤ 0.1 rad.

@@ -16,6 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 from ident.errors import ModelSpecError
 from ident.models.transfer_function import MAX_DELAY_S
 
+__all__ = ["FREE", "NONE", "default_max_delay", "delay_grid", "parse_delay"]
+
 #: ``--delay`` values: fitted (τ ≥ 0), or none (τ = 0); any other is a fixed τ in seconds.
 FREE = "auto"
 NONE = "none"

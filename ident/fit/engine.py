@@ -18,6 +18,8 @@ from ident.fit.settings import FitSettings, ModelKind
 from ident.models.document import ModelDocument
 from ident.source import DataSource
 
+__all__ = ["Engine", "engine", "fit_document", "fit_documents"]
+
 
 @dataclass(frozen=True)
 class Engine:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["solve_complex", "solve_scaled"]
+
 
 def solve_scaled(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """x minimising ‖a x − b‖₂, a of shape (M, P) real, each column scaled to unit norm first.

@@ -45,6 +45,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = ["SearchResult", "least_squares_in_box", "optimality"]
+
 #: A converging search ends when the optimality cosine is at most this; a screening search,
 #: which only picks a basin, at most SCREENING_GTOL. Where no step improves on a point whose
 #: cosine is within STATIONARY_GTOL (round-off in an ill-conditioned problem keeps some from

@@ -18,6 +18,8 @@ from ident.errors import ModelSpecError
 from ident.fit.delay import FREE, NONE
 from ident.models.transfer_function import MAX_DELAY_S
 
+__all__ = ["FitOptions", "FitSettings", "ModelKind", "Weighting"]
+
 #: Row weights of the output error (:mod:`ident.fit.weighting`).
 Weighting = Literal["unweighted", "relative", "inverse-variance", "user"]
 WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "user")

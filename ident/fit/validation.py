@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = ["held_out_error", "held_out_frequencies", "parameter_budget"]
+
 #: The most frequencies left out, one per fold.
 MAX_FOLDS = 12
 

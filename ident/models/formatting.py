@@ -16,6 +16,17 @@ if TYPE_CHECKING:
     from ident.models.document import ModelDocument
     from ident.models.transfer_function import TransferFunction
 
+__all__ = [
+    "describe_roots",
+    "format_delay",
+    "format_number",
+    "format_poles",
+    "format_polynomial",
+    "format_root",
+    "format_transfer_function",
+    "natural_frequencies",
+]
+
 #: Coefficients this small against the largest are round-off, left out of displayed formulas.
 NEGLIGIBLE = 1e-12
 

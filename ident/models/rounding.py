@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+__all__ = ["SIGNIFICANT_DIGITS", "round_float", "round_floats"]
+
 #: Significant digits of every float written into a model document.
 SIGNIFICANT_DIGITS = 6
 

@@ -115,7 +115,7 @@ Models = dict[tuple[str, str], ModelDocument]
 def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models, source: DataSource) -> dict[str, Any]:
     """Resultant pitch moment, its damping for our models and the paper's beside the CFD means',
     and an FSC model scored where it was not fitted."""
-    # here, not at the top: the vehicle analysis loads scipy.optimize (0.3 s), which a report
+    # here, not at the top: the vehicle analysis loads scipy.optimize, which a report
     # without a vehicle does not need in its parent process
     from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
     from ident.analysis.fsc import REPORT_PITCH_FSC

@@ -45,8 +45,8 @@ def _new_axes(
 ) -> tuple[Figure, list[Axes]]:
     if ax is None:
         # a Figure, not pyplot: no backend is chosen or changed, and nothing is left open. Fixed
-        # margins, not constrained layout, which measured every text at every save and took
-        # over a third of the report's time; legends sit inside the axes, so nothing is clipped.
+        # margins, not constrained layout, which measures every text at every save; legends sit
+        # inside the axes, so nothing is clipped.
         figure = Figure(figsize=size)
         width, height = size
         figure.subplots_adjust(left=MARGINS_IN["left"] / width, right=1 - MARGINS_IN["right"] / width,

@@ -71,10 +71,9 @@ RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
 #: Vector-fitting iterations: alone (or at high order), and as one start among the random ones of
-#: the global search. On the paper's sparse, noisy channels the poles wander on through all 20
-#: iterations without settling, and the global search does not need them settled; noise-free
-#: data converge in 2–6 (Gustavsen's ex2: 6). Without random starts (above order 6) the basin is
-#: the start's own: ex2 with 1 % noise needs more than 8 iterations to reach the right one.
+#: the global search. On sparse, noisy channels the poles wander without settling, and the global
+#: search does not need them settled; noise-free data converge in a few. Without random starts
+#: (above order 6) the basin is the start's own, so vector fitting alone iterates longer.
 VF_ITERATIONS = 20
 VF_START_ITERATIONS = 8
 #: A start whose weighted relative error is below this fits the data to round-off: the global
@@ -217,7 +216,7 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, int, str]:
     taken. The covariance is computed afterwards, at the point kept, as for every fit
     (:func:`ident.fit.band.parameter_covariance`).
     """
-    import lmfit  # here, not at the top: it costs 0.7 s, which every command would pay at start-up
+    import lmfit  # here, not at the top: it is slow to import, and every command would pay for it at start-up
 
     names = [f"n{k}" for k in range(problem.m1)] + problem.den_parameter_names()
     if not names and not problem.structure.delay_is_free:

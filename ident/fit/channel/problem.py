@@ -26,10 +26,9 @@ from ident.models.transfer_function import ParallelForm, TransferFunction, expan
 #: Bound on the log-parameters of the factors: their coefficients stay within 10^±8 (scaled units).
 LOG_BOUND = float(np.log(1e8))
 #: Above this denominator order the parallel form is fitted (when the numerator order allows it):
-#: the coefficients of N and D of an 18-pole model over five decades keep only about 11 digits.
-#: Up to it the coefficient form is exact to round-off on our data, about 1.5× faster here, and its
-#: searches from the same starts reach the global optima of the paper channels (the parallel
-#: form's land in a worse basin on LOX Msz).
+#: the coefficients of N and D of a high-order model over decades lose digits. Up to it the
+#: coefficient form is exact to round-off on sloshing data, faster, and its searches from the same
+#: starts reach the global optima of the paper's channels, where the parallel form's may not.
 PARALLEL_MIN_ORDER = 6
 
 
@@ -40,15 +39,6 @@ def _product(factors: list[NDArray]) -> NDArray:
     for factor in factors[1:]:
         result = result * factor
     return result
-
-
-def _horner(coefficients: NDArray, s: NDArray) -> NDArray:
-    """``np.polyval(coefficients, s)`` (descending powers) with the same operations, without its
-    argument conversions, which dominate at 15–40 points."""
-    value = np.zeros_like(s)
-    for coefficient in coefficients:
-        value = value * s + coefficient
-    return value
 
 
 class FitProblem:
@@ -191,14 +181,14 @@ class FitProblem:
         inverses, delay = self._factors_at_data(den_params, tau)
         s = self.s
         if self.parallel:
-            h = _horner(linear[self.n :], s) if self.powers.size else np.zeros(s.size, dtype=complex)
+            h = np.polyval(linear[self.n :], s) if self.powers.size else np.zeros(s.size, dtype=complex)
             k = 0
             for degree, inverse in zip(self.section_degrees, inverses, strict=True):
                 numerator = linear[k] * s + linear[k + 1] if degree == 2 else linear[k]
                 h = h + numerator * inverse
                 k += degree
         else:
-            h = _horner(linear, s) * (_product(inverses) if inverses else 1.0)
+            h = np.polyval(linear, s) * (_product(inverses) if inverses else 1.0)
         return h if delay is None else h * delay
 
     def relative_error(self, cost: float) -> float:

@@ -80,7 +80,7 @@ def _basis(s: NDArray[np.complex128], poles: NDArray[np.complex128]) -> tuple[ND
         blocks.append(np.array([[a.real, a.imag], [-a.imag, a.real]]))
         inputs.append([2.0, 0.0])
     size = sum(b.shape[0] for b in blocks)
-    state = np.zeros((size, size))  # by hand: scipy's block_diag costs 1 ms per small fit here
+    state = np.zeros((size, size))  # by hand: at these sizes scipy's block_diag is mostly call overhead
     k = 0
     for block in blocks:
         state[k : k + block.shape[0], k : k + block.shape[0]] = block

@@ -61,12 +61,13 @@ DENOMINATORS = ((1, 0), (1, 1), (2, 0))
 #: The part of every non-quasi-static channel while the poles are estimated.
 POLE_PARTS = (ChannelPart(True, 0), ChannelPart(True, 0, delay=True), ChannelPart(True, 1))
 #: A channel whose best polynomial predicts its left-out frequencies to within this relative
-#: error is quasi-static (on the paper's data: Fsz 0.05–0.09, Msx 0.02–0.03; the next, 0.58).
+#: error is quasi-static: far above what a load that follows the attitude leaves, far below a
+#: resonant load's.
 QUASI_STATIC_CV = 0.2
 #: Scores within this fraction of the least count as ties, which the fewest parameters break.
 TIE = 0.02
 #: A channel's parts also tie within this absolute CV error (1 % of its load): below what CFD
-#: runs at three amplitudes resolve (the nonlinearity floors of the paper's channels are 1–68 %).
+#: runs at three amplitudes resolve (their spread across amplitudes, the nonlinearity floor).
 TIE_ABSOLUTE = 0.01
 RULE = (
     "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
@@ -237,8 +238,7 @@ def select_group(
             except ModelSpecError:
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
-            # to poles placed without one trades with their phase (kerosene roll, held-out Fsy
-            # 0.55 with the choice free, 0.47 kept, measured before the damping-floor rule below)
+            # to poles placed without one trades with their phase, and then predicts worse
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
             unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
