@@ -52,8 +52,8 @@ import numpy as np
 from ident.data import complex_response, frequency_means
 from ident.data.synthetic import gustavsen_ex2
 from ident.fit import FitOptions, Structure, fit_rational
+from ident.fit.channel.structure import table2_preset
 from ident.models.transfer_function import TransferFunction
-from ident.paper.table2 import table2_preset
 from ident.source import load_source
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,10 +12,10 @@ from ident._cache import cached_text
 from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
 from ident.errors import IdentError
+from ident.fit.channel.structure import table2_preset
 from ident.models.document import IndependentSettings, ModelDocument, load_model, load_models, parse_model
 from ident.models.formatting import format_transfer_function
 from ident.paper.documents import paper_documents
-from ident.paper.table2 import table2_preset
 from ident.source import DataSource
 from ident.version import __version__
 

@@ -25,7 +25,7 @@ from ident.data.synthetic import gustavsen_ex2, gustavsen_ex2_model
 from ident.errors import DataError, ModelSpecError
 from ident.models import TransferFunction, load_model, save_model
 from ident.models.document import load_models
-from ident.models.export import export_text, pade_error, state_space
+from ident.models.export import export_text, pade_error, state_space, to_control
 from ident.models.transfer_function import ParallelForm
 
 from .conftest import ROOT
@@ -112,7 +112,7 @@ def test_a_proper_parallel_form_exports_to_control_and_matlab_as_its_state_space
     def error(response: np.ndarray) -> float:
         return float(np.linalg.norm(response - exact) / np.linalg.norm(exact))
 
-    assert error(proper.to_control()(1j * omega)) < 1e-13
+    assert error(to_control(proper)(1j * omega)) < 1e-13
     assert error(control.tf(proper.num.tolist(), proper.den.tolist())(1j * omega)) > 1e-12
     namespace: dict = {}
     exec(export_text(proper, "control", (omega.min(), omega.max())), namespace)

@@ -17,11 +17,11 @@ from ident.errors import ModelSpecError
 from ident.fit import FitOptions, Structure, fit_rational
 from ident.fit.channel.problem import FitProblem
 from ident.fit.channel.selection import candidate_structures, select_structure
+from ident.fit.channel.structure import table2_preset
 from ident.fit.channel.uncertainty import reported_parameters
 from ident.fit.weighting import row_weights
 from ident.models import load_model
 from ident.models.transfer_function import ParallelForm, TransferFunction
-from ident.paper.table2 import table2_preset
 from ident.source import DataSource
 
 from .conftest import WRITTEN

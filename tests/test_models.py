@@ -13,6 +13,7 @@ from scipy import signal
 from ident.errors import ModelSpecError, PadeWarning, SchemaError
 from ident.models import TransferFunction, json_schema, load_model, save_model
 from ident.models.document import parse_model
+from ident.models.export import to_control, to_scipy
 from ident.models.formatting import format_transfer_function
 from ident.models.transfer_function import PARALLEL_RTOL, ParallelForm
 
@@ -27,8 +28,8 @@ def test_freqresp_matches_scipy_and_python_control() -> None:
     omega = np.geomspace(0.1, 10, 25)
     _, h = signal.freqs(model.num, model.den, worN=omega)
     np.testing.assert_allclose(model.freqresp(omega), h, rtol=1e-12)
-    np.testing.assert_allclose(model.to_control()(1j * omega), h, rtol=1e-12)
-    _, h_scipy = signal.freqresp(model.to_scipy(), omega)
+    np.testing.assert_allclose(to_control(model)(1j * omega), h, rtol=1e-12)
+    _, h_scipy = signal.freqresp(to_scipy(model), omega)
     np.testing.assert_allclose(h_scipy, h, rtol=1e-12)
 
 
@@ -38,9 +39,9 @@ def test_delay_and_pade() -> None:
     expected = np.exp(-0.5j * omega) / (1j * omega + 1)
     np.testing.assert_allclose(model.freqresp(omega), expected, rtol=1e-14)
     with pytest.raises(ModelSpecError, match="pade_order must be 1 to 20"):
-        model.to_control(pade_order=0)  # never drops the delay silently
+        to_control(model, pade_order=0)  # never drops the delay silently
     with pytest.warns(PadeWarning, match=r"Padé \(6,6\)"):
-        approx = model.to_control(pade_order=6)(1j * omega)
+        approx = to_control(model, pade_order=6)(1j * omega)
     np.testing.assert_allclose(approx, expected, rtol=1e-6)
 
 
@@ -50,9 +51,9 @@ def test_improper_model_is_evaluated_and_held_by_scipy_and_control() -> None:
     assert model.poles().size == 0
     np.testing.assert_allclose(model.zeros(), [-np.sqrt(722.3 / 1183), np.sqrt(722.3 / 1183)])
     omega = np.array([0.5, 2.0, 7.0])
-    _, via_scipy = signal.freqresp(model.to_scipy(), omega)
+    _, via_scipy = signal.freqresp(to_scipy(model), omega)
     np.testing.assert_allclose(via_scipy, -1183.0 * omega**2 - 722.3, rtol=1e-12)
-    np.testing.assert_allclose(model.to_control()(1j * omega), -1183.0 * omega**2 - 722.3, rtol=1e-12)
+    np.testing.assert_allclose(to_control(model)(1j * omega), -1183.0 * omega**2 - 722.3, rtol=1e-12)
 
 
 @pytest.mark.parametrize(

@@ -52,5 +52,5 @@ def test_the_report_process_loads_no_fitter() -> None:
     render = "from ident.report.html import render_report; from ident.source import load_source\n" \
              "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models')"  # fmt: skip
     assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
-    assert _loaded("from ident.fit import Structure; from ident.paper.table2 import table2_preset", fitters) == []
+    assert _loaded("from ident.fit.channel.structure import Structure, table2_preset", fitters) == []
     assert "ident.fit.channel.optimize" in _loaded("from ident.fit import fit_rational", fitters)

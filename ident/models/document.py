@@ -25,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ident._files import check_nesting, read_text, write_text_atomic
 from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError, SchemaError
-from ident.models.export import DEFAULT_OMEGA_RANGE
+from ident.models.export import DEFAULT_OMEGA_RANGE, to_control, to_scipy
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
@@ -418,11 +418,11 @@ class ModelDocument(_Strict):
 
     def to_scipy(self, pade_order: int | None = None) -> Any:
         """``scipy.signal.TransferFunction``, the delay as a Padé approximation bounded on :meth:`omega_range`."""
-        return self.transfer_function.to_scipy(pade_order, self.omega_range())
+        return to_scipy(self.transfer_function, pade_order, self.omega_range())
 
     def to_control(self, pade_order: int | None = None) -> Any:
         """python-control model, the delay as in :meth:`to_scipy`."""
-        return self.transfer_function.to_control(pade_order, self.omega_range())
+        return to_control(self.transfer_function, pade_order, self.omega_range())
 
     def dumps(self) -> str:
         """JSON text with a fixed key order and a final newline."""

@@ -7,14 +7,32 @@ largest is left out of a displayed formula (the stored coefficients keep it).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-if TYPE_CHECKING:
-    from ident.models.document import ModelDocument
-    from ident.models.transfer_function import TransferFunction
+
+class Rational(Protocol):
+    """What a formula is written from (a :class:`ident.models.transfer_function.TransferFunction`)."""
+
+    num: Any
+    den: Any
+    delay_s: float
+
+    @property
+    def den_order(self) -> int: ...
+
+
+class Documented(Protocol):
+    """What a delay line is written from (a :class:`ident.models.document.ModelDocument`)."""
+
+    fit: Any
+    delay_s: float
+
+    @property
+    def delay_stderr(self) -> float | None: ...
+
 
 __all__ = [
     "describe_roots",
@@ -82,7 +100,7 @@ def format_polynomial(coefficients: ArrayLike, variable: str = "s", digits: int 
     return "".join(terms) or "0"
 
 
-def format_transfer_function(model: TransferFunction, digits: int = 4, html: bool = False) -> str:
+def format_transfer_function(model: Rational, digits: int = 4, html: bool = False) -> str:
     """:math:`e^{-\\tau s}N(s)/D(s)` on one line, or in HTML with the fraction set as a fraction.
 
     Examples
@@ -164,7 +182,7 @@ def format_poles(roots: ArrayLike) -> str:
     return "; ".join(f"{root} (ωn {natural} rad/s, ζ {damping})" for root, natural, damping in describe_roots(roots))
 
 
-def format_delay(document: ModelDocument, html: bool = False) -> str | None:
+def format_delay(document: Documented, html: bool = False) -> str | None:
     """A model's delay with its standard error and the range it was searched over (or "fixed");
     None without a delay."""
     fit = document.fit

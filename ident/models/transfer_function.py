@@ -16,13 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import ModelSpecError
-from ident.models.export import DEFAULT_OMEGA_RANGE
 from ident.models.formatting import format_transfer_function
 from ident.models.rounding import SIGNIFICANT_DIGITS, round_float, round_floats
 
@@ -258,26 +256,6 @@ class TransferFunction:
     def is_stable(self) -> bool:
         """True if every pole lies strictly in the left half-plane."""
         return bool(np.all(self.poles().real < 0))
-
-    def pade_approximation(
-        self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], int, float]:
-        """Padé (n, n) approximation of the delay (:func:`ident.models.export.pade_approximation`)."""
-        from ident.models.export import pade_approximation
-
-        return pade_approximation(self, pade_order, omega_range)
-
-    def to_scipy(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
-        """The model as ``scipy.signal.TransferFunction`` (:func:`ident.models.export.to_scipy`)."""
-        from ident.models.export import to_scipy
-
-        return to_scipy(self, pade_order, omega_range)
-
-    def to_control(self, pade_order: int | None = None, omega_range: tuple[float, float] = DEFAULT_OMEGA_RANGE) -> Any:
-        """The model as a python-control system (:func:`ident.models.export.to_control`)."""
-        from ident.models.export import to_control
-
-        return to_control(self, pade_order, omega_range)
 
     def __str__(self) -> str:
         return format_transfer_function(self)

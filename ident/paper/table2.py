@@ -27,9 +27,7 @@ from importlib import resources
 
 import numpy as np
 
-from ident.errors import DataError, ModelSpecError
-from ident.fit.channel.structure import Structure
-from ident.fit.delay import FREE, NONE
+from ident.errors import DataError
 
 TABLE_A6_A7_RESOURCE = "table_a6_a7.txt"
 TABLE_2_RESOURCE = "table_2.txt"
@@ -235,47 +233,17 @@ def table_2_text() -> str:
 
 
 @cache
-def table2_preset() -> dict[tuple[str, str], Structure]:
-    """The paper's structure for each of its 12 channels (Table 2): orders, and a delay or not;
-    the ``table2`` preset of independent fits.
+def table2_orders() -> dict[tuple[str, str], tuple[int, int, bool]]:
+    """The paper's structure of each of its 12 channels (Table 2): numerator order, denominator
+    order, and whether it has a delay (the ``table2`` preset of independent fits,
+    :func:`ident.fit.channel.structure.table2_preset`).
 
     Examples
     --------
-    >>> table2_preset()["lox", "Fsz"], table2_preset()["lox", "Msy"].delay
-    (Structure(num_order=2, den_order=0, delay='none'), 'auto')
+    >>> table2_orders()["lox", "Fsz"], table2_orders()["lox", "Msy"]
+    ((2, 0, False), (3, 3, True))
     """
     return {
-        (f.tank, f.channel): Structure(
-            num_order=f.numerator[0].power,
-            den_order=f.denominator[0].power if f.denominator else 0,
-            delay=FREE if f.delay_s else NONE,
-        )
+        (f.tank, f.channel): (f.numerator[0].power, f.denominator[0].power if f.denominator else 0, bool(f.delay_s))
         for f in paper_formulas()
     }
-
-
-def resolve_structure(
-    tank: str,
-    channel: str,
-    num_order: int | None = None,
-    den_order: int | None = None,
-    delay: str | float | None = None,
-) -> Structure:
-    """The structure to fit: the ``table2`` preset, with any order or delay given overriding it.
-
-    Raises
-    ------
-    ModelSpecError
-        for a channel outside the preset when an order is not given.
-    """
-    preset = table2_preset().get((tank, channel))
-    if preset is None and (num_order is None or den_order is None):
-        raise ModelSpecError(
-            f"{tank}/{channel} is not one of the paper's 12 channels, so the table2 preset has no structure "
-            "for it: give --num-order and --den-order"
-        )
-    return Structure(
-        num_order=preset.num_order if num_order is None else num_order,
-        den_order=preset.den_order if den_order is None else den_order,
-        delay=(preset.delay if preset else NONE) if delay is None else delay,
-    )

@@ -22,7 +22,7 @@ from ident.fit.channel.selection import (
     cross_validation_error,
     select_structure,
 )
-from ident.fit.channel.structure import Structure
+from ident.fit.channel.structure import Structure, resolve_structure, table2_preset
 from ident.fit.credible import forbidden_pole_warnings
 from ident.fit.delay import NONE
 from ident.fit.settings import FitOptions, FitSettings, ModelKind
@@ -37,7 +37,6 @@ from ident.models.document import (
     OrderSelection,
     Parameter,
 )
-from ident.paper.table2 import resolve_structure, table2_preset
 from ident.source import DataSource
 
 STABILITY = "enforced: denominator parametrised as positive quadratic and linear factors"

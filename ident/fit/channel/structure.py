@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 from ident.errors import ModelSpecError
 from ident.fit.delay import FREE, NONE
+from ident.paper.table2 import table2_orders
 
 
 @dataclass(frozen=True)
@@ -53,3 +55,43 @@ class Structure:
         else:
             delay = f"delay fixed at {self.delay} s"
         return f"num order {self.num_order}, den order {self.den_order}, {delay}"
+
+
+@cache
+def table2_preset() -> dict[tuple[str, str], Structure]:
+    """The paper's structure for each of its 12 channels (Table 2, :func:`ident.paper.table2.table2_orders`):
+    orders, and a delay or not; the ``table2`` preset of independent fits.
+
+    Examples
+    --------
+    >>> table2_preset()["lox", "Fsz"], table2_preset()["lox", "Msy"].delay
+    (Structure(num_order=2, den_order=0, delay='none'), 'auto')
+    """
+    return {key: Structure(m, n, FREE if delay else NONE) for key, (m, n, delay) in table2_orders().items()}
+
+
+def resolve_structure(
+    tank: str,
+    channel: str,
+    num_order: int | None = None,
+    den_order: int | None = None,
+    delay: str | float | None = None,
+) -> Structure:
+    """The structure to fit: the ``table2`` preset, with any order or delay given overriding it.
+
+    Raises
+    ------
+    ModelSpecError
+        for a channel outside the preset when an order is not given.
+    """
+    preset = table2_preset().get((tank, channel))
+    if preset is None and (num_order is None or den_order is None):
+        raise ModelSpecError(
+            f"{tank}/{channel} is not one of the paper's 12 channels, so the table2 preset has no structure "
+            "for it: give --num-order and --den-order"
+        )
+    return Structure(
+        num_order=preset.num_order if num_order is None else num_order,
+        den_order=preset.den_order if den_order is None else den_order,
+        delay=(preset.delay if preset else NONE) if delay is None else delay,
+    )
