@@ -163,17 +163,18 @@ def _fit(
     from ident._parallel import available_cores
     from ident.cli.progress import progress_bar
     from ident.fit import fit, fit_all
+    from ident.fit.engine import engine
     from ident.fit.group.documents import fit_group_documents, group_structure
     from ident.models.document import load_model
 
     tank, channel, motion = what
     if tank is None:
         typer.echo(f"fitting {len(source.channels())} channels ({settings.kind} poles) …", err=True)
-        units = len(source.groups() if settings.kind == "shared" else source.channels())
+        units = len(engine(settings.kind).units(source))
         with progress_bar("fitting", units) as bar:
             return fit_all(source, settings, jobs or available_cores(), bar.advance)
     if motion is not None:
-        if settings.kind != "shared":
+        if settings.kind is not ModelKind.SHARED:  # a group is the shared-mode engine's unit
             raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
         typer.echo(f"fitting {tank}/{motion} …", err=True)
         structure = None if structure_of is None else group_structure(load_model(structure_of))
