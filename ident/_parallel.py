@@ -15,6 +15,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import TypeVar
 
+from ident.errors import DataError
+
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 
@@ -98,3 +100,44 @@ def map_in_processes(
         raise
     pool.shutdown()
     return results
+
+
+#: How a batch of independent tasks is run: ``execute(task, items, on_done)`` returns the results
+#: in the items' order, calling ``on_done`` once per finished task.
+Executor = Callable[[Callable, list, Callable[[], None]], list]
+
+
+def local_executor(workers: int) -> Executor:
+    """Run tasks on ``workers`` local processes (one: here, in series)."""
+
+    def execute(task: Callable, items: list, on_done: Callable[[], None]) -> list:
+        return map_in_processes(task, items, workers, on_done)
+
+    return execute
+
+
+def dask_executor(address: str) -> Executor:
+    """Run tasks on the ``dask.distributed`` cluster at ``address``; a lost worker's tasks are rerun.
+
+    Raises
+    ------
+    DataError
+        when Dask is not installed (``pip install 'ident[dask]'``) or the scheduler cannot be reached.
+    """
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise DataError("{s} needs Dask: pip install 'ident[dask]'", s="scheduler") from None
+
+    def execute(task: Callable, items: list, on_done: Callable[[], None]) -> list:
+        try:
+            client = Client(address, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise DataError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        with client:
+            futures = client.map(task, items, pure=False, retries=2)
+            for _ in as_completed(futures):
+                on_done()
+            return client.gather(futures)
+
+    return execute

@@ -28,7 +28,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ident._files import locked, read_text, write_text_atomic
-from ident._parallel import map_in_processes
+from ident._parallel import Executor
 from ident._validation import first_error
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
 from ident.data.schema import COLUMNS
@@ -225,45 +225,6 @@ def extract_run(task: tuple[Run, str | None]) -> RunResult:
             "samples_per_period": estimate.samples_per_period, "warnings": "; ".join(estimate.warnings),
         })  # fmt: skip
     return RunResult(run, [item.row for item in extracted], quality)
-
-
-Executor = Callable[[Callable, list, Callable[[], None]], list]
-
-
-def local_executor(workers: int) -> Executor:
-    """Run tasks on ``workers`` local processes (one: here, in series)."""
-
-    def execute(task: Callable, items: list, on_done: Callable[[], None]) -> list:
-        return map_in_processes(task, items, workers, on_done)
-
-    return execute
-
-
-def dask_executor(address: str) -> Executor:
-    """Run tasks on the ``dask.distributed`` cluster at ``address``; a lost worker's tasks are rerun.
-
-    Raises
-    ------
-    DataError
-        when Dask is not installed (``pip install 'ident[dask]'``) or the scheduler cannot be reached.
-    """
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise DataError("{s} needs Dask: pip install 'ident[dask]'", s="scheduler") from None
-
-    def execute(task: Callable, items: list, on_done: Callable[[], None]) -> list:
-        try:
-            client = Client(address, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise DataError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-        with client:
-            futures = client.map(task, items, pure=False, retries=2)
-            for _ in as_completed(futures):
-                on_done()
-            return client.gather(futures)
-
-    return execute
 
 
 @dataclass(frozen=True)

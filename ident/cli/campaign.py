@@ -31,8 +31,8 @@ def campaign(
     hash the same are kept, not recomputed. A run that fails does not stop the others: the good
     rows are written, then the failures are listed and the exit code is 1.
     """
-    from ident._parallel import available_cores
-    from ident.campaign import dask_executor, local_executor, run_campaign
+    from ident._parallel import available_cores, dask_executor, local_executor
+    from ident.campaign import run_campaign
     from ident.cli.progress import progress_bar
 
     with exit_on_error():

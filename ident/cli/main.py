@@ -18,6 +18,7 @@ from ident.cli.ingest import ingest
 from ident.cli.rebuild import rebuild
 from ident.cli.report import plot, report
 from ident.cli.table import table
+from ident.cli.validate import validate
 from ident.version import __version__
 
 app = typer.Typer(
@@ -39,6 +40,7 @@ app.command()(schema)
 app.command()(sample)
 app.command()(resultant)
 app.command()(fsc)
+app.command()(validate)
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,63 @@
+"""What ``ident validate`` costs, and what it finds: a thin caller of :func:`ident.holdout.validate`.
+
+Run from the repository root::
+
+    python benchmarks/bench_validate.py                         # the default: shared, every scheme
+    python benchmarks/bench_validate.py --model shared,independent
+
+It prints the machine, one table of held-out errors (a row per channel, a column per model kind
+and scheme, the median and the worst), and the wall and CPU time of each model kind's
+validation on the available cores. The issue's target: the default within 60 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import time
+from pathlib import Path
+
+from ident._parallel import available_cores, local_executor
+from ident.cli.validate import validation_table
+from ident.holdout import SCHEMES, Validation, validate
+from ident.source import load_source
+
+DATA = Path(__file__).resolve().parents[1] / "cfd_data" / "appendix_b.csv"
+
+
+def _cpu_seconds() -> float:
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default="shared", help="model kinds, comma-separated")
+    parser.add_argument("--schemes", default=",".join(SCHEMES), help="schemes, comma-separated")
+    parser.add_argument("--jobs", type=int, default=available_cores())
+    args = parser.parse_args()
+    kinds, schemes = args.model.split(","), args.schemes.split(",")
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    source = load_source(DATA, name="cfd_data/appendix_b.csv")
+    results, timings = [], []
+    for kind in kinds:
+        wall, cpu = time.perf_counter(), _cpu_seconds()
+        results.append(validate(source, [kind], schemes, local_executor(args.jobs)))
+        timings.append((kind, time.perf_counter() - wall, _cpu_seconds() - cpu))
+    merged = Validation(
+        source.path,
+        source.sha256,
+        {kind: r.errors[kind] for kind, r in zip(kinds, results, strict=True)},
+        {kind: r.notes[kind] for kind, r in zip(kinds, results, strict=True)},
+        results[0].amplitude_floor,
+    )
+    print(validation_table(merged))
+    print(f"\n| model | wall s ({args.jobs} jobs) | CPU s |\n|---|---|---|")
+    for kind, wall, cpu in timings:
+        print(f"| {kind} | {wall:.1f} | {cpu:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
