@@ -23,6 +23,9 @@ from ident.version import __version__
 #: (``--poles independent``), which ``ident table`` and the report compare with. Not the
 #: default models; shipped so that neither has to refit them (and import lmfit).
 INDEPENDENT_SUBDIR = "independent"
+#: Below a models folder: the equivalent mechanical models (``--model emm``), which the report
+#: and ``ident table`` show beside the rational models.
+EMM_SUBDIR = "emm"
 
 
 def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
@@ -89,6 +92,55 @@ def shipped_independent_fits(
     return found
 
 
+def emm_groups(source: DataSource) -> list[tuple[str, str]]:
+    """The (tank, motion) groups of ``source`` that a mechanical model describes: pitch or roll,
+    every channel one of :data:`ident.models.mechanical.ROLES`."""
+    from ident.models.mechanical import ROLES
+
+    table = source.table
+    found = []
+    for tank, motion in source.groups():
+        channels = set(table.loc[(table["tank"] == tank) & (table["motion"] == motion), "channel"])
+        if motion in ROLES and channels <= set(ROLES[motion]):
+            found.append((tank, motion))
+    return found
+
+
+def emm_fits(
+    source: DataSource, models_dir: str | os.PathLike[str] | None = None
+) -> dict[tuple[str, str], ModelDocument]:
+    """The mechanical model of every group of ``source`` it describes (:func:`emm_groups`), by
+    (tank, channel): read from ``<models_dir>/emm/`` where a file stands for a refit (the same
+    data, this version, kind emm: the fit is deterministic), else fitted (0.1 s a group)."""
+    found: dict[tuple[str, str], ModelDocument] = {}
+    for tank, motion in emm_groups(source):
+        keys = [(tank, c) for t, c in source.channels() if t == tank and source.rows(t, c)["motion"].iloc[0] == motion]
+        shipped = {}
+        for key in keys if models_dir is not None else []:
+            try:
+                document = load_model(Path(models_dir) / EMM_SUBDIR / model_filename(*key))
+            except IdentError:
+                break
+            if (
+                (document.tank, document.channel) != key
+                or document.kind != "emm"
+                or (
+                    document.provenance.data_sha256 != source.sha256 or document.provenance.ident_version != __version__
+                )
+            ):
+                break
+            shipped[key] = document
+        if len(shipped) == len(keys):
+            found.update(shipped)
+        else:  # the engine is imported only here: reading the shipped files loads no fitter
+            from ident.fit.engine import engine
+            from ident.fit.settings import FitSettings, ModelKind
+
+            documents = engine(ModelKind.EMM).fit_unit(source, tank, motion, FitSettings(kind=ModelKind.EMM))
+            found.update({(d.tank, d.channel): d for d in documents})
+    return found
+
+
 def independent_fit_keys(source: DataSource) -> list[tuple[str, str]]:
     """The channels of ``source`` that Table 2 has a structure for, in file order."""
     return [key for key in source.channels() if key in table2_preset()]
@@ -129,11 +181,13 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
     papers = {(p.tank, p.channel): p for p in paper_documents(source)}
     shipped = load_models(models_dir, source, source.channels())
     alone = independent_fits(source, models_dir)
+    mechanical = emm_fits(source, models_dir)
     records = []
     for tank, channel in source.channels():
         paper = papers.get((tank, channel))
         ours = alone.get((tank, channel))
         kept = shipped[tank, channel]
+        emm = mechanical.get((tank, channel))
         records.append(
             {
                 "tank": tank,
@@ -146,9 +200,28 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
                     "poles": kept.kind,
                     "metrics": kept.metrics.model_dump(),
                 },
+                "emm": None if emm is None else _model_record(emm, mechanical_model=emm.emm.model_dump(by_alias=True)),
             }
         )
     return records
+
+
+def _mechanical_lines(records: list[dict[str, Any]]) -> list[str]:
+    """One line per mechanical model (tank and motion): its modes with 1σ, and why it is not physical."""
+    lines, seen = [], set()
+    for r in records:
+        block = (r.get("emm") or {}).get("mechanical_model")
+        if block is None or (block["tank"], block["motion"]) in seen:
+            continue
+        seen.add((block["tank"], block["motion"]))
+        modes = "; ".join(
+            f"m {m['mass_kg']['value']:.4g} ± {m['mass_kg']['stderr'] or 0:.2g} kg, "
+            f"ωn {m['omega_n_rad_s']['value']:.4g} rad/s, ζ {m['zeta']['value']:.3g}"
+            for m in block["modes"]
+        )
+        lines.append(f"  {block['tank']}/{block['motion']}: {modes}" + ("" if block["physical"] else " (not physical)"))
+        lines += [f"    {problem}" for problem in block["problems"]]
+    return ["equivalent mechanical models (--model emm, 1σ):", *lines, ""] if lines else []
 
 
 def _cv(metrics: dict[str, Any]) -> str:
@@ -194,6 +267,7 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
         "a model 2× closer to its own data can predict the runs it has not seen worse (see the cv columns).",
         "—: not defined, or no paper model of that channel.",
         "",
+        *_mechanical_lines(records),
     ]
     for r in records:
         lines.append(f"{r['tank']}/{r['channel']}")
@@ -202,4 +276,6 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
         if r["ours"]:
             lines.append(f"  ours:  {r['ours']['transfer_function']}")
         lines.append(f"  shipped ({r['shipped']['poles']} poles): {r['shipped']['transfer_function']}")
+        if r.get("emm"):
+            lines.append(f"  emm (err {r['emm']['metrics']['rel_err']:.4f}): {r['emm']['transfer_function']}")
     return "\n".join(lines)

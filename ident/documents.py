@@ -10,6 +10,7 @@ import pandas as pd
 
 from ident.metrics import channel_metrics
 from ident.models.document import (
+    EmmBlock,
     FitInfo,
     GroupBlock,
     Metrics,
@@ -46,14 +47,18 @@ def model_document(
     reference: PaperReference | None = None,
     cv_rel_err: float | None = None,
     group: GroupBlock | None = None,
+    emm: EmmBlock | None = None,
+    exact: bool = False,
 ) -> ModelDocument:
     """A model document for ``model``, with its metrics on the channel's ``rows``.
 
     Every float is written to :data:`ident.models.rounding.SIGNIFICANT_DIGITS` significant
-    digits, the model's coefficients before it is scored (see :mod:`ident.models.rounding`).
+    digits, the model's coefficients before it is scored (see :mod:`ident.models.rounding`),
+    except, with ``exact``, num/den: those of a mechanical model are computed from its rounded
+    parameters, and keep every digit so that they equal what the parameters imply.
     """
     input_signal, output_signal = _signals(rows, channel)
-    model = model.rounded()
+    model = model if exact else model.rounded()
     document = ModelDocument(
         tank=tank,
         channel=channel,
@@ -66,10 +71,14 @@ def model_document(
         metrics=Metrics(**channel_metrics(model, rows), cv_rel_err=cv_rel_err),
         fit=fit,
         group=group,
+        emm=emm,
         reference=reference,
         provenance=provenance,
     )
-    return ModelDocument.model_validate(round_floats(document.model_dump(mode="json", by_alias=True)))
+    data = round_floats(document.model_dump(mode="json", by_alias=True))
+    if exact:
+        data["num"], data["den"] = model.num.tolist(), model.den.tolist()
+    return ModelDocument.model_validate(data)
 
 
 def source_document(
@@ -81,10 +90,12 @@ def source_document(
     reference: PaperReference | None = None,
     cv_rel_err: float | None = None,
     group: GroupBlock | None = None,
+    emm: EmmBlock | None = None,
+    exact: bool = False,
 ) -> ModelDocument:
     """:func:`model_document` on the rows of ``tank``/``channel`` in ``source``, with its provenance."""
     rows = source.rows(tank, channel)
-    return model_document(model, rows, tank, channel, source.provenance, fit, reference, cv_rel_err, group)
+    return model_document(model, rows, tank, channel, source.provenance, fit, reference, cv_rel_err, group, emm, exact)
 
 
 def output_path(out_dir: str | os.PathLike[str], document: ModelDocument) -> Path:

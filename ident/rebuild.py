@@ -8,6 +8,9 @@
 * ``fitted_models/independent/<tank>_<channel>.json`` — the paper's structures fitted channel by
   channel at their optimum (``ident fit --all --poles independent``), which ``ident table`` and
   the report compare with (not the default models);
+* ``fitted_models/emm/<tank>_<channel>.json`` — the equivalent mechanical model of each tank
+  under each motion (``ident fit --all --model emm``), which ``ident table`` and the report show
+  beside the rational models;
 * ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies are stale
@@ -24,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ident._files import write_text_atomic
-from ident.comparison import INDEPENDENT_SUBDIR, independent_fits
+from ident.comparison import EMM_SUBDIR, INDEPENDENT_SUBDIR, emm_fits, independent_fits
 from ident.documents import model_filename
 from ident.fit import fit_all
 from ident.models.document import ModelDocument
@@ -38,6 +41,7 @@ SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
 MODELS_DIR = Path("fitted_models")
 PAPER_MODELS_DIR = MODELS_DIR / "paper"
 INDEPENDENT_MODELS_DIR = MODELS_DIR / INDEPENDENT_SUBDIR
+EMM_MODELS_DIR = MODELS_DIR / EMM_SUBDIR
 REPORT = Path("reports") / "index.html"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
 
@@ -52,6 +56,8 @@ def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
         outputs[MODELS_DIR / model_filename(document.tank, document.channel)] = document
     for document in independent_fits(source).values():
         outputs[INDEPENDENT_MODELS_DIR / model_filename(document.tank, document.channel)] = document
+    for document in emm_fits(source).values():
+        outputs[EMM_MODELS_DIR / model_filename(document.tank, document.channel)] = document
     return outputs
 
 

@@ -246,7 +246,7 @@ def test_allow_out_of_band_widens_the_band_of_the_poles() -> None:
 @pytest.mark.parametrize("option", [["--method", "sk"], ["--no-refine"], ["--allow-unstable"]])
 def test_options_of_a_fit_alone_are_refused_with_shared_poles(option: list[str], tmp_path: Path) -> None:
     result = runner.invoke(app, ["fit", "--tank", "lox", "--motion", "roll", *option, "--out-dir", str(tmp_path)])
-    assert result.exit_code == 1 and "add --poles independent" in result.output and option[0] in result.output
+    assert result.exit_code == 1 and "add --model independent" in result.output and option[0] in result.output
     assert not any(tmp_path.iterdir())
 
 

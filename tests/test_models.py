@@ -107,7 +107,7 @@ def test_json_round_trip(tmp_path: Path) -> None:
     assert path.read_text() == EXAMPLE.read_text()
     assert list(json.loads(path.read_text())) == [
         "schema", "schema_version", "tank", "channel", "input", "output", "num", "den", "delay_s",
-        "parallel_form", "metrics", "fit", "group", "reference", "provenance",
+        "parallel_form", "metrics", "fit", "group", "emm", "reference", "provenance",
     ]  # fmt: skip
 
 

@@ -51,9 +51,11 @@ def export(
 
 
 class SchemaKind(StrEnum):
-    """The published schemas: a model file, a campaign manifest row, a resultant record, a model set."""
+    """The published schemas: a model file, a mechanical model (a model file's ``emm`` block), a
+    campaign manifest row, a resultant record, a model set."""
 
     model = "model"
+    emm = "emm"
     manifest = "manifest"
     resultant = "resultant"
     model_set = "model-set"
@@ -63,12 +65,16 @@ def schema(
     kind: Annotated[SchemaKind, typer.Option(help="Which document's schema.")] = SchemaKind.model,
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of stdout.")] = None,
 ) -> None:
-    """Print a JSON Schema: the model document (schema version 1) or a campaign manifest row."""
+    """Print a JSON Schema: the model document (schema version 1), a mechanical model, or a campaign manifest row."""
     with exit_on_error():
         if kind is SchemaKind.model:
             from ident.models.document import json_schema
 
             published = json_schema()
+        elif kind is SchemaKind.emm:
+            from ident.models.document import emm_json_schema
+
+            published = emm_json_schema()
         elif kind is SchemaKind.manifest:
             from ident.campaign import manifest_schema
 

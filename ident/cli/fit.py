@@ -14,7 +14,7 @@ from ident.fit.settings import ModelKind
 
 if TYPE_CHECKING:  # the library is imported where a command runs, so that start-up stays short
     from ident.fit.settings import FitSettings
-    from ident.models.document import ModelDocument
+    from ident.models.document import Estimate, ModelDocument
     from ident.source import DataSource
 
 
@@ -71,6 +71,7 @@ def summary(document: ModelDocument) -> str:
             "(each interior frequency left out of the whole fit, refitted from scratch)"
         )
     lines += _group_lines(document)
+    lines += _emm_lines(document)
     for warning in document.fit.warnings if document.fit else []:
         lines.append(f"  warning: {warning}")
     return "\n".join(lines)
@@ -87,6 +88,26 @@ def _group_lines(document: ModelDocument) -> list[str]:
         + (f"; real poles at −{reals} rad/s" if reals else ""),
         f"  this channel: {group.part.description}",
     ]
+    return lines
+
+
+def _emm_lines(document: ModelDocument) -> list[str]:
+    emm = document.emm
+    if emm is None:
+        return []
+
+    def estimate(e: Estimate, unit: str) -> str:
+        spread = "" if e.stderr is None else f" ± {e.stderr:.2g}"
+        return f"{e.value:.4g}{spread} {unit}".rstrip()
+
+    lines = [f"  mechanical model of {emm.tank}/{emm.motion} ({', '.join(emm.channels)}), ± 1σ:"]
+    for k, m in enumerate(emm.modes, start=1):
+        levers = ", ".join(f"{c} {estimate(v, 'm')}" for c, v in m.levers_m.items())
+        lines.append(
+            f"    slosh mode {k}: m {estimate(m.mass_kg, 'kg')}, ωn {estimate(m.omega_n_rad_s, 'rad/s')}, "
+            f"ζ {estimate(m.zeta, '')}, depth below the pivot {estimate(m.depth_below_pivot_m, 'm')}"
+            + (f"; levers to P: {levers}" if levers else "")
+        )
     return lines
 
 
@@ -169,14 +190,20 @@ def _fit(
 
     tank, channel, motion = what
     if tank is None:
-        typer.echo(f"fitting {len(source.channels())} channels ({settings.kind} poles) …", err=True)
+        typer.echo(f"fitting {len(source.channels())} channels ({settings.kind} models) …", err=True)
         units = len(engine(settings.kind).units(source))
         with progress_bar("fitting", units) as bar:
             return fit_all(source, settings, jobs or available_cores(), bar.advance)
     if motion is not None:
-        if settings.kind is not ModelKind.SHARED:  # a group is the shared-mode engine's unit
-            raise ModelSpecError("--motion fits a group with shared poles; it does not go with --poles independent")
+        if settings.kind is ModelKind.INDEPENDENT:  # a group is the unit of the shared and EMM engines
+            raise ModelSpecError(
+                "--motion fits a group (--model shared or emm); it does not go with --model independent"
+            )
         typer.echo(f"fitting {tank}/{motion} …", err=True)
+        if settings.kind is ModelKind.EMM:
+            if structure_of is not None:
+                raise ModelSpecError("--structure-of refits a shared-mode structure; it does not go with --model emm")
+            return engine(settings.kind).fit_unit(source, tank, motion, settings)
         structure = None if structure_of is None else group_structure(load_model(structure_of))
         return fit_group_documents(source, tank, motion, settings, structure)
     typer.echo(f"fitting {tank}/{channel} …", err=True)
@@ -214,13 +241,17 @@ WeightsOption = Annotated[Path | None, typer.Option(help="CSV with columns omega
 UnstableOption = Annotated[bool, typer.Option("--allow-unstable", help="Do not enforce stable poles.")]
 MaxDelayOption = Annotated[float | None, typer.Option(help="Upper end of the delay search in s (default 2π/ω_max).")]
 BootstrapOption = Annotated[int, typer.Option(min=0, help="Bootstrap replicates over amplitude groups (0: none).")]
-PolesOption = Annotated[
+ModelOption = Annotated[
     ModelKind | None,
     typer.Option(
+        "--model",
+        "--poles",
         help="shared: a tank's channels under a motion share their poles (the default); independent: each channel "
-        "alone (the default with --num-order, --den-order, a fixed --delay or --bootstrap)."
+        "alone (the default with --num-order, --den-order, a fixed --delay or --bootstrap); emm: each tank under "
+        "each motion as an equivalent mechanical model (slosh masses on springs).",
     ),
 ]
+SloshModesOption = Annotated[int, typer.Option(min=1, max=2, help="Slosh modes of a mechanical model (--model emm).")]
 OutOfBandOption = Annotated[
     bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
 ]
@@ -249,7 +280,8 @@ def fit(
     allow_unstable: UnstableOption = False,
     max_delay: MaxDelayOption = None,
     bootstrap: BootstrapOption = 0,
-    poles: PolesOption = None,
+    model: ModelOption = None,
+    slosh_modes: SloshModesOption = 1,
     allow_out_of_band: OutOfBandOption = False,
     structure_of: StructureOfOption = None,
     jobs: JobsOption = None,
@@ -275,8 +307,9 @@ def fit(
             user_weights=None if weights is None else load_user_weights(weights),
             options=options,
             bootstrap=bootstrap,
-            kind=ModelKind.SHARED if motion is not None and poles is None else poles,
+            kind=ModelKind.SHARED if motion is not None and model is None else model,
             allow_out_of_band=allow_out_of_band,
+            slosh_modes=slosh_modes,
         )  # fmt: skip
         source = load_source(data)
         for warning in data_warnings(source):

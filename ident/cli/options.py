@@ -30,7 +30,7 @@ class Axis(StrEnum):
 
 
 #: Library parameter names whose flag is not ``--`` + the name with ``_`` as ``-``.
-FLAGS = {"file_format": "--format", "kind": "--poles", "user_weights": "--weights", "refine": "--no-refine"}
+FLAGS = {"file_format": "--format", "kind": "--model", "user_weights": "--weights", "refine": "--no-refine"}
 
 
 class _Flags(dict):

@@ -2,7 +2,8 @@
 
 An engine fits *units* of a data source, each into model documents: the shared-mode engine a
 tank under one motion (:mod:`ident.fit.group.documents`), the per-channel engine one channel
-(:mod:`ident.fit.channel.documents`). :func:`fit_document` fits the unit that holds one channel
+(:mod:`ident.fit.channel.documents`), the mechanical-model engine a tank under one motion
+(:mod:`ident.fit.emm.documents`). :func:`fit_document` fits the unit that holds one channel
 and returns that channel's document; :func:`fit_documents` fits every unit of a source, on worker
 processes. A new kind of model brings an :class:`Engine` and a :class:`~ident.fit.settings.ModelKind`;
 nothing here branches on the kind.
@@ -55,8 +56,22 @@ def _independent() -> Engine:
     )
 
 
+def _emm() -> Engine:
+    from ident.fit.emm.documents import fit_emm_documents
+
+    return Engine(
+        units=lambda source: source.groups(),
+        unit_of=lambda source, tank, channel: str(source.rows(tank, channel)["motion"].iloc[0]),
+        fit_unit=lambda source, tank, motion, settings: fit_emm_documents(source, tank, motion, settings),
+    )
+
+
 #: Each model kind's engine, built when first asked for (an engine imports its numerics).
-ENGINES: dict[ModelKind, Callable[[], Engine]] = {ModelKind.SHARED: _shared, ModelKind.INDEPENDENT: _independent}
+ENGINES: dict[ModelKind, Callable[[], Engine]] = {
+    ModelKind.SHARED: _shared,
+    ModelKind.INDEPENDENT: _independent,
+    ModelKind.EMM: _emm,
+}
 
 
 def engine(kind: ModelKind) -> Engine:

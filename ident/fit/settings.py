@@ -28,10 +28,12 @@ WEIGHTINGS: tuple[str, ...] = ("unweighted", "relative", "inverse-variance", "us
 class ModelKind(StrEnum):
     """The kinds of model: ``shared``, each tank under each motion fitted jointly with shared
     poles (:mod:`ident.fit.group`); ``independent``, each channel alone
-    (:mod:`ident.fit.channel`)."""
+    (:mod:`ident.fit.channel`); ``emm``, each tank under each motion as an equivalent
+    mechanical model, slosh masses on springs (:mod:`ident.fit.emm`)."""
 
     SHARED = "shared"
     INDEPENDENT = "independent"
+    EMM = "emm"
 
 
 Method = Literal["levy", "sk", "vf"]
@@ -94,6 +96,7 @@ class FitSettings:
     bootstrap: int = 0
     kind: ModelKind | str | None = None
     allow_out_of_band: bool = False
+    slosh_modes: int = 1
 
     def __post_init__(self) -> None:
         if self.kind is None:  # orders or a fixed delay describe one channel's own structure
@@ -104,11 +107,23 @@ class FitSettings:
         except ValueError:
             kinds = ", ".join(k.value for k in ModelKind)
             raise ModelSpecError(f"{{k}} must be one of {kinds}, got {self.kind!r}", k="kind") from None
-        if self.kind is ModelKind.SHARED:
+        if self.slosh_modes != 1 and self.kind is not ModelKind.EMM:
+            raise ModelSpecError("{m} sets the mechanical model's modes: it needs {k} emm", m="slosh_modes", k="kind")
+        if not 1 <= self.slosh_modes <= 2:
+            raise ModelSpecError(f"{{m}} must be 1 or 2, got {self.slosh_modes!r}", m="slosh_modes")
+        if self.kind is ModelKind.EMM:
+            if self.delay not in (None, NONE):
+                raise ModelSpecError(
+                    "a mechanical model has no delay: {d} does not go with {k} emm", d="delay", k="kind"
+                )
+            if self.allow_out_of_band:
+                raise ModelSpecError("{a} does not go with {k} emm", a="allow_out_of_band", k="kind")
+        if self.kind in (ModelKind.SHARED, ModelKind.EMM):
             if self.num_order is not None or self.den_order is not None:
                 raise ModelSpecError(
-                    "{n} and {d} set one channel's own structure, which {k} shared does not take: shared-mode "
-                    "fits choose their modes and each channel's part by cross-validation",
+                    f"{{n}} and {{d}} set one channel's own structure, which {{k}} {self.kind} does not take: "
+                    "shared-mode fits choose their modes and each channel's part by cross-validation, and a "
+                    "mechanical model's structure is its physics",
                     n="num_order",
                     d="den_order",
                     k="kind",

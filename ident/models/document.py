@@ -25,7 +25,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ident._files import check_nesting, read_text, write_text_atomic
 from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError, SchemaError
-from ident.models.export import DEFAULT_OMEGA_RANGE, to_control, to_scipy
+from ident.models.export import DEFAULT_OMEGA_RANGE, mechanical_to_control, to_control, to_scipy
+from ident.models.mechanical import CONVENTIONS, GRAVITY, MechanicalModel, SloshMode
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
@@ -189,6 +190,14 @@ class SharedSettings(_Strict):
     starts: int = Field(ge=0)
 
 
+class EmmSettings(_Strict):
+    """How an equivalent mechanical model was fitted (:mod:`ident.fit.emm`)."""
+
+    modes: int = Field(ge=1, description="slosh modes K")
+    search: str
+    starts: int = Field(ge=0, description="grid points scored")
+
+
 class FscCandidate(_Strict):
     num_order: int
     den_order: int
@@ -213,7 +222,7 @@ class FscSettings(_Strict):
 
 #: The kinds of fitted model (:class:`ident.fit.settings.ModelKind`, and the FSC models of
 #: :mod:`ident.analysis.fsc`).
-FitKind = Literal["shared", "independent", "fsc"]
+FitKind = Literal["shared", "independent", "emm", "fsc"]
 
 
 class FitInfo(_Strict):
@@ -221,14 +230,15 @@ class FitInfo(_Strict):
 
     kind: FitKind = Field(
         description="shared: a shared-mode group fit (ident.fit.group); independent: one channel alone "
-        "(ident.fit.channel); fsc: a low-order FSC model"
+        "(ident.fit.channel); emm: an equivalent mechanical model of the tank (ident.fit.emm); fsc: a low-order "
+        "FSC model"
     )
     method: str = Field(description="levy, sk or vf: the linear start of an independent fit; shared; fsc")
     refined: bool = Field(description="whether the start was refined by nonlinear least squares (lmfit)")
     weighting: str
     num_order: int = Field(ge=0)
     den_order: int = Field(ge=0)
-    settings: SharedSettings | IndependentSettings | FscSettings = Field(
+    settings: SharedSettings | IndependentSettings | EmmSettings | FscSettings = Field(
         description="the settings of the kind of fit that ``kind`` names"
     )
     success: bool = Field(description="the search converged (its optimality cosine reached its tolerance)")
@@ -313,6 +323,89 @@ class GroupBlock(_Strict):
     selection: GroupSelectionBlock | None = None
 
 
+class Estimate(_Strict):
+    """A fitted or derived quantity with its standard error (None where the covariance is unavailable)."""
+
+    value: float
+    stderr: float | None = None
+
+
+class EmmMode(_Strict):
+    """One slosh mass of an equivalent mechanical model (spring–mass form)."""
+
+    mass_kg: Estimate
+    omega_n_rad_s: Estimate
+    zeta: Estimate
+    spring_n_per_m: Estimate = Field(description="k = m ωn²")
+    damping_n_s_per_m: Estimate = Field(description="c = 2 ζ m ωn")
+    depth_below_pivot_m: Estimate = Field(description="Z: the mass's depth below the rotation axis (body z, down)")
+    levers_m: dict[str, Estimate] = Field(
+        description="per moment channel, the mass's position from the moment reference point P: its depth below P "
+        "(the moment across the slosh) or its x ahead of P (the roll's yaw moment)"
+    )
+    pendulum_length_m: float = Field(description="L = g/ωn², the equivalent pendulum, hinged L above the mass")
+
+
+class EmmBlock(_Strict):
+    """An equivalent mechanical model of one tank under one motion, written into the model
+    document of each of its channels (schema ``ident.emm``, version 1); the document's num/den
+    are the transfer function it implies for that channel."""
+
+    schema_name: Literal["ident.emm"] = Field(default="ident.emm", alias="schema")
+    schema_version: Literal[1] = 1
+    tank: str
+    motion: Literal["pitch", "roll"]
+    channels: list[str]
+    roles: dict[str, str] = Field(description="what each channel is to the model (ident.models.mechanical.ROLES)")
+    conventions: str = CONVENTIONS
+    gravity_m_s2: float = GRAVITY
+    modes: list[EmmMode] = Field(min_length=1)
+    rigid: dict[str, dict[str, Estimate]] = Field(
+        description="each channel's rigid part by power of s ('s^2', 's^0'): −A, B, C, −J, K of the equations, in "
+        "the channel's unit per rad (s² terms in unit·s²/rad)"
+    )
+    state_space: str = Field(
+        default="states (q_k, dq_k/dt) per mode; inputs (alpha, dalpha/dt, d2alpha/dt2), rad, rad/s, rad/s²; "
+        "outputs the channels, in order; EmmBlock.to_control()",
+    )
+    physical: bool = Field(description="every slosh mass positive and no nonlinear unknown on a search bound")
+    problems: list[str] = Field(default_factory=list, description="why the model is not physical, if it is not")
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    def mechanical_model(self) -> MechanicalModel:
+        """The model as :class:`ident.models.mechanical.MechanicalModel`, from the values written here."""
+        modes = tuple(
+            SloshMode(
+                m.mass_kg.value,
+                m.omega_n_rad_s.value,
+                m.zeta.value,
+                m.depth_below_pivot_m.value,
+                {name: lever.value for name, lever in m.levers_m.items()},
+            )
+            for m in self.modes
+        )
+        rigid = {
+            name: {int(power.removeprefix("s^")): e.value for power, e in terms.items()}
+            for name, terms in self.rigid.items()
+        }
+        return MechanicalModel(self.motion, modes, rigid)
+
+    def to_control(self, acceleration_feedthrough: bool = True) -> Any:
+        """The tank as a python-control ``StateSpace`` (see ``state_space``), its signals named
+        for ``control.interconnect``: inputs ``<alpha>``, ``<alpha>_dot``, ``<alpha>_ddot``
+        (``theta`` in pitch, ``phi`` in roll), outputs ``<tank>_<channel>``. See
+        :func:`ident.models.export.mechanical_to_control` for ``acceleration_feedthrough``, which
+        an airframe that computes α̈ from its loads needs False (and the inertia it leaves out)."""
+        return mechanical_to_control(self.mechanical_model(), self.tank, acceleration_feedthrough)
+
+    def acceleration_feedthrough(self) -> dict[str, float]:
+        """Each channel's direct load per unit α̈ (N·s²/rad or N·m·s²/rad): what
+        ``to_control(acceleration_feedthrough=False)`` leaves out, for the airframe's mass matrix."""
+        d = self.mechanical_model().state_space_matrices()[3]
+        return {name: float(d[row, 2]) for row, name in enumerate(self.channels)}
+
+
 class PaperReference(_Strict):
     """Where a model printed in the paper comes from and how its text was read."""
 
@@ -354,6 +447,7 @@ class ModelDocument(_Strict):
     group: GroupBlock | None = Field(
         default=None, description="the shared-mode group of a model fitted with --poles shared"
     )
+    emm: EmmBlock | None = Field(default=None, description="the mechanical model of a model fitted with --model emm")
     reference: PaperReference | None = None
     provenance: Provenance
 
@@ -544,3 +638,8 @@ def save_model(document: ModelDocument, path: str | os.PathLike[str]) -> Path:
 def json_schema() -> dict[str, Any]:
     """The published JSON Schema of the model document."""
     return ModelDocument.model_json_schema(by_alias=True)
+
+
+def emm_json_schema() -> dict[str, Any]:
+    """The published JSON Schema of an equivalent mechanical model (the ``emm`` block)."""
+    return EmmBlock.model_json_schema(by_alias=True)

@@ -33,7 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import ModelSpecError, PadeWarning
 
-if TYPE_CHECKING:  # the model imports this module: its type is only named here
+if TYPE_CHECKING:  # the models import this module: their types are only named here
+    from ident.models.mechanical import MechanicalModel
     from ident.models.transfer_function import TransferFunction
 
 #: The band (rad/s) on which a Padé approximation is chosen and bounded when the model has no
@@ -360,3 +361,37 @@ def to_control(
     if pade is None:
         return rational
     return rational * control.tf(pade[0].tolist(), pade[1].tolist())
+
+
+def mechanical_to_control(model: MechanicalModel, tank: str, acceleration_feedthrough: bool = True) -> Any:
+    """An equivalent mechanical model as a python-control ``StateSpace`` (see
+    :meth:`ident.models.mechanical.MechanicalModel.state_space_matrices`), its signals named
+    for ``control.interconnect``: inputs ``<alpha>``, ``<alpha>_dot`` and ``<alpha>_ddot``
+    (``theta`` in pitch, ``phi`` in roll; rad, rad/s, rad/s²), outputs ``<tank>_<channel>``,
+    states ``<tank>_q<k>`` and ``<tank>_q<k>_dot`` (m, m/s); python-control does not allow dots.
+
+    The loads feel α̈ directly (the propellant's rigid inertia, and the rail's acceleration of
+    the slosh masses): an airframe whose α̈ is its moment over its inertia then closes an
+    algebraic loop, which ``control.interconnect`` refuses. With ``acceleration_feedthrough``
+    False, that direct term (the D column of α̈, :meth:`MechanicalModel.acceleration_feedthrough`)
+    is left out, for the airframe to add to its mass matrix: a moment D·α̈ on a body of
+    inertia I is a body of inertia I − D.
+    """
+    import control
+
+    a, b, c, d = model.state_space_matrices()
+    if not acceleration_feedthrough:
+        d = d.copy()
+        d[:, 2] = 0.0
+    angle = {"pitch": "theta", "roll": "phi"}[model.motion]
+    states = [f"{tank}_q{k}{suffix}" for k in range(len(model.modes)) for suffix in ("", "_dot")]
+    return control.ss(
+        a,
+        b,
+        c,
+        d,
+        inputs=[angle, f"{angle}_dot", f"{angle}_ddot"],
+        outputs=[f"{tank}_{channel}" for channel in model.channels],
+        states=states,
+        name=f"{tank}_{model.motion}_emm",
+    )

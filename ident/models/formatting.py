@@ -58,6 +58,8 @@ def format_number(value: float, digits: int = 4, html: bool = False) -> str:
     >>> format_number(18274.99), format_number(-3.9e-13, html=True)
     ('1.827e+04', '−3.9×10<sup>−13</sup>')
     """
+    if not np.isfinite(value):  # the damping ratio of a root at s = 0
+        return "n/a"
     if not html:
         return f"{value:.{digits}g}"
     if value != 0 and not 1e-4 <= abs(value) < 1e6:

@@ -16,7 +16,7 @@ from ident._cache import cached_text
 from ident._files import write_text_atomic
 from ident._parallel import available_cores, map_in_processes
 from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
-from ident.comparison import independent_fit, independent_fit_keys, shipped_independent_fits
+from ident.comparison import emm_fits, independent_fit, independent_fit_keys, shipped_independent_fits
 from ident.models.document import ModelDocument, load_models
 from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
 from ident.paper.documents import paper_documents
@@ -33,15 +33,17 @@ def _roots(values: np.ndarray) -> list[dict[str, str]]:
     return [{"value": r, "natural": w, "damping": z} for r, w, z in describe_roots(values, html=True)]
 
 
-def _figures(task: tuple[Any, ModelDocument, ModelDocument | None]) -> tuple[str, str]:
+def _figures(task: tuple[Any, ModelDocument, ModelDocument | None, ModelDocument | None]) -> tuple[str, str]:
     """The Bode and Nyquist SVGs of one channel (a task for a worker process)."""
-    rows, ours, paper = task
+    rows, ours, paper, emm = task
     key = f"{ours.tank}-{ours.channel}"
-    inputs = [rows.to_csv(index=False), ours.dumps(), paper.dumps() if paper else ""]
+    inputs = [rows.to_csv(index=False), ours.dumps(), paper.dumps() if paper else "", emm.dumps() if emm else ""]
     return (
-        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper, blank_axes("bode")), f"{key}-bode")),
+        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper, blank_axes("bode"), emm), f"{key}-bode")),
         cached_text(
-            "nyquist", inputs, lambda: svg_text(nyquist(rows, ours, paper, *blank_axes("nyquist")), f"{key}-nyquist")
+            "nyquist",
+            inputs,
+            lambda: svg_text(nyquist(rows, ours, paper, *blank_axes("nyquist"), emm=emm), f"{key}-nyquist"),
         ),
     )
 
@@ -163,6 +165,59 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
     }
 
 
+#: A fitted slosh mass more than this fraction above the propellant the vehicle file states is flagged.
+MASS_TOLERANCE = 0.25
+
+
+def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[dict[str, Any]]:
+    """Per tank and motion: its mechanical model, each channel's fit error beside that of the
+    shipped model, and the physical checks (masses, and against the vehicle file's propellant)."""
+    groups: dict[tuple[str, str], dict[str, Any]] = {}
+    for (tank, channel), document in emm.items():
+        block = document.emm
+        if block is None:
+            continue
+        entry = groups.get((tank, block.motion))
+        if entry is None:
+            entry = groups[(tank, block.motion)] = {"block": block, "rows": [], "checks": []}
+            tank_file = vehicle.tanks.get(tank) if vehicle is not None else None
+            propellant = tank_file.propellant_mass_kg if tank_file is not None else None
+            slosh = sum(mode.mass_kg.value for mode in block.modes)
+            if propellant is not None:
+                share = slosh / propellant
+                flag = " (more than the tank holds: flagged)" if share > 1 + MASS_TOLERANCE else ""
+                entry["checks"].append(
+                    f"slosh mass {slosh:.4g} kg = {share:.0%} of the {propellant:g} kg of propellant the vehicle file "
+                    f"states{flag}"
+                )
+            inertia = block.rigid.get("Fsz", {}).get("s^2")
+            if inertia is not None and tank_file is not None and tank_file.position_m[0] != 0:
+                total = inertia.value / tank_file.position_m[0]
+                fixed = total - slosh
+                spread = sum(mode.mass_kg.stderr or 0.0 for mode in block.modes)
+                verdict = (
+                    f"{fixed:.4g} kg fixed"
+                    if fixed >= 0
+                    else f"a fixed mass of {fixed:.4g} kg: negative, "
+                    + ("within 2σ of the slosh mass, so not resolved" if -fixed <= 2 * spread else "flagged")
+                )
+                entry["checks"].append(
+                    f"total mass implied by the s² term of Fsz at x = {tank_file.position_m[0]:g} m: {total:.4g} kg, "
+                    f"so {verdict} (the example vehicle's x was itself derived from this term and the paper's mass, "
+                    "so for the shipped data this check is circular)"
+                )
+        shipped = fitted.get((tank, channel))
+        entry["rows"].append(
+            {
+                "channel": channel,
+                "role": block.roles[channel],
+                "rel_err": document.metrics.rel_err,
+                "shipped_rel_err": None if shipped is None else shipped.metrics.rel_err,
+            }
+        )
+    return list(groups.values())
+
+
 def _groups(fitted: Models, independent: Models) -> list[dict[str, Any]]:
     """Per shared-mode group: its modes and which channels carry them, and per channel the fit
     error and the held-out error of the shipped model beside those of the independent fit."""
@@ -214,11 +269,14 @@ def render_report(
     independent = shipped_independent_fits(models_dir, source, compared)
     missing = [key for key in compared if key not in independent]
     tasks = [("fits", [(source, *k) for k in missing])] if missing else []
+    vehicle_model = None
     if vehicle is not None:
         # read and checked here, so that a bad file fails before any work starts
         label = vehicle_label or Path(vehicle).as_posix()
-        tasks.append(("vehicle", (load_vehicle(vehicle), label, fitted, papers, source)))
-    tasks += [("figures", (source.rows(*k), d, papers.get(k))) for k, d in fitted.items()]
+        vehicle_model = load_vehicle(vehicle)
+        tasks.append(("vehicle", (vehicle_model, label, fitted, papers, source)))
+    emm = {} if all(d.kind == "emm" for d in fitted.values()) else emm_fits(source, models_dir)
+    tasks += [("figures", (source.rows(*k), d, papers.get(k), emm.get(k))) for k, d in fitted.items()]
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
     if missing:
         independent.update(zip(missing, results.pop(0), strict=True))
@@ -229,11 +287,13 @@ def render_report(
     fits = [c["ours"].fit for c in channels if c["ours"].fit]
     settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
     groups = _groups(fitted, independent) if grouped else []
+    mechanical = _mechanical(emm or fitted, fitted, vehicle_model)
     return (
         _environment()
         .get_template("report.html.j2")
         .render(
             groups=groups,
+            mechanical=mechanical,
             vehicle=vehicle_section,
             channels=channels,
             source=source,

@@ -30,6 +30,7 @@ MARGINS_IN = {"left": 0.95, "right": 0.2, "bottom": 0.55, "top": 0.4}
 MARKERS = ("o", "s", "^", "D", "v", "P", "X")
 OURS = {"color": "#1f5fa8", "linewidth": 2.0, "label": "ident fit"}
 PAPER = {"color": "#c0392b", "linewidth": 1.5, "linestyle": "--", "label": "paper (Table 2)"}
+EMM = {"color": "#2e8b57", "linewidth": 1.5, "linestyle": "-.", "label": "mechanical model (emm)"}
 #: (number of stacked axes, figure size in inches) of each figure kind
 LAYOUTS = {"bode": (2, (7.0, 5.4)), "nyquist": (1, (5.0, 4.6))}
 _canvases: dict[str, tuple[Figure, list[Axes]]] = {}
@@ -93,8 +94,10 @@ def bode(
     ours: ModelDocument | None = None,
     paper: ModelDocument | None = None,
     ax: Sequence[Axes] | None = None,
+    emm: ModelDocument | None = None,
 ) -> Figure:
-    """Bode plot of one channel: CFD points per amplitude, their complex mean, both models.
+    """Bode plot of one channel: CFD points per amplitude, their complex mean, both models, and
+    the channel's mechanical model where ``emm`` is given.
 
     ``ax`` is a pair (magnitude axes, phase axes); new ones are made if omitted. Our model's
     95 % confidence band is shaded where its JSON carries one.
@@ -120,7 +123,7 @@ def bode(
     for axis in (ax_mag, ax_phase):
         axis.set_xscale("log")
 
-    for model, style in ((paper, PAPER), (ours, OURS)):
+    for model, style in ((paper, PAPER), (emm, EMM), (ours, OURS)):
         if model is not None:
             draw(grid, model.freqresp(grid), **style)
     band = ours.fit.confidence_band if ours is not None and ours.fit is not None else None
@@ -160,12 +163,14 @@ def nyquist(
     ours: ModelDocument | None = None,
     paper: ModelDocument | None = None,
     ax: Axes | None = None,
+    emm: ModelDocument | None = None,
 ) -> Figure:
-    """Nyquist plot over the data band: Re G against Im G, CFD points per amplitude."""
+    """Nyquist plot over the data band: Re G against Im G, CFD points per amplitude, the models
+    (the mechanical one where ``emm`` is given)."""
     figure, (axis,) = _new_axes(ax, *LAYOUTS["nyquist"])
     omega_rows = rows["omega_rad_s"].to_numpy(float)
     grid = np.geomspace(omega_rows.min(), omega_rows.max(), 200)
-    for model, style in ((paper, PAPER), (ours, OURS)):
+    for model, style in ((paper, PAPER), (emm, EMM), (ours, OURS)):
         if model is not None:
             g = model.freqresp(grid)
             axis.plot(g.real, g.imag, **style)

@@ -1,0 +1,172 @@
+"""The EMM engine's model documents: every channel of one tank under one motion, from one
+mechanical model fitted jointly to them, one document each; each records the model (its
+``emm`` block) and holds the transfer function it implies for its channel."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ident.documents import source_document
+from ident.fit.band import confidence_band_block
+from ident.fit.emm.solve import LOCAL_SEARCHES, EmmFit, fit_emm
+from ident.fit.group.documents import group_channel_names
+from ident.fit.group.model import ChannelData
+from ident.fit.settings import FitSettings, ModelKind
+from ident.fit.weighting import weighted_rows
+from ident.models.document import EmmBlock, EmmMode, EmmSettings, Estimate, FitInfo, ModelDocument, Parameter
+from ident.models.mechanical import GRAVITY, ROLES
+from ident.models.rounding import round_floats
+from ident.source import DataSource
+
+__all__ = ["fit_emm_documents"]
+
+#: A quantity whose 95 % interval (± 1.96 standard errors) holds zero is not resolved by the data.
+Z_95 = 1.959963984540054
+
+
+class _Estimates:
+    """Values and standard errors of the fit's parameters and of quantities derived from them,
+    by the delta method on the joint covariance."""
+
+    def __init__(self, fit: EmmFit) -> None:
+        self.index = {name: i for i, name in enumerate(fit.names)}
+        self.values, self.covariance = fit.values, fit.covariance
+
+    def value(self, name: str) -> float:
+        return float(self.values[self.index[name]])
+
+    def derived(self, value: float, gradient: dict[str, float]) -> Estimate:
+        if self.covariance is None:
+            return Estimate(value=value)
+        g = np.zeros(self.values.size)
+        for name, d in gradient.items():
+            g[self.index[name]] = d
+        return Estimate(value=value, stderr=float(np.sqrt(max(g @ self.covariance @ g, 0.0))))
+
+    def __call__(self, name: str) -> Estimate:
+        return self.derived(self.value(name), {name: 1.0})
+
+
+def _mode_block(estimates: _Estimates, k: int, levers: dict[str, str]) -> EmmMode:
+    m, w, z = (estimates.value(f"{n}[{k}]") for n in ("mass_kg", "omega_n_rad_s", "zeta"))
+    names = {"m": f"mass_kg[{k}]", "w": f"omega_n_rad_s[{k}]", "z": f"zeta[{k}]"}
+    lever_estimates = {}
+    for channel, product in levers.items():
+        mh = estimates.value(product)
+        lever_estimates[channel] = estimates.derived(mh / m, {product: 1.0 / m, names["m"]: -mh / m**2})
+    return EmmMode(
+        mass_kg=estimates(names["m"]),
+        omega_n_rad_s=estimates(names["w"]),
+        zeta=estimates(names["z"]),
+        spring_n_per_m=estimates.derived(m * w**2, {names["m"]: w**2, names["w"]: 2.0 * m * w}),
+        damping_n_s_per_m=estimates.derived(
+            2.0 * z * m * w, {names["z"]: 2.0 * m * w, names["m"]: 2.0 * z * w, names["w"]: 2.0 * z * m}
+        ),
+        depth_below_pivot_m=estimates(f"depth_m[{k}]"),
+        levers_m=lever_estimates,
+        pendulum_length_m=GRAVITY / w**2,
+    )
+
+
+def _unresolved(block: EmmBlock) -> list[str]:
+    """The slosh parameters whose 95 % interval holds zero: the data do not resolve them."""
+    found = []
+    for k, mode in enumerate(block.modes):
+        for label, estimate in (("mass_kg", mode.mass_kg), ("zeta", mode.zeta)):
+            if estimate.stderr is not None and abs(estimate.value) <= Z_95 * estimate.stderr:
+                found.append(
+                    f"mode {k + 1}: {label} = {estimate.value:.4g} ± {estimate.stderr:.2g} (1σ) is not resolved by the "
+                    "data: its 95 % interval holds 0"
+                )
+    return found
+
+
+def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str]) -> EmmBlock:
+    """The ``emm`` block of a fit, every float rounded as the documents write them."""
+    estimates = _Estimates(fit)
+    n_modes = len(fit.model.modes)
+    modes = []
+    for k in range(n_modes):
+        levers = {
+            n: (
+                f"mass_x_depth_kg_m[{k}][{n}]"
+                if ROLES[motion][n] == "slosh_moment"
+                else f"mass_x_position_kg_m[{k}][{n}]"
+            )
+            for n in names
+            if ROLES[motion][n] in ("slosh_moment", "yaw_moment")
+        }
+        modes.append(_mode_block(estimates, k, levers))
+    rigid = {n: {f"s^{p}": estimates(f"rigid[{n}][s^{p}]") for p in fit.model.rigid[n]} for n in names}
+    block = EmmBlock(
+        tank=tank,
+        motion=motion,
+        channels=names,
+        roles={n: ROLES[motion][n] for n in names},
+        modes=modes,
+        rigid=rigid,
+        physical=not fit.problems,
+        problems=list(fit.problems),
+    )
+    block = EmmBlock.model_validate(round_floats(block.model_dump(mode="json", by_alias=True)))
+    return block.model_copy(update={"problems": [*block.problems, *_unresolved(block)]})
+
+
+def _parameters(block: EmmBlock, channel: str) -> list[Parameter]:
+    """The parameters that shape ``channel``: each mode's, its lever, and the channel's rigid terms."""
+    parameters = []
+    for k, mode in enumerate(block.modes):
+        quantities = [("mass_kg", mode.mass_kg), ("omega_n_rad_s", mode.omega_n_rad_s), ("zeta", mode.zeta)]
+        quantities.append(("depth_below_pivot_m", mode.depth_below_pivot_m))
+        if channel in mode.levers_m:
+            quantities.append((f"lever_m[{channel}]", mode.levers_m[channel]))
+        parameters += [Parameter(name=f"{n}[{k}]", value=e.value, stderr=e.stderr) for n, e in quantities]
+    parameters += [
+        Parameter(name=f"rigid[{power}]", value=e.value, stderr=e.stderr) for power, e in block.rigid[channel].items()
+    ]
+    return parameters
+
+
+def fit_emm_documents(
+    source: DataSource, tank: str, motion: str, settings: FitSettings | None = None
+) -> list[ModelDocument]:
+    """Fit ``tank`` under ``motion`` as an equivalent mechanical model (:mod:`ident.fit.emm.solve`),
+    jointly to its channels; one document each.
+
+    Each document's num/den are computed from the model's parameters as written in its ``emm``
+    block, and kept to every digit (not rounded to 6 significant digits as fitted rational
+    models are), so that the block's state space and the document's transfer function agree
+    to round-off.
+    """
+    settings = settings or FitSettings(kind=ModelKind.EMM)
+    names = group_channel_names(source, tank, motion)
+    channels = [
+        ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights)) for n in names
+    ]
+    fit = fit_emm(motion, names, channels, settings.slosh_modes)
+    block = emm_block(fit, tank, motion, names)
+    model = block.mechanical_model()
+    documents = []
+    for name in names:
+        transfer_function = model.transfer_function(name)
+        info = FitInfo(
+            kind=ModelKind.EMM.value,
+            method="emm",
+            refined=True,
+            weighting=settings.weighting,
+            num_order=transfer_function.num_order,
+            den_order=transfer_function.den_order,
+            settings=EmmSettings(
+                modes=settings.slosh_modes,
+                search=f"variable projection over (ωn, ζ, Z) per mode: grid starts, {LOCAL_SEARCHES} short bounded "
+                "Levenberg–Marquardt searches, the best physical one converged",
+                starts=fit.starts,
+            ),
+            success=fit.converged,
+            message="converged local search" if fit.converged else "the local search stopped before it converged",
+            parameters=_parameters(block, name),
+            confidence_band=confidence_band_block(fit.bands[name]),
+            warnings=list(block.problems),
+        )
+        documents.append(source_document(transfer_function, source, tank, name, fit=info, emm=block, exact=True))
+    return documents

@@ -1,0 +1,187 @@
+"""The equivalent mechanical model: the paper's propellant masses from the loads alone, stable
+estimates, known systems recovered, a state space that is the JSON, and a closed loop."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from ident.cli.main import app
+from ident.data.synthetic import simulate_harmonic
+from ident.fit.engine import engine
+from ident.fit.settings import FitSettings, ModelKind
+from ident.models import load_model
+from ident.models.document import EmmBlock
+from ident.models.mechanical import MechanicalModel, SloshMode
+from ident.source import DataSource
+
+from .conftest import ROOT
+
+runner = CliRunner()
+EMM = FitSettings(kind=ModelKind.EMM)
+#: The propellant the paper's text states (Section 2.2): 500 kg of LOX and 100 kg of kerosene.
+PAPER_MASS_KG = {"lox": 500.0, "kerosene": 100.0}
+
+
+def _emm(source: DataSource, tank: str, motion: str) -> EmmBlock:
+    documents = engine(ModelKind.EMM).fit_unit(source, tank, motion, EMM)
+    return documents[0].emm
+
+
+def _without(source: DataSource, tank: str, motion: str, omega: float) -> DataSource:
+    table = source.table
+    keep = ~((table["tank"] == tank) & (table["motion"] == motion) & np.isclose(table["omega_rad_s"], omega))
+    return DataSource(f"{source.path} without {omega}", source.sha256, table[keep].reset_index(drop=True))
+
+
+@pytest.mark.parametrize("tank", ["lox", "kerosene"])
+def test_the_pitch_emm_weighs_the_propellant_the_paper_states(shipped_source: DataSource, tank: str) -> None:
+    """Never told the masses, the pitch EMM finds them within 10 % of the paper's 500 and 100 kg,
+    and no parameter of it sits on a search bound."""
+    block = _emm(shipped_source, tank, "pitch")
+    (mode,) = block.modes
+    assert mode.mass_kg.value == pytest.approx(PAPER_MASS_KG[tank], rel=0.10)
+    assert block.physical and not block.problems
+
+
+@pytest.mark.parametrize("tank", ["lox", "kerosene"])
+def test_the_slosh_mass_moves_at_most_15_percent_when_a_frequency_is_dropped(
+    shipped_source: DataSource, tank: str
+) -> None:
+    full = _emm(shipped_source, tank, "pitch").modes[0].mass_kg.value
+    frequencies = sorted(set(shipped_source.rows(tank, "Fsx")["omega_rad_s"]))
+    for omega in frequencies[1:-1]:
+        reduced = _emm(_without(shipped_source, tank, "pitch", omega), tank, "pitch").modes[0].mass_kg.value
+        assert reduced == pytest.approx(full, rel=0.15), omega
+
+
+PITCH_TRUTH = MechanicalModel(
+    "pitch",
+    (SloshMode(500.0, 1.7, 0.35, 1.1, {"Msy": 0.8}),),
+    {"Fsx": {2: -470.0}, "Fsz": {2: 1186.0, 0: -717.0}, "Msy": {2: 800.0, 0: -4800.0}},
+)
+ROLL_TRUTH = MechanicalModel(
+    "roll",
+    (SloshMode(60.0, 4.0, 0.08, 0.2, {"Msx": 0.65, "Msz": -1.2}),),
+    {"Fsy": {2: 5.0}, "Msx": {2: -1.0, 0: 300.0}, "Msz": {2: -15.0, 0: -190.0}},
+)
+OMEGA = {"pitch": [1.05, 1.26, 1.57, 2.09, 2.51, 3.14], "roll": [2.0, 3.0, 3.6, 4.2, 5.0, 6.3]}
+AMPLITUDES = {"pitch": [5.0, 10.0, 20.0], "roll": [10.0, 20.0, 30.0]}
+
+
+def _simulated(truth: MechanicalModel, seed: int) -> DataSource:
+    """6 frequencies × 3 amplitudes of every channel, 1 % noise in gain and 0.5° in phase."""
+    frames = [
+        simulate_harmonic(
+            truth.transfer_function(channel),
+            OMEGA[truth.motion],
+            AMPLITUDES[truth.motion],
+            tank="sim",
+            channel=channel,
+            motion=truth.motion,
+            output_unit="N" if channel.startswith("F") else "N*m",
+            magnitude_noise=0.01,
+            phase_noise_deg=0.5,
+            seed=seed + k,
+        )
+        for k, channel in enumerate(truth.channels)
+    ]
+    return DataSource("simulated", "0" * 64, pd.concat(frames, ignore_index=True))
+
+
+@pytest.mark.parametrize("truth", [PITCH_TRUTH, ROLL_TRUTH], ids=["pitch", "roll"])
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_known_spring_mass_system_is_recovered(truth: MechanicalModel, seed: int) -> None:
+    """The issue's tolerances: the mass within 5 %, ωn within 2 %, ζ within 15 %."""
+    (mode,) = _emm(_simulated(truth, 10 * seed), "sim", truth.motion).modes
+    (true,) = truth.modes
+    assert mode.mass_kg.value == pytest.approx(true.mass_kg, rel=0.05)
+    assert mode.omega_n_rad_s.value == pytest.approx(true.omega_n, rel=0.02)
+    assert mode.zeta.value == pytest.approx(true.zeta, rel=0.15)
+
+
+def test_the_model_equations_are_the_physics_written_out() -> None:
+    """The pitch Fsx and Msy of one mode, by hand from the table of ident.models.mechanical (rigid
+    {2: −A} is −A s²)."""
+    s = 1j * np.array([0.5, 1.7, 4.0])
+    (mode,) = PITCH_TRUTH.modes
+    drive = (1.1 * s**2 + 9.80665) / (s**2 + 2 * 0.35 * 1.7 * s + 1.7**2)
+    assert np.allclose(PITCH_TRUTH.freqresp("Fsx", s.imag), -470.0 * s**2 + 500.0 * s**2 * drive, rtol=1e-13)
+    msy = 800.0 * s**2 - 4800.0 + 500.0 * (0.8 * s**2 + 9.80665) * drive
+    assert np.allclose(PITCH_TRUTH.freqresp("Msy", s.imag), msy, rtol=1e-13)
+    assert mode.spring_n_per_m == pytest.approx(500.0 * 1.7**2)
+    assert mode.damping_n_s_per_m == pytest.approx(2 * 0.35 * 500.0 * 1.7)
+
+
+@pytest.mark.parametrize("tank,motion", [("lox", "pitch"), ("kerosene", "roll")])
+def test_the_state_space_is_the_json_transfer_functions(shipped_source: DataSource, tank: str, motion: str) -> None:
+    """to_control() against each channel's num/den, over the data band and a decade around it."""
+    documents = engine(ModelKind.EMM).fit_unit(shipped_source, tank, motion, EMM)
+    system = documents[0].emm.to_control()
+    omega = np.geomspace(0.1 * 1.05, 10 * 6.28, 200)
+    response = system(1j * omega)  # (outputs, inputs, frequencies)
+    for row, document in enumerate(documents):
+        assert system.output_labels[row] == f"{tank}_{document.channel}"
+        state_space = response[row, 0] + 1j * omega * response[row, 1] + (1j * omega) ** 2 * response[row, 2]
+        json_tf = np.polyval(document.num, 1j * omega) / np.polyval(document.den, 1j * omega)
+        assert np.max(np.abs(state_space - json_tf) / np.abs(json_tf)) < 1e-9, document.channel
+
+
+def test_the_tank_closes_a_loop_with_a_rigid_airframe_through_interconnect(shipped_source: DataSource) -> None:
+    """I θ̈ = −Kp θ − Kd θ̇ + Msy(θ): the closed-loop poles from control.interconnect against the
+    roots of (I s² + Kd s + Kp) D(s) − N(s), the single mode written out by hand."""
+    documents = engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", EMM)
+    msy = next(d for d in documents if d.channel == "Msy")
+    inertia, kp, kd = 2.0e4, 8.0e4, 3.0e4
+    added = msy.emm.acceleration_feedthrough()["Msy"]  # the propellant's inertia, moved to the airframe
+    airframe = control.ss(
+        [[0, 1], [0, 0]],
+        [[0], [1 / (inertia - added)]],
+        [[1, 0], [0, 1], [0, 0]],
+        [[0], [0], [1 / (inertia - added)]],
+        inputs=["M"],
+        outputs=["theta", "theta_dot", "theta_ddot"],
+        name="airframe",
+    )
+    pd_loop = control.ss([], [], [], [[-kp, -kd]], inputs=["theta", "theta_dot"], outputs=["Mc"], name="pd")
+    total = control.summing_junction(inputs=["Mc", "lox_Msy", "Md"], output="M", name="sum")
+    tank = msy.emm.to_control(acceleration_feedthrough=False)
+    closed = control.interconnect(
+        [airframe, pd_loop, total, tank], inplist=["Md"], outlist=["theta"], check_unused=False
+    )
+    (mode,) = msy.emm.modes
+    w, z = mode.omega_n_rad_s.value, mode.zeta.value
+    by_hand = np.polysub(np.polymul([inertia, kd, kp], [1.0, 2 * z * w, w**2]), msy.num)
+    assert np.allclose(np.sort_complex(closed.poles()), np.sort_complex(np.roots(by_hand)), rtol=1e-9)
+
+
+def test_fit_writes_emm_documents_and_the_schema_is_published(tmp_path: Path) -> None:
+    result = runner.invoke(
+        app,
+        ["fit", "--tank", "kerosene", "--motion", "pitch", "--model", "emm", "--data",
+         str(ROOT / "cfd_data" / "appendix_b.csv"), "--out-dir", str(tmp_path)],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "slosh mode 1: m 107" in result.output
+    document = load_model(tmp_path / "kerosene_Msy.json")
+    assert document.kind == "emm" and document.emm.motion == "pitch"
+    assert document.emm.modes[0].spring_n_per_m.stderr > 0
+    schema = runner.invoke(app, ["schema", "--kind", "emm"])
+    assert schema.exit_code == 0 and "mass_kg" in json.loads(schema.output)["$defs"]["EmmMode"]["properties"]
+
+
+def test_emm_settings_refuse_what_a_mechanical_model_has_not() -> None:
+    from ident.errors import ModelSpecError
+
+    with pytest.raises(ModelSpecError, match="no delay"):
+        FitSettings(kind="emm", delay=0.3)
+    with pytest.raises(ModelSpecError, match="needs kind emm"):
+        FitSettings(slosh_modes=2)
+    result = runner.invoke(app, ["fit", "--tank", "lox", "--motion", "pitch", "--model", "emm", "--delay", "0.5"])
+    assert result.exit_code != 0 and "no delay" in result.output
