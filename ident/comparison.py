@@ -107,11 +107,12 @@ def emm_groups(source: DataSource) -> list[tuple[str, str]]:
 
 
 def emm_fits(
-    source: DataSource, models_dir: str | os.PathLike[str] | None = None
+    source: DataSource, models_dir: str | os.PathLike[str] | None = None, tanks: Any = None
 ) -> dict[tuple[str, str], ModelDocument]:
     """The mechanical model of every group of ``source`` it describes (:func:`emm_groups`), by
     (tank, channel): read from ``<models_dir>/emm/`` where a file stands for a refit (the same
-    data, this version, kind emm: the fit is deterministic), else fitted (0.1 s a group)."""
+    data, this version, kind emm: the fit is deterministic), else fitted (0.1 s a group),
+    checked against ``tanks`` (an :class:`ident.models.tanks.TankFile`) where given."""
     found: dict[tuple[str, str], ModelDocument] = {}
     for tank, motion in emm_groups(source):
         keys = [(tank, c) for t, c in source.channels() if t == tank and source.rows(t, c)["motion"].iloc[0] == motion]
@@ -121,12 +122,14 @@ def emm_fits(
                 document = load_model(Path(models_dir) / EMM_SUBDIR / model_filename(*key))
             except IdentError:
                 break
+            spec = None if tanks is None else tanks.tanks.get(tank)
             if (
                 (document.tank, document.channel) != key
                 or document.kind != "emm"
-                or (
-                    document.provenance.data_sha256 != source.sha256 or document.provenance.ident_version != __version__
-                )
+                or document.provenance.data_sha256 != source.sha256
+                or document.provenance.ident_version != __version__
+                or document.emm is None
+                or document.emm.tank_spec != spec  # checked against another tank file, or none
             ):
                 break
             shipped[key] = document
@@ -136,7 +139,8 @@ def emm_fits(
             from ident.fit.engine import engine
             from ident.fit.settings import FitSettings, ModelKind
 
-            documents = engine(ModelKind.EMM).fit_unit(source, tank, motion, FitSettings(kind=ModelKind.EMM))
+            settings = FitSettings(kind=ModelKind.EMM, tanks=tanks)
+            documents = engine(ModelKind.EMM).fit_unit(source, tank, motion, settings)
             found.update({(d.tank, d.channel): d for d in documents})
     return found
 

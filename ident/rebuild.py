@@ -9,9 +9,10 @@
   channel at their optimum (``ident fit --all --poles independent``), which ``ident table`` and
   the report compare with (not the default models);
 * ``fitted_models/emm/<tank>_<channel>.json`` — the equivalent mechanical model of each tank
-  under each motion (``ident fit --all --model emm``), which ``ident table`` and the report show
-  beside the rational models;
-* ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml``).
+  under each motion, checked against the tank file (``ident fit --all --model emm --tanks
+  cfd_data/tanks.yaml``), which ``ident table`` and the report show beside the rational models;
+* ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml
+  --tanks cfd_data/tanks.yaml``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies are stale
 (:func:`stale_fields`): another structure, another data hash, or a number more than one unit of
@@ -32,6 +33,7 @@ from ident.documents import model_filename
 from ident.fit import fit_all
 from ident.models.document import ModelDocument
 from ident.models.rounding import SIGNIFICANT_DIGITS
+from ident.models.tanks import TankFile, load_tanks
 from ident.paper.appendix_b import appendix_b_csv_text
 from ident.paper.documents import paper_documents
 from ident.report.html import render_report
@@ -44,11 +46,12 @@ INDEPENDENT_MODELS_DIR = MODELS_DIR / INDEPENDENT_SUBDIR
 EMM_MODELS_DIR = MODELS_DIR / EMM_SUBDIR
 REPORT = Path("reports") / "index.html"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
+TANKS = Path("cfd_data") / "tanks.yaml"
 
 
-def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
-    """The paper's models, ours and our independent fits of every channel of ``source``, by
-    relative output path."""
+def model_outputs(source: DataSource, tanks: TankFile | None = None) -> dict[Path, ModelDocument]:
+    """The paper's models, ours, our independent fits and the mechanical models (checked against
+    ``tanks``) of every channel of ``source``, by relative output path."""
     outputs: dict[Path, ModelDocument] = {}
     for document in paper_documents(source):
         outputs[PAPER_MODELS_DIR / model_filename(document.tank, document.channel)] = document
@@ -56,7 +59,7 @@ def model_outputs(source: DataSource) -> dict[Path, ModelDocument]:
         outputs[MODELS_DIR / model_filename(document.tank, document.channel)] = document
     for document in independent_fits(source).values():
         outputs[INDEPENDENT_MODELS_DIR / model_filename(document.tank, document.channel)] = document
-    for document in emm_fits(source).values():
+    for document in emm_fits(source, tanks=tanks).values():
         outputs[EMM_MODELS_DIR / model_filename(document.tank, document.channel)] = document
     return outputs
 
@@ -70,13 +73,14 @@ def rebuild(root: str | os.PathLike[str] = ".", inputs: str | os.PathLike[str] |
     """
     root = Path(root)
     vehicle = Path(inputs or root) / EXAMPLE_VEHICLE
+    tanks = load_tanks(Path(inputs or root) / TANKS)
     data_path = write_text_atomic(root / SHIPPED_DATA, appendix_b_csv_text())
     source = load_source(data_path, name=SHIPPED_DATA.as_posix())
-    outputs = model_outputs(source)
+    outputs = model_outputs(source, tanks)
     written = [data_path]
     for relative, document in outputs.items():
         written.append(write_text_atomic(root / relative, document.dumps()))
-    page = render_report(source, root / MODELS_DIR, vehicle, vehicle_label=EXAMPLE_VEHICLE.as_posix())
+    page = render_report(source, root / MODELS_DIR, vehicle, vehicle_label=EXAMPLE_VEHICLE.as_posix(), tanks=tanks)
     written.append(write_text_atomic(root / REPORT, page))
     return written
 

@@ -185,3 +185,89 @@ def test_emm_settings_refuse_what_a_mechanical_model_has_not() -> None:
         FitSettings(slosh_modes=2)
     result = runner.invoke(app, ["fit", "--tank", "lox", "--motion", "pitch", "--model", "emm", "--delay", "0.5"])
     assert result.exit_code != 0 and "no delay" in result.output
+
+
+EMM_MODELS = ROOT / "fitted_models" / "emm"
+VEHICLE = ROOT / "cfd_data" / "example_vehicle.yaml"
+DATA = ROOT / "cfd_data" / "appendix_b.csv"
+
+
+def test_resultant_fsc_export_and_report_take_the_shipped_emm_models(tmp_path: Path) -> None:
+    common = ["--data", str(DATA), "--models", str(EMM_MODELS)]
+    resultant = runner.invoke(app, ["resultant", "--vehicle", str(VEHICLE), *common])
+    assert resultant.exit_code == 0 and "G_Ms about the CG" in resultant.output, resultant.output
+    fsc = runner.invoke(
+        app,
+        [
+            "fsc",
+            "--resultant",
+            "pitch",
+            "--vehicle",
+            str(VEHICLE),
+            "--band",
+            "1.5:3",
+            *common,
+            "--out-dir",
+            str(tmp_path),
+        ],
+    )
+    assert fsc.exit_code == 0 and (tmp_path / "vehicle_G_Ms.json").exists(), fsc.output
+    exported = runner.invoke(app, ["export", str(EMM_MODELS / "lox_Msy.json"), "--format", "statespace"])
+    assert exported.exit_code == 0, exported.output
+    realisation = json.loads(exported.output)
+    a, b, c, d = (np.array(realisation[k], dtype=float) for k in ("A", "B", "C", "D"))
+    s = 1j * np.array([1.0, 2.0, 5.0])
+    response = np.array([(c @ np.linalg.solve(si * np.eye(a.shape[0]) - a, b)).item() + d.item() for si in s])
+    response += sum(g * s ** (k + 1) for k, g in enumerate(realisation["input_derivative_gains"]))
+    assert np.allclose(response, load_model(EMM_MODELS / "lox_Msy.json").freqresp(s.imag), rtol=1e-9)
+    report = runner.invoke(app, ["report", *common, "--out", str(tmp_path / "report")])
+    assert report.exit_code == 0, report.output
+    assert "Equivalent mechanical models" in (tmp_path / "report" / "index.html").read_text()
+
+
+def test_the_classical_formulas_meet_their_textbook_limits() -> None:
+    """Shallow water: ω → π√(g h)/a and m₁/M → 8/π²; deep: ω² → πg/a; the upright cylinder's
+    deep limit ω² → ξ₁ g/R; a horizontal cylinder's fill height holds the propellant's volume."""
+    from ident.models.tanks import TankSpec, classical_first_mode
+
+    def box(height: float) -> TankSpec:
+        return TankSpec(geometry="box", propellant_mass_kg=1000.0 * 4.0 * height, density_kg_m3=1000.0,
+                        length_m=2.0, width_m=2.0)  # fmt: skip
+
+    shallow = classical_first_mode(box(1e-3), "pitch")
+    assert shallow.omega_rad_s == pytest.approx(np.pi * np.sqrt(9.80665 * 1e-3) / 2.0, rel=1e-5)
+    assert shallow.slosh_mass_kg / 4.0 == pytest.approx(8 / np.pi**2, rel=1e-5)
+    assert classical_first_mode(box(20.0), "roll").omega_rad_s ** 2 == pytest.approx(np.pi * 9.80665 / 2.0)
+    upright = TankSpec(
+        geometry="vertical_cylinder", propellant_mass_kg=1e6 * np.pi, density_kg_m3=1000.0, diameter_m=2.0
+    )
+    assert classical_first_mode(upright, "pitch").omega_rad_s ** 2 == pytest.approx(1.8412 * 9.80665, rel=1e-6)
+    lying = TankSpec(geometry="horizontal_cylinder", propellant_mass_kg=500.0, density_kg_m3=1141.0,
+                     diameter_m=1.4, length_m=3.0)  # fmt: skip
+    h, r = lying.fill_height_m(), 0.7
+    segment = r**2 * np.arccos((r - h) / r) - (r - h) * np.sqrt(2 * r * h - h**2)
+    assert segment * 3.0 == pytest.approx(500.0 / 1141.0, rel=1e-9)
+    assert classical_first_mode(lying, "roll").omega_rad_s == pytest.approx(np.sqrt(9.80665 / r))
+
+
+def test_the_tank_file_checks_the_fit_and_a_bad_one_is_refused(shipped_source: DataSource, tmp_path: Path) -> None:
+    """With the paper's tanks: the roll frequencies are those of the shallow horizontal cylinder
+    (g/R, within 5 %), the pitch ones are not (baffles): flagged, not forced."""
+    from ident.models.tanks import load_tanks
+
+    settings = FitSettings(kind=ModelKind.EMM, tanks=load_tanks(ROOT / "cfd_data" / "tanks.yaml"))
+    for tank, radius in (("lox", 0.7), ("kerosene", 0.6)):
+        roll = engine(ModelKind.EMM).fit_unit(shipped_source, tank, "roll", settings)[0].emm
+        frequency = next(c for c in roll.checks if c.quantity == "omega_n_rad_s[0]")
+        assert frequency.expected == pytest.approx(np.sqrt(9.80665 / radius), rel=1e-6)
+        assert frequency.ratio == pytest.approx(1.0, abs=0.05) and not frequency.flagged
+        pitch = engine(ModelKind.EMM).fit_unit(shipped_source, tank, "pitch", settings)[0].emm
+        assert next(c for c in pitch.checks if c.quantity == "omega_n_rad_s[0]").flagged
+    bad = tmp_path / "tanks.yaml"
+    bad.write_text(
+        "tanks:\n  lox:\n    geometry: horizontal_cylinder\n    propellant_mass_kg: 500\n    density_kg_m3: 1141\n"
+    )
+    result = runner.invoke(app, ["fit", "--tank", "lox", "--motion", "pitch", "--model", "emm", "--tanks", str(bad),
+                                 "--out-dir", str(tmp_path / "out")])  # fmt: skip
+    assert result.exit_code != 0 and str(bad) in result.output and "diameter_m" in result.output
+    assert result.output.count("\n") == 1 and not (tmp_path / "out").exists()

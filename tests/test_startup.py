@@ -50,7 +50,9 @@ def test_the_report_process_loads_no_fitter() -> None:
     fitters = ("lmfit", "scipy.optimize", "scipy.stats", "ident.fit.engine", "ident.fit.channel.optimize")
     assert _loaded("import ident.report.html, ident.comparison, ident.analysis.resultant", fitters) == []
     render = "from ident.report.html import render_report; from ident.source import load_source\n" \
-             "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models')"  # fmt: skip
+             "from ident.models.tanks import load_tanks\n" \
+             "render_report(load_source('cfd_data/appendix_b.csv'), 'fitted_models', " \
+             "tanks=load_tanks('cfd_data/tanks.yaml'))"  # fmt: skip
     assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
     assert _loaded("from ident.fit.channel.structure import Structure, table2_preset", fitters) == []
     assert "ident.fit.channel.optimize" in _loaded("from ident.fit import fit_rational", fitters)

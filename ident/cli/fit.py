@@ -108,6 +108,12 @@ def _emm_lines(document: ModelDocument) -> list[str]:
             f"ζ {estimate(m.zeta, '')}, depth below the pivot {estimate(m.depth_below_pivot_m, 'm')}"
             + (f"; levers to P: {levers}" if levers else "")
         )
+    for check in emm.checks:
+        flag = "  ← more than 25 % apart (reported, not forced)" if check.flagged else ""
+        lines.append(
+            f"    check {check.quantity}: fitted {check.fitted:.4g}, expected {check.expected:.4g} "
+            f"({check.ratio:.2f}×; {check.basis}){flag}"
+        )
     return lines
 
 
@@ -252,6 +258,10 @@ ModelOption = Annotated[
     ),
 ]
 SloshModesOption = Annotated[int, typer.Option(min=1, max=2, help="Slosh modes of a mechanical model (--model emm).")]
+TanksOption = Annotated[
+    Path | None,
+    typer.Option(help="Tank file (YAML): check a mechanical model against the classical modes of its geometry."),
+]
 OutOfBandOption = Annotated[
     bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")
 ]
@@ -282,6 +292,7 @@ def fit(
     bootstrap: BootstrapOption = 0,
     model: ModelOption = None,
     slosh_modes: SloshModesOption = 1,
+    tanks: TanksOption = None,
     allow_out_of_band: OutOfBandOption = False,
     structure_of: StructureOfOption = None,
     jobs: JobsOption = None,
@@ -290,6 +301,7 @@ def fit(
     from ident.fit.delay import parse_delay
     from ident.fit.settings import FitOptions, FitSettings
     from ident.fit.weighting import load_user_weights
+    from ident.models.tanks import load_tanks
     from ident.source import data_warnings, load_source
 
     with exit_on_error():
@@ -310,6 +322,7 @@ def fit(
             kind=ModelKind.SHARED if motion is not None and model is None else model,
             allow_out_of_band=allow_out_of_band,
             slosh_modes=slosh_modes,
+            tanks=None if tanks is None else load_tanks(tanks),
         )  # fmt: skip
         source = load_source(data)
         for warning in data_warnings(source):

@@ -20,13 +20,18 @@ def report(
     vehicle: Annotated[
         Path | None, typer.Option(help="Vehicle file: adds the resultant moment, damping and FSC section.")
     ] = None,
+    tanks: Annotated[
+        Path | None, typer.Option(help="Tank file: the mechanical models checked against their tanks' geometry.")
+    ] = None,
 ) -> None:
     """Write a self-contained HTML fit report (figures inline, no external resources)."""
     from ident.cli.progress import progress_bar
+    from ident.models.tanks import load_tanks
     from ident.report.html import build_report  # matplotlib: only for the commands that draw
 
     with exit_on_error(), progress_bar("report: figures and comparison fits") as bar:
-        page = build_report(data, models, out, vehicle, on_done=bar.advance)
+        tank_file = None if tanks is None else load_tanks(tanks)
+        page = build_report(data, models, out, vehicle, on_done=bar.advance, tanks=tank_file)
     typer.echo(f"wrote {page}")
 
 

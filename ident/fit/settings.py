@@ -16,6 +16,7 @@ import numpy as np
 
 from ident.errors import ModelSpecError
 from ident.fit.delay import FREE, NONE
+from ident.models.tanks import TankFile
 from ident.models.transfer_function import MAX_DELAY_S
 
 __all__ = ["FitOptions", "FitSettings", "ModelKind", "Weighting"]
@@ -97,6 +98,7 @@ class FitSettings:
     kind: ModelKind | str | None = None
     allow_out_of_band: bool = False
     slosh_modes: int = 1
+    tanks: TankFile | None = None
 
     def __post_init__(self) -> None:
         if self.kind is None:  # orders or a fixed delay describe one channel's own structure
@@ -109,6 +111,8 @@ class FitSettings:
             raise ModelSpecError(f"{{k}} must be one of {kinds}, got {self.kind!r}", k="kind") from None
         if self.slosh_modes != 1 and self.kind is not ModelKind.EMM:
             raise ModelSpecError("{m} sets the mechanical model's modes: it needs {k} emm", m="slosh_modes", k="kind")
+        if self.tanks is not None and self.kind is not ModelKind.EMM:
+            raise ModelSpecError("{t} checks a mechanical model: it needs {k} emm", t="tanks", k="kind")
         if not 1 <= self.slosh_modes <= 2:
             raise ModelSpecError(f"{{m}} must be 1 or 2, got {self.slosh_modes!r}", m="slosh_modes")
         if self.kind is ModelKind.EMM:

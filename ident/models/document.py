@@ -27,6 +27,7 @@ from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError, SchemaError
 from ident.models.export import DEFAULT_OMEGA_RANGE, mechanical_to_control, to_control, to_scipy
 from ident.models.mechanical import CONVENTIONS, GRAVITY, MechanicalModel, SloshMode
+from ident.models.tanks import TankSpec
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
 SCHEMA_NAME = "ident.transfer_function"
@@ -346,6 +347,17 @@ class EmmMode(_Strict):
     pendulum_length_m: float = Field(description="L = g/ωn², the equivalent pendulum, hinged L above the mass")
 
 
+class PhysicalCheck(_Strict):
+    """A fitted quantity of a mechanical model against what physics or the tank file expects."""
+
+    quantity: str
+    fitted: float
+    expected: float
+    ratio: float = Field(description="fitted / expected")
+    flagged: bool = Field(description="further apart than the tolerance: not forced, reported")
+    basis: str = Field(description="where the expected value comes from")
+
+
 class EmmBlock(_Strict):
     """An equivalent mechanical model of one tank under one motion, written into the model
     document of each of its channels (schema ``ident.emm``, version 1); the document's num/den
@@ -370,6 +382,10 @@ class EmmBlock(_Strict):
     )
     physical: bool = Field(description="every slosh mass positive and no nonlinear unknown on a search bound")
     problems: list[str] = Field(default_factory=list, description="why the model is not physical, if it is not")
+    tank_spec: TankSpec | None = Field(default=None, description="the tank file's entry, where one was given")
+    checks: list[PhysicalCheck] = Field(
+        default_factory=list, description="the fit against the classical first mode of the tank file's geometry"
+    )
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 

@@ -19,6 +19,7 @@ from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle,
 from ident.comparison import emm_fits, independent_fit, independent_fit_keys, shipped_independent_fits
 from ident.models.document import ModelDocument, load_models
 from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
+from ident.models.tanks import TankFile
 from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
 from ident.source import DataSource, load_source
@@ -183,7 +184,7 @@ def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[di
             tank_file = vehicle.tanks.get(tank) if vehicle is not None else None
             propellant = tank_file.propellant_mass_kg if tank_file is not None else None
             slosh = sum(mode.mass_kg.value for mode in block.modes)
-            if propellant is not None:
+            if propellant is not None and not block.checks:  # the tank file's checks say it otherwise
                 share = slosh / propellant
                 flag = " (more than the tank holds: flagged)" if share > 1 + MASS_TOLERANCE else ""
                 entry["checks"].append(
@@ -249,8 +250,12 @@ def render_report(
     vehicle: str | os.PathLike[str] | None = None,
     vehicle_label: str | None = None,
     on_done: Callable[[], None] | None = None,
+    tanks: TankFile | None = None,
 ) -> str:
     """The report page for the data in ``source`` and the fitted models in ``models_dir``.
+
+    The mechanical models are read from ``<models_dir>/emm/`` where they were checked against
+    ``tanks`` (a tank file), else fitted and checked against it.
 
     ``on_done`` is called once per channel figure pair, once for the vehicle section and once
     for the independent fits that ``<models_dir>/independent/`` does not hold (a progress bar).
@@ -275,7 +280,7 @@ def render_report(
         label = vehicle_label or Path(vehicle).as_posix()
         vehicle_model = load_vehicle(vehicle)
         tasks.append(("vehicle", (vehicle_model, label, fitted, papers, source)))
-    emm = {} if all(d.kind == "emm" for d in fitted.values()) else emm_fits(source, models_dir)
+    emm = {} if all(d.kind == "emm" for d in fitted.values()) else emm_fits(source, models_dir, tanks)
     tasks += [("figures", (source.rows(*k), d, papers.get(k), emm.get(k))) for k, d in fitted.items()]
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
     if missing:
@@ -310,7 +315,8 @@ def build_report(
     out_dir: str | os.PathLike[str],
     vehicle: str | os.PathLike[str] | None = None,
     on_done: Callable[[], None] | None = None,
+    tanks: TankFile | None = None,
 ) -> Path:
     """Write ``<out_dir>/index.html`` atomically; nothing is written if anything fails."""
-    page = render_report(load_source(data), models_dir, vehicle, on_done=on_done)
+    page = render_report(load_source(data), models_dir, vehicle, on_done=on_done, tanks=tanks)
     return write_text_atomic(Path(out_dir) / "index.html", page)

@@ -13,9 +13,19 @@ from ident.fit.group.documents import group_channel_names
 from ident.fit.group.model import ChannelData
 from ident.fit.settings import FitSettings, ModelKind
 from ident.fit.weighting import weighted_rows
-from ident.models.document import EmmBlock, EmmMode, EmmSettings, Estimate, FitInfo, ModelDocument, Parameter
+from ident.models.document import (
+    EmmBlock,
+    EmmMode,
+    EmmSettings,
+    Estimate,
+    FitInfo,
+    ModelDocument,
+    Parameter,
+    PhysicalCheck,
+)
 from ident.models.mechanical import GRAVITY, ROLES
 from ident.models.rounding import round_floats
+from ident.models.tanks import TOLERANCE, TankSpec, classical_first_mode
 from ident.source import DataSource
 
 __all__ = ["fit_emm_documents"]
@@ -81,8 +91,36 @@ def _unresolved(block: EmmBlock) -> list[str]:
     return found
 
 
-def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str]) -> EmmBlock:
-    """The ``emm`` block of a fit, every float rounded as the documents write them."""
+def _check(quantity: str, fitted: float, expected: float, basis: str) -> PhysicalCheck:
+    ratio = fitted / expected
+    return PhysicalCheck(
+        quantity=quantity,
+        fitted=fitted,
+        expected=expected,
+        ratio=ratio,
+        flagged=abs(ratio - 1) > TOLERANCE,
+        basis=basis,
+    )
+
+
+def physical_checks(block: EmmBlock, spec: TankSpec) -> list[PhysicalCheck]:
+    """The first mode against the classical one of the tank's geometry
+    (:func:`ident.models.tanks.classical_first_mode`), and the slosh masses against the propellant."""
+    checks = []
+    first = block.modes[0]
+    classical = classical_first_mode(spec, block.motion)
+    if classical is not None:
+        checks.append(_check("omega_n_rad_s[0]", first.omega_n_rad_s.value, classical.omega_rad_s, classical.formula))
+        checks.append(_check("mass_kg[0]", first.mass_kg.value, classical.slosh_mass_kg, classical.formula))
+    total = sum(mode.mass_kg.value for mode in block.modes)
+    held = _check("slosh mass, all modes", total, spec.propellant_mass_kg, "the propellant the tank file states")
+    checks.append(held.model_copy(update={"flagged": held.ratio > 1 + TOLERANCE}))  # less is allowed: a fixed part
+    return checks
+
+
+def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str], spec: TankSpec | None = None) -> EmmBlock:
+    """The ``emm`` block of a fit, every float rounded as the documents write them; with the
+    tank's ``spec``, its physical checks."""
     estimates = _Estimates(fit)
     n_modes = len(fit.model.modes)
     modes = []
@@ -109,7 +147,11 @@ def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str]) -> EmmBlock
         problems=list(fit.problems),
     )
     block = EmmBlock.model_validate(round_floats(block.model_dump(mode="json", by_alias=True)))
-    return block.model_copy(update={"problems": [*block.problems, *_unresolved(block)]})
+    block = block.model_copy(update={"problems": [*block.problems, *_unresolved(block)]})
+    if spec is None:
+        return block
+    checked = block.model_copy(update={"tank_spec": spec, "checks": physical_checks(block, spec)})
+    return EmmBlock.model_validate(round_floats(checked.model_dump(mode="json", by_alias=True)))
 
 
 def _parameters(block: EmmBlock, channel: str) -> list[Parameter]:
@@ -144,7 +186,8 @@ def fit_emm_documents(
         ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights)) for n in names
     ]
     fit = fit_emm(motion, names, channels, settings.slosh_modes)
-    block = emm_block(fit, tank, motion, names)
+    spec = settings.tanks.tanks.get(tank) if settings.tanks is not None else None
+    block = emm_block(fit, tank, motion, names, spec)
     model = block.mechanical_model()
     documents = []
     for name in names:

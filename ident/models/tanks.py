@@ -1,0 +1,181 @@
+r"""Tank files, and the first slosh mode that the classical formulas give for a tank's geometry.
+
+A tank file (YAML or JSON; ``ident fit --model emm --tanks FILE``) states, per tank, the
+propellant mass, its density and the geometry; the fill height follows from them. The
+mechanical model is then checked against the classical first mode of that geometry, and
+disagreements of more than :data:`TOLERANCE` are flagged, not forced away: baffles, domes and
+the CFD's own damping move the frequency and the slosh mass, and the data win.
+
+The formulas (g standard gravity; M the propellant mass; h the fill height):
+
+box, slosh along a side of length a (NASA SP-106, Abramson 1966, ch. 6; Ibrahim 2005, §1.3)
+    :math:`\omega_1^2 = \frac{\pi g}{a}\tanh\frac{\pi h}{a}`,
+    :math:`m_1 = M\,\frac{8a}{\pi^3 h}\tanh\frac{\pi h}{a}`.
+vertical cylinder of radius R (SP-106, ch. 6), with :math:`\xi_1 = 1.8412`, the first zero of
+:math:`J_1'`
+    :math:`\omega_1^2 = \frac{\xi_1 g}{R}\tanh\frac{\xi_1 h}{R}`,
+    :math:`m_1 = M\,\frac{2R}{\xi_1(\xi_1^2-1)h}\tanh\frac{\xi_1 h}{R}`.
+horizontal cylinder of radius R and length L, its axis along x
+    along the axis (pitch): the box formulas with a = L and the liquid's mean depth
+    :math:`\bar h = A/b` (cross-section A of the liquid over the free surface's width b), the
+    equivalent-canal approximation of shallow fills (Dodge 2000, ch. 3);
+    across it (roll): the low-fill limit :math:`\omega_1^2 = g/R`, the whole liquid moving as a
+    pendulum of radius R on the circular bottom, with :math:`m_1 = M` (Budiansky 1960, J. Aerospace
+    Sci. 27, 161–173; Dodge 2000, ch. 3), stated only for fills below :data:`SHALLOW_FILL` of the
+    diameter: deeper, the frequency rises and the slosh mass falls, and no closed form is used.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ident._files import load_yaml
+from ident._validation import first_error
+from ident.errors import DataError
+from ident.models.mechanical import GRAVITY
+
+__all__ = ["ClassicalMode", "TankFile", "TankSpec", "classical_first_mode", "load_tanks"]
+
+#: A fitted frequency or mass further than this fraction from the classical one is flagged.
+TOLERANCE = 0.25
+#: The transverse mode of a horizontal cylinder is stated up to this fill height over the diameter.
+SHALLOW_FILL = 0.2
+XI_1 = 1.8412
+
+
+class TankSpec(BaseModel):
+    """One tank: its propellant and its geometry (lengths in m, the cylinder's axis along body x)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    geometry: Literal["horizontal_cylinder", "vertical_cylinder", "box"]
+    propellant_mass_kg: float = Field(gt=0)
+    density_kg_m3: float = Field(gt=0)
+    diameter_m: float | None = Field(default=None, gt=0, description="cylinders")
+    length_m: float | None = Field(default=None, gt=0, description="horizontal cylinder (its axis) and box: along x")
+    width_m: float | None = Field(default=None, gt=0, description="box: along y")
+    note: str = ""
+
+    @model_validator(mode="after")
+    def _dimensions(self) -> TankSpec:
+        needed = {
+            "horizontal_cylinder": ("diameter_m", "length_m"),
+            "vertical_cylinder": ("diameter_m",),
+            "box": ("length_m", "width_m"),
+        }[self.geometry]
+        missing = [name for name in needed if getattr(self, name) is None]
+        if missing:
+            raise ValueError(f"a {self.geometry} needs {', '.join(missing)}")
+        if self.fill_height_m() is None:
+            raise ValueError("the propellant does not fit in the tank (mass / density exceeds its volume)")
+        return self
+
+    @property
+    def volume_m3(self) -> float:
+        return self.propellant_mass_kg / self.density_kg_m3
+
+    def _segment_angle(self) -> float | None:
+        """θ of the circular segment the liquid fills in a horizontal cylinder, A = R²(θ − sin θ)/2,
+        by bisection (θ − sin θ increases on [0, 2π]); None if the liquid does not fit."""
+        radius, area = self.diameter_m / 2, self.volume_m3 / self.length_m  # type: ignore[operator]
+        if area >= np.pi * radius**2:
+            return None
+        target, low, high = 2 * area / radius**2, 0.0, 2 * np.pi
+        for _ in range(60):  # 2π/2⁶⁰: below a double's resolution of θ
+            middle = (low + high) / 2
+            low, high = (middle, high) if middle - np.sin(middle) < target else (low, middle)
+        return (low + high) / 2
+
+    def fill_height_m(self) -> float | None:
+        """h, from the propellant's volume and the geometry; None if it does not fit."""
+        if self.geometry == "horizontal_cylinder":
+            theta = self._segment_angle()
+            return None if theta is None else self.diameter_m / 2 * (1 - np.cos(theta / 2))  # type: ignore[operator]
+        base = (
+            np.pi * (self.diameter_m / 2) ** 2 if self.geometry == "vertical_cylinder" else self.length_m * self.width_m
+        )  # type: ignore[operator]
+        return self.volume_m3 / base
+
+
+class TankFile(BaseModel):
+    """A tank file: a name, where its numbers come from, and the tanks by name."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = ""
+    sources: str = ""
+    tanks: dict[str, TankSpec]
+
+
+def load_tanks(path: str | os.PathLike[str]) -> TankFile:
+    """Read and validate a tank file (YAML or JSON).
+
+    Raises
+    ------
+    DataError
+        naming the file and the field, for a missing or invalid file.
+    """
+    raw = load_yaml(path)
+    try:
+        return TankFile.model_validate(raw)
+    except ValidationError as exc:
+        field, message = first_error(exc)
+        raise DataError(f"{path}, field {field}: {message}") from None
+
+
+@dataclass(frozen=True)
+class ClassicalMode:
+    """The classical first slosh mode of a tank under a motion: ω₁ (rad/s), m₁ (kg), the fill
+    height (m), and the formula used, with its reference."""
+
+    omega_rad_s: float
+    slosh_mass_kg: float
+    fill_height_m: float
+    formula: str
+
+
+def _canal(length: float, depth: float, mass: float) -> tuple[float, float]:
+    ratio = np.tanh(np.pi * depth / length)
+    return float(np.sqrt(np.pi * GRAVITY / length * ratio)), float(mass * 8 * length / (np.pi**3 * depth) * ratio)
+
+
+def classical_first_mode(tank: TankSpec, motion: str) -> ClassicalMode | None:
+    """The first mode of ``tank`` rocked in ``motion`` (pitch: slosh along x; roll: along y) by
+    the formulas above; None where none applies (a deep transverse fill of a horizontal cylinder)."""
+    h, mass = tank.fill_height_m(), tank.propellant_mass_kg
+    assert h is not None  # validated
+    if tank.geometry == "box":
+        side = tank.length_m if motion == "pitch" else tank.width_m
+        omega, slosh = _canal(side, h, mass)  # type: ignore[arg-type]
+        return ClassicalMode(omega, slosh, h, "rectangular tank, first mode (SP-106 ch. 6; Ibrahim 2005 §1.3)")
+    radius = tank.diameter_m / 2  # type: ignore[operator]
+    if tank.geometry == "vertical_cylinder":
+        ratio = np.tanh(XI_1 * h / radius)
+        omega = float(np.sqrt(XI_1 * GRAVITY / radius * ratio))
+        slosh = float(mass * 2 * radius / (XI_1 * (XI_1**2 - 1) * h) * ratio)
+        return ClassicalMode(omega, slosh, h, "upright circular cylinder, first mode (SP-106 ch. 6)")
+    if motion == "pitch":
+        theta = tank._segment_angle()
+        assert theta is not None
+        width = 2 * radius * np.sin(theta / 2)
+        mean_depth = tank.volume_m3 / tank.length_m / width  # type: ignore[operator]
+        omega, slosh = _canal(tank.length_m, mean_depth, mass)  # type: ignore[arg-type]
+        return ClassicalMode(
+            omega,
+            slosh,
+            h,
+            f"horizontal cylinder along its axis: a canal of mean depth {mean_depth:.3g} m (Dodge 2000 ch. 3)",
+        )
+    if h > SHALLOW_FILL * 2 * radius:
+        return None
+    return ClassicalMode(
+        float(np.sqrt(GRAVITY / radius)),
+        mass,
+        h,
+        "horizontal cylinder across its axis, low-fill limit g/R (Budiansky 1960)",
+    )
