@@ -7,9 +7,10 @@ Run from the repository root::
 
 Each case runs ``ident fit --all`` in a fresh interpreter (start-up included, as a user pays
 it) ``--repeats`` times, alternating the cases so that a slow spell of the machine hits each
-alike, and prints the median and the range. Cases: the default (shared modes), and
-``--poles independent`` (each channel alone, as before shared modes were the default; it now
-also refits every fold from scratch for its held-out error). With ``--tree`` the same command
+alike, and prints the median and the range. Cases: the default (shared modes),
+``--model independent`` (each channel alone, as before shared modes were the default; it now
+also refits every fold from scratch for its held-out error), and ``--model emm`` (the
+mechanical model of each tank under each motion). With ``--tree`` the same command
 runs in that checkout, with its own ``ident`` package, to compare against a landed version.
 With ``--auto`` every checkout also runs the automatic structure of each channel alone
 (``--num-order auto --den-order auto --delay auto``), the case of issue #12's 12 s target.
@@ -51,8 +52,8 @@ def main() -> None:
     parser.add_argument("--tree", type=Path, action="append", default=[], help="another checkout to time")
     parser.add_argument("--auto", action="store_true", help="add the automatic structure (about 10 s a run)")
     args = parser.parse_args()
-    cases = [("this checkout, default (shared)", ROOT, []), ("this checkout, --poles independent", ROOT,
-             ["--poles", "independent"])]  # fmt: skip
+    cases = [("this checkout, default (shared)", ROOT, []), ("this checkout, --model independent", ROOT,
+             ["--model", "independent"]), ("this checkout, --model emm", ROOT, ["--model", "emm"])]  # fmt: skip
     cases += [(f"{tree}, default", tree.resolve(), []) for tree in args.tree]
     if args.auto:
         cases += [(f"{name}, automatic structure", tree, AUTO) for name, tree in [("this checkout", ROOT)]

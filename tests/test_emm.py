@@ -271,3 +271,26 @@ def test_the_tank_file_checks_the_fit_and_a_bad_one_is_refused(shipped_source: D
                                  "--out-dir", str(tmp_path / "out")])  # fmt: skip
     assert result.exit_code != 0 and str(bad) in result.output and "diameter_m" in result.output
     assert result.output.count("\n") == 1 and not (tmp_path / "out").exists()
+
+
+def test_two_slosh_modes_are_fitted_where_they_are_propellant_and_refused_where_they_cancel(
+    shipped_source: DataSource, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A known two-mode system (400 kg at 1.5 rad/s, 100 kg at 3 rad/s, 10 frequencies) is
+    recovered; on the shipped LOX pitch data the 2-mode optimum has masses of opposite sign that
+    cancel (−4 t and +5.8 t), and the fit is refused, saying why."""
+    from ident.errors import ModelSpecError
+
+    truth = MechanicalModel(
+        "pitch",
+        (SloshMode(400.0, 1.5, 0.2, 1.0, {"Msy": 0.8}), SloshMode(100.0, 3.0, 0.2, 0.6, {"Msy": 0.5})),
+        PITCH_TRUTH.rigid,
+    )
+    monkeypatch.setitem(OMEGA, "pitch", list(np.geomspace(0.8, 5.0, 10)))
+    two = FitSettings(kind=ModelKind.EMM, slosh_modes=2)
+    modes = engine(ModelKind.EMM).fit_unit(_simulated(truth, 5), "sim", "pitch", two)[0].emm.modes
+    for fitted, true in zip(modes, truth.modes, strict=True):
+        assert fitted.mass_kg.value == pytest.approx(true.mass_kg, rel=0.10)
+        assert fitted.omega_n_rad_s.value == pytest.approx(true.omega_n, rel=0.02)
+    with pytest.raises(ModelSpecError, match="no physical fit with 2 slosh modes.*not positive"):
+        engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", two)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ident.documents import source_document
+from ident.errors import ModelSpecError
 from ident.fit.band import confidence_band_block
 from ident.fit.emm.solve import LOCAL_SEARCHES, EmmFit, fit_emm
 from ident.fit.group.documents import group_channel_names
@@ -186,6 +187,13 @@ def fit_emm_documents(
         ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights)) for n in names
     ]
     fit = fit_emm(motion, names, channels, settings.slosh_modes)
+    if settings.slosh_modes > 1 and fit.problems:  # more modes are worth having only as propellant
+        raise ModelSpecError(
+            f"{source.path}: {tank}/{motion} has no physical fit with {settings.slosh_modes} slosh modes ("
+            + "; ".join(fit.problems)
+            + "): the 1-mode model stands (fit without {m})",
+            m="slosh_modes",
+        )
     spec = settings.tanks.tanks.get(tank) if settings.tanks is not None else None
     block = emm_block(fit, tank, motion, names, spec)
     model = block.mechanical_model()
