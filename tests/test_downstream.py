@@ -231,7 +231,7 @@ def test_resultant_and_fsc_commands(tmp_path: Path) -> None:
     # 3 points and 3 or more parameters: the in-band error checks little, so it is scored where it did not fit
     assert document.fit.settings.interpolates and "checks little" in fsc.stdout
     assert document.fit.settings.unseen_rel_err > 10 * document.fit.settings.in_band_rel_err
-    ms = runner.invoke(app, ["fsc", "--resultant", "pitch", "--vehicle", str(VEHICLE), "--band", "1.5:3.2",
+    ms = runner.invoke(app, ["fsc", "--resultant", "pitch", "--vehicle", str(VEHICLE), "--band", "1.5:3",
                              "--out-dir", str(tmp_path / "fsc")])  # fmt: skip
     assert ms.exit_code == 0, ms.output
     resultant_fsc = load_model(tmp_path / "fsc" / "vehicle_G_Ms.json")

@@ -292,5 +292,5 @@ def test_two_slosh_modes_are_fitted_where_they_are_propellant_and_refused_where_
     for fitted, true in zip(modes, truth.modes, strict=True):
         assert fitted.mass_kg.value == pytest.approx(true.mass_kg, rel=0.10)
         assert fitted.omega_n_rad_s.value == pytest.approx(true.omega_n, rel=0.02)
-    with pytest.raises(ModelSpecError, match="no physical fit with 2 slosh modes.*not positive"):
+    with pytest.raises(ModelSpecError, match=r"no physical fit with 2 slosh modes.*not positive"):
         engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", two)

@@ -23,12 +23,14 @@ from ident.analysis.resultant import (
     local_maxima,
     measured_resultant,
     resultant_response,
+    resultant_weights,
     susceptible_frequency,
 )
-from ident.data.harmonic import frequency_means
+from ident.data.harmonic import complex_response, frequency_means
+from ident.data.resolution import imaginary_part_interval, phase_step_deg
 from ident.data.schema import COLUMNS
 from ident.documents import model_document
-from ident.errors import DataError
+from ident.errors import DataError, ModelSpecError
 from ident.fit.channel.optimize import fit_rational
 from ident.fit.channel.structure import Structure
 from ident.fit.delay import FREE
@@ -110,6 +112,9 @@ def data_checks(
     highs = [max(m.values) for m in measured.values()]
     warnings = []
     rows = []
+    contributing = source.table[source.table["channel"].isin(CHANNELS[axis])
+                                & source.table["tank"].isin(list(vehicle.tanks))]  # fmt: skip
+    step = phase_step_deg(source.table["output_phase_deg"])  # the file's grid, not a subset's coincidence
     data = measured_resultant(vehicle, measured, axis)  # None unless every channel has data
     if data is not None:
         model = resultant_response(vehicle, models, axis, data.omega)
@@ -118,6 +123,7 @@ def data_checks(
             clear = ratio > CLEAR_IMAGINARY
             # phases of exactly 0° or 180° give Im G = 0 to round-off: no sign to compare
             agree = bool(ratio < 1e-9 or np.sign(data.damping[k]) == np.sign(model.damping[k]))
+            low, high = _data_damping_interval(vehicle, contributing, axis, float(w), step)
             rows.append(
                 {
                     "omega_rad_s": float(w),
@@ -125,6 +131,13 @@ def data_checks(
                     "damping_data": float(data.damping[k]),
                     "data_im_over_abs": float(ratio),
                     "signs_agree": agree,
+                    "damping_data_low": low,
+                    "damping_data_high": high,
+                    "data_sign": "stabilising"
+                    if high < 0
+                    else "destabilising"
+                    if low > 0
+                    else "not resolved by the data",
                 }
             )
             if not agree:
@@ -148,7 +161,61 @@ def data_checks(
                 f"Fsz model with {tank.propellant_mass_kg:g} kg gives x = {implied:.3g} m ({deviation:+.0%})"
             )
     data_band = (max(lows), min(highs)) if lows else None
-    return {"data_band_rad_s": data_band, "damping_check": rows, "lever_arms": lever_arms, "warnings": warnings}
+    return {"data_band_rad_s": data_band, "damping_check": rows, "lever_arms": lever_arms, "warnings": warnings,
+            "phase_step_deg": step, "assumptions_used": offset_assumptions(vehicle, axis, rows)}  # fmt: skip
+
+
+def _data_damping_interval(
+    vehicle: Vehicle, rows: pd.DataFrame, axis: Axis, omega: float, step_deg: float | None
+) -> tuple[float, float]:
+    """The range of the CFD means' equivalent damping at ``omega`` when each row's phase may be
+    anywhere within half its grid step (:func:`ident.data.resolution.imaginary_part_interval`);
+    the means' own value without a grid."""
+    terms = []
+    for (tank, channel), weight in resultant_weights(vehicle, axis).items():
+        here = rows[(rows["tank"] == tank) & (rows["channel"] == channel) & np.isclose(rows["omega_rad_s"], omega)]
+        responses = complex_response(here)
+        terms += [(weight / responses.size, g) for g in responses]
+    low, high = imaginary_part_interval(terms, np.deg2rad(step_deg / 2) if step_deg else 0.0)
+    return low / omega, high / omega
+
+
+def band_finding(rows: list[dict[str, Any]], low: float, high: float) -> str:
+    """Whether a destabilising band (rad/s) of the model is a finding of the data: only where the
+    data resolve the sign at every data frequency in it (``rows`` of :func:`data_checks`), and
+    there is one."""
+    rows = [r for r in rows if low <= r["omega_rad_s"] <= high]
+    if rows and all(r.get("data_sign") == "destabilising" for r in rows):
+        return "destabilising in the data too"
+    unresolved = [r for r in rows if r.get("data_sign") != "destabilising"]
+    if not unresolved:
+        return "the model's interpolation between data frequencies"
+    r = unresolved[0]
+    return (
+        f"not resolved by the data: at {r['omega_rad_s']:.3g} rad/s they allow "
+        f"[{r['damping_data_low']:+.3g}, {r['damping_data_high']:+.3g}]"
+    )
+
+
+def offset_assumptions(vehicle: Vehicle, axis: Axis, rows: list[dict[str, Any]]) -> list[str]:
+    """What follows from the vehicle file alone: each force that adds nothing to the resultant
+    because of a zero lever arm in the file, and a damping that is zero at every frequency."""
+    notes = []
+    arm = {"pitch": "z", "roll": "y and z"}[axis]
+    for (tank, channel), weight in resultant_weights(vehicle, axis).items():
+        if channel.startswith("F") and weight == 0.0:
+            position = vehicle.tanks[tank].position_m
+            notes.append(
+                f"{tank}/{channel} adds nothing to {RESULTANT_CHANNEL[axis]}: the vehicle file puts {tank} at "
+                f"(x, y, z) = ({position[0]:g}, {position[1]:g}, {position[2]:g}) m, with a zero {arm} lever for it "
+                "(see its assumptions); another offset would add it"
+            )
+    if notes and rows and all(abs(r["damping_model"]) < 1e-9 and abs(r["damping_data"]) < 1e-9 for r in rows):
+        notes.append(
+            "the damping is zero at every data frequency only because of those zero offsets: what remains of the "
+            "resultant are loads that the CFD gives in phase with the attitude; it is not a finding about the vehicle"
+        )
+    return notes
 
 
 def resultant_analysis(
@@ -339,6 +406,14 @@ def fsc_of_resultant(
     return fit_fsc(points, g, max_order, allow_delay, reference, unseen)
 
 
+def resultant_data_band(vehicle: Vehicle, source: DataSource, axis: Axis) -> tuple[float, float] | None:
+    """The band (rad/s) in which every channel that contributes to the resultant has data."""
+    measured = means_by_channel(vehicle, source, axis)
+    if not measured:
+        return None
+    return max(min(m.values) for m in measured.values()), min(max(m.values) for m in measured.values())
+
+
 def fsc_resultant(
     vehicle_path: str | os.PathLike[str],
     models_dir: str | os.PathLike[str],
@@ -348,15 +423,34 @@ def fsc_resultant(
     max_order: int,
     allow_delay: bool,
     source: DataSource | None = None,
-) -> ModelDocument:
-    """FSC model of G_Ms or G_Ls from the full models' resultant at the points (or 4 in the band).
+    allow_extrapolation: bool = False,
+) -> tuple[ModelDocument, list[str]]:
+    """FSC model of G_Ms or G_Ls from the full models' resultant at the points (or 4 in the band),
+    with its warnings.
 
     With the harmonic ``source``, it is also scored against the resultant of the CFD means at the
-    data frequencies that are not among its points.
+    data frequencies that are not among its points, and points outside the band of those data
+    are refused (the resultant there is the full models' extrapolation) unless
+    ``allow_extrapolation``, which turns the refusal into a warning.
     """
     vehicle = load_vehicle(vehicle_path)
     models = load_models(models_dir)
     chosen = points if points is not None else np.geomspace(band[0], band[1], 4)  # type: ignore[index]
+    warnings = []
+    data_band = None if source is None else resultant_data_band(vehicle, source, axis)
+    if data_band is not None:
+        low, high = data_band
+        outside = chosen[(chosen < low * (1 - 1e-9)) | (chosen > high * (1 + 1e-9))]
+        if outside.size:
+            where = ", ".join(f"{w:.4g}" for w in outside)
+            message = (
+                f"FSC points at {where} rad/s lie outside the data ({low:g}–{high:g} rad/s), where the resultant is "
+                "the full models' extrapolation"
+            )
+            if not allow_extrapolation:
+                raise ModelSpecError(message + ": narrow {b}/{p}, or add {a}", b="band", p="points",
+                                     a="allow_extrapolation")  # fmt: skip
+            warnings.append(message)
     fit = fsc_of_resultant(vehicle, models, axis, chosen, max_order, allow_delay, source)
     g = resultant_response(vehicle, models, axis, chosen).response
     rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
@@ -364,7 +458,9 @@ def fsc_resultant(
                             ident_version=__version__)  # fmt: skip
     settings = {"vehicle": Path(vehicle_path).as_posix(), "models_dir": Path(models_dir).as_posix(),
                 "assumptions": vehicle.assumptions}  # fmt: skip
-    return _document_from(fit.result.model, fit, rows, "vehicle", RESULTANT_CHANNEL[axis], provenance, settings)
+    return _document_from(
+        fit.result.model, fit, rows, "vehicle", RESULTANT_CHANNEL[axis], provenance, settings
+    ), warnings
 
 
 def resultant_structure(num_order: int, den_order: int) -> Structure:

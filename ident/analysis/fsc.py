@@ -4,8 +4,9 @@ FSC needs the sloshing response only around the short-period band, from 3–4 fr
 as a transfer function of order 2 or below. :func:`fit_fsc` tries every structure with
 numerator and denominator orders ≤ ``max_order`` (and, if allowed, a fitted delay) that the
 points can determine (real parameters ≤ 2 × points), and keeps the one closest to the points,
-the fewest parameters breaking ties within 1 %. It reports how well the model matches inside
-the band and how far it departs from a reference response (the full model) outside it.
+the fewest parameters breaking ties within 1 %, among those whose every pole is damped at least
+:data:`MIN_POLE_DAMPING`. It reports how well the model matches inside the band and how far it
+departs from a reference response (the full model) outside it.
 """
 
 from __future__ import annotations
@@ -37,10 +38,14 @@ class FscPlan:
 
 
 #: The report's FSC model of the resultant pitch moment: four points about evenly spaced in log ω
-#: over 1.5–3.2 rad/s, around the closed-loop dominant modes of the paper (2.1–2.6 rad/s, Tables 4
+#: over 1.5–3 rad/s, around the closed-loop dominant modes of the paper (2.1–2.6 rad/s, Tables 4
 #: and 6), as Section 4.2 takes "3~4 frequency points around the typical short-period flight
-#: modes"; order ≤ 2, with a delay.
-REPORT_PITCH_FSC = FscPlan((1.5, 1.93, 2.49, 3.2))
+#: modes"; order ≤ 2, with a delay. All within the pitch data (1.05–3.14 rad/s): an FSC model
+#: fitted beyond them would rest on the full models' extrapolation.
+REPORT_PITCH_FSC = FscPlan((1.5, 1.89, 2.38, 3.0))
+#: No FSC model may have a pole damped less than this: an undamped pole, which a fit through
+#: 3–4 points can place anywhere beyond them, would ring in a compensated loop.
+MIN_POLE_DAMPING = 0.01
 
 
 @dataclass(frozen=True)
@@ -115,10 +120,16 @@ def fit_fsc(
                     result = fit_rational(w, g, structure, FitOptions(uncertainty=False, polish=False))
                 except FitError:
                     continue
+                poles = result.model.poles()
+                if poles.size and np.min(-poles.real / np.abs(poles)) < MIN_POLE_DAMPING:
+                    continue  # a (nearly) undamped pole placed where no point checks it
                 error = relative_error(g, result.model.freqresp(w))
                 tried.append((structure, error, result))
     if not tried:
-        raise ModelSpecError(f"no structure of order ≤ {max_order} can be fitted to {w.size} points")
+        raise ModelSpecError(
+            f"no structure of order ≤ {max_order} can be fitted to {w.size} points with every pole damped "
+            f"ζ ≥ {MIN_POLE_DAMPING:g}"
+        )
     best = min(error for _, error, _ in tried)
     close = [t for t in tried if t[1] <= best * (1 + TIE) + 1e-12]
     structure, error, result = min(close, key=lambda t: (t[0].n_real_parameters, t[1]))

@@ -42,6 +42,13 @@ class DampingCheck(_Record):
     damping_data: float
     data_im_over_abs: float = Field(description="|Im G| / |G| of the CFD means: below 0.05 the sign is no finding")
     signs_agree: bool
+    damping_data_low: float | None = Field(
+        default=None, description="the CFD means' damping with every phase anywhere within half its grid step: lowest"
+    )
+    damping_data_high: float | None = Field(default=None, description="… and highest")
+    data_sign: Literal["stabilising", "destabilising", "not resolved by the data"] | None = Field(
+        default=None, description="the sign of the damping the data resolve: that of the whole interval, if it has one"
+    )
 
 
 class LeverArm(_Record):
@@ -84,6 +91,10 @@ class ResultantRecord(_Record):
     warnings: list[str] | None = None
     destabilising_bands_in_data_rad_s: list[tuple[float, float]] | None = None
     destabilising_bands_extrapolated_rad_s: list[tuple[float, float]] | None = None
+    phase_step_deg: float | None = Field(default=None, description="the grid the data's phases lie on, if any")
+    assumptions_used: list[str] | None = Field(
+        default=None, description="what follows from the vehicle file alone (zero offsets), not from the data"
+    )
     # with --modes
     modes: list[ModeRow] | None = None
     ssf_rad_s: float | None = None

@@ -164,6 +164,19 @@ def resultant_response(
     return Resultant(axis=axis, omega=w, response=total, contributions=contributions)
 
 
+def resultant_weights(vehicle: Vehicle, axis: Axis) -> dict[tuple[str, str], float]:
+    """The real weight of each (tank, channel) in the resultant: G = Σ w·G_channel, from each
+    tank's rotation and lever arm (:func:`resultant_response` is this sum over models)."""
+    weights = {}
+    for name, tank in vehicle.tanks.items():
+        rotation, lever = np.asarray(tank.rotation_to_body, dtype=float), np.asarray(tank.position_m, dtype=float)
+        for channel in CHANNELS[axis]:
+            column = rotation[:, "xyz".index(channel[-1])]
+            body = np.cross(lever, column) if channel.startswith("F") else column
+            weights[name, channel] = float(body[OUTPUT[axis]])
+    return weights
+
+
 class MeasuredChannel:
     """The per-frequency complex means of one channel's CFD rows, in the place of a model: its
     response exists at those frequencies only (:func:`measured_resultant`)."""

@@ -26,18 +26,29 @@ def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
         lines.append(f"  data band of the contributing channels: {low:.3g}–{high:.3g} rad/s; outside it the models "
                      f"extrapolate{note}")  # fmt: skip
     if record.get("damping_check"):
-        lines.append(f"  {damping} at the data frequencies, model | CFD means (same geometry), N·m·s/rad:")
+        step = record.get("phase_step_deg")
+        grid = f"; phases on a {step:g}° grid, so each within ±{step / 2:g}°" if step else ""
+        lines.append(f"  {damping} at the data frequencies, model | CFD means (same geometry), N·m·s/rad{grid}:")
         for row in record["damping_check"]:
             mark = "" if row["signs_agree"] else "  <- signs differ"
+            verdict = row.get("data_sign") or ""
+            if verdict == "not resolved by the data":
+                verdict += f" [{row['damping_data_low']:+.3g}, {row['damping_data_high']:+.3g}]"
+            elif verdict:
+                verdict += " (the data)"
             lines.append(
                 f"    {row['omega_rad_s']:6.3g} rad/s  {row['damping_model']:+11.4g} | {row['damping_data']:+11.4g}"
-                f"  (data Im/|G| {row['data_im_over_abs']:.2f}){mark}"
+                f"  {verdict}{mark}"
             )
+        stabilising = [r["omega_rad_s"] for r in record["damping_check"] if r.get("data_sign") == "stabilising"]
+        if stabilising:
+            lines.append(f"  stabilising from the data at {', '.join(f'{w:.3g}' for w in stabilising)} rad/s")
     for arm in record.get("lever_arms", []):
         lines.append(
             f"  {arm['tank']}: x = {arm['position_x_m']:.3g} m in the vehicle file, {arm['implied_x_m']:.3g} m "
             "implied by the inertia term of Fsz"
         )
+    lines += [f"  assumption: {note}" for note in record.get("assumptions_used") or []]
     return lines + [f"  warning: {w}" for w in record.get("warnings", [])]
 
 
@@ -54,7 +65,7 @@ def resultant(
 ) -> None:
     """Resultant sloshing moment about the CG, equivalent pitch damping and the SSF, beside what the
     CFD means themselves give."""
-    from ident.analysis.commands import resultant_analysis, resultant_structure
+    from ident.analysis.commands import band_finding, resultant_analysis, resultant_structure
     from ident.analysis.fsc import parse_band, parse_points
     from ident.source import load_source
 
@@ -70,7 +81,11 @@ def resultant(
             load_source(data),
         )
         inside = record.get("destabilising_bands_in_data_rad_s", record["destabilising_bands_rad_s"])
-        bands = ", ".join(f"{low:.3g}–{high:.3g} rad/s" for low, high in inside) or "no frequency"
+        bands = ", ".join(
+            f"{low:.3g}–{high:.3g} rad/s ({band_finding(record.get('damping_check') or [], low, high)})"
+            for low, high in inside
+        )
+        bands = bands or "no frequency"
         extrapolated = ", ".join(
             f"{a:.3g}–{b:.3g}" for a, b in record.get("destabilising_bands_extrapolated_rad_s", [])
         )
@@ -79,7 +94,7 @@ def resultant(
         damping = "M_q,eq" if record["axis"] == "pitch" else "L_p,eq"
         lines = [
             f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
-            f"  destabilising ({damping} = Im G/ω > 0) over {bands} within the data; "
+            f"  the model is destabilising ({damping} = Im G/ω > 0) over {bands} within the data band; "
             + (f"strongest adverse damping at {peaks}" if peaks else "no adverse damping peak"),
             f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
             f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
@@ -133,6 +148,9 @@ def fsc(
     out_dir: Annotated[Path, typer.Option(help="Folder for the FSC model JSON (not tracked by git).")] = Path(
         "fsc_models"
     ),
+    allow_extrapolation: Annotated[
+        bool, typer.Option("--allow-extrapolation", help="Let --band/--points reach past the data (warns).")
+    ] = False,
 ) -> None:
     """Fit a low-order (≤ 2) Frequency Shaping Compensation model to 3–4 frequency points."""
     from ident.analysis.commands import fsc_channel, fsc_resultant
@@ -148,7 +166,7 @@ def fsc(
         if resultant_axis is not None:
             if vehicle is None or tank or channel:
                 raise ModelSpecError("--resultant takes --vehicle, and no --tank/--channel")
-            document = fsc_resultant(
+            document, warnings = fsc_resultant(
                 vehicle,
                 models,
                 resultant_axis.value,  # type: ignore[arg-type]
@@ -157,7 +175,10 @@ def fsc(
                 max_order,
                 not no_delay,
                 load_source(data),
+                allow_extrapolation,
             )
+            for warning in warnings:
+                typer.echo(f"warning: {warning}", err=True)
         else:
             if tank is None or channel is None:
                 raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")

@@ -120,7 +120,14 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
     and an FSC model scored where it was not fitted."""
     # here, not at the top: the vehicle analysis loads scipy.optimize, which a report
     # without a vehicle does not need in its parent process
-    from ident.analysis.commands import CLEAR_IMAGINARY, damping_grid, data_checks, fsc_of_resultant, split_bands
+    from ident.analysis.commands import (
+        CLEAR_IMAGINARY,
+        band_finding,
+        damping_grid,
+        data_checks,
+        fsc_of_resultant,
+        split_bands,
+    )
     from ident.analysis.fsc import REPORT_PITCH_FSC
 
     omega = damping_grid()
@@ -144,11 +151,15 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
     inside, outside = split_bands(bands_ours, checks["data_band_rad_s"]) if checks["data_band_rad_s"] else (
         bands_ours, [])  # fmt: skip
     clear = [r for r in rows if r["data_im_over_abs"] > CLEAR_IMAGINARY]
+    table = source.table[source.table["tank"].isin(list(vehicle.tanks))]
+    msy = table.loc[table["channel"] == "Msy", "output_phase_deg"]
     return {
         "checks": checks,
+        "fsz_phases": sorted({f"{p:g}" for p in table.loc[table["channel"] == "Fsz", "output_phase_deg"]}),
+        "msy_phase_range": [float(msy.min()), float(msy.max())] if msy.size else [0.0, 0.0],
         "data_stabilising": bool(clear) and all(r["damping_data"] < 0 for r in clear),
         "clear_share": CLEAR_IMAGINARY,
-        "bands_ours_in_data": inside,
+        "bands_ours_in_data": [(low, high, band_finding(rows, low, high)) for low, high in inside],
         "bands_ours_extrapolated": outside,
         "fsc_interpolates": fsc.interpolates,
         "fsc_unseen": fsc.unseen_rel_err,

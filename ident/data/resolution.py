@@ -1,0 +1,66 @@
+r"""The resolution of harmonic data: the grid their phases were printed on.
+
+CFD post-processing often reports phases on a grid: Appendix B's lie on multiples of 11.25°
+(1/32 of a period; 192 of its 198 rows) or of 5.625°. A phase on a grid of step Δ is only
+known to within ±Δ/2, a uniform error of standard deviation :math:`\Delta/\sqrt{12}`. That is
+part of what the data say, and of what they cannot: a sign that flips within ±Δ/2 is not
+resolved by them (:func:`imaginary_part_interval`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["PHASE_STEPS_DEG", "imaginary_part_interval", "phase_step_deg"]
+
+#: Grid steps tried, coarsest first: a period divided by 8, 16, … 256.
+PHASE_STEPS_DEG = tuple(360.0 / 2**k for k in range(3, 9))
+#: A step is the data's when at least this share of the phases lie on it.
+SHARE = 0.9
+#: A phase printed to two decimals lies within this of its grid point (39.375° prints as 39.38).
+PRINTED = 0.0051
+
+
+def phase_step_deg(phases_deg: ArrayLike) -> float | None:
+    """The coarsest step of :data:`PHASE_STEPS_DEG` that at least :data:`SHARE` of the phases
+    lie on (to their printed precision), or None: the phases are not quantised.
+
+    Examples
+    --------
+    >>> phase_step_deg([0.0, 11.25, -56.25, 135.0, 39.38, 180.0, -90.0, 22.5, 33.75, 45.0])
+    11.25
+    >>> phase_step_deg([0.1, 13.7, -51.2, 101.9]) is None
+    True
+    """
+    phases = np.asarray(phases_deg, dtype=float)
+    if phases.size == 0:
+        return None
+    for step in PHASE_STEPS_DEG:
+        off = np.abs(phases / step - np.round(phases / step)) * step
+        if np.mean(off <= PRINTED) >= SHARE:
+            return step
+    return None
+
+
+def _sine_range(amplitude: float, phase: float, half_width: float) -> tuple[float, float]:
+    """min and max of amplitude·sin(phase + δ) over |δ| ≤ half_width (rad)."""
+    points = [phase - half_width, phase + half_width]
+    first = np.ceil((phase - half_width - np.pi / 2) / np.pi)
+    for k in np.arange(first, np.floor((phase + half_width - np.pi / 2) / np.pi) + 1):
+        points.append(np.pi / 2 + k * np.pi)  # the extrema of sin inside the interval
+    values = amplitude * np.sin(np.array(points))
+    return float(values.min()), float(values.max())
+
+
+def imaginary_part_interval(terms: Sequence[tuple[float, complex]], half_width_rad: float) -> tuple[float, float]:
+    r"""The range of :math:`\mathrm{Im}\sum_i k_i G_i` when each :math:`G_i` has a phase error
+    :math:`|\delta_i| \le` ``half_width_rad``, independently, and exact gain: the worst case,
+    the sum of each term's range. ``terms`` are (k_i, G_i), k real."""
+    low = high = 0.0
+    for weight, response in terms:
+        a, b = _sine_range(weight * abs(response), float(np.angle(response)), half_width_rad)
+        low, high = low + a, high + b
+    return low, high
