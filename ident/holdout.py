@@ -41,14 +41,15 @@ import pandas as pd
 
 from ident._parallel import Executor, local_executor
 from ident.data.harmonic import complex_response, harmonic_csv_text
-from ident.errors import IdentError, ModelSpecError
-from ident.fit.engine import engine
+from ident.errors import DataError, IdentError, ModelSpecError
 from ident.fit.settings import FitSettings, ModelKind
 from ident.fit.validation import held_out_error
+from ident.models.document import ModelDocument
+from ident.models.rounding import round_floats
 from ident.source import DataSource
 from ident.version import __version__
 
-__all__ = ["SCHEMES", "Fold", "Validation", "amplitude_floor", "folds", "validate"]
+__all__ = ["SCHEMES", "Fold", "Validation", "amplitude_floor", "folds", "validate", "with_held_out"]
 
 #: The schemes, in the order they are run and reported.
 SCHEMES = ("loo", "pairs", "edges", "amplitude")
@@ -125,6 +126,8 @@ Outcome = dict[str, list[tuple[complex, complex]] | str]
 
 def _fold_task(task: tuple[DataSource, ModelKind, Fold]) -> Outcome:
     """One fold: the group's units refitted without its rows, and the predictions of those rows."""
+    from ident.fit.engine import engine  # here: the report reads the floor without loading the fitters
+
     source, kind, fold = task
     reduced = _reduced(source, fold)
     settings = FitSettings(kind=kind)
@@ -250,3 +253,27 @@ def amplitude_floor(source: DataSource) -> dict[str, float]:
         predicted = [response[others[k]].mean() for k in scored]
         floor[f"{tank}/{channel}"] = held_out_error(predicted, response[scored])
     return floor
+
+
+def with_held_out(documents: Sequence[ModelDocument], validation: Validation, kind: str) -> list[ModelDocument]:
+    """``documents`` with ``metrics.held_out`` set to their channel's errors of ``kind`` in
+    ``validation``, by scheme.
+
+    Raises
+    ------
+    DataError
+        for a document fitted on other data, or of another kind, than ``validation`` scored.
+    """
+    scored = validation.errors[kind]
+    updated = []
+    for document in documents:
+        name = f"{document.tank}/{document.channel}"
+        if document.provenance.data_sha256 != validation.data_sha256:
+            raise DataError(f"{name}: its model was fitted on {document.provenance.data_file}, not on "
+                            f"{validation.data_file}: its held-out errors would be another model's")  # fmt: skip
+        if document.kind != kind:
+            raise DataError(f"{name}: its model is of kind {document.kind}, not {kind}")
+        held = {scheme: errors.get(name) for scheme, errors in scored.items()}
+        metrics = document.metrics.model_copy(update={"held_out": round_floats(held)})
+        updated.append(document.model_copy(update={"metrics": metrics}))
+    return updated

@@ -4,7 +4,9 @@
 
 * ``cfd_data/appendix_b.csv`` — Tables A2–A5 parsed from the extracted text;
 * ``fitted_models/paper/<tank>_<channel>.json`` — the paper's 12 models, signs restored;
-* ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``);
+* ``fitted_models/<tank>_<channel>.json`` — our fits of the 12 channels (``ident fit --all``), with
+  their honest held-out errors by scheme (``ident validate --write fitted_models``; so too the
+  mechanical models);
 * ``fitted_models/independent/<tank>_<channel>.json`` — the paper's structures fitted channel by
   channel at their optimum (``ident fit --all --poles independent``), which ``ident table`` and
   the report compare with (not the default models);
@@ -28,9 +30,11 @@ from pathlib import Path
 from typing import Any
 
 from ident._files import write_text_atomic
+from ident._parallel import available_cores, local_executor
 from ident.comparison import EMM_SUBDIR, INDEPENDENT_SUBDIR, emm_fits, independent_fits
 from ident.documents import model_filename
 from ident.fit import fit_all
+from ident.holdout import SCHEMES, validate, with_held_out
 from ident.models.document import ModelDocument
 from ident.models.rounding import SIGNIFICANT_DIGITS
 from ident.models.tanks import TankFile, load_tanks
@@ -47,6 +51,8 @@ EMM_MODELS_DIR = MODELS_DIR / EMM_SUBDIR
 REPORT = Path("reports") / "index.html"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
 TANKS = Path("cfd_data") / "tanks.yaml"
+#: The kinds whose honest held-out errors (ident validate, every scheme) the shipped models carry.
+SHIPPED_KINDS = ("shared", "emm")
 
 
 def model_outputs(source: DataSource, tanks: TankFile | None = None) -> dict[Path, ModelDocument]:
@@ -55,11 +61,12 @@ def model_outputs(source: DataSource, tanks: TankFile | None = None) -> dict[Pat
     outputs: dict[Path, ModelDocument] = {}
     for document in paper_documents(source):
         outputs[PAPER_MODELS_DIR / model_filename(document.tank, document.channel)] = document
-    for document in fit_all(source):
+    validation = validate(source, SHIPPED_KINDS, SCHEMES, local_executor(available_cores()))
+    for document in with_held_out(fit_all(source), validation, "shared"):
         outputs[MODELS_DIR / model_filename(document.tank, document.channel)] = document
     for document in independent_fits(source).values():
         outputs[INDEPENDENT_MODELS_DIR / model_filename(document.tank, document.channel)] = document
-    for document in emm_fits(source, tanks=tanks).values():
+    for document in with_held_out(list(emm_fits(source, tanks=tanks).values()), validation, "emm"):
         outputs[EMM_MODELS_DIR / model_filename(document.tank, document.channel)] = document
     return outputs
 

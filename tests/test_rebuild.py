@@ -13,6 +13,7 @@ import json
 import re
 from pathlib import Path
 
+from ident.models.document import load_model
 from ident.rebuild import stale_fields
 
 from .conftest import ROOT
@@ -91,11 +92,16 @@ def test_fit_all_writes_the_same_bytes_on_two_workers_as_rebuild_on_one(
     rebuilt: Path, cli_fits: dict[str, Path]
 ) -> None:
     """Two runs on this machine, with 1 and 2 worker processes: the files are byte-identical.
-    The README and ident.rebuild name `ident fit --all [--poles independent]` as what writes them."""
+    The README and ident.rebuild name `ident fit --all [--model independent]` as what writes them
+    (and `ident validate --write` their held-out errors)."""
     for poles, subfolder in (("shared", ""), ("independent", "independent")):
         written = sorted(cli_fits[poles].iterdir())
         assert [p.name for p in written] == sorted(
             p.name for p in (rebuilt / "fitted_models" / subfolder).glob("*.json")
         )
         for path in written:
-            assert path.read_bytes() == (rebuilt / "fitted_models" / subfolder / path.name).read_bytes(), path.name
+            shipped = load_model(rebuilt / "fitted_models" / subfolder / path.name)
+            if poles == "shared":  # ident validate --write adds the honest held-out errors, and nothing else
+                assert shipped.metrics.held_out is not None
+                shipped = shipped.model_copy(update={"metrics": shipped.metrics.model_copy(update={"held_out": None})})
+            assert path.read_text() == shipped.dumps(), path.name

@@ -29,16 +29,18 @@ def _group_csv(tmp_path: Path, tank: str, motion: str) -> Path:
     return path
 
 
-def test_edges_are_what_deleting_a_band_edge_from_the_csv_and_running_ident_fit_gives(tmp_path: Path) -> None:
-    """LOX roll: the lowest, then the highest frequency deleted from the CSV, ``ident fit --all``
-    run on what is left (every choice its own), the deleted runs predicted by the written models:
-    the errors are those of ``ident validate --schemes edges``."""
+@pytest.mark.parametrize(("scheme", "deleted"), [("edges", [1.57, 6.28]), ("loo", [2.09, 3.14, 3.7])])
+def test_a_scheme_is_what_deleting_its_runs_from_the_csv_and_running_ident_fit_gives(
+    tmp_path: Path, scheme: str, deleted: list[float]
+) -> None:
+    """LOX roll: each band edge (edges), or each interior frequency (loo), deleted from the CSV in
+    turn, ``ident fit --all`` run on what is left (every choice its own), the deleted runs
+    predicted by the written models: the errors are those of ``ident validate --schemes``."""
     data = _group_csv(tmp_path, "lox", "roll")
     table = load_harmonic_csv(data)
-    edges = sorted(table["omega_rad_s"].unique())[:: len(table["omega_rad_s"].unique()) - 1]
-    assert edges == [1.57, 6.28]
+    assert [w for w in sorted(table["omega_rad_s"].unique()) if (w in deleted)] == deleted
     pairs: dict[str, list[tuple[complex, complex]]] = {}
-    for omega in edges:
+    for omega in deleted:
         reduced, out = tmp_path / f"without_{omega}.csv", tmp_path / f"models_{omega}"
         table[table["omega_rad_s"] != omega].to_csv(reduced, index=False)
         result = runner.invoke(app, ["fit", "--all", "--data", str(reduced), "--out-dir", str(out), "--jobs", "1"])
@@ -46,9 +48,9 @@ def test_edges_are_what_deleting_a_band_edge_from_the_csv_and_running_ident_fit_
         for channel, rows in table[table["omega_rad_s"] == omega].groupby("channel", sort=False):
             predicted = load_model(out / f"lox_{channel}.json").freqresp(np.array([omega]))[0]
             pairs.setdefault(str(channel), []).append((predicted, complex(complex_response(rows).mean())))
-    result = runner.invoke(app, ["validate", "--data", str(data), "--schemes", "edges", "--json", "--jobs", "2"])
+    result = runner.invoke(app, ["validate", "--data", str(data), "--schemes", scheme, "--json", "--jobs", "2"])
     assert result.exit_code == 0, result.output
-    scored = json.loads(result.output)["shared"]["edges"]
+    scored = json.loads(result.output)["shared"][scheme]
     assert sorted(scored) == sorted(f"lox/{c}" for c in pairs)
     for channel, points in pairs.items():
         predicted, measured = np.array(points).T
@@ -111,3 +113,28 @@ def test_a_bad_validate_option_is_one_message_and_a_nonzero_exit(args: list[str]
     assert result.exit_code != 0
     assert message in result.output
     assert "Traceback" not in result.output
+
+
+def test_validate_write_stores_the_errors_by_scheme_in_the_models(tmp_path: Path) -> None:
+    """--write puts each channel's errors into its model's metrics.held_out; the numbers are those
+    validate prints, and a folder of another kind is refused before any work."""
+    import shutil
+
+    data = _group_csv(tmp_path, "kerosene", "pitch")
+    models = tmp_path / "emm"
+    fitted = runner.invoke(app, ["fit", "--all", "--model", "emm", "--data", str(data), "--out-dir", str(models)])
+    assert fitted.exit_code == 0, fitted.output
+    result = runner.invoke(app, ["validate", "--data", str(data), "--model", "emm", "--schemes", "loo,pairs",
+                                 "--json", "--write", str(models)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    printed = json.loads(result.stdout)["emm"]
+    for channel in ("Fsx", "Fsz", "Msy"):
+        held = load_model(models / f"kerosene_{channel}.json").metrics.held_out
+        assert held == {s: pytest.approx(printed[s][f"kerosene/{channel}"], rel=1e-5) for s in ("loo", "pairs")}
+    shared = tmp_path / "shared"
+    shutil.copytree(models, shared)
+    again = runner.invoke(app, ["validate", "--data", str(data), "--model", "shared", "--schemes", "loo",
+                                "--write", str(shared)])  # fmt: skip
+    assert again.exit_code != 0 and "of kind emm, not shared" in again.output
+    two = runner.invoke(app, ["validate", "--data", str(data), "--model", "shared,emm", "--write", str(shared)])
+    assert two.exit_code != 0 and "give one --model" in two.output

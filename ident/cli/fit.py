@@ -67,9 +67,12 @@ def summary(document: ModelDocument) -> str:
     )
     if document.metrics.cv_rel_err is not None:
         lines.append(
-            f"  held-out error (cv_rel_err) = {document.metrics.cv_rel_err:.4f} "
-            "(each interior frequency left out of the whole fit, refitted from scratch)"
+            f"  fixed-structure held-out error (cv_rel_err) = {document.metrics.cv_rel_err:.4f} (each interior "
+            "frequency left out and refitted, the structure held at this one: biased low; see ident validate)"
         )
+    if document.metrics.held_out:
+        scores = ", ".join(f"{s} {'—' if e is None else f'{e:.3f}'}" for s, e in document.metrics.held_out.items())
+        lines.append(f"  held-out error (ident validate, every choice remade in each fold): {scores}")
     lines += _group_lines(document)
     lines += _emm_lines(document)
     for warning in document.fit.warnings if document.fit else []:

@@ -50,7 +50,7 @@ def validation_table(result: Validation) -> str:
 
 def validate(
     data: DataOption = DEFAULT_DATA,
-    model: Annotated[str, typer.Option(help="Model kinds, comma-separated: shared, independent.")] = "shared",
+    model: Annotated[str, typer.Option(help="Model kinds, comma-separated: shared, independent, emm.")] = "shared",
     schemes: Annotated[
         str, typer.Option(help="Held-out schemes, comma-separated: loo, pairs, edges, amplitude.")
     ] = "loo,pairs,edges,amplitude",
@@ -60,6 +60,10 @@ def validate(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")] = False,
     out: Annotated[Path | None, typer.Option(help="Also write the JSON result to this file.")] = None,
+    write: Annotated[
+        Path | None,
+        typer.Option(help="Store each channel's errors by scheme in the models of this folder (one --model kind)."),
+    ] = None,
 ) -> None:
     """Hold CFD runs out, refit every group from scratch without them, and score the predictions.
 
@@ -69,9 +73,11 @@ def validate(
     from ident._files import write_text_atomic
     from ident._parallel import available_cores, dask_executor, local_executor
     from ident.cli.progress import progress_bar
+    from ident.documents import model_filename
     from ident.fit.settings import ModelKind
-    from ident.holdout import SCHEMES, folds
+    from ident.holdout import SCHEMES, folds, with_held_out
     from ident.holdout import validate as run_validation
+    from ident.models.document import load_models, save_model
     from ident.source import load_source
 
     with exit_on_error():
@@ -80,6 +86,15 @@ def validate(
         kinds = _listed(model, tuple(k.value for k in ModelKind), "--model")
         chosen = _listed(schemes, SCHEMES, "--schemes")
         source = load_source(data)
+        if write is not None and len(kinds) != 1:
+            raise DataError("--write stores one kind's errors in its models: give one --model")
+        stored = None if write is None else load_models(write, source, source.channels())  # checked before the work
+        for document in (stored or {}).values():
+            if document.kind != kinds[0]:
+                raise DataError(
+                    f"{write}: {document.tank}/{document.channel} is of kind {document.kind}, not {kinds[0]}: --write "
+                    "stores a kind's errors in that kind's models"
+                )
         execute = dask_executor(scheduler) if scheduler else local_executor(jobs or available_cores())
         with progress_bar("folds", len(kinds) * sum(len(folds(source, s)) for s in chosen)) as bar:
             result = run_validation(source, kinds, chosen, execute, bar.advance)
@@ -87,3 +102,8 @@ def validate(
         typer.echo(record if as_json else validation_table(result), nl=not as_json)
         if out is not None:
             typer.echo(f"wrote {write_text_atomic(out, record)}", err=True)
+        if write is not None and stored is not None:
+            updated = with_held_out(list(stored.values()), result, kinds[0])  # every one checked, then written
+            for document in updated:
+                save_model(document, Path(write) / model_filename(document.tank, document.channel))
+            typer.echo(f"stored the held-out errors in {len(updated)} models in {write}", err=True)

@@ -90,9 +90,16 @@ class Metrics(_Strict):
     n_frequencies: int = Field(ge=1)
     cv_rel_err: float | None = Field(
         default=None,
-        description="held-out prediction error ‖Ĝ₋f − Ḡ‖/‖Ḡ‖ over the channel's interior frequencies: each "
-        "left out of its whole group in turn and the model refitted from scratch, with its structure held; "
-        "None where not computed",
+        description="the FIXED-STRUCTURE held-out error ‖Ĝ₋f − Ḡ‖/‖Ḡ‖ over the channel's interior frequencies: "
+        "each left out of its whole group in turn and the model refitted from scratch, with its structure held at "
+        "the one chosen with every frequency in view, so biased low; the honest figure, with every choice remade "
+        "in each fold, is held_out['loo']; None where not computed",
+    )
+    held_out: dict[str, float | None] | None = Field(
+        default=None,
+        description="the honest held-out errors by scheme (loo, pairs, edges, amplitude) from ident validate: "
+        "every fold refitted from scratch with every choice remade; None where not computed (ident validate "
+        "--write)",
     )
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -230,6 +231,32 @@ def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[di
     return list(groups.values())
 
 
+def _trust(kinds: dict[str, Models], source: DataSource) -> dict[str, Any] | None:
+    """The honest held-out errors the models carry (``metrics.held_out``), a row per channel and
+    a column per kind and scheme, with the amplitude floor; None if no model carries them."""
+    from ident.holdout import SCHEMES, amplitude_floor
+
+    carried = {kind: models for kind, models in kinds.items() if any(d.metrics.held_out for d in models.values())}
+    if not carried:
+        return None
+    floor = amplitude_floor(source)
+    rows, columns = [], [(kind, scheme) for kind in carried for scheme in SCHEMES]
+    for key in source.channels():
+        values = []
+        for kind, scheme in columns:
+            held = carried[kind][key].metrics.held_out if key in carried[kind] else None
+            values.append(None if not held else held.get(scheme))
+        rows.append({"channel": "/".join(key), "values": values, "floor": floor.get("/".join(key))})
+    summary = []
+    for label, pick in (("median", statistics.median), ("worst", max)):
+        cells = []
+        for index in range(len(columns)):
+            scored = [row["values"][index] for row in rows if row["values"][index] is not None]
+            cells.append(pick(scored) if scored else None)
+        summary.append((label, cells))
+    return {"kinds": list(carried), "schemes": list(SCHEMES), "rows": rows, "summary": summary}
+
+
 def _groups(fitted: Models, independent: Models) -> list[dict[str, Any]]:
     """Per shared-mode group: its modes and which channels carry them, and per channel the fit
     error and the held-out error of the shipped model beside those of the independent fit."""
@@ -304,12 +331,14 @@ def render_report(
     settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
     groups = _groups(fitted, independent) if grouped else []
     mechanical = _mechanical(emm or fitted, fitted, vehicle_model)
+    trust = _trust({"shipped": fitted, "emm": emm} if emm else {"shipped": fitted}, source)
     return (
         _environment()
         .get_template("report.html.j2")
         .render(
             groups=groups,
             mechanical=mechanical,
+            trust=trust,
             vehicle=vehicle_section,
             channels=channels,
             source=source,
