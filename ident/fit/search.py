@@ -50,10 +50,14 @@ __all__ = ["SearchResult", "least_squares_in_box", "optimality"]
 #: A converging search ends when the optimality cosine is at most this; a screening search,
 #: which only picks a basin, at most SCREENING_GTOL. Where no step improves on a point whose
 #: cosine is within STATIONARY_GTOL (round-off in an ill-conditioned problem keeps some from
-#: going lower), it has converged as far as the arithmetic can tell.
+#: going lower), it has converged as far as the arithmetic can tell. That bound sits well above
+#: where round-off leaves such points: at 1e-8, one held-out fold of kerosene pitch (a real pole
+#: on its bound) ended at a cosine of 1.7e-14 under one CPU's BLAS kernel and 1.3e-8 under
+#: another's, at the same cost to 1e-14, and the candidate was kept on one CPU and rejected on the
+#: other.
 GTOL = 1e-13
 SCREENING_GTOL = 1e-8
-STATIONARY_GTOL = 1e-8
+STATIONARY_GTOL = 1e-6
 #: Levenberg–Marquardt stalls when a taken step changes the cost by less than FTOL (relative) and
 #: every parameter by less than XTOL of its scale; the Newton stage then takes over.
 FTOL = 1e-13
