@@ -62,7 +62,9 @@ def test_cv_rel_err_is_what_deleting_a_frequency_from_the_csv_and_refitting_give
     for c in channels:
         predicted, measured = np.array(errors[c]).T
         held_out = np.linalg.norm(predicted - measured) / np.linalg.norm(measured)
-        assert shipped[c].metrics.cv_rel_err == pytest.approx(held_out, rel=WRITTEN), c
+        # the CLI's fold models are written, and predict, with coefficients to 6 significant digits;
+        # 0.15 rad/s from a mode of ζ 0.07 that rounding moves a prediction by ~1e-5
+        assert shipped[c].metrics.cv_rel_err == pytest.approx(held_out, rel=1e-4), c
 
 
 def test_folds_are_refitted_from_scratch_not_from_the_full_fit() -> None:

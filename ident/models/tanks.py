@@ -79,10 +79,16 @@ class TankSpec(BaseModel):
     def volume_m3(self) -> float:
         return self.propellant_mass_kg / self.density_kg_m3
 
+    def _size(self, name: str) -> float:
+        """A dimension the geometry has (validated present), in m."""
+        value = getattr(self, name)
+        assert value is not None, name
+        return float(value)
+
     def _segment_angle(self) -> float | None:
         """θ of the circular segment the liquid fills in a horizontal cylinder, A = R²(θ − sin θ)/2,
         by bisection (θ − sin θ increases on [0, 2π]); None if the liquid does not fit."""
-        radius, area = self.diameter_m / 2, self.volume_m3 / self.length_m  # type: ignore[operator]
+        radius, area = self._size("diameter_m") / 2, self.volume_m3 / self._size("length_m")
         if area >= np.pi * radius**2:
             return None
         target, low, high = 2 * area / radius**2, 0.0, 2 * np.pi
@@ -95,11 +101,10 @@ class TankSpec(BaseModel):
         """h, from the propellant's volume and the geometry; None if it does not fit."""
         if self.geometry == "horizontal_cylinder":
             theta = self._segment_angle()
-            return None if theta is None else self.diameter_m / 2 * (1 - np.cos(theta / 2))  # type: ignore[operator]
-        base = (
-            np.pi * (self.diameter_m / 2) ** 2 if self.geometry == "vertical_cylinder" else self.length_m * self.width_m
-        )  # type: ignore[operator]
-        return self.volume_m3 / base
+            return None if theta is None else self._size("diameter_m") / 2 * (1 - float(np.cos(theta / 2)))
+        if self.geometry == "vertical_cylinder":
+            return self.volume_m3 / (np.pi * (self._size("diameter_m") / 2) ** 2)
+        return self.volume_m3 / (self._size("length_m") * self._size("width_m"))
 
 
 class TankFile(BaseModel):
@@ -150,10 +155,9 @@ def classical_first_mode(tank: TankSpec, motion: str) -> ClassicalMode | None:
     h, mass = tank.fill_height_m(), tank.propellant_mass_kg
     assert h is not None  # validated
     if tank.geometry == "box":
-        side = tank.length_m if motion == "pitch" else tank.width_m
-        omega, slosh = _canal(side, h, mass)  # type: ignore[arg-type]
+        omega, slosh = _canal(tank._size("length_m" if motion == "pitch" else "width_m"), h, mass)
         return ClassicalMode(omega, slosh, h, "rectangular tank, first mode (SP-106 ch. 6; Ibrahim 2005 §1.3)")
-    radius = tank.diameter_m / 2  # type: ignore[operator]
+    radius = tank._size("diameter_m") / 2
     if tank.geometry == "vertical_cylinder":
         ratio = np.tanh(XI_1 * h / radius)
         omega = float(np.sqrt(XI_1 * GRAVITY / radius * ratio))
@@ -163,8 +167,8 @@ def classical_first_mode(tank: TankSpec, motion: str) -> ClassicalMode | None:
         theta = tank._segment_angle()
         assert theta is not None
         width = 2 * radius * np.sin(theta / 2)
-        mean_depth = tank.volume_m3 / tank.length_m / width  # type: ignore[operator]
-        omega, slosh = _canal(tank.length_m, mean_depth, mass)  # type: ignore[arg-type]
+        mean_depth = tank.volume_m3 / tank._size("length_m") / width
+        omega, slosh = _canal(tank._size("length_m"), mean_depth, mass)
         return ClassicalMode(
             omega,
             slosh,

@@ -24,15 +24,16 @@ The search:
    :func:`ident.fit.group.solve.fit_group`). Stage 2 fits each channel to the poles on its own, so
    the CV of every part of every channel follows from those fold poles at the cost of a linear
    solve and a delay search: each channel takes its part of least CV among
-   :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 1, with a
+   :func:`channel_options` (a polynomial, or the modes with a polynomial of order −1 to 2, with a
    delay where the poles were estimated with one). That CV is the honest CV of the structure,
    not an approximation of it. Of the parts within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of a
    channel's least CV, the one with the fewest parameters. A denominator with more parameters
    than a fold's frequencies determine is not tried.
 3. Of all the candidates the least score wins; of those within :data:`TIE` of it, the one with
    the fewest parameters. It is fitted to all rows; if a mode of that fit sits on the damping
-   floor (:func:`ident.fit.credible.modes_on_damping_floor`), the
-   candidate is rejected and the choice is made again among the others. A mode held there is
+   floor (:func:`ident.fit.credible.modes_on_damping_floor`), or a pole on a bound of the search
+   (:func:`ident.fit.credible.poles_on_bounds`), the candidate is rejected and the choice is made
+   again among the others. A mode held there is
    as light as the nearest data frequency allows: its damping, which decides a closed loop, is
    the credibility rule's and not the data's. A candidate whose search does not converge in a
    fold (:mod:`ident.fit.search`: where two of its modes merge, no step improves on a point far
@@ -50,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.errors import ModelSpecError
-from ident.fit.credible import modes_on_damping_floor
+from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
 from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
@@ -59,7 +60,7 @@ from ident.fit.validation import held_out_error, held_out_frequencies, parameter
 #: Shared denominators tried: (modes, real poles).
 DENOMINATORS = ((1, 0), (1, 1), (2, 0))
 #: The part of every non-quasi-static channel while the poles are estimated.
-POLE_PARTS = (ChannelPart(True, 0), ChannelPart(True, 0, delay=True), ChannelPart(True, 1))
+POLE_PARTS = (ChannelPart(True, 0), ChannelPart(True, 0, delay=True), ChannelPart(True, 1), ChannelPart(True, 2))
 #: A channel whose best polynomial predicts its left-out frequencies to within this relative
 #: error is quasi-static: far above what a load that follows the attitude leaves, far below a
 #: resonant load's.
@@ -72,7 +73,8 @@ TIE_ABSOLUTE = 0.01
 RULE = (
     "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
     f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters; a candidate whose fit to all rows "
-    "has a mode on the damping floor, or whose search does not converge in a fold, is rejected"
+    "has a mode on the damping floor or a pole on a bound of the search, or whose search does not converge in a "
+    "fold, is rejected"
 )
 
 
@@ -178,28 +180,32 @@ def channel_options(n_frequencies: int, pairs: int, reals: int, allow_delay: boo
     options = [ChannelPart(False, p) for p in range(3)]
     if pairs + reals:
         delays = (False, True) if allow_delay else (False,)
-        options += [ChannelPart(True, p, d) for p in (-1, 0, 1) for d in delays]
+        # up to s²: a dynamic load that carries the rigid inertia term (Msy = −J s² + …) needs it,
+        # and without it the poles stand in for it, as a fake mode 4–5× above the data
+        options += [ChannelPart(True, p, d) for p in (-1, 0, 1, 2) for d in delays]
     budget = parameter_budget(n_frequencies, left_out=1, spare=1)
     return [o for o in options if o.n_linear(pairs, reals) + int(o.delay) <= budget]
 
 
 def _best_parts(
     channels: Sequence[ChannelData],
-    options: Sequence[ChannelPart],
+    options: Sequence[Sequence[ChannelPart]],
     fold_poles: Sequence[PoleFit],
     max_delay_s: float,
 ) -> tuple[tuple[ChannelPart, ...], tuple[float, ...]]:
-    """Each channel's part with the folds' poles: of the parts whose CV is within :data:`TIE`
-    (or :data:`TIE_ABSOLUTE`) of the least, the one with the fewest parameters; and its CV."""
+    """Each channel's part, of its ``options``, with the folds' poles: of the parts whose CV is
+    within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of the least, the one with the fewest
+    parameters; and its CV."""
     folds, scale = interior_frequencies(channels), group_scale(channels)
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
     parts, errors = [], []
-    for channel in channels:
-        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in options]
+    for channel, channel_options_ in zip(channels, options, strict=True):
+        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in channel_options_]
         least = min(scores)
         tied = [k for k, cv in enumerate(scores) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
-        best = min(tied, key=lambda k: (options[k].n_linear(pairs, reals) + int(options[k].delay), scores[k]))
-        parts.append(options[best])
+        cost = [o.n_linear(pairs, reals) + int(o.delay) for o in channel_options_]
+        best = min(tied, key=lambda k: (cost[k], scores[k]))
+        parts.append(channel_options_[best])
         errors.append(scores[best])
     return tuple(parts), tuple(errors)
 
@@ -223,7 +229,8 @@ def select_group(
     max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
     n_frequencies = min(np.unique(c.omega).size for c in channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
-    static, static_cv = _best_parts(channels, channel_options(n_frequencies, 0, 0, False), no_poles, max_delay_s)
+    static_options = channel_options(n_frequencies, 0, 0, False)
+    static, static_cv = _best_parts(channels, [static_options] * len(channels), no_poles, max_delay_s)
     candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv)]
     carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
     for pairs, reals in DENOMINATORS if any(carriers) else ():
@@ -239,8 +246,10 @@ def select_group(
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
             # to poles placed without one trades with their phase, and then predicts worse
+            # and a quasi-static channel stays a polynomial: it takes no part in placing the poles
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
-            parts, errors = _best_parts(channels, kept, fold_poles, max_delay_s)
+            own = [kept if carrier else static_options for carrier in carriers]
+            parts, errors = _best_parts(channels, own, fold_poles, max_delay_s)
             unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
             rejected = None
             if unconverged:
@@ -261,9 +270,12 @@ def select_group(
         )
         fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
         held = [] if allow_out_of_band else modes_on_damping_floor(fit.modes, data_omega)
-        if not held:
+        bounded = [] if allow_out_of_band else poles_on_bounds(fit.modes, fit.real_poles, data_omega)
+        if not held and not bounded:
             return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
-        modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
-        candidates[candidates.index(chosen)] = replace(
-            chosen, rejected=f"its mode ({modes}) sits on the damping floor: the data cannot place it"
-        )
+        if held:
+            modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
+            reason = f"its mode ({modes}) sits on the damping floor: the data cannot place it"
+        else:
+            reason = "; ".join(bounded)
+        candidates[candidates.index(chosen)] = replace(chosen, rejected=reason)
