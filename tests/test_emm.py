@@ -294,3 +294,27 @@ def test_two_slosh_modes_are_fitted_where_they_are_propellant_and_refused_where_
         assert fitted.omega_n_rad_s.value == pytest.approx(true.omega_n, rel=0.02)
     with pytest.raises(ModelSpecError, match=r"no physical fit with 2 slosh modes.*not positive"):
         engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", two)
+
+
+def test_the_pitch_emm_predicts_missing_runs_within_the_issues_targets(shipped_source: DataSource) -> None:
+    """Over the four dynamic pitch channels (LOX and kerosene Fsx and Msy), every choice remade
+    in each fold (ident validate): one missing interior frequency sums to at most 0.65, a
+    missing adjacent pair to at most 1.0 (the shared default before the EMM: 0.64 and 1.43)."""
+    from ident.holdout import validate
+
+    pitch = shipped_source.table[shipped_source.table["motion"] == "pitch"].reset_index(drop=True)
+    scored = validate(DataSource("pitch", shipped_source.sha256, pitch), ["emm"], ["loo", "pairs"]).errors["emm"]
+    dynamic = ["lox/Fsx", "lox/Msy", "kerosene/Fsx", "kerosene/Msy"]
+    assert sum(scored["loo"][c] for c in dynamic) <= 0.65
+    assert sum(scored["pairs"][c] for c in dynamic) <= 1.0
+
+
+def test_no_shipped_model_has_a_parameter_on_a_search_bound() -> None:
+    """Every fitted model in fitted_models/ (the default, the independent fits, the mechanical
+    models): no warning of a pole or parameter held by a bound of its search."""
+    paths = sorted((ROOT / "fitted_models").glob("*.json")) + sorted((ROOT / "fitted_models").glob("*/*.json"))
+    fitted = [load_model(p) for p in paths if p.parent.name != "paper"]
+    assert len(fitted) == 36
+    for document in fitted:
+        notes = [*document.fit.warnings, *(document.emm.problems if document.emm else [])]
+        assert not [n for n in notes if "bound" in n], (document.tank, document.channel, document.kind)
