@@ -8,7 +8,7 @@ import numpy as np
 
 from ident.documents import source_document
 from ident.errors import ModelSpecError
-from ident.fit.band import confidence_band_block
+from ident.fit.band import Z_95, confidence_band_block
 from ident.fit.emm.solve import LOCAL_SEARCHES, EmmFit, fit_emm
 from ident.fit.group.documents import group_channel_names
 from ident.fit.group.model import ChannelData
@@ -30,9 +30,6 @@ from ident.models.tanks import TOLERANCE, TankSpec, classical_first_mode
 from ident.source import DataSource
 
 __all__ = ["fit_emm_documents"]
-
-#: A quantity whose 95 % interval (± 1.96 standard errors) holds zero is not resolved by the data.
-Z_95 = 1.959963984540054
 
 
 class _Estimates:

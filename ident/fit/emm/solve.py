@@ -1,14 +1,15 @@
 r"""The EMM fitted jointly to the channels of one tank under one motion, by variable projection.
 
-Every load of :mod:`ident.fit.emm.model` is linear in the masses, the mass–lever products
+Every load of :mod:`ident.models.mechanical` is linear in the masses, the mass–lever products
 (:math:`m_k h_k`, :math:`m_k x_k`) and the rigid coefficients, once the nonlinear unknowns
 :math:`p = (\omega_k, \zeta_k, Z_k)_k` are given. So for each p those are solved exactly
 (:func:`ident.fit.least_squares.solve_scaled`), and the bounded search
 (:mod:`ident.fit.search`) runs over p alone, with Kaufman's Jacobian
-:math:`J = -(I - QQ^T)\,\partial_p A\,x`. The slosh mass is one unknown for the force and the
-moment (Fsx and Msy in pitch): the same propellant moves in both. Each channel's rows are
-weighted by its row weights over the norm of its weighted data, so a channel in N and one in
-N·m count alike and the cost is the sum of their squared relative errors.
+:math:`J = (I - QQ^T)\,\partial_p A\,x` of the residual :math:`r = A x - b`. The slosh mass
+is one unknown for the force and the moment (Fsx and Msy in pitch): the same propellant moves
+in both. Each channel's rows are weighted by its row weights over the norm of its weighted
+data, so a channel in N and one in N·m count alike and the cost is the sum of their squared
+relative errors.
 
 The search is the group engine's: every point of a grid fixed by the data band is scored, short
 searches run from the best few, and the best of those is converged. A fit is *physical* when
@@ -30,7 +31,15 @@ from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, param
 from ident.fit.group.model import ChannelData
 from ident.fit.least_squares import solve_scaled
 from ident.fit.search import least_squares_in_box
-from ident.models.mechanical import FORCE_SIGN, GRAVITY, RIGID_POWERS, MechanicalModel, SloshMode, channel_role
+from ident.models.mechanical import (
+    FORCE_SIGN,
+    GRAVITY,
+    RIGID_POWERS,
+    ROLES,
+    MechanicalModel,
+    SloshMode,
+    channel_role,
+)
 
 __all__ = ["EmmFit", "fit_emm"]
 
@@ -79,7 +88,7 @@ class _Problem:
         if not {"slosh_force", "slosh_moment"} & set(self.roles):
             raise ModelSpecError(
                 f"the mechanical model of {motion} needs the force along the slosh or the moment across it "
-                f"({', '.join(n for n, r in _role_pairs(motion) if r in ('slosh_force', 'slosh_moment'))}); "
+                f"({', '.join(n for n, r in ROLES[motion].items() if r in ('slosh_force', 'slosh_moment'))}); "
                 f"got {', '.join(names)}"
             )
         self.row_weights = []
@@ -180,12 +189,6 @@ class _Problem:
         return [name for name, hit in zip(self.nonlinear_names, near, strict=True) if hit]
 
 
-def _role_pairs(motion: str) -> list[tuple[str, str]]:
-    from ident.models.mechanical import ROLES
-
-    return list(ROLES[motion].items())
-
-
 def _model(problem: _Problem, p: NDArray, x: NDArray) -> MechanicalModel:
     values = dict(zip(problem.linear_names, x, strict=True))
     modes = []
@@ -218,7 +221,7 @@ def _problems(problem: _Problem, p: NDArray, x: NDArray) -> tuple[str, ...]:
     return tuple(found)
 
 
-def _sorted_by_frequency(problem: _Problem, p: NDArray) -> NDArray:
+def _sorted_by_frequency(p: NDArray) -> NDArray:
     order = np.argsort(p[0::3])
     return np.concatenate([p[3 * k : 3 * k + 3] for k in order])
 
@@ -247,7 +250,7 @@ def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], 
             problem.residual, problem.jacobian, z0, problem.lower, problem.upper, SCREENING_NFEV
         )
         final = least_squares_in_box(problem.residual, problem.jacobian, screened.x, problem.lower, problem.upper)
-        p = _sorted_by_frequency(problem, final.x)
+        p = _sorted_by_frequency(final.x)
         results.append((not _problems(problem, p, problem.linear(p)), -final.cost, final.converged, p))
     physical, _, converged, p = max(results, key=lambda t: (t[0], t[1]))
     x = problem.linear(p)
