@@ -237,3 +237,9 @@ def test_an_unwritable_output_is_a_one_line_error(tmp_path: Path) -> None:
     export = _run("export", ROOT / "fitted_models" / "lox_Fsz.json", "--format", "matlab", "--out", blocker / "g.m")
     _assert_clean_failure(export, "g.m: cannot write")
     assert blocker.read_text() == "not a folder"
+
+
+def test_a_tank_or_channel_in_the_wrong_case_gets_a_suggestion(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["fit", "--tank", "LOX", "--channel", "fsz", "--out-dir", str(tmp_path)])
+    assert result.exit_code == 1 and "(did you mean lox/Fsz?)" in result.output
+    assert not any(tmp_path.iterdir())

@@ -318,3 +318,16 @@ def test_no_shipped_model_has_a_parameter_on_a_search_bound() -> None:
     for document in fitted:
         notes = [*document.fit.warnings, *(document.emm.problems if document.emm else [])]
         assert not [n for n in notes if "bound" in n], (document.tank, document.channel, document.kind)
+
+
+def test_the_mass_balance_follows_from_the_masses_and_the_rigid_terms(shipped_source: DataSource) -> None:
+    """fixed = M − Σm; x̄ = B/M from Fsz's s² term; z̄ = A/M from Fsx's −A s² (by hand from the block)."""
+    from ident.models.tanks import load_tanks
+
+    settings = FitSettings(kind=ModelKind.EMM, tanks=load_tanks(ROOT / "cfd_data" / "tanks.yaml"))
+    block = engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", settings)[0].emm
+    balance = block.mass_balance
+    assert balance.fixed_mass_kg.value == pytest.approx(500.0 - block.modes[0].mass_kg.value, rel=1e-5)
+    assert balance.fixed_mass_kg.stderr == pytest.approx(block.modes[0].mass_kg.stderr, rel=1e-5)
+    assert balance.centroid_x_m.value == pytest.approx(block.rigid["Fsz"]["s^2"].value / 500.0, rel=1e-5)
+    assert balance.centroid_depth_m.value == pytest.approx(-block.rigid["Fsx"]["s^2"].value / 500.0, rel=1e-5)

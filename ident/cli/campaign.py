@@ -18,7 +18,7 @@ def campaign(
         int | None, typer.Option(min=1, help="Local worker processes (default: the available cores).")
     ] = None,
     scheduler: Annotated[
-        str | None, typer.Option(help="A dask.distributed scheduler, tcp://host:port (needs ident[dask]).")
+        str | None, typer.Option(help="A dask.distributed scheduler, tcp://host:port (needs ident\\[dask]).")
     ] = None,
     replace: Annotated[bool, typer.Option("--replace", help="Recompute every run and replace its rows.")] = False,
     report: Annotated[

@@ -365,6 +365,18 @@ class PhysicalCheck(_Strict):
     basis: str = Field(description="where the expected value comes from")
 
 
+class MassBalance(_Strict):
+    """Where the propellant is, by the mechanical model and the tank file's propellant mass M:
+    the fixed (frozen) mass M − Σ m_k, and the centroid that the rigid terms imply (pitch: the
+    s² term of Fsz is M·x̄; the s² term of the slosh force is ∓M·z̄, z̄ the depth below the pivot)."""
+
+    propellant_mass_kg: float
+    slosh_mass_kg: Estimate
+    fixed_mass_kg: Estimate = Field(description="M − Σ m_k; negative: the slosh masses exceed the propellant")
+    centroid_x_m: Estimate | None = Field(description="x̄ ahead of the pivot, from Fsz's s² term (pitch only)")
+    centroid_depth_m: Estimate | None = Field(description="z̄ below the pivot, from the slosh force's s² term")
+
+
 class EmmBlock(_Strict):
     """An equivalent mechanical model of one tank under one motion, written into the model
     document of each of its channels (schema ``ident.emm``, version 1); the document's num/den
@@ -393,6 +405,7 @@ class EmmBlock(_Strict):
     checks: list[PhysicalCheck] = Field(
         default_factory=list, description="the fit against the classical first mode of the tank file's geometry"
     )
+    mass_balance: MassBalance | None = Field(default=None, description="with a tank file: the fixed mass, the centroid")
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 

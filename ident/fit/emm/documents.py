@@ -20,6 +20,7 @@ from ident.models.document import (
     EmmSettings,
     Estimate,
     FitInfo,
+    MassBalance,
     ModelDocument,
     Parameter,
     PhysicalCheck,
@@ -116,6 +117,31 @@ def physical_checks(block: EmmBlock, spec: TankSpec) -> list[PhysicalCheck]:
     return checks
 
 
+def mass_balance(estimates: _Estimates, n_modes: int, motion: str, names: list[str], propellant: float) -> MassBalance:
+    """The fixed mass and the centroid implied by the rigid terms, for a propellant mass M (kg):
+    pitch Fsx = −A s² + …, roll Fsy = A s² + … with A = M z̄; pitch Fsz = B s² + … with B = M x̄."""
+    masses = {f"mass_kg[{k}]": 1.0 for k in range(n_modes)}
+    slosh = sum(estimates.value(name) for name in masses)
+    force = next((n for n in names if ROLES[motion][n] == "slosh_force"), None)
+    depth = None
+    if force is not None:
+        sign = -1.0 if motion == "pitch" else 1.0  # the s² coefficient is −A in pitch, +A in roll
+        coefficient = f"rigid[{force}][s^2]"
+        depth = estimates.derived(sign * estimates.value(coefficient) / propellant, {coefficient: sign / propellant})
+    normal = next((n for n in names if ROLES[motion][n] == "normal_force"), None)
+    ahead = None
+    if normal is not None:
+        coefficient = f"rigid[{normal}][s^2]"
+        ahead = estimates.derived(estimates.value(coefficient) / propellant, {coefficient: 1.0 / propellant})
+    return MassBalance(
+        propellant_mass_kg=propellant,
+        slosh_mass_kg=estimates.derived(slosh, masses),
+        fixed_mass_kg=estimates.derived(propellant - slosh, {name: -1.0 for name in masses}),
+        centroid_x_m=ahead,
+        centroid_depth_m=depth,
+    )
+
+
 def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str], spec: TankSpec | None = None) -> EmmBlock:
     """The ``emm`` block of a fit, every float rounded as the documents write them; with the
     tank's ``spec``, its physical checks."""
@@ -148,7 +174,10 @@ def emm_block(fit: EmmFit, tank: str, motion: str, names: list[str], spec: TankS
     block = block.model_copy(update={"problems": [*block.problems, *_unresolved(block)]})
     if spec is None:
         return block
-    checked = block.model_copy(update={"tank_spec": spec, "checks": physical_checks(block, spec)})
+    balance = mass_balance(estimates, n_modes, motion, names, spec.propellant_mass_kg)
+    checked = block.model_copy(
+        update={"tank_spec": spec, "checks": physical_checks(block, spec), "mass_balance": balance}
+    )
     return EmmBlock.model_validate(round_floats(checked.model_dump(mode="json", by_alias=True)))
 
 
