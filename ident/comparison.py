@@ -97,13 +97,11 @@ def emm_groups(source: DataSource) -> list[tuple[str, str]]:
     every channel one of :data:`ident.models.mechanical.ROLES`."""
     from ident.models.mechanical import ROLES
 
-    table = source.table
-    found = []
-    for tank, motion in source.groups():
-        channels = set(table.loc[(table["tank"] == tank) & (table["motion"] == motion), "channel"])
-        if motion in ROLES and channels <= set(ROLES[motion]):
-            found.append((tank, motion))
-    return found
+    return [
+        (tank, motion)
+        for tank, motion in source.groups()
+        if motion in ROLES and set(source.group_channels(tank, motion)) <= set(ROLES[motion])
+    ]
 
 
 def emm_fits(
@@ -115,7 +113,7 @@ def emm_fits(
     checked against ``tanks`` (an :class:`ident.models.tanks.TankFile`) where given."""
     found: dict[tuple[str, str], ModelDocument] = {}
     for tank, motion in emm_groups(source):
-        keys = [(tank, c) for t, c in source.channels() if t == tank and source.rows(t, c)["motion"].iloc[0] == motion]
+        keys = [(tank, channel) for channel in source.group_channels(tank, motion)]
         shipped = {}
         for key in keys if models_dir is not None else []:
             try:

@@ -49,7 +49,16 @@ from ident.models.rounding import round_floats
 from ident.source import DataSource
 from ident.version import __version__
 
-__all__ = ["SCHEMES", "Fold", "Validation", "amplitude_floor", "folds", "validate", "with_held_out"]
+__all__ = [
+    "SCHEMES",
+    "Fold",
+    "Validation",
+    "amplitude_floor",
+    "check_held_out_targets",
+    "folds",
+    "validate",
+    "with_held_out",
+]
 
 #: The schemes, in the order they are run and reported.
 SCHEMES = ("loo", "pairs", "edges", "amplitude")
@@ -255,6 +264,18 @@ def amplitude_floor(source: DataSource) -> dict[str, float]:
     return floor
 
 
+def check_held_out_targets(documents: Sequence[ModelDocument], kind: str, data_sha256: str, data_file: str) -> None:
+    """Raise :class:`DataError` for a document that was not fitted on the data ``data_sha256``
+    names, or is not of ``kind``: its held-out errors would be another model's."""
+    for document in documents:
+        name = f"{document.tank}/{document.channel}"
+        if document.provenance.data_sha256 != data_sha256:
+            raise DataError(f"{name}: its model was fitted on {document.provenance.data_file}, not on "
+                            f"{data_file}: its held-out errors would be another model's")  # fmt: skip
+        if document.kind != kind:
+            raise DataError(f"{name}: its model is of kind {document.kind}, not {kind}")
+
+
 def with_held_out(documents: Sequence[ModelDocument], validation: Validation, kind: str) -> list[ModelDocument]:
     """``documents`` with ``metrics.held_out`` set to their channel's errors of ``kind`` in
     ``validation``, by scheme.
@@ -262,17 +283,14 @@ def with_held_out(documents: Sequence[ModelDocument], validation: Validation, ki
     Raises
     ------
     DataError
-        for a document fitted on other data, or of another kind, than ``validation`` scored.
+        for a document fitted on other data, or of another kind, than ``validation`` scored
+        (:func:`check_held_out_targets`).
     """
+    check_held_out_targets(documents, kind, validation.data_sha256, validation.data_file)
     scored = validation.errors[kind]
     updated = []
     for document in documents:
         name = f"{document.tank}/{document.channel}"
-        if document.provenance.data_sha256 != validation.data_sha256:
-            raise DataError(f"{name}: its model was fitted on {document.provenance.data_file}, not on "
-                            f"{validation.data_file}: its held-out errors would be another model's")  # fmt: skip
-        if document.kind != kind:
-            raise DataError(f"{name}: its model is of kind {document.kind}, not {kind}")
         held = {scheme: errors.get(name) for scheme, errors in scored.items()}
         metrics = document.metrics.model_copy(update={"held_out": round_floats(held)})
         updated.append(document.model_copy(update={"metrics": metrics}))

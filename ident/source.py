@@ -10,6 +10,7 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_channel
+from ident.errors import ModelSpecError
 from ident.models.document import Provenance
 from ident.version import __version__
 
@@ -35,6 +36,24 @@ class DataSource:
         """(tank, motion) pairs in file order."""
         pairs = self.table[["tank", "motion"]].drop_duplicates()
         return [(str(t), str(m)) for t, m in pairs.itertuples(index=False)]
+
+    def group_channels(self, tank: str, motion: str) -> list[str]:
+        """The channels of ``tank`` under ``motion``, in file order.
+
+        Raises
+        ------
+        ModelSpecError
+            where the file has no rows of that tank under that motion, naming the tank's motions.
+        """
+        table = self.table
+        rows = table[(table["tank"] == tank) & (table["motion"] == motion)]
+        if rows.empty:
+            motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
+            raise ModelSpecError(
+                f"{self.path}: no rows for tank {tank!r} under motion {motion!r} "
+                f"(its motions: {', '.join(motions) or 'none; no such tank'})"
+            )
+        return [str(c) for c in dict.fromkeys(rows["channel"])]
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
         return select_channel(self.table, tank, channel, self.path)

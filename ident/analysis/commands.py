@@ -115,6 +115,7 @@ def data_checks(
     contributing = source.table[source.table["channel"].isin(CHANNELS[axis])
                                 & source.table["tank"].isin(list(vehicle.tanks))]  # fmt: skip
     step = phase_step_deg(source.table["output_phase_deg"])  # the file's grid, not a subset's coincidence
+    weights = resultant_weights(vehicle, axis)
     data = measured_resultant(vehicle, measured, axis)  # None unless every channel has data
     if data is not None:
         model = resultant_response(vehicle, models, axis, data.omega)
@@ -123,7 +124,7 @@ def data_checks(
             clear = ratio > CLEAR_IMAGINARY
             # phases of exactly 0° or 180° give Im G = 0 to round-off: no sign to compare
             agree = bool(ratio < 1e-9 or np.sign(data.damping[k]) == np.sign(model.damping[k]))
-            low, high = _data_damping_interval(vehicle, contributing, axis, float(w), step)
+            low, high = _data_damping_interval(weights, contributing, float(w), step)
             rows.append(
                 {
                     "omega_rad_s": float(w),
@@ -166,13 +167,13 @@ def data_checks(
 
 
 def _data_damping_interval(
-    vehicle: Vehicle, rows: pd.DataFrame, axis: Axis, omega: float, step_deg: float | None
+    weights: dict[tuple[str, str], float], rows: pd.DataFrame, omega: float, step_deg: float | None
 ) -> tuple[float, float]:
     """The range of the CFD means' equivalent damping at ``omega`` when each row's phase may be
     anywhere within half its grid step (:func:`ident.data.resolution.imaginary_part_interval`);
-    the means' own value without a grid."""
+    the means' own value without a grid. ``weights`` are the resultant's (:func:`resultant_weights`)."""
     terms = []
-    for (tank, channel), weight in resultant_weights(vehicle, axis).items():
+    for (tank, channel), weight in weights.items():
         here = rows[(rows["tank"] == tank) & (rows["channel"] == channel) & np.isclose(rows["omega_rad_s"], omega)]
         responses = complex_response(here)
         terms += [(weight / responses.size, g) for g in responses]

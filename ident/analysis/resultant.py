@@ -39,11 +39,10 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from ident._files import load_yaml
-from ident._validation import first_error
-from ident.errors import DataError, ModelSpecError
+from ident._validation import load_yaml_document
+from ident.errors import ModelSpecError
 from ident.models.document import ModelDocument, Signal
 
 Axis = Literal["pitch", "roll"]
@@ -97,13 +96,7 @@ class Vehicle(BaseModel):
 
 def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
     """Read and validate a vehicle YAML or JSON file."""
-    source = str(path)
-    raw = load_yaml(path)
-    try:
-        return Vehicle.model_validate(raw)
-    except ValidationError as exc:
-        field, message = first_error(exc)
-        raise DataError(f"{source}, field {field}: {message}") from None
+    return load_yaml_document(path, Vehicle)
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,8 @@ def _group_lines(document: ModelDocument) -> list[str]:
 
 
 def _emm_lines(document: ModelDocument) -> list[str]:
+    from ident.models.tanks import TOLERANCE
+
     emm = document.emm
     if emm is None:
         return []
@@ -112,7 +114,7 @@ def _emm_lines(document: ModelDocument) -> list[str]:
             + (f"; levers to P: {levers}" if levers else "")
         )
     for check in emm.checks:
-        flag = "  ← more than 25 % apart (reported, not forced)" if check.flagged else ""
+        flag = f"  ← more than {TOLERANCE:.0%} apart (reported, not forced)" if check.flagged else ""
         lines.append(
             f"    check {check.quantity}: fitted {check.fitted:.4g}, expected {check.expected:.4g} "
             f"({check.ratio:.2f}×; {check.basis}){flag}"

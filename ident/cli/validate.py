@@ -75,7 +75,7 @@ def validate(
     from ident.cli.progress import progress_bar
     from ident.documents import model_filename
     from ident.fit.settings import ModelKind
-    from ident.holdout import SCHEMES, folds, with_held_out
+    from ident.holdout import SCHEMES, check_held_out_targets, folds, with_held_out
     from ident.holdout import validate as run_validation
     from ident.models.document import load_models, save_model
     from ident.source import load_source
@@ -88,13 +88,9 @@ def validate(
         source = load_source(data)
         if write is not None and len(kinds) != 1:
             raise DataError("--write stores one kind's errors in its models: give one --model")
-        stored = None if write is None else load_models(write, source, source.channels())  # checked before the work
-        for document in (stored or {}).values():
-            if document.kind != kinds[0]:
-                raise DataError(
-                    f"{write}: {document.tank}/{document.channel} is of kind {document.kind}, not {kinds[0]}: --write "
-                    "stores a kind's errors in that kind's models"
-                )
+        stored = None if write is None else load_models(write, source, source.channels())
+        if stored is not None:  # checked before the work, as with_held_out checks after it
+            check_held_out_targets(list(stored.values()), kinds[0], source.sha256, source.path)
         execute = dask_executor(scheduler) if scheduler else local_executor(jobs or available_cores())
         with progress_bar("folds", len(kinds) * sum(len(folds(source, s)) for s in chosen)) as bar:
             result = run_validation(source, kinds, chosen, execute, bar.advance)

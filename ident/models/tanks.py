@@ -32,11 +32,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ident._files import load_yaml
-from ident._validation import first_error
-from ident.errors import DataError
+from ident._validation import load_yaml_document
 from ident.models.mechanical import GRAVITY
 
 __all__ = ["ClassicalMode", "TankFile", "TankSpec", "classical_first_mode", "load_tanks"]
@@ -125,12 +123,7 @@ def load_tanks(path: str | os.PathLike[str]) -> TankFile:
     DataError
         naming the file and the field, for a missing or invalid file.
     """
-    raw = load_yaml(path)
-    try:
-        return TankFile.model_validate(raw)
-    except ValidationError as exc:
-        field, message = first_error(exc)
-        raise DataError(f"{path}, field {field}: {message}") from None
+    return load_yaml_document(path, TankFile)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle,
 from ident.comparison import emm_fits, independent_fit, independent_fit_keys, shipped_independent_fits
 from ident.models.document import ModelDocument, load_models
 from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
-from ident.models.tanks import TankFile
+from ident.models.tanks import TOLERANCE, TankFile
 from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
 from ident.source import DataSource, load_source
@@ -178,10 +178,6 @@ def _vehicle_section(vehicle: Vehicle, label: str, ours: Models, papers: Models,
     }
 
 
-#: A fitted slosh mass more than this fraction above the propellant the vehicle file states is flagged.
-MASS_TOLERANCE = 0.25
-
-
 def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[dict[str, Any]]:
     """Per tank and motion: its mechanical model, each channel's fit error beside that of the
     shipped model, and the physical checks (masses, and against the vehicle file's propellant)."""
@@ -198,7 +194,7 @@ def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[di
             slosh = sum(mode.mass_kg.value for mode in block.modes)
             if propellant is not None and not block.checks:  # the tank file's checks say it otherwise
                 share = slosh / propellant
-                flag = " (more than the tank holds: flagged)" if share > 1 + MASS_TOLERANCE else ""
+                flag = " (more than the tank holds: flagged)" if share > 1 + TOLERANCE else ""
                 entry["checks"].append(
                     f"slosh mass {slosh:.4g} kg = {share:.0%} of the {propellant:g} kg of propellant the vehicle file "
                     f"states{flag}"
@@ -338,6 +334,7 @@ def render_report(
         .render(
             groups=groups,
             mechanical=mechanical,
+            tolerance=TOLERANCE,
             trust=trust,
             vehicle=vehicle_section,
             channels=channels,

@@ -10,7 +10,6 @@ from ident.documents import source_document
 from ident.errors import ModelSpecError
 from ident.fit.band import Z_95, confidence_band_block
 from ident.fit.emm.solve import LOCAL_SEARCHES, EmmFit, fit_emm
-from ident.fit.group.documents import group_channel_names
 from ident.fit.group.model import ChannelData
 from ident.fit.settings import FitSettings, ModelKind
 from ident.fit.weighting import weighted_rows
@@ -208,7 +207,7 @@ def fit_emm_documents(
     to round-off.
     """
     settings = settings or FitSettings(kind=ModelKind.EMM)
-    names = group_channel_names(source, tank, motion)
+    names = source.group_channels(tank, motion)
     channels = [
         ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights)) for n in names
     ]

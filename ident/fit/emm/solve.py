@@ -251,11 +251,12 @@ def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], 
         )
         final = least_squares_in_box(problem.residual, problem.jacobian, screened.x, problem.lower, problem.upper)
         p = _sorted_by_frequency(final.x)
-        results.append((not _problems(problem, p, problem.linear(p)), -final.cost, final.converged, p))
-    physical, _, converged, p = max(results, key=lambda t: (t[0], t[1]))
-    x = problem.linear(p)
-    residual = problem.residual(p)
+        x = problem.linear(p)
+        results.append((_problems(problem, p, x), -final.cost, final.converged, p, x))
+    # the best physical optimum; of none, the best
+    problems, _, converged, p, x = max(results, key=lambda t: (not t[0], t[1]))
     a, da = problem.design(p)
+    residual = a @ x - problem.target
     full_jacobian = np.hstack([np.einsum("pij,j->ip", da, x), a])
     covariance = parameter_covariance(full_jacobian, residual)
     model = _model(problem, p, x)
@@ -280,5 +281,5 @@ def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], 
         bands=bands,
         converged=converged,
         starts=len(scored),
-        problems=() if physical else _problems(problem, p, x),
+        problems=problems,
     )

@@ -33,19 +33,6 @@ from ident.models.document import (
 from ident.source import DataSource
 
 
-def group_channel_names(source: DataSource, tank: str, motion: str) -> list[str]:
-    """The channels of ``tank`` under ``motion``, in file order."""
-    table = source.table
-    rows = table[(table["tank"] == tank) & (table["motion"] == motion)]
-    if rows.empty:
-        motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
-        raise ModelSpecError(
-            f"{source.path}: no rows for tank {tank!r} under motion {motion!r} "
-            f"(its motions: {', '.join(motions) or 'none; no such tank'})"
-        )
-    return [str(c) for c in dict.fromkeys(rows["channel"])]
-
-
 def _channel_data(rows: pd.DataFrame, settings: FitSettings) -> ChannelData:
     return ChannelData(*weighted_rows(rows, settings.weighting, settings.user_weights))
 
@@ -125,7 +112,7 @@ def fit_group_documents(
     order; each document records the group, its modes, the candidates and its ``cv_rel_err``.
     """
     settings = settings or FitSettings()
-    names = group_channel_names(source, tank, motion)
+    names = source.group_channels(tank, motion)
     channels = [_channel_data(source.rows(tank, name), settings) for name in names]
     data_omega = data_frequencies(channels)
     for name, channel in zip(names, channels, strict=True):

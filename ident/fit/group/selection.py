@@ -199,13 +199,13 @@ def _best_parts(
     folds, scale = interior_frequencies(channels), group_scale(channels)
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
     parts, errors = [], []
-    for channel, channel_options_ in zip(channels, options, strict=True):
-        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in channel_options_]
+    for channel, allowed in zip(channels, options, strict=True):
+        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
         least = min(scores)
         tied = [k for k, cv in enumerate(scores) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
-        cost = [o.n_linear(pairs, reals) + int(o.delay) for o in channel_options_]
+        cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]
         best = min(tied, key=lambda k: (cost[k], scores[k]))
-        parts.append(channel_options_[best])
+        parts.append(allowed[best])
         errors.append(scores[best])
     return tuple(parts), tuple(errors)
 
