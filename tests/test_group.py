@@ -345,7 +345,7 @@ def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() 
     from scipy.optimize._numdiff import approx_derivative
 
     omega = np.geomspace(0.8, 4.0, 8)
-    parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1, delay=True)]
+    parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1, delay=True), ChannelPart(True, 0, dc_zeros=2)]
     template = [ChannelData(omega, np.ones(omega.size, dtype=complex), np.ones(omega.size)) for _ in parts]
     problem = GroupProblem(template, 1, 1, parts, 2.0, False, omega)
     z = np.array([0.1, 0.2, 0.5, 0.3, 0.7])
@@ -392,3 +392,57 @@ def test_report_and_table_work_on_data_without_the_papers_channels(tmp_path: Pat
     records = json.loads(table.stdout)
     assert table.exit_code == 0 and [(r["tank"], r["channel"]) for r in records] == [("aft", "F"), ("aft", "M")]
     assert all(r["paper"] is None and r["ours"] is None for r in records)  # no paper model to compare with
+
+
+def test_a_grounded_part_recovers_a_load_that_vanishes_like_s2_and_its_errors_are_consistent() -> None:
+    """The slosh force of a spring–mass tank, s²(Z s² + g)·m/q − A s², sampled exactly with a
+    companion moment: the grounded structure fits it to 1e-8, its DC gain is exactly 0, and the
+    covariance's derivatives of a grounded channel match finite differences."""
+    from scipy.optimize._numdiff import approx_derivative
+
+    from ident.fit.group.uncertainty import _Parameters, dc_gains
+
+    omega = np.geomspace(1.0, 3.2, 6)
+    q = [1.0, 2 * 0.08 * 1.8, 1.8**2]
+    force = TransferFunction(np.polysub(500.0 * np.array([0.4, 0.0, 9.81, 0.0, 0.0]), np.polymul([300.0, 0, 0], q)), q)
+    moment = TransferFunction(np.polyadd([-2000.0, 0.0, 4000.0, 0.0, 0.0], [0, 0, 0, 900.0, 6000.0]), q)
+    channels = [ChannelData(omega, tf.freqresp(omega), np.ones(omega.size)) for tf in (force, moment)]
+    parts = (ChannelPart(True, 0, dc_zeros=2), ChannelPart(True, 2))
+    fit = fit_group(channels, GroupStructure(1, 0, parts, parts))
+    assert max(fit.rel_errors) < 1e-8
+    assert fit.modes[0].omega_n == pytest.approx(1.8, rel=1e-8) and fit.modes[0].zeta == pytest.approx(0.08, rel=1e-7)
+    grounded = fit.models[0]
+    assert np.all(grounded.num[-2:] == 0.0) and grounded.freqresp(np.array([0.0]))[0] == 0.0
+    assert dc_gains(fit, channels)[0][0] == 0.0
+    parameters = _Parameters(fit)
+    theta = parameters.values
+    band = np.geomspace(0.5, 5.0, 7)
+    for channel in range(2):
+        _, analytic = parameters.response(theta, channel, band)
+
+        def stacked(t: np.ndarray, c: int = channel) -> np.ndarray:
+            g = parameters.response(t, c, band)[0]
+            return np.concatenate([g.real, g.imag])
+
+        numeric = approx_derivative(stacked, theta, method="3-point")
+        assert np.allclose(
+            np.vstack([analytic.real, analytic.imag]), numeric, rtol=1e-5, atol=1e-6 * np.abs(numeric).max()
+        )
+        assert np.allclose(parameters.response(theta, channel, band)[0], fit.models[channel].freqresp(band), rtol=1e-12)
+
+
+def test_the_shipped_slosh_forces_say_what_was_decided_at_dc() -> None:
+    """The slosh force has no static part (the weight is excluded from the loads): LOX Fsx, whose
+    DC gain the data do not resolve, ships grounded (exactly 0 at DC, like s²); where the data
+    resolve a DC gain or reject the zero, the model keeps its DC gain and the JSON says why."""
+    decisions = {}
+    for tank, channel in [("lox", "Fsx"), ("kerosene", "Fsx"), ("lox", "Fsy"), ("kerosene", "Fsy")]:
+        document = load_model(MODELS / model_filename(tank, channel))
+        decisions[tank, channel] = document.group.selection.dc_decision
+        if document.group.part.dc_zeros:
+            assert np.all(np.asarray(document.num)[-2:] == 0.0)
+    assert load_model(MODELS / "lox_Fsx.json").group.part.dc_zeros == 2
+    assert decisions["lox", "Fsx"].startswith("grounded: the data do not resolve the DC gain")
+    assert "the data resolve a DC gain" in decisions["kerosene", "Fsx"]
+    assert all("the data reject a zero at DC" in decisions[t, "Fsy"] for t in ("lox", "kerosene"))
+    assert load_model(MODELS / "lox_Fsz.json").group.selection.dc_decision is not None  # one per group

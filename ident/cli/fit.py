@@ -91,6 +91,10 @@ def _group_lines(document: ModelDocument) -> list[str]:
         + (f"; real poles at −{reals} rad/s" if reals else ""),
         f"  this channel: {group.part.description}",
     ]
+    from ident.models.mechanical import dc_zeros
+
+    if group.selection and group.selection.dc_decision and dc_zeros(group.motion, document.channel):
+        lines.append(f"  zero at DC (the weight is not in the loads): {group.selection.dc_decision}")
     return lines
 
 

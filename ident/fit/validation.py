@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["held_out_error", "held_out_frequencies", "parameter_budget"]
+__all__ = ["held_out_error", "held_out_error_stderr", "held_out_frequencies", "parameter_budget"]
 
 #: The most frequencies left out, one per fold.
 MAX_FOLDS = 12
@@ -58,6 +58,31 @@ def held_out_error(predicted: ArrayLike, measured: ArrayLike) -> float:
     """
     predicted, measured = np.asarray(predicted, dtype=complex), np.asarray(measured, dtype=complex)
     return float(np.linalg.norm(predicted - measured) / (np.linalg.norm(measured) or 1.0))
+
+
+def held_out_error_stderr(predicted: ArrayLike, measured: ArrayLike) -> float:
+    """The standard error of :func:`held_out_error` from the scatter of its folds.
+
+    With :math:`d_f = |\\hat G_{-f} - \\bar G_f|^2` over F folds and :math:`e^2 = \\sum_f d_f / \\sum_f
+    |\\bar G_f|^2`, the sum of F draws has standard error :math:`\\sqrt F\\,\\mathrm{sd}(d)`, so
+
+    .. math:: \\mathrm{se}(e) = \\frac{\\sqrt F\\,\\mathrm{sd}(d)}{2\\,e\\sum_f |\\bar G_f|^2}.
+
+    With the 3–4 folds of a CFD campaign it is a rough figure: what the one-standard-error rule
+    needs, a scale for how far apart two held-out errors must be for the folds to tell them apart.
+
+    Examples
+    --------
+    >>> round(held_out_error_stderr([1.1 + 0j, 2j, 3.0], [1.0 + 0j, 2j, 3.3]), 4)
+    0.0339
+    """
+    predicted, measured = np.asarray(predicted, dtype=complex), np.asarray(measured, dtype=complex)
+    d = np.abs(predicted - measured) ** 2
+    total = float(np.sum(np.abs(measured) ** 2)) or 1.0
+    error = np.sqrt(np.sum(d) / total)
+    if d.size < 2 or error == 0.0:
+        return 0.0
+    return float(np.sqrt(d.size) * np.std(d, ddof=1) / (2 * error * total))
 
 
 def parameter_budget(n_frequencies: int, left_out: int = 0, spare: int = 0) -> int:

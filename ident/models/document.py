@@ -266,18 +266,28 @@ class ChannelPartBlock(_Strict):
     carries_modes: bool = Field(description="the channel has residues on the group's poles")
     poly_order: int = Field(ge=-1, description="order of its polynomial part in s, −1 for none")
     delay: bool = Field(description="a delay τ ≥ 0 is fitted")
+    dc_zeros: int = Field(
+        0,
+        ge=0,
+        description="the part is multiplied by s^n, n zeros at s = 0: a load with no static part (the slosh force, "
+        "whose weight the loads exclude, vanishes at DC like s^2)",
+    )
 
     @property
     def code(self) -> str:
         """The part in a few characters, for tables: M (modes + a polynomial) or P (a polynomial
-        alone), then the polynomial's order (−1: none), then τ if a delay is fitted."""
-        return ("M" if self.carries_modes else "P") + str(self.poly_order) + ("τ" if self.delay else "")
+        alone), then the polynomial's order (−1: none), then ·s^n for n zeros at DC, then τ if a
+        delay is fitted."""
+        zeros = f"·s^{self.dc_zeros}" if self.dc_zeros else ""
+        return ("M" if self.carries_modes else "P") + str(self.poly_order) + zeros + ("τ" if self.delay else "")
 
     @property
     def description(self) -> str:
         """The part in words, e.g. "modes + polynomial of order 0 + τ"."""
         poly = "no polynomial" if self.poly_order < 0 else f"polynomial of order {self.poly_order}"
-        return ("modes + " if self.carries_modes else "quasi-static, ") + poly + (" + τ" if self.delay else "")
+        zeros = f", times s^{self.dc_zeros} (zero at DC)" if self.dc_zeros else ""
+        kind = "modes + " if self.carries_modes else "quasi-static, "
+        return kind + poly + zeros + (" + τ" if self.delay else "")
 
 
 class GroupMode(_Strict):
@@ -314,6 +324,11 @@ class GroupSelectionBlock(_Strict):
     folds_omega_rad_s: list[float] = Field(description="the frequencies left out, one per fold")
     candidates: list[GroupCandidate]
     chosen: int = Field(ge=0, description="index into candidates")
+    dc_decision: str | None = Field(
+        None,
+        description="whether the loads with no static part (the slosh force) were given their zeros at DC, and why: "
+        "where the data do not resolve a DC gain and the grounded structure predicts within one standard error",
+    )
 
 
 class GroupBlock(_Strict):

@@ -62,7 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 from ident.errors import ModelSpecError
 from ident.models.transfer_function import TransferFunction
 
-__all__ = ["CONVENTIONS", "GRAVITY", "ROLES", "MechanicalModel", "SloshMode", "channel_role"]
+__all__ = ["CONVENTIONS", "GRAVITY", "ROLES", "MechanicalModel", "SloshMode", "channel_role", "dc_zeros"]
 
 #: The conventions above in one line, written into every mechanical model's JSON.
 CONVENTIONS = (
@@ -92,6 +92,14 @@ RIGID_POWERS: dict[str, tuple[int, ...]] = {
     "slosh_moment": (2, 0),
     "yaw_moment": (2, 0),
 }
+
+
+def dc_zeros(motion: str, channel: str) -> int:
+    """The zeros at s = 0 that the physics gives ``channel``'s load under ``motion``: 2 for the
+    slosh force (its rigid and slosh parts both go like s², the weight being excluded), else 0,
+    also for a channel the model does not describe."""
+    role = ROLES.get(motion, {}).get(channel)
+    return 2 if role == "slosh_force" else 0
 
 
 def channel_role(motion: str, channel: str) -> str:

@@ -30,6 +30,7 @@ from ident.models.document import (
     ModelDocument,
     Parameter,
 )
+from ident.models.mechanical import dc_zeros
 from ident.source import DataSource
 
 
@@ -38,7 +39,9 @@ def _channel_data(rows: pd.DataFrame, settings: FitSettings) -> ChannelData:
 
 
 def _part_block(part: ChannelPart) -> ChannelPartBlock:
-    return ChannelPartBlock(carries_modes=part.dynamic, poly_order=part.poly_order, delay=part.delay)
+    return ChannelPartBlock(
+        carries_modes=part.dynamic, poly_order=part.poly_order, delay=part.delay, dc_zeros=part.dc_zeros
+    )
 
 
 def _group_candidate(score: GroupScore, names: list[str]) -> GroupCandidate:
@@ -127,13 +130,15 @@ def fit_group_documents(
     allow_delay = settings.delay != NONE
     selection_block = None
     if structure is None:
-        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay)
+        zeros = [dc_zeros(motion, name) for name in names]
+        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros)
         fit, cv_errors = selection.fit, selection.chosen.cv_rel_errors
         selection_block = GroupSelectionBlock(
             rule=RULE,
             folds_omega_rad_s=list(selection.folds_omega),
             candidates=[_group_candidate(c, names) for c in selection.candidates],
             chosen=selection.candidates.index(selection.chosen),
+            dc_decision=selection.dc_decision,
         )
     else:
         fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band)
@@ -167,7 +172,7 @@ def fit_group_documents(
 
 
 def _part(block: ChannelPartBlock) -> ChannelPart:
-    return ChannelPart(block.carries_modes, block.poly_order, block.delay)
+    return ChannelPart(block.carries_modes, block.poly_order, block.delay, block.dc_zeros)
 
 
 def group_structure(document: ModelDocument) -> GroupStructure:

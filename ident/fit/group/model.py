@@ -2,13 +2,18 @@
 
 Channel *c* of a group is modelled in partial fractions over the group's sections,
 
-.. math:: G_c(s) = e^{-\\tau_c s}\\Big[\\sum_k \\frac{u_{ck}\\,s + v_{ck}}{s^2 + 2\\zeta_k\\omega_k s + \\omega_k^2}
+.. math:: G_c(s) = e^{-\\tau_c s}\\,\\tilde s^{\\,n_c}\\Big[\\sum_k \\frac{u_{ck}\\,s + v_{ck}}
+          {s^2 + 2\\zeta_k\\omega_k s + \\omega_k^2}
           + \\sum_j \\frac{w_{cj}}{s + p_j} + \\sum_{i=0}^{m_c} e_{ci}\\,s^i\\Big],
 
 where the modes :math:`(\\omega_k, \\zeta_k)` and the real poles :math:`p_j` are common to the
 channels that carry them (a channel may carry none: a quasi-static load is the polynomial
 alone, e.g. Fsz = m x s² + …), and each channel has its own residues, polynomial part of
-order :math:`m_c` (−1 for none) and delay :math:`\\tau_c \\ge 0` where it needs one. See
+order :math:`m_c` (−1 for none) and delay :math:`\\tau_c \\ge 0` where it needs one. A load that
+has no static part carries :math:`n_c` zeros at s = 0 (:math:`\\tilde s = s/\\omega_0`): the
+slosh force, with the weight excluded from the loads, vanishes at DC like s²
+(:data:`ident.models.mechanical.RIGID_POWERS`), and a free constant there would be an artefact
+of where the data stop. See
 :mod:`ident.fit.group` for how it is fitted.
 """
 
@@ -31,12 +36,14 @@ class ChannelPart:
 
     ``dynamic``: the channel carries the group's poles (else it is the polynomial alone);
     ``poly_order``: order of the polynomial part, −1 for none (a dynamic channel only);
-    ``delay``: a delay τ ≥ 0 is fitted.
+    ``delay``: a delay τ ≥ 0 is fitted;
+    ``dc_zeros``: the whole part is multiplied by s̃ⁿ, n zeros at DC (a load with no static part).
     """
 
     dynamic: bool
     poly_order: int
     delay: bool = False
+    dc_zeros: int = 0
 
     def __post_init__(self) -> None:
         if self.poly_order < (-1 if self.dynamic else 0):
@@ -44,6 +51,8 @@ class ChannelPart:
                 f"a {'dynamic' if self.dynamic else 'quasi-static'} channel needs a polynomial "
                 f"order >= {-1 if self.dynamic else 0}, got {self.poly_order}"
             )
+        if self.dc_zeros < 0:
+            raise ModelSpecError(f"the zeros at DC must be >= 0, got {self.dc_zeros}")
 
     def n_linear(self, pairs: int, reals: int) -> int:
         return (2 * pairs + reals if self.dynamic else 0) + self.poly_order + 1
@@ -51,7 +60,16 @@ class ChannelPart:
     def describe(self) -> str:
         kind = "modes + " if self.dynamic else ""
         poly = "no polynomial" if self.poly_order < 0 else f"polynomial order {self.poly_order}"
-        return kind + poly + (" + τ" if self.delay else "")
+        zeros = f", times s^{self.dc_zeros}" if self.dc_zeros else ""
+        return kind + poly + zeros + (" + τ" if self.delay else "")
+
+    def grounded(self, dc_zeros: int) -> ChannelPart | None:
+        """This part with ``dc_zeros`` zeros at DC and the same total polynomial order (the
+        polynomial in brackets n lower), or None where that leaves too small a polynomial."""
+        order = self.poly_order - dc_zeros
+        if order < (-1 if self.dynamic else 0):
+            return None
+        return ChannelPart(self.dynamic, order, self.delay, dc_zeros)
 
 
 @dataclass(frozen=True)
@@ -137,7 +155,8 @@ def channel_basis(
 ) -> NDArray:
     """Columns (N, linear parameters) of which a channel's response is a real combination:
     s̃/q_k and 1/q_k per mode (q_k = s̃² + 2ζ_k ω̃_k s̃ + ω̃_k²), 1/(s̃ + p̃_j) per real pole
-    (a dynamic channel only), then s̃^m … s̃^0; s̃ = s/ω₀ and ω̃ = ω/ω₀."""
+    (a dynamic channel only), then s̃^m … s̃^0, all times s̃ⁿ for a part with n zeros at DC;
+    s̃ = s/ω₀ and ω̃ = ω/ω₀."""
     columns = []
     if part.dynamic:
         for wn, ze in zip(omega_n / omega_scale, zeta, strict=True):
@@ -145,4 +164,5 @@ def channel_basis(
             columns += [s * inverse, inverse]
         columns += [1.0 / (s + p) for p in reals / omega_scale]
     columns += [s**i for i in range(part.poly_order, -1, -1)]
-    return np.array(columns).T.reshape(s.size, len(columns))
+    basis = np.array(columns).T.reshape(s.size, len(columns))
+    return basis * (s**part.dc_zeros)[:, None] if part.dc_zeros else basis

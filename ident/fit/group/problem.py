@@ -140,6 +140,7 @@ class GroupProblem:
         blocks = []
         for c, (part, (a, y, x, _)) in enumerate(zip(self.parts, self._solved(z), strict=True)):
             s, w = self.s[c], self.row_weights[c]
+            w = w * s**part.dc_zeros  # the zeros at DC scale every pole column alike
             derivatives = np.zeros((s.size, z.size), dtype=complex)
             if part.dynamic:
                 k = 0

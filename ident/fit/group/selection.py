@@ -40,6 +40,15 @@ The search:
    from stationary) is rejected too: the data do not place its poles, and its held-out error,
    which depends on where such a search happens to stop, is not a number they determine. The
    quasi-static candidate has no modes, so a choice is always made.
+4. The physics at DC. The slosh force (Fsx in pitch, Fsy in roll) has no static part: the loads
+   exclude the weight, so it vanishes like s² (:func:`ident.models.mechanical.dc_zeros`). The
+   chosen structure's grounded twin, the same with that channel times s² while the poles are
+   fitted and after, is scored by the same folds. It is taken where the data leave the DC to
+   the physics: the chosen fit's DC gain lies within :data:`DC_RESOLVED` standard errors of zero,
+   and the twin's score within one standard error of the chosen's (:data:`MIN_FOLDS_FOR_STDERR`
+   folds or more, :func:`ident.fit.validation.held_out_error_stderr`). Elsewhere the data win,
+   and the document says why (``group.selection.dc_decision``). On Appendix B: LOX pitch is
+   grounded; kerosene pitch resolves a DC gain (−265 ± 84 N/rad); roll rejects the zero.
 """
 
 from __future__ import annotations
@@ -55,7 +64,8 @@ from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
 from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
-from ident.fit.validation import held_out_error, held_out_frequencies, parameter_budget
+from ident.fit.group.uncertainty import dc_gains
+from ident.fit.validation import held_out_error, held_out_error_stderr, held_out_frequencies, parameter_budget
 
 #: Shared denominators tried: (modes, real poles).
 DENOMINATORS = ((1, 0), (1, 1), (2, 0))
@@ -65,6 +75,11 @@ POLE_PARTS = (ChannelPart(True, 0), ChannelPart(True, 0, delay=True), ChannelPar
 #: error is quasi-static: far above what a load that follows the attitude leaves, far below a
 #: resonant load's.
 QUASI_STATIC_CV = 0.2
+#: A DC gain further than this many standard errors from zero is resolved by the data (≈ 95 %).
+DC_RESOLVED = 2.0
+#: The fewest folds whose scatter gives a standard error (with two, the one-standard-error rule
+#: would follow the noise of one fold).
+MIN_FOLDS_FOR_STDERR = 3
 #: Scores within this fraction of the least count as ties, which the fewest parameters break.
 TIE = 0.02
 #: A channel's parts also tie within this absolute CV error (1 % of its load): below what CFD
@@ -74,7 +89,9 @@ RULE = (
     "shared-mode leave-one-interior-frequency-out CV, each fold refitted from scratch: the least sum over "
     f"channels of CV errors; within {TIE:.0%} of it, the fewest parameters; a candidate whose fit to all rows "
     "has a mode on the damping floor or a pole on a bound of the search, or whose search does not converge in a "
-    "fold, is rejected"
+    "fold, is rejected; then the chosen structure with the slosh force zero at DC (like s^2) is taken where the "
+    f"data do not resolve its DC gain (within {DC_RESOLVED:g} standard errors of 0) and it scores within one "
+    f"standard error of the chosen ({MIN_FOLDS_FOR_STDERR} folds or more)"
 )
 
 
@@ -86,11 +103,19 @@ class GroupScore:
     cv_rel_errors: tuple[float, ...]
     rejected: str | None = None  # why it may not be chosen
     converged: bool = True  # every fold's search converged; else its errors are not numbers the data determine
+    cv_stderrs: tuple[float, ...] = ()  # each CV's standard error over the folds
+    grounded: bool = False  # the loads with no static part are zero at DC (the physics)
 
     @property
     def score(self) -> float:
         r""":math:`\sum_c \mathrm{CV}_c`."""
         return float(sum(self.cv_rel_errors))
+
+    @property
+    def score_stderr(self) -> float:
+        """Standard error of :attr:`score`: the sum of the channels' (their folds move together,
+        as the channels share the poles)."""
+        return float(sum(self.cv_stderrs))
 
 
 @dataclass(frozen=True)
@@ -101,6 +126,7 @@ class GroupSelection:
     chosen: GroupScore
     candidates: tuple[GroupScore, ...]
     folds_omega: tuple[float, ...]
+    dc_decision: str | None = None  # whether the loads with no static part were grounded, and why
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
@@ -116,9 +142,13 @@ def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[Cha
     ]
 
 
+def _fold_means(channel: ChannelData, folds: NDArray) -> list[complex]:
+    return [np.mean(channel.response[channel.omega == w]) for w in folds]
+
+
 def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
     """A channel's CV error from its predictions at the left-out frequencies ``folds``."""
-    return held_out_error(predicted, [np.mean(channel.response[channel.omega == w]) for w in folds])
+    return held_out_error(predicted, _fold_means(channel, folds))
 
 
 def _channel_cv(
@@ -128,8 +158,9 @@ def _channel_cv(
     fold_poles: Sequence[PoleFit],
     scale: float,
     max_delay_s: float,
-) -> float:
-    """CV of one channel's part with each fold's poles (stage 2 of the fold refits)."""
+) -> tuple[float, float]:
+    """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
+    standard error (:func:`ident.fit.validation.held_out_error_stderr`)."""
     predicted = np.array(
         [
             fit_to_poles(
@@ -138,7 +169,8 @@ def _channel_cv(
             for omega, poles in zip(folds, fold_poles, strict=True)
         ]
     )
-    return _cv_error(channel, folds, predicted)
+    means = _fold_means(channel, folds)
+    return held_out_error(predicted, means), held_out_error_stderr(predicted, means)
 
 
 def _fold_poles(
@@ -192,22 +224,109 @@ def _best_parts(
     options: Sequence[Sequence[ChannelPart]],
     fold_poles: Sequence[PoleFit],
     max_delay_s: float,
-) -> tuple[tuple[ChannelPart, ...], tuple[float, ...]]:
+) -> tuple[tuple[ChannelPart, ...], tuple[float, ...], tuple[float, ...]]:
     """Each channel's part, of its ``options``, with the folds' poles: of the parts whose CV is
     within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of the least, the one with the fewest
-    parameters; and its CV."""
+    parameters; its CV and the CV's standard error."""
     folds, scale = interior_frequencies(channels), group_scale(channels)
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
-    parts, errors = [], []
+    parts, errors, stderrs = [], [], []
     for channel, allowed in zip(channels, options, strict=True):
-        scores = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
-        least = min(scores)
-        tied = [k for k, cv in enumerate(scores) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
+        scored = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
+        least = min(cv for cv, _ in scored)
+        tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
         cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]
-        best = min(tied, key=lambda k: (cost[k], scores[k]))
+        best = min(tied, key=lambda k: (cost[k], scored[k][0]))
         parts.append(allowed[best])
-        errors.append(scores[best])
-    return tuple(parts), tuple(errors)
+        errors.append(scored[best][0])
+        stderrs.append(scored[best][1])
+    return tuple(parts), tuple(errors), tuple(stderrs)
+
+
+def _grounded(options: Sequence[ChannelPart], dc_zeros: int) -> list[ChannelPart]:
+    """The ``options`` with ``dc_zeros`` zeros at DC and the same total polynomial order, where
+    one remains (:meth:`ChannelPart.grounded`)."""
+    return [g for g in (o.grounded(dc_zeros) for o in options) if g is not None]
+
+
+def _grounded_twin(
+    channels: Sequence[ChannelData],
+    chosen: GroupScore,
+    fit: GroupFit,
+    zeros: Sequence[int],
+    options: Sequence[ChannelPart],
+    max_delay_s: float,
+    allow_out_of_band: bool,
+) -> tuple[GroupScore | None, GroupFit | None, str] | None:
+    """The chosen structure with the channels of ``zeros`` > 0 grounded (zero at DC, also while
+    the poles are fitted), scored by the same folds and fitted, and why it is taken or not.
+
+    It is taken where the data leave the DC to the physics: every such channel's DC gain in
+    ``fit`` lies within :data:`DC_RESOLVED` standard errors of zero (:func:`ident.fit.group.
+    uncertainty.dc_gains`), and the twin's score is within one standard error of the chosen's
+    (the one-standard-error rule: the folds cannot tell them apart), with at least
+    :data:`MIN_FOLDS_FOR_STDERR` folds. The twin is not scored where the DC gains are resolved
+    or the folds are too few. None where no carrier has zeros.
+    """
+    structure = chosen.structure
+    grounded = [k for k, (n, part) in enumerate(zip(zeros, structure.parts, strict=True)) if n and part.dynamic]
+    if not grounded:
+        return None
+    gains = dc_gains(fit, channels)
+    resolved = [k for k in grounded if gains[k][1] is None or abs(gains[k][0]) > DC_RESOLVED * gains[k][1]]
+    gain_text = ", ".join(f"{gains[k][0]:.4g} ± {gains[k][1] or float('nan'):.3g}" for k in grounded)
+    if resolved:
+        return None, None, f"not grounded: the data resolve a DC gain ({gain_text}), and the data win over the physics"
+    folds = interior_frequencies(channels).size
+    if folds < MIN_FOLDS_FOR_STDERR:
+        return None, None, f"not grounded: {folds} folds cannot tell a grounded structure from the free one"
+    base = next(p for p in structure.pole_parts if p.dynamic)
+    pole_parts = tuple(
+        (part.grounded(n) or ChannelPart(True, -1, part.delay, n)) if n and part.dynamic else part
+        for n, part in zip(zeros, structure.pole_parts, strict=True)
+    )
+    twin_structure = GroupStructure(structure.pairs, structure.reals, pole_parts, pole_parts)
+    try:
+        fold_poles = _fold_poles(channels, twin_structure, max_delay_s, allow_out_of_band)
+    except ModelSpecError:
+        return None
+    kept = [o for o in options if not o.dynamic or o.delay == base.delay]
+    own = [
+        _grounded(kept, n) if k in grounded else [part]
+        for k, (n, part) in enumerate(zip(zeros, structure.parts, strict=True))
+    ]
+    parts, errors, stderrs = _best_parts(channels, own, fold_poles, max_delay_s)
+    twin = GroupScore(
+        GroupStructure(structure.pairs, structure.reals, parts, pole_parts),
+        errors,
+        None,
+        all(p.converged for p in fold_poles),
+        stderrs,
+        grounded=True,
+    )
+    if not twin.converged:
+        reason = "its search did not converge in a fold"
+    elif twin.score > chosen.score + chosen.score_stderr:
+        reason = (
+            f"it predicts worse ({twin.score:.3f} against {chosen.score:.3f} ± {chosen.score_stderr:.3f}): "
+            "the data reject a zero at DC"
+        )
+    else:
+        twin_fit = fit_group(channels, twin.structure, max_delay_s, allow_out_of_band)
+        data_omega = data_frequencies(channels)
+        held = [] if allow_out_of_band else modes_on_damping_floor(twin_fit.modes, data_omega)
+        bounded = [] if allow_out_of_band else poles_on_bounds(twin_fit.modes, twin_fit.real_poles, data_omega)
+        if not held and not bounded:
+            return (
+                twin,
+                twin_fit,
+                (
+                    f"grounded: the data do not resolve the DC gain ({gain_text}) and the zero at DC predicts within "
+                    f"one standard error ({twin.score:.3f} against {chosen.score:.3f} ± {chosen.score_stderr:.3f})"
+                ),
+            )
+        reason = "a mode of its fit sits on the damping floor or a pole on a bound"
+    return replace(twin, rejected=reason), None, f"not grounded: {reason}"
 
 
 def select_group(
@@ -215,8 +334,13 @@ def select_group(
     allow_delay: bool = True,
     allow_out_of_band: bool = False,
     max_delay_s: float | None = None,
+    dc_zeros: Sequence[int] | None = None,
 ) -> GroupSelection:
     """Choose and fit a group's shared structure (see the module docstring).
+
+    ``dc_zeros`` gives each channel's zeros at DC that the physics asks for (default none): the
+    chosen structure's grounded twin (:func:`_grounded_twin`) is then tried, and taken where the
+    data leave the DC to the physics.
 
     Raises
     ------
@@ -228,10 +352,11 @@ def select_group(
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
     max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
     n_frequencies = min(np.unique(c.omega).size for c in channels)
+    zeros = tuple(dc_zeros) if dc_zeros is not None else (0,) * len(channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
     static_options = channel_options(n_frequencies, 0, 0, False)
-    static, static_cv = _best_parts(channels, [static_options] * len(channels), no_poles, max_delay_s)
-    candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv)]
+    static, static_cv, static_se = _best_parts(channels, [static_options] * len(channels), no_poles, max_delay_s)
+    candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv, cv_stderrs=static_se)]
     carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
     for pairs, reals in DENOMINATORS if any(carriers) else ():
         options = channel_options(n_frequencies, pairs, reals, allow_delay)
@@ -249,7 +374,7 @@ def select_group(
             # and a quasi-static channel stays a polynomial: it takes no part in placing the poles
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             own = [kept if carrier else static_options for carrier in carriers]
-            parts, errors = _best_parts(channels, own, fold_poles, max_delay_s)
+            parts, errors, stderrs = _best_parts(channels, own, fold_poles, max_delay_s)
             unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
             rejected = None
             if unconverged:
@@ -259,7 +384,7 @@ def select_group(
                 )
             if any(p.dynamic for p in parts):
                 structure = GroupStructure(pairs, reals, parts, pole_parts)
-                candidates.append(GroupScore(structure, errors, rejected, converged=not unconverged))
+                candidates.append(GroupScore(structure, errors, rejected, not unconverged, stderrs))
             # else no channel took the poles: the quasi-static candidate, already scored
     data_omega = data_frequencies(channels)
     while True:
@@ -272,7 +397,17 @@ def select_group(
         held = [] if allow_out_of_band else modes_on_damping_floor(fit.modes, data_omega)
         bounded = [] if allow_out_of_band else poles_on_bounds(fit.modes, fit.real_poles, data_omega)
         if not held and not bounded:
-            return GroupSelection(fit, chosen, tuple(candidates), tuple(float(w) for w in folds))
+            fold_omega = tuple(float(w) for w in folds)
+            options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
+            twin = _grounded_twin(channels, chosen, fit, zeros, options, max_delay_s, allow_out_of_band)
+            if twin is None:
+                return GroupSelection(fit, chosen, tuple(candidates), fold_omega)
+            score, twin_fit, note = twin
+            if score is not None:
+                candidates.append(score)
+            if twin_fit is not None and score is not None:
+                return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note)
+            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note)
         if held:
             modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
             reason = f"its mode ({modes}) sits on the damping floor: the data cannot place it"

@@ -67,6 +67,8 @@ def channel_model(
             k += 1
     poly = x[k:] * s0 ** -np.arange(part.poly_order, -1, -1.0)
     num, den = ParallelForm(sections, poly if poly.size else [0.0]).num_den()
+    if part.dc_zeros:  # s̃ⁿ = sⁿ/s0ⁿ
+        num = np.concatenate([num, np.zeros(part.dc_zeros)]) / s0**part.dc_zeros
     return TransferFunction(num, den, delay_s)
 
 

@@ -4,11 +4,12 @@ The group model is written in physical parameters,
 
 .. math:: \\theta = [\\omega_k, \\zeta_k \\text{ per mode};\\ p_j \\text{ per real pole};\\
           N_c \\text{ coefficients and } \\tau_c \\text{ per channel}],
-          \\qquad \\hat G_c = e^{-\\tau_c s} N_c(s)/D(s), \\quad D = \\prod_k (s^2 + 2\\zeta_k\\omega_k s
+          \\qquad \\hat G_c = e^{-\\tau_c s} s^{n_c} N_c(s)/D(s), \\quad D = \\prod_k (s^2 + 2\\zeta_k\\omega_k s
           + \\omega_k^2) \\prod_j (s + p_j)
 
-(D = 1 for a quasi-static channel), and its covariance is the Gauss–Newton one of the joint
-residual the fit minimises, each channel's rows weighted by :math:`w/\\lVert wG_c\\rVert`:
+(D = 1 for a quasi-static channel; :math:`n_c` the part's zeros at DC, not parameters), and its
+covariance is the Gauss–Newton one of the joint residual the fit minimises, each channel's rows
+weighted by :math:`w/\\lVert wG_c\\rVert`:
 
 .. math:: \\mathrm{cov}(\\theta) = s^2 (J^T J)^{-1}, \\qquad s^2 = \\lVert r\\rVert^2/(n - k),
 
@@ -57,7 +58,9 @@ class _Parameters:
         self.slices = []
         for model, part in zip(fit.models, self.structure.parts, strict=True):
             size = part.n_linear(self.structure.pairs, self.structure.reals)
-            num = np.pad(model.num, (max(size - model.num.size, 0), 0))[-size:]
+            # the coefficients above the part's zeros at DC, which are not parameters
+            num = np.pad(model.num, (max(size + part.dc_zeros - model.num.size, 0), 0))
+            num = num[num.size - size - part.dc_zeros : num.size - part.dc_zeros]
             start = len(values)
             values += list(num) + ([model.delay_s] if part.delay else [])
             self.slices.append(slice(start, len(values)))
@@ -97,16 +100,30 @@ class _Parameters:
                 ratios.append((2 * pairs + j, 1.0 / (s + p)))
                 den = den * (s + p)
         delay = np.exp(-s * tau)
-        response = np.polyval(num, s) / den * delay
+        zeros = s**part.dc_zeros
+        response = np.polyval(num, s) * zeros / den * delay
         derivatives = np.zeros((s.size, theta.size), dtype=complex)
         for column, ratio in ratios:
             derivatives[:, column] = -response * ratio
         start = self.slices[channel].start
         for i in range(size):
-            derivatives[:, start + i] = s ** (size - 1 - i) / den * delay
+            derivatives[:, start + i] = s ** (size - 1 - i) * zeros / den * delay
         if part.delay:
             derivatives[:, start + size] = -s * response
         return response, derivatives
+
+
+def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+    """cov(θ) of the module docstring, at the fitted θ."""
+    theta = parameters.values
+    residuals, blocks = [], []
+    for k, c in enumerate(channels):
+        scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
+        response, derivatives = parameters.response(theta, k, c.omega)
+        r, d = scale * (response - c.response), scale[:, None] * derivatives
+        residuals += [r.real, r.imag]
+        blocks += [d.real, d.imag]
+    return parameter_covariance(np.vstack(blocks), np.concatenate(residuals))
 
 
 def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
@@ -114,15 +131,7 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
     errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`."""
     parameters = _Parameters(fit)
     theta = parameters.values
-    scales = [c.weights / (np.linalg.norm(c.weights * c.response) or 1.0) for c in channels]
-
-    residuals, blocks = [], []
-    for k, (c, scale) in enumerate(zip(channels, scales, strict=True)):
-        response, derivatives = parameters.response(theta, k, c.omega)
-        r, d = scale * (response - c.response), scale[:, None] * derivatives
-        residuals += [r.real, r.imag]
-        blocks += [d.real, d.imag]
-    joint = parameter_covariance(np.vstack(blocks), np.concatenate(residuals))
+    joint = _joint_covariance(parameters, channels)
     stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
@@ -143,3 +152,19 @@ def _band(parameters: _Parameters, theta: NDArray, channel: int, data: ChannelDa
     omega = band_grid(data.omega)
     response, derivatives = parameters.response(theta, channel, omega)
     return band_from_derivatives(omega, response, derivatives, joint)
+
+
+def dc_gains(fit: GroupFit, channels: Sequence[ChannelData]) -> list[tuple[float, float | None]]:
+    """Each channel's DC gain :math:`\\hat G_c(0)` and its standard error from the joint
+    covariance (delta method; None where the covariance is unavailable): whether the data
+    resolve a static part, or leave the DC to the physics."""
+    parameters = _Parameters(fit)
+    theta = parameters.values
+    joint = _joint_covariance(parameters, channels)
+    gains = []
+    for k in range(len(channels)):
+        response, derivatives = parameters.response(theta, k, np.zeros(1))
+        gradient = derivatives[0].real
+        stderr = None if joint is None else float(np.sqrt(max(gradient @ joint @ gradient, 0.0)))
+        gains.append((float(response[0].real), stderr))
+    return gains
