@@ -6,7 +6,9 @@ sources: >-
   along the vehicle axis ("distributed axially"), so they are taken as horizontal cylinders with
   their axes along body x; their domes and the circular baffles the paper mentions are not
   modelled. Densities are not the paper's: LOX 1141 kg/m3 at its normal boiling point, kerosene
-  (RP-1) 810 kg/m3; with them the fills are 9.5 % and 5.5 % of the cylinders' volumes.
+  (RP-1) 810 kg/m3; with them the fills are 9.5 % and 5.5 % of the cylinders' volumes. No
+  position_x_m: the paper gives no tank positions (the example vehicle's x are derived from
+  the Fsz data, so checking the data against them would be circular).
 tanks:
   lox:
     geometry: horizontal_cylinder

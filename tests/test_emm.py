@@ -331,3 +331,55 @@ def test_the_mass_balance_follows_from_the_masses_and_the_rigid_terms(shipped_so
     assert balance.fixed_mass_kg.stderr == pytest.approx(block.modes[0].mass_kg.stderr, rel=1e-5)
     assert balance.centroid_x_m.value == pytest.approx(block.rigid["Fsz"]["s^2"].value / 500.0, rel=1e-5)
     assert balance.centroid_depth_m.value == pytest.approx(-block.rigid["Fsx"]["s^2"].value / 500.0, rel=1e-5)
+
+
+def test_a_tank_position_checks_the_total_mass_that_fsz_implies(shipped_source: DataSource) -> None:
+    """Fsz = B s² + …, B = M x. At the x the example vehicle gives for LOX (2.37 m; itself derived
+    from B and the paper's 500 kg, so this half is circular), B/x is the paper's 500 kg within
+    the 25 % tolerance; at half that x the implied mass doubles, and the check is flagged."""
+    from ident.models.tanks import TankFile, TankSpec, load_tanks
+
+    shipped = load_tanks(ROOT / "cfd_data" / "tanks.yaml")
+    assert all(spec.position_x_m is None for spec in shipped.tanks.values())  # the paper gives no position
+
+    def total_mass_check(x: float):
+        lox = shipped.tanks["lox"].model_copy(update={"position_x_m": x})
+        settings = FitSettings(kind=ModelKind.EMM, tanks=TankFile(tanks={"lox": lox}))
+        block = engine(ModelKind.EMM).fit_unit(shipped_source, "lox", "pitch", settings)[0].emm
+        check = next(c for c in block.checks if c.quantity.startswith("total mass"))
+        assert check.fitted == pytest.approx(block.rigid["Fsz"]["s^2"].value / x, rel=1e-5)  # both rounded
+        return check
+
+    placed = total_mass_check(2.37)
+    assert placed.expected == 500.0 and placed.ratio == pytest.approx(1.0, abs=0.25) and not placed.flagged
+    misplaced = total_mass_check(2.37 / 2)
+    assert misplaced.ratio == pytest.approx(2 * placed.ratio, rel=1e-5) and misplaced.flagged
+    with pytest.raises(ValueError, match="position_x_m"):
+        TankSpec.model_validate({**shipped.tanks["lox"].model_dump(), "position_x_m": 0.0})
+
+
+def test_the_pendulum_form_gives_the_spring_mass_loads() -> None:
+    """The documented conversion, L = g/ωn² and a hinge damper c L², worked from the pendulum's
+    own equations: one mass m at depth Z on a massless rod hinged L above it, P at the pivot.
+    Its swing ψ about the hinge: m L² ψ̈ + c L² ψ̇ + m g L ψ = m L (Z θ̈ + g θ). The tank feels the
+    rod's force at the hinge and the damper's torque; the frozen weight is taken out, as in the
+    CFD. Forces and moments equal the spring–mass model's (A = m Z, J = m Z², K = 0)."""
+    m, w, zeta, depth = 400.0, 1.6, 0.3, 0.9
+    spring = MechanicalModel(
+        "pitch", (SloshMode(m, w, zeta, depth, {"Msy": depth}),), {"Fsx": {2: -m * depth}, "Msy": {2: -m * depth**2}}
+    )
+    (mode,) = spring.modes
+    g, length = 9.80665, mode.pendulum_length_m
+    rotary = mode.damping_n_s_per_m * length**2
+    omega = np.geomspace(0.2, 20.0, 25)
+    s = 1j * omega  # θ = 1 rad at each ω
+    psi = m * length * (depth * s**2 + g) / (m * length**2 * s**2 + rotary * s + m * g * length)
+    swing = length * psi  # the mass's displacement, aft (−x) for ψ > 0
+    acceleration_x = -(s**2) * swing + depth * s**2  # inertial, in body axes
+    weight_x = -g  # gravity along body x of a tank tilted nose up by 1 rad
+    hinge_force_x = -m * (acceleration_x - weight_x)  # the massless rod passes the mass's load on
+    fsx = hinge_force_x - m * weight_x  # the frozen (undisplaced) weight is not in the loads
+    damper_torque_y = -rotary * s * psi  # ψ > 0 swings the mass aft: a rotation about −y
+    msy = (depth - length) * hinge_force_x + damper_torque_y - depth * m * weight_x
+    assert np.allclose(spring.freqresp("Fsx", omega), fsx, rtol=1e-12)
+    assert np.allclose(spring.freqresp("Msy", omega), msy, rtol=1e-12)

@@ -46,10 +46,14 @@ that moves rigidly, and the static stiffnesses C and K (N/rad, N·m/rad), which 
 whose weight is excluded would not have: the fit keeps them, free, so that what the mechanical
 part cannot explain does not bend it, and reports them.
 
-The pendulum form is equivalent: a pendulum of length :math:`L_k = g/\omega_k^2` hinged
-:math:`L_k` above the slosh mass, with a rotary damper :math:`c_k L_k^2` at the hinge, gives the
-same forces, and the same moments once J and K absorb :math:`m_k L_k Z_k` and
-:math:`m_k L_k g`.
+The pendulum form is equivalent: a massless rod of length :math:`L_k = g/\omega_k^2`, hinged
+:math:`L_k` above the slosh mass (at depth :math:`Z_k - L_k`), with a rotary damper
+:math:`c_k L_k^2` at the hinge, swings by :math:`\psi_k = q_k/L_k` with
+:math:`m_k L_k^2\ddot\psi_k + c_k L_k^2\dot\psi_k + m_k g L_k\psi_k = m_k L_k (Z_k\ddot\alpha + g\alpha)`,
+the slosh equation above times :math:`m_k L_k`. The rod passes the mass's load to the hinge
+together with the moment that load has about the hinge (the damper's torque included), so the
+tank feels the same forces and the same moments about any point: m, ωn, ζ, Z and the levers
+carry over unchanged (``tests/test_emm.py`` works it from the pendulum's own equations).
 """
 
 from __future__ import annotations

@@ -57,10 +57,17 @@ class TankSpec(BaseModel):
     diameter_m: float | None = Field(default=None, gt=0, description="cylinders")
     length_m: float | None = Field(default=None, gt=0, description="horizontal cylinder (its axis) and box: along x")
     width_m: float | None = Field(default=None, gt=0, description="box: along y")
+    position_x_m: float | None = Field(
+        default=None,
+        description="the propellant's centroid ahead of the pitch axis (the point the moments are taken about), "
+        "body x forward, m; with it, the total mass that Fsz's s² term implies is checked",
+    )
     note: str = ""
 
     @model_validator(mode="after")
     def _dimensions(self) -> TankSpec:
+        if self.position_x_m is not None and (not np.isfinite(self.position_x_m) or self.position_x_m == 0):
+            raise ValueError("position_x_m must be a finite, non-zero distance: at x = 0 Fsz carries no mass")
         needed = {
             "horizontal_cylinder": ("diameter_m", "length_m"),
             "vertical_cylinder": ("diameter_m",),

@@ -201,19 +201,16 @@ def _mechanical(emm: Models, fitted: Models, vehicle: Vehicle | None) -> list[di
                 )
             inertia = block.rigid.get("Fsz", {}).get("s^2")
             if inertia is not None and tank_file is not None and tank_file.position_m[0] != 0:
-                total = inertia.value / tank_file.position_m[0]
-                fixed = total - slosh
-                spread = sum(mode.mass_kg.stderr or 0.0 for mode in block.modes)
-                verdict = (
-                    f"{fixed:.4g} kg fixed"
-                    if fixed >= 0
-                    else f"a fixed mass of {fixed:.4g} kg: negative, "
-                    + ("within 2σ of the slosh mass, so not resolved" if -fixed <= 2 * spread else "flagged")
-                )
+                # B = M x: one total-mass figure beside the mass balance's fixed mass, not a second fixed mass
+                x, stated = tank_file.position_m[0], tank_file.propellant_mass_kg
+                total = inertia.value / x
+                ratio = total / stated
+                flag = " (flagged)" if abs(ratio - 1) > TOLERANCE else ""
                 entry["checks"].append(
-                    f"total mass implied by the s² term of Fsz at x = {tank_file.position_m[0]:g} m: {total:.4g} kg, "
-                    f"so {verdict} (the example vehicle's x was itself derived from this term and the paper's mass, "
-                    "so for the shipped data this check is circular)"
+                    f"total mass implied by the s² term of Fsz at the vehicle file's x = {x:g} m: "
+                    f"{total:.4g} kg, {ratio:.3f}× the {stated:g} kg of propellant it states{flag} "
+                    "(the example vehicle's x was itself derived from this term and the paper's mass, so for the "
+                    "shipped data this check is circular)"
                 )
         shipped = fitted.get((tank, channel))
         entry["rows"].append(

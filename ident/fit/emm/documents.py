@@ -102,8 +102,10 @@ def _check(quantity: str, fitted: float, expected: float, basis: str) -> Physica
 
 
 def physical_checks(block: EmmBlock, spec: TankSpec) -> list[PhysicalCheck]:
-    """The first mode against the classical one of the tank's geometry
-    (:func:`ident.models.tanks.classical_first_mode`), and the slosh masses against the propellant."""
+    r"""The first mode against the classical one of the tank's geometry
+    (:func:`ident.models.tanks.classical_first_mode`), the slosh masses against the propellant
+    and, where the tank file gives the tank's position x, the total mass :math:`B/x` that the s²
+    term of Fsz implies (:math:`F_{sz} = B s^2 + \dots`, :math:`B = M x`) against the propellant M."""
     checks = []
     first = block.modes[0]
     classical = classical_first_mode(spec, block.motion)
@@ -113,6 +115,17 @@ def physical_checks(block: EmmBlock, spec: TankSpec) -> list[PhysicalCheck]:
     total = sum(mode.mass_kg.value for mode in block.modes)
     held = _check("slosh mass, all modes", total, spec.propellant_mass_kg, "the propellant the tank file states")
     checks.append(held.model_copy(update={"flagged": held.ratio > 1 + TOLERANCE}))  # less is allowed: a fixed part
+    inertia = block.rigid.get("Fsz", {}).get("s^2")
+    if inertia is not None and spec.position_x_m is not None:
+        # Fsz = B s² + …, B = M x: the whole propellant, frozen and sloshing, at the tank file's x
+        checks.append(
+            _check(
+                "total mass from Fsz's s² term / position_x_m",
+                inertia.value / spec.position_x_m,
+                spec.propellant_mass_kg,
+                f"the propellant the tank file states, its centroid at x = {spec.position_x_m:g} m",
+            )
+        )
     return checks
 
 
