@@ -4,10 +4,13 @@ Run from the repository root::
 
     python benchmarks/bench_validate.py                         # the default: shared, every scheme
     python benchmarks/bench_validate.py --model shared,independent
+    python benchmarks/bench_validate.py --search-effort 1,2     # is the search converged?
 
 It prints the machine, one table of held-out errors (a row per channel, a column per model kind
 and scheme, the median and the worst), and the wall and CPU time of each model kind's
 validation on the available cores. The issue's target: the default within 60 s on 2 cores.
+With several ``--search-effort`` values each model kind is validated at each, side by side: a
+converged search gives the same errors at 2 as at 1 (issue #25: the median within 0.02).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from pathlib import Path
 
 from ident._parallel import available_cores, local_executor
 from ident.cli.validate import validation_table
-from ident.holdout import SCHEMES, Validation, validate
+from ident.holdout import SCHEMES, Validation, amplitude_floor, validate
 from ident.source import load_source
 
 DATA = Path(__file__).resolve().parents[1] / "cfd_data" / "appendix_b.csv"
@@ -37,22 +40,21 @@ def main() -> None:
     parser.add_argument("--model", default="shared", help="model kinds, comma-separated")
     parser.add_argument("--schemes", default=",".join(SCHEMES), help="schemes, comma-separated")
     parser.add_argument("--jobs", type=int, default=available_cores())
+    parser.add_argument("--search-effort", default="1", help="search efforts K, comma-separated")
     args = parser.parse_args()
     kinds, schemes = args.model.split(","), args.schemes.split(",")
+    efforts = [int(k) for k in args.search_effort.split(",")]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     source = load_source(DATA, name="cfd_data/appendix_b.csv")
-    results, timings = [], []
+    results, timings = {}, []
     for kind in kinds:
-        wall, cpu = time.perf_counter(), _cpu_seconds()
-        results.append(validate(source, [kind], schemes, local_executor(args.jobs)))
-        timings.append((kind, time.perf_counter() - wall, _cpu_seconds() - cpu))
-    merged = Validation(
-        source.path,
-        source.sha256,
-        {kind: r.errors[kind] for kind, r in zip(kinds, results, strict=True)},
-        {kind: r.notes[kind] for kind, r in zip(kinds, results, strict=True)},
-        results[0].amplitude_floor,
-    )
+        for effort in efforts:
+            label = kind if len(efforts) == 1 else f"{kind} K={effort}"
+            wall, cpu = time.perf_counter(), _cpu_seconds()
+            results[label] = validate(source, [kind], schemes, local_executor(args.jobs), effort=effort).errors[kind]
+            timings.append((label, time.perf_counter() - wall, _cpu_seconds() - cpu))
+    floor = amplitude_floor(source) if "amplitude" in schemes else {}
+    merged = Validation(source.path, source.sha256, results, {label: {} for label in results}, floor)
     print(validation_table(merged))
     print(f"\n| model | wall s ({args.jobs} jobs) | CPU s |\n|---|---|---|")
     for kind, wall, cpu in timings:

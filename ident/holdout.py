@@ -42,7 +42,7 @@ import pandas as pd
 from ident._parallel import Executor, local_executor
 from ident.data.harmonic import complex_response, harmonic_csv_text
 from ident.errors import DataError, IdentError, ModelSpecError
-from ident.fit.settings import FitSettings, ModelKind
+from ident.fit.settings import FitOptions, FitSettings, ModelKind
 from ident.fit.validation import held_out_error
 from ident.models.document import ModelDocument
 from ident.models.rounding import round_floats
@@ -133,13 +133,14 @@ def _reduced(source: DataSource, fold: Fold) -> DataSource:
 Outcome = dict[str, list[tuple[complex, complex]] | str]
 
 
-def _fold_task(task: tuple[DataSource, ModelKind, Fold]) -> Outcome:
-    """One fold: the group's units refitted without its rows, and the predictions of those rows."""
+def _fold_task(task: tuple[DataSource, ModelKind, Fold, int]) -> Outcome:
+    """One fold: the group's units refitted without its rows (at the search effort given), and
+    the predictions of those rows."""
     from ident.fit.engine import engine  # here: the report reads the floor without loading the fitters
 
-    source, kind, fold = task
+    source, kind, fold, effort = task
     reduced = _reduced(source, fold)
-    settings = FitSettings(kind=kind)
+    settings = FitSettings(kind=kind, options=FitOptions(search_effort=effort))
     chosen = engine(kind)
     held = source.table[fold.held_out(source.table)]
     outcome: Outcome = {}
@@ -208,15 +209,19 @@ def validate(
     schemes: Sequence[str] = SCHEMES,
     execute: Executor | None = None,
     on_done: Callable[[], None] | None = None,
+    effort: int = 1,
 ) -> Validation:
     """Run every fold of ``schemes`` for each model kind of ``kinds`` (see the module docstring).
 
     ``execute`` runs the folds, which are independent (default: here, in series; a local pool
-    or a Dask cluster, :mod:`ident._parallel`); ``on_done`` is called once per finished fold.
+    or a Dask cluster, :mod:`ident._parallel`); ``on_done`` is called once per finished fold;
+    ``effort`` is every fold's search effort (``ident fit --search-effort``).
     """
     kinds = [ModelKind(k) for k in kinds]
     plan = [(kind, fold) for kind in kinds for scheme in schemes for fold in folds(source, scheme)]
-    outcomes = (execute or local_executor(1))(_fold_task, [(source, k, f) for k, f in plan], on_done or (lambda: None))
+    outcomes = (execute or local_executor(1))(
+        _fold_task, [(source, k, f, effort) for k, f in plan], on_done or (lambda: None)
+    )
     points: dict[tuple[str, str, str], list[tuple[complex, complex]]] = {}
     notes: dict[str, dict[str, dict[str, str]]] = {k.value: {s: {} for s in schemes} for k in kinds}
     failed: set[tuple[str, str, str]] = set()

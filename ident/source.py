@@ -10,6 +10,7 @@ import pandas as pd
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_channel
+from ident.data.resolution import phase_step_deg
 from ident.errors import ModelSpecError
 from ident.models.document import Provenance
 from ident.version import __version__
@@ -54,6 +55,11 @@ class DataSource:
                 f"(its motions: {', '.join(motions) or 'none; no such tank'})"
             )
         return [str(c) for c in dict.fromkeys(rows["channel"])]
+
+    def phase_step_deg(self) -> float | None:
+        """The grid the file's phases lie on (:func:`ident.data.resolution.phase_step_deg`),
+        found over the whole file: a channel's few phases can lie on a coarser grid by chance."""
+        return phase_step_deg(self.table["output_phase_deg"])
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
         return select_channel(self.table, tank, channel, self.path)

@@ -446,3 +446,32 @@ def test_the_shipped_slosh_forces_say_what_was_decided_at_dc() -> None:
     assert "the data resolve a DC gain" in decisions["kerosene", "Fsx"]
     assert all("the data reject a zero at DC" in decisions[t, "Fsy"] for t in ("lox", "kerosene"))
     assert load_model(MODELS / "lox_Fsz.json").group.selection.dc_decision is not None  # one per group
+
+
+def test_doubling_the_search_effort_changes_no_choice(shipped_source: DataSource) -> None:
+    """--search-effort 2 scores a grid with twice the frequencies and twice the short searches,
+    in every fold too; a converged search then chooses the same structure, with the same modes
+    and the same held-out errors (issue #25), and the JSON records the effort."""
+    from ident.errors import ModelSpecError
+    from ident.fit.engine import engine
+    from ident.fit.settings import FitOptions, FitSettings, ModelKind
+
+    fits = {
+        effort: engine(ModelKind.SHARED).fit_unit(
+            shipped_source, "lox", "pitch", FitSettings(options=FitOptions(search_effort=effort))
+        )
+        for effort in (1, 2)
+    }
+    for once, twice in zip(fits[1], fits[2], strict=True):
+        assert twice.fit.settings.search_effort == 2 and once.fit.settings.search_effort == 1
+        # one mode and one real pole: (7 frequencies · 3 dampings) · 4 real poles, then (14 · 3) · 8
+        assert (once.fit.settings.starts, twice.fit.settings.starts) == (84, 336)
+        chosen = [d.group.selection.candidates[d.group.selection.chosen] for d in (once, twice)]
+        assert chosen[0].model_dump() == chosen[1].model_dump()
+        assert [m.omega_n_rad_s for m in once.group.modes] == pytest.approx(
+            [m.omega_n_rad_s for m in twice.group.modes], rel=1e-6
+        )
+    with pytest.raises(ModelSpecError, match="search_effort"):
+        FitOptions(search_effort=0)
+    refused = runner.invoke(app, ["fit", "--all", "--search-effort", "9", "--out-dir", "unused"])
+    assert refused.exit_code != 0 and "--search-effort" in refused.output

@@ -277,9 +277,27 @@ OutOfBandOption = Annotated[
 StructureOfOption = Annotated[
     Path | None, typer.Option(help="Refit the group structure of this shared-mode model (with --tank and --motion).")
 ]
+SearchEffortOption = Annotated[
+    int,
+    typer.Option(
+        min=1,
+        max=4,
+        help="K multiplies the search's starts and local searches. A check: at 2 the fit should not change.",
+    ),
+]
 JobsOption = Annotated[
     int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
 ]
+
+
+def _echo_resolution(source: DataSource) -> None:
+    """Say the grid the data's phases lie on, which every standard error and band carries."""
+    step = source.phase_step_deg()
+    if step is not None:
+        typer.echo(
+            f"{source.path}: phases on a {step:g}° grid, a rounding of σ = {step / 12**0.5:.3g}° (uniform, "
+            "±half a step): in every standard error and band"
+        )
 
 
 def fit(
@@ -304,6 +322,7 @@ def fit(
     tanks: TanksOption = None,
     allow_out_of_band: OutOfBandOption = False,
     structure_of: StructureOfOption = None,
+    search_effort: SearchEffortOption = 1,
     jobs: JobsOption = None,
 ) -> None:
     """Fit transfer functions G(s) = e^{-τs} N(s)/D(s) to harmonic data and write JSON models."""
@@ -317,9 +336,8 @@ def fit(
         _check_what(all_channels, tank, channel, motion)
         if structure_of is not None and motion is None:
             raise ModelSpecError("--structure-of refits a group: give it with --tank and --motion")
-        options = FitOptions(
-            method=method.value, refine=not no_refine, allow_unstable=allow_unstable, max_delay_s=max_delay
-        )
+        options = FitOptions(method=method.value, refine=not no_refine, allow_unstable=allow_unstable,
+                             max_delay_s=max_delay, search_effort=search_effort)  # fmt: skip
         settings = FitSettings(
             num_order=_order(num_order, "--num-order"),
             den_order=_order(den_order, "--den-order"),
@@ -336,6 +354,7 @@ def fit(
         source = load_source(data)
         for warning in data_warnings(source):
             typer.echo(f"warning: {warning}", err=True)
+        _echo_resolution(source)
         _write(
             _fit(source, settings, (None, None, None) if all_channels else (tank, channel, motion), structure_of, jobs),
             out_dir,

@@ -64,6 +64,9 @@ def validate(
         Path | None,
         typer.Option(help="Store each channel's errors by scheme in the models of this folder (one --model kind)."),
     ] = None,
+    search_effort: Annotated[
+        int, typer.Option(min=1, max=4, help="Every fold's search effort, as ident fit --search-effort.")
+    ] = 1,
 ) -> None:
     """Hold CFD runs out, refit every group from scratch without them, and score the predictions.
 
@@ -93,7 +96,7 @@ def validate(
             check_held_out_targets(list(stored.values()), kinds[0], source.sha256, source.path)
         execute = dask_executor(scheduler) if scheduler else local_executor(jobs or available_cores())
         with progress_bar("folds", len(kinds) * sum(len(folds(source, s)) for s in chosen)) as bar:
-            result = run_validation(source, kinds, chosen, execute, bar.advance)
+            result = run_validation(source, kinds, chosen, execute, bar.advance, search_effort)
         record = json.dumps(result.as_json(), indent=2, ensure_ascii=False) + "\n"
         typer.echo(record if as_json else validation_table(result), nl=not as_json)
         if out is not None:

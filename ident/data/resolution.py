@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["PHASE_STEPS_DEG", "imaginary_part_interval", "phase_step_deg"]
+__all__ = ["PHASE_STEPS_DEG", "imaginary_part_interval", "phase_sigma_rad", "phase_step_deg"]
 
 #: Grid steps tried, coarsest first: a period divided by 8, 16, … 256.
 PHASE_STEPS_DEG = tuple(360.0 / 2**k for k in range(3, 9))
@@ -43,6 +43,16 @@ def phase_step_deg(phases_deg: ArrayLike) -> float | None:
         if np.mean(off <= PRINTED) >= SHARE:
             return step
     return None
+
+
+def phase_sigma_rad(step_deg: float | None) -> float | None:
+    r"""The standard deviation of a phase rounded to a grid of step Δ (deg): uniform over
+    ±Δ/2, :math:`\sigma = \Delta/\sqrt{12}`, in rad; None without a grid.
+
+    >>> round(float(np.degrees(phase_sigma_rad(11.25))), 4)
+    3.2476
+    """
+    return None if step_deg is None else float(np.radians(step_deg) / np.sqrt(12.0))
 
 
 def _sine_range(amplitude: float, phase: float, half_width: float) -> tuple[float, float]:

@@ -5,7 +5,14 @@ it minimised,
 
 .. math:: \\mathrm{cov}(x) = s^2 (J^T J)^{+}, \\qquad s^2 = \\lVert r\\rVert^2/(n - k),
 
-with J the residual's Jacobian at the optimum, n the real residuals and k the parameters. It is
+with J the residual's Jacobian at the optimum, n the real residuals and k the parameters. Where
+the data's phases lie on a grid (:mod:`ident.data.resolution`), the rounding is a measurement
+error of its own, which the residual cannot see: the rows of one frequency (its amplitudes)
+were rounded from nearly the same phase, so they share one error δ, uniform on ±Δ/2. It moves a
+weighted response y by :math:`j y \\delta`; with M the columns of those moves
+(:func:`phase_error_columns`, one per channel and frequency, times σ = Δ/√12) it adds
+:math:`J^{+} M M^T J^{+T}` to the covariance (the sandwich form of a known error covariance
+:math:`M M^T`). It is
 computed from the singular values of J, not from JᵀJ, which would square their spread; the
 directions whose singular values fall below :data:`RCOND` of the largest, which the data do not
 determine, are left out (a pseudo-inverse). The band of :math:`|\\hat G|` and :math:`\\angle\\hat G`
@@ -17,6 +24,7 @@ for its gradient g. The written band is the 95 % normal interval, ± 1.96 standa
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +32,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from ident.models.document import ConfidenceBand
 
-__all__ = ["ResponseBand", "band_from_derivatives", "band_grid", "confidence_band_block", "parameter_covariance"]
+__all__ = [
+    "ResponseBand",
+    "band_from_derivatives",
+    "band_grid",
+    "confidence_band_block",
+    "parameter_covariance",
+    "phase_error_columns",
+]
 
 #: Singular values of J below this fraction of the largest are directions the data do not
 #: determine, left out of the covariance (as ``pinv`` of JᵀJ leaves out its eigenvalues below
@@ -46,17 +61,51 @@ class ResponseBand:
     phase_stderr_deg: NDArray[np.float64]
 
 
-def parameter_covariance(jacobian: NDArray, residual: NDArray) -> NDArray | None:
+def parameter_covariance(jacobian: NDArray, residual: NDArray, measurement: NDArray | None = None) -> NDArray | None:
     """:math:`s^2 (J^T J)^+` from the singular values of J (not from JᵀJ, which squares their
-    spread); those below :data:`RCOND` times the largest are left out."""
+    spread); those below :data:`RCOND` times the largest are left out. With ``measurement``
+    columns M (:func:`phase_error_columns`), plus :math:`J^+ M (J^+ M)^T`."""
     dof = residual.size - jacobian.shape[1]
     if dof <= 0:
         return None
-    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    u, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
     keep = singular > RCOND * singular[0]
     inverse = np.zeros_like(singular)
-    inverse[keep] = 1.0 / singular[keep] ** 2
-    return float(residual @ residual / dof) * (vt.T * inverse) @ vt
+    inverse[keep] = 1.0 / singular[keep]
+    squares = float(residual @ residual)
+    moved = None
+    if measurement is not None and measurement.size:
+        projected = u[:, keep].T @ measurement
+        # the part of ‖r‖² that the rounding explains on average, tr((I − H) M Mᵀ), is not scatter
+        squares = max(squares - (float(np.sum(measurement**2)) - float(np.sum(projected**2))), 0.0)
+        moved = (vt[keep].T * inverse[keep]) @ projected  # J⁺ M
+    covariance = squares / dof * (vt.T * inverse**2) @ vt
+    return covariance if moved is None else covariance + moved @ moved.T
+
+
+def phase_error_columns(channels: Sequence[tuple[NDArray, NDArray]], sigma_rad: float | None) -> NDArray | None:
+    """The columns M of the phase grid's error on a stacked residual (see the module docstring).
+
+    ``channels`` are, in the residual's order, each channel's (ω per row, y per row): y the
+    weighted response in the residual's own units, whose block of the residual is [Re; Im].
+    A phase error δ moves y by j y δ (Re by −Im y δ, Im by Re y δ); the rows of one frequency
+    share it. One column per channel and frequency, scaled by ``sigma_rad``; None without a grid.
+    """
+    if not sigma_rad:
+        return None
+    total = sum(2 * omega.size for omega, _ in channels)
+    step = sigma_rad * np.sqrt(12.0)
+    columns, start = [], 0
+    for omega, y in channels:
+        printed = np.round(np.angle(y) / step) % round(2 * np.pi / step)  # the grid point each row printed
+        for w, point in sorted(set(zip(omega.tolist(), printed.tolist(), strict=True))):
+            rows = np.flatnonzero((omega == w) & (printed == point))
+            column = np.zeros(total)
+            column[start + rows] = -sigma_rad * y[rows].imag
+            column[start + omega.size + rows] = sigma_rad * y[rows].real
+            columns.append(column)
+        start += 2 * omega.size
+    return np.column_stack(columns)
 
 
 def band_grid(omega: ArrayLike, points: int = 80) -> NDArray[np.float64]:

@@ -38,6 +38,8 @@ class ModelKind(StrEnum):
 
 
 Method = Literal["levy", "sk", "vf"]
+#: The most search effort a fit takes: starts grow like K² for two modes.
+MAX_SEARCH_EFFORT = 4
 METHODS: tuple[str, ...] = ("levy", "sk", "vf")
 
 
@@ -55,8 +57,15 @@ class FitOptions:
     uncertainty: bool = True  # report standard errors and the confidence band; the fit is the same either way
     polish: bool = True  # lmfit's trust-region polish of the converged search (step 3); it can move the fit
     stop_stalled: bool = False  # stop a converging search that no longer improves (see _local_search)
+    #: K multiplies every engine's starting grid and its short local searches: a check that the
+    #: search is converged (the fit should not change at K = 2), not a setting to tune
+    search_effort: int = 1
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.search_effort, int) and 1 <= self.search_effort <= MAX_SEARCH_EFFORT):
+            raise ModelSpecError(
+                f"search_effort must be a whole number from 1 to {MAX_SEARCH_EFFORT}, got {self.search_effort!r}"
+            )
         if self.method not in METHODS:
             raise ModelSpecError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.max_delay_s is not None and not (np.isfinite(self.max_delay_s) and 0 < self.max_delay_s <= MAX_DELAY_S):

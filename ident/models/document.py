@@ -185,6 +185,7 @@ class IndependentSettings(_Strict):
     uncertainty: bool
     polish: bool = True  # files written before these options existed were polished, and searched to the end
     stop_stalled: bool = False
+    search_effort: int = Field(default=1, ge=1, description="K: each engine's starts and local searches times K")
     starts: int = Field(ge=0, description="starting points scored")
 
 
@@ -196,6 +197,7 @@ class SharedSettings(_Strict):
     credible_poles: str
     max_delay_s: float
     starts: int = Field(ge=0)
+    search_effort: int = Field(default=1, ge=1, description="K: the grid's frequencies and short searches times K")
 
 
 class EmmSettings(_Strict):
@@ -204,6 +206,7 @@ class EmmSettings(_Strict):
     modes: int = Field(ge=1, description="slosh modes K")
     search: str
     starts: int = Field(ge=0, description="grid points scored")
+    search_effort: int = Field(default=1, ge=1, description="K: the grid's frequencies and local searches times K")
 
 
 class FscCandidate(_Strict):
@@ -254,6 +257,11 @@ class FitInfo(_Strict):
     parameters: list[Parameter] = Field(default_factory=list)
     correlation: Correlation | None = None
     confidence_band: ConfidenceBand | None = None
+    phase_step_deg: float | None = Field(
+        default=None,
+        description="the grid the data's phases lie on (None: none found); its rounding, uniform with σ = step/√12 "
+        "and shared by the rows of one frequency that print the same phase, is in the standard errors and the band",
+    )
     delay_search: DelaySearch | None = None
     warnings: list[str] = Field(default_factory=list)
     order_selection: OrderSelection | None = None

@@ -11,6 +11,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from ident.data.resolution import phase_sigma_rad
 from ident.documents import source_document
 from ident.fit.band import confidence_band_block
 from ident.fit.channel.bootstrap import SCHEME, bootstrap
@@ -102,6 +103,8 @@ def fit_channel_document(source: DataSource, tank: str, channel: str, settings: 
     preset (see the module docstring)."""
     rows = source.rows(tank, channel)
     omega, response, weights = weighted_rows(rows, settings.weighting, settings.user_weights)
+    step = source.phase_step_deg()
+    sigma = phase_sigma_rad(step)
     if "auto" in (settings.num_order, settings.den_order):
         preset = table2_preset().get((tank, channel))
         delay = settings.delay if settings.delay is not None else (preset.delay if preset else NONE)
@@ -109,14 +112,21 @@ def fit_channel_document(source: DataSource, tank: str, channel: str, settings: 
             int(rows["omega_rad_s"].nunique()), _fixed(settings.num_order), _fixed(settings.den_order), delay
         )
         result, scores = select_structure(
-            omega, response, candidates, settings.options, weights, allow_out_of_band=settings.allow_out_of_band
+            omega,
+            response,
+            candidates,
+            settings.options,
+            weights,
+            allow_out_of_band=settings.allow_out_of_band,
+            phase_sigma_rad=sigma,
         )
         info = fit_info(result, settings, preset_used=False)
         info = info.model_copy(update={"order_selection": _order_selection(scores, result.structure)})
     else:
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
-        result = fit_rational(omega, response, structure, settings.options, weights)
+        result = fit_rational(omega, response, structure, settings.options, weights, phase_sigma_rad=sigma)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
+    info = info.model_copy(update={"phase_step_deg": step})
     forbidden = forbidden_pole_warnings(result.model.poles(), omega)
     if forbidden:
         info = info.model_copy(update={"warnings": [*info.warnings, *forbidden]})

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ident.errors import FitError, ModelSpecError
-from ident.fit.band import ResponseBand, parameter_covariance
+from ident.fit.band import ResponseBand, parameter_covariance, phase_error_columns
 from ident.fit.channel.linear import levy, sanathanan_koerner
 from ident.fit.channel.problem import FitProblem
 from ident.fit.channel.stable import reflect_unstable
@@ -168,7 +168,7 @@ def _starts(problem: FitProblem, options: FitOptions, delays: NDArray) -> list[t
         return scored[:1]  # no fit has a negative cost: none can beat this start by more than its error
     if searched:
         rng = np.random.default_rng(options.seed)
-        for _ in range(options.random_starts):
+        for _ in range(options.random_starts * options.search_effort):
             den_params = _random_den_params(problem, rng)
             for tau in delays:
                 num, cost = problem.projected(den_params, tau)
@@ -256,6 +256,7 @@ def fit_rational(
     options: FitOptions | None = None,
     weights: ArrayLike | None = None,
     initial: TransferFunction | None = None,
+    phase_sigma_rad: float | None = None,
 ) -> FitResult:
     """Fit :math:`e^{-\\tau s}N(s)/D(s)` of the given structure to complex samples.
 
@@ -277,6 +278,10 @@ def fit_rational(
         re-solved), so it needs the denominator order being fitted, not the numerator's. Leave-one-frequency-out
         cross-validation refits so: each fold stays in the full fit's basin, and the method
         enters the scores only through the full fit.
+    phase_sigma_rad
+        σ of the data's phase grid (:func:`ident.data.resolution.phase_sigma_rad`): a
+        measurement error of each frequency's rows, in the covariance and the band
+        (:mod:`ident.fit.band`); the fit itself is the same.
 
     Raises
     ------
@@ -312,7 +317,7 @@ def fit_rational(
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
         # (a single start has no basin to pick)
-        for _, x0 in starts[: options.local_searches] if len(starts) > 1 else []:
+        for _, x0 in starts[: options.local_searches * options.search_effort] if len(starts) > 1 else []:
             candidate, candidate_cost, used, _ = _local_search(problem, x0, SCREENING_NFEV)
             nfev += used
             if candidate_cost < cost:
@@ -325,7 +330,8 @@ def fit_rational(
             nfev += used
             message += f"; {polish_message}"
         if options.uncertainty:
-            covariance = parameter_covariance(problem.jacobian(x), problem.residual(x))
+            rounding = phase_error_columns([(problem.omega, problem.weights * problem.target)], phase_sigma_rad)
+            covariance = parameter_covariance(problem.jacobian(x), problem.residual(x), rounding)
         cost = problem.cost(x)
     order = problem.section_order(x)
     x = x[order]

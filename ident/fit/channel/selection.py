@@ -167,11 +167,13 @@ def select_structure(
     options: FitOptions | None = None,
     weights: ArrayLike | None = None,
     allow_out_of_band: bool = False,
+    phase_sigma_rad: float | None = None,
 ) -> tuple[FitResult, list[CandidateScore]]:
     """Fit every candidate, score it, and return the chosen fit with all the scores.
 
     A candidate whose fit has a pole that :func:`ident.fit.credible.forbidden_poles` names is not
-    cross-validated, and so never chosen, unless ``allow_out_of_band``.
+    cross-validated, and so never chosen, unless ``allow_out_of_band``. ``phase_sigma_rad``
+    enters the chosen fit's covariance (:func:`ident.fit.channel.optimize.fit_rational`).
     """
     options = options or FitOptions()
     # candidates are compared unpolished and without covariance; only the chosen one gets both
@@ -208,5 +210,5 @@ def select_structure(
     best = min((s for s, _ in scored), key=lambda s: s.cv_rel_err)
     eligible = [(s, f) for s, f in scored if s.cv_rel_err <= best.cv_upper]
     score, screened = min(eligible, key=lambda item: (item[0].n_parameters, item[0].bic))
-    final = fit_rational(w, g, score.structure, options, row_weights, initial=screened.model)
+    final = fit_rational(w, g, score.structure, options, row_weights, screened.model, phase_sigma_rad)
     return (final if final.cost <= screened.cost else screened), scores

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ident.data.resolution import phase_sigma_rad
 from ident.documents import source_document
 from ident.errors import ModelSpecError
 from ident.fit.band import Z_95, confidence_band_block
@@ -221,10 +222,12 @@ def fit_emm_documents(
     """
     settings = settings or FitSettings(kind=ModelKind.EMM)
     names = source.group_channels(tank, motion)
+    sigma = phase_sigma_rad(source.phase_step_deg())
     channels = [
-        ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights)) for n in names
+        ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights), sigma)
+        for n in names
     ]
-    fit = fit_emm(motion, names, channels, settings.slosh_modes)
+    fit = fit_emm(motion, names, channels, settings.slosh_modes, settings.options.search_effort)
     if settings.slosh_modes > 1 and fit.problems:  # more modes are worth having only as propellant
         raise ModelSpecError(
             f"{source.path}: {tank}/{motion} has no physical fit with {settings.slosh_modes} slosh modes ("
@@ -240,6 +243,7 @@ def fit_emm_documents(
         transfer_function = model.transfer_function(name)
         info = FitInfo(
             kind=ModelKind.EMM.value,
+            phase_step_deg=source.phase_step_deg(),
             method="emm",
             refined=True,
             weighting=settings.weighting,
@@ -247,9 +251,11 @@ def fit_emm_documents(
             den_order=transfer_function.den_order,
             settings=EmmSettings(
                 modes=settings.slosh_modes,
-                search=f"variable projection over (ωn, ζ, Z) per mode: grid starts, {LOCAL_SEARCHES} short bounded "
+                search=f"variable projection over (ωn, ζ, Z) per mode: grid starts, "
+                f"{LOCAL_SEARCHES * settings.options.search_effort} short bounded "
                 "Levenberg–Marquardt searches, the best physical one converged",
                 starts=fit.starts,
+                search_effort=settings.options.search_effort,
             ),
             success=fit.converged,
             message="converged local search" if fit.converged else "the local search stopped before it converged",

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.errors import ModelSpecError
-from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance
+from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance, phase_error_columns
 from ident.fit.group.model import ChannelData
 from ident.fit.least_squares import solve_scaled
 from ident.fit.search import least_squares_in_box
@@ -175,8 +175,8 @@ class _Problem:
         r = self.residual(p)
         return 0.5 * float(r @ r)
 
-    def start_points(self) -> list[NDArray]:
-        frequencies = np.geomspace(0.7 * self.omega_min, 1.3 * self.omega_max, START_FREQUENCIES)
+    def start_points(self, effort: int = 1) -> list[NDArray]:
+        frequencies = np.geomspace(0.7 * self.omega_min, 1.3 * self.omega_max, START_FREQUENCIES * effort)
         starts = []
         for omegas in itertools.combinations(frequencies, self.n_modes):
             for zeta, depth in itertools.product(START_ZETAS, START_DEPTHS_M):
@@ -226,9 +226,12 @@ def _sorted_by_frequency(p: NDArray) -> NDArray:
     return np.concatenate([p[3 * k : 3 * k + 3] for k in order])
 
 
-def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], n_modes: int = 1) -> EmmFit:
+def fit_emm(
+    motion: str, names: Sequence[str], channels: Sequence[ChannelData], n_modes: int = 1, effort: int = 1
+) -> EmmFit:
     """Fit an EMM with ``n_modes`` slosh modes jointly to the channels ``names`` of one tank
-    under ``motion`` (rows as :class:`ident.fit.group.model.ChannelData`).
+    under ``motion`` (rows as :class:`ident.fit.group.model.ChannelData`); ``effort`` K
+    multiplies the grid's frequencies and the local searches.
 
     Raises
     ------
@@ -243,9 +246,9 @@ def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], 
         raise ModelSpecError(
             f"too few points for an EMM of {n_modes} mode(s): {n_unknowns} unknowns, {problem.target.size // 2} rows"
         )
-    scored = sorted(((problem.cost(z), i, z) for i, z in enumerate(problem.start_points())), key=lambda t: t[:2])
+    scored = sorted(((problem.cost(z), i, z) for i, z in enumerate(problem.start_points(effort))), key=lambda t: t[:2])
     results = []
-    for _, _, z0 in scored[:LOCAL_SEARCHES]:
+    for _, _, z0 in scored[: LOCAL_SEARCHES * effort]:
         screened = least_squares_in_box(
             problem.residual, problem.jacobian, z0, problem.lower, problem.upper, SCREENING_NFEV
         )
@@ -258,7 +261,9 @@ def fit_emm(motion: str, names: Sequence[str], channels: Sequence[ChannelData], 
     a, da = problem.design(p)
     residual = a @ x - problem.target
     full_jacobian = np.hstack([np.einsum("pij,j->ip", da, x), a])
-    covariance = parameter_covariance(full_jacobian, residual)
+    weighted = [(c.omega, w * c.response) for c, w in zip(problem.channels, problem.row_weights, strict=True)]
+    rounding = phase_error_columns(weighted, channels[0].phase_sigma_rad)
+    covariance = parameter_covariance(full_jacobian, residual, rounding)
     model = _model(problem, p, x)
     values = np.concatenate([p, x])
     rel_errors, bands = {}, {}

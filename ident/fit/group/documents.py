@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ident.data.resolution import phase_sigma_rad
 from ident.documents import source_document
 from ident.errors import ModelSpecError
 from ident.fit.band import confidence_band_block
@@ -34,8 +35,8 @@ from ident.models.mechanical import dc_zeros
 from ident.source import DataSource
 
 
-def _channel_data(rows: pd.DataFrame, settings: FitSettings) -> ChannelData:
-    return ChannelData(*weighted_rows(rows, settings.weighting, settings.user_weights))
+def _channel_data(rows: pd.DataFrame, settings: FitSettings, phase_sigma_rad: float | None) -> ChannelData:
+    return ChannelData(*weighted_rows(rows, settings.weighting, settings.user_weights), phase_sigma_rad)
 
 
 def _part_block(part: ChannelPart) -> ChannelPartBlock:
@@ -87,6 +88,7 @@ def _group_fit_info(
             "credible_poles": "off (--allow-out-of-band)" if settings.allow_out_of_band else "enforced",
             "max_delay_s": max_delay_s,
             "starts": fit.poles.starts,
+            "search_effort": settings.options.search_effort,
         },
         success=fit.poles.converged,
         message="converged local search" if fit.poles.converged else "the local search stopped before it converged",
@@ -116,7 +118,8 @@ def fit_group_documents(
     """
     settings = settings or FitSettings()
     names = source.group_channels(tank, motion)
-    channels = [_channel_data(source.rows(tank, name), settings) for name in names]
+    sigma = phase_sigma_rad(source.phase_step_deg())
+    channels = [_channel_data(source.rows(tank, name), settings, sigma) for name in names]
     data_omega = data_frequencies(channels)
     for name, channel in zip(names, channels, strict=True):
         missing = np.setdiff1d(data_omega, channel.omega)
@@ -131,7 +134,8 @@ def fit_group_documents(
     selection_block = None
     if structure is None:
         zeros = [dc_zeros(motion, name) for name in names]
-        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros)
+        effort = settings.options.search_effort
+        selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros, effort)
         fit, cv_errors = selection.fit, selection.chosen.cv_rel_errors
         selection_block = GroupSelectionBlock(
             rule=RULE,
@@ -141,10 +145,11 @@ def fit_group_documents(
             dc_decision=selection.dc_decision,
         )
     else:
-        fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band)
+        effort = settings.options.search_effort
+        fit = fit_group(channels, structure, max_delay, settings.allow_out_of_band, effort)
         try:
             cv_errors: tuple[float | None, ...] = cross_validate(
-                channels, structure, max_delay, settings.allow_out_of_band
+                channels, structure, max_delay, settings.allow_out_of_band, effort
             ).cv_rel_errors
         except ModelSpecError:  # a fold has too few frequencies for the structure
             cv_errors = (None,) * len(names)
@@ -165,6 +170,7 @@ def fit_group_documents(
             selection=selection_block,
         )
         info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
+        info = info.model_copy(update={"phase_step_deg": source.phase_step_deg()})
         documents.append(
             source_document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )

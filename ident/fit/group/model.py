@@ -106,11 +106,14 @@ class GroupStructure:
 
 @dataclass(frozen=True)
 class ChannelData:
-    """One channel's rows: frequencies (rad/s), complex responses and weights, shape (N,)."""
+    """One channel's rows: frequencies (rad/s), complex responses and weights, shape (N,); and
+    σ of the phase grid they were printed on (rad, :func:`ident.data.resolution.phase_sigma_rad`),
+    which the covariance carries as a measurement error (:mod:`ident.fit.band`)."""
 
     omega: NDArray[np.float64]
     response: NDArray[np.complex128]
     weights: NDArray[np.float64]
+    phase_sigma_rad: float | None = None
 
 
 @dataclass(frozen=True)

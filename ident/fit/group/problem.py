@@ -178,14 +178,15 @@ class GroupProblem:
             z[self.n_pole_params + k] = grid[int(np.argmin(np.sum(targets**2, axis=0)))]
         return z
 
-    def start_points(self) -> list[NDArray]:
-        """The global search's deterministic starting grid over the modes and real poles."""
+    def start_points(self, effort: int = 1) -> list[NDArray]:
+        """The global search's deterministic starting grid over the modes and real poles
+        (:data:`START_FREQUENCIES` × ``effort`` frequencies per mode)."""
         pairs, reals = self.pairs, self.reals
         log_lo, log_hi = self.lower[0] if pairs else 0.0, self.upper[0] if pairs else 0.0
         data_lo = np.log(self.data_omega.min() / self.omega_scale)
         data_hi = np.log(self.data_omega.max() / self.omega_scale)
-        mode_grid = np.linspace(max(log_lo, data_lo - 0.2), min(log_hi, data_hi + 0.2), START_FREQUENCIES)
-        real_grid = np.linspace(data_lo - 1.0, data_hi + 1.0, 4)
+        mode_grid = np.linspace(max(log_lo, data_lo - 0.2), min(log_hi, data_hi + 0.2), START_FREQUENCIES * effort)
+        real_grid = np.linspace(data_lo - 1.0, data_hi + 1.0, 4 * effort)
         mode_choices = [(f, d) for f in mode_grid for d in START_DAMPINGS]
         starts: list[list[float]] = [[]]
         for _ in range(pairs):  # modes in increasing frequency: each combination once

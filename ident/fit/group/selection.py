@@ -137,7 +137,9 @@ def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]
 def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:
     """The channels with every row at ``omega`` removed."""
     return [
-        ChannelData(c.omega[c.omega != omega], c.response[c.omega != omega], c.weights[c.omega != omega])
+        ChannelData(
+            c.omega[c.omega != omega], c.response[c.omega != omega], c.weights[c.omega != omega], c.phase_sigma_rad
+        )
         for c in channels
     ]
 
@@ -174,7 +176,11 @@ def _channel_cv(
 
 
 def _fold_poles(
-    channels: Sequence[ChannelData], structure: GroupStructure, max_delay_s: float, allow_out_of_band: bool
+    channels: Sequence[ChannelData],
+    structure: GroupStructure,
+    max_delay_s: float,
+    allow_out_of_band: bool,
+    effort: int = 1,
 ) -> list[PoleFit]:
     return [
         fit_poles(
@@ -184,6 +190,7 @@ def _fold_poles(
             structure.pole_parts,
             max_delay_s,
             allow_out_of_band,
+            effort,
         )
         for omega in interior_frequencies(channels)
     ]
@@ -194,6 +201,7 @@ def cross_validate(
     structure: GroupStructure,
     max_delay_s: float | None = None,
     allow_out_of_band: bool = False,
+    effort: int = 1,
 ) -> GroupScore:
     """Honest CV of ``structure``: each fold refitted with :func:`fit_group`, from scratch."""
     folds = interior_frequencies(channels)
@@ -202,7 +210,7 @@ def cross_validate(
     max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
     predicted = np.zeros((len(channels), folds.size), dtype=complex)
     for f, omega in enumerate(folds):
-        fit = fit_group(without_frequency(channels, omega), structure, max_delay_s, allow_out_of_band)
+        fit = fit_group(without_frequency(channels, omega), structure, max_delay_s, allow_out_of_band, effort)
         predicted[:, f] = [model.freqresp(np.array([omega]))[0] for model in fit.models]
     return GroupScore(structure, tuple(_cv_error(channel, folds, predicted[c]) for c, channel in enumerate(channels)))
 
@@ -257,6 +265,7 @@ def _grounded_twin(
     options: Sequence[ChannelPart],
     max_delay_s: float,
     allow_out_of_band: bool,
+    effort: int = 1,
 ) -> tuple[GroupScore | None, GroupFit | None, str] | None:
     """The chosen structure with the channels of ``zeros`` > 0 grounded (zero at DC, also while
     the poles are fitted), scored by the same folds and fitted, and why it is taken or not.
@@ -287,7 +296,7 @@ def _grounded_twin(
     )
     twin_structure = GroupStructure(structure.pairs, structure.reals, pole_parts, pole_parts)
     try:
-        fold_poles = _fold_poles(channels, twin_structure, max_delay_s, allow_out_of_band)
+        fold_poles = _fold_poles(channels, twin_structure, max_delay_s, allow_out_of_band, effort)
     except ModelSpecError:
         return None
     kept = [o for o in options if not o.dynamic or o.delay == base.delay]
@@ -312,7 +321,7 @@ def _grounded_twin(
             "the data reject a zero at DC"
         )
     else:
-        twin_fit = fit_group(channels, twin.structure, max_delay_s, allow_out_of_band)
+        twin_fit = fit_group(channels, twin.structure, max_delay_s, allow_out_of_band, effort)
         data_omega = data_frequencies(channels)
         held = [] if allow_out_of_band else modes_on_damping_floor(twin_fit.modes, data_omega)
         bounded = [] if allow_out_of_band else poles_on_bounds(twin_fit.modes, twin_fit.real_poles, data_omega)
@@ -335,12 +344,14 @@ def select_group(
     allow_out_of_band: bool = False,
     max_delay_s: float | None = None,
     dc_zeros: Sequence[int] | None = None,
+    effort: int = 1,
 ) -> GroupSelection:
     """Choose and fit a group's shared structure (see the module docstring).
 
     ``dc_zeros`` gives each channel's zeros at DC that the physics asks for (default none): the
     chosen structure's grounded twin (:func:`_grounded_twin`) is then tried, and taken where the
-    data leave the DC to the physics.
+    data leave the DC to the physics. ``effort`` is every fit's search effort
+    (:func:`ident.fit.group.solve.fit_poles`).
 
     Raises
     ------
@@ -366,7 +377,7 @@ def select_group(
             pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
             structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
             try:
-                fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band)
+                fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band, effort)
             except ModelSpecError:
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
@@ -393,13 +404,13 @@ def select_group(
         chosen = min(
             (c for c in standing if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
         )
-        fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band)
+        fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band, effort)
         held = [] if allow_out_of_band else modes_on_damping_floor(fit.modes, data_omega)
         bounded = [] if allow_out_of_band else poles_on_bounds(fit.modes, fit.real_poles, data_omega)
         if not held and not bounded:
             fold_omega = tuple(float(w) for w in folds)
             options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
-            twin = _grounded_twin(channels, chosen, fit, zeros, options, max_delay_s, allow_out_of_band)
+            twin = _grounded_twin(channels, chosen, fit, zeros, options, max_delay_s, allow_out_of_band, effort)
             if twin is None:
                 return GroupSelection(fit, chosen, tuple(candidates), fold_omega)
             score, twin_fit, note = twin

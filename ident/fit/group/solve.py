@@ -135,13 +135,15 @@ def fit_poles(
     parts: Sequence[ChannelPart],
     max_delay_s: float,
     allow_out_of_band: bool = False,
+    effort: int = 1,
 ) -> PoleFit:
     """Stage 1: the shared poles, fitted jointly to the channels whose part is dynamic.
 
     The global search scores every point of a fixed grid over the poles (:meth:`GroupProblem.
     start_points`), with each delay set to its best on a grid, runs short Levenberg–Marquardt
     searches from the :data:`LOCAL_SEARCHES` best and converges the best of those. The grid
-    depends only on the data band, so the fit is deterministic.
+    depends only on the data band, so the fit is deterministic. ``effort`` K multiplies the
+    grid's frequencies and the short searches (``ident fit --search-effort K``).
     """
     carriers = [k for k, part in enumerate(parts) if part.dynamic]
     if not pairs + reals or not carriers:
@@ -164,14 +166,14 @@ def fit_poles(
         data_omega,
     )
     scored = []
-    for z in problem.start_points():
+    for z in problem.start_points(effort):
         z = np.clip(problem.profile_delays(np.clip(z, problem.lower, problem.upper)), problem.lower, problem.upper)
         scored.append((problem.cost(z), z))
     scored.sort(key=lambda item: item[0])
     best_cost, best = scored[0]
     nfev = len(scored)
     # short searches from the best starts pick the basin; the best one is then converged
-    for _, z0 in scored[:LOCAL_SEARCHES]:
+    for _, z0 in scored[: LOCAL_SEARCHES * effort]:
         screened = _local_search(problem, z0, SCREENING_NFEV)
         nfev += screened.nfev
         if screened.cost < best_cost:
@@ -209,6 +211,7 @@ def fit_group(
     structure: GroupStructure,
     max_delay_s: float | None = None,
     allow_out_of_band: bool = False,
+    effort: int = 1,
 ) -> GroupFit:
     """Fit one group model with shared poles (see the module docstring).
 
@@ -226,13 +229,17 @@ def fit_group(
         Upper end of every delay (default :func:`default_max_delay`).
     allow_out_of_band
         Lift the credible-pole limits (poles may then lie up to 100× outside the data band).
+    effort
+        The search effort K of :func:`fit_poles`.
     """
     if len(channels) != len(structure.parts):
         raise ModelSpecError(f"{len(channels)} channels but {len(structure.parts)} channel parts")
     check_determined(channels, structure)
     if max_delay_s is None:
         max_delay_s = default_max_delay(data_frequencies(channels))
-    poles = fit_poles(channels, structure.pairs, structure.reals, structure.pole_parts, max_delay_s, allow_out_of_band)
+    poles = fit_poles(
+        channels, structure.pairs, structure.reals, structure.pole_parts, max_delay_s, allow_out_of_band, effort
+    )
     scale = group_scale(channels)
     models = tuple(
         fit_to_poles(c, part, poles.modes, poles.real_poles, scale, max_delay_s)

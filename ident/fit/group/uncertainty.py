@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance
+from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance, phase_error_columns
 from ident.fit.group.model import ChannelData, GroupFit
 
 
@@ -116,14 +116,16 @@ class _Parameters:
 def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
     """cov(θ) of the module docstring, at the fitted θ."""
     theta = parameters.values
-    residuals, blocks = [], []
+    residuals, blocks, weighted = [], [], []
     for k, c in enumerate(channels):
         scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
         response, derivatives = parameters.response(theta, k, c.omega)
         r, d = scale * (response - c.response), scale[:, None] * derivatives
         residuals += [r.real, r.imag]
         blocks += [d.real, d.imag]
-    return parameter_covariance(np.vstack(blocks), np.concatenate(residuals))
+        weighted.append((c.omega, scale * c.response))
+    rounding = phase_error_columns(weighted, channels[0].phase_sigma_rad if channels else None)
+    return parameter_covariance(np.vstack(blocks), np.concatenate(residuals), rounding)
 
 
 def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
