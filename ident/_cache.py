@@ -7,8 +7,20 @@ deterministic, so a hit is byte-identical to a recomputation; a test checks that
 equals a cold one.
 
 The cache lives in ``$IDENT_CACHE_DIR``, else ``$XDG_CACHE_HOME/ident``, else
-``~/.cache/ident``. ``IDENT_CACHE_DIR=off`` turns it off. An entry that cannot be read or
-written is recomputed, never an error: the cache only ever saves time.
+``~/.cache/ident``; ``IDENT_CACHE_DIR=off`` turns it off. Inside it the cache keeps to a folder
+of its own, :data:`OWN_FOLDER`, marked with a ``CACHEDIR.TAG`` (the convention backup tools
+skip), and reads, writes and prunes nothing else.
+
+What it serves ends up in a report, so it trusts nothing it did not write:
+
+- a folder that another user owns, or that others may write (mode 1777, 0777, 0775), is
+  refused with one line (:class:`~ident.errors.OutputError`): they could plant entries;
+- its folders are created with mode 0700;
+- an entry is read only if it is a regular file of this user (not a symlink, a FIFO or a
+  device: opened with ``O_NOFOLLOW | O_NONBLOCK``), at most :data:`MAX_ENTRY_BYTES`, and its
+  first line holds the SHA-256 of the rest; the caller can check the content too (``valid``).
+  Anything else is recomputed and overwritten: an entry that cannot be read or written costs
+  time, never a different answer.
 
 It is pruned, at most once an hour, when an entry is written: entries unused for
 :data:`MAX_AGE_DAYS` go, then the least recently used while the entries exceed
@@ -22,6 +34,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import stat
 import time
 from collections.abc import Callable
 from functools import cache
@@ -39,6 +52,14 @@ PRUNE_INTERVAL_S = 3600.0
 PRUNED_MARKER = ".pruned"
 #: An entry's file name: the hex SHA-256 of its key. Pruning touches no other file.
 ENTRY_NAME = re.compile("[0-9a-f]{64}")
+#: The cache's own folder inside the chosen one, and the tag that marks it (bford.info/cachedir).
+OWN_FOLDER = "entries-v2"
+TAG = "CACHEDIR.TAG"
+TAG_TEXT = "Signature: 8a477f597d28d172789f06886806bc55\n# This file is a cache directory tag created by ident.\n"
+#: An entry's first line: this, then the hex SHA-256 of the text that follows it.
+HEADER = "ident-cache sha256="
+#: A larger entry is not read (a cold report's largest figure is about 300 kB).
+MAX_ENTRY_BYTES = 64 * 2**20
 
 
 def cache_folder() -> Path | None:
@@ -64,20 +85,91 @@ def code_digest() -> str:
     return digest.hexdigest()
 
 
-def cached_text(kind: str, parts: list[str], compute: Callable[[], str]) -> str:
-    """``compute()``, or the text it gave before for the same ``kind``, ``parts`` and code."""
+def _check_private(folder: Path) -> None:
+    """Refuse a cache folder that another user owns or that others may write."""
+    status = folder.stat()
+    if hasattr(os, "getuid") and status.st_uid != os.getuid():
+        raise OutputError(
+            f"{folder}: the cache folder belongs to another user (uid {status.st_uid}): refusing it; set "
+            "IDENT_CACHE_DIR to a folder of yours, or IDENT_CACHE_DIR=off"
+        )
+    if status.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise OutputError(
+            f"{folder}: the cache folder is writable by other users (mode {stat.S_IMODE(status.st_mode):o}): "
+            "refusing it, as they could plant entries; chmod 700 it, or set IDENT_CACHE_DIR=off"
+        )
+
+
+def cache_root() -> Path | None:
+    """The cache's own folder (created, mode 0700, and tagged), or None: the cache is off, or
+    cannot be created (a read-only home: then nothing is cached).
+
+    Raises
+    ------
+    OutputError
+        for a cache folder that another user owns or that others may write.
+    """
     folder = cache_folder()
     if folder is None:
+        return None
+    own = folder / OWN_FOLDER
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        _check_private(folder)
+        own.mkdir(mode=0o700, exist_ok=True)
+        _check_private(own)
+        if not (own / TAG).is_file():
+            write_text_atomic(own / TAG, TAG_TEXT)
+    except OutputError as exc:
+        if "refusing" in str(exc):
+            raise
+        return None
+    except OSError:
+        return None
+    return own
+
+
+def _read_entry(path: Path) -> str | None:
+    """The text of a sound entry of this user's, or None (see the module docstring)."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return None
+    try:
+        status = os.fstat(descriptor)
+        if not stat.S_ISREG(status.st_mode) or status.st_size > MAX_ENTRY_BYTES:
+            return None
+        if hasattr(os, "getuid") and status.st_uid != os.getuid():
+            return None
+        with os.fdopen(descriptor, "rb", closefd=False) as stream:
+            data = stream.read(MAX_ENTRY_BYTES + 1)
+    except OSError:
+        return None
+    finally:
+        os.close(descriptor)
+    try:
+        header, _, text = data.decode("utf-8").partition("\n")
+    except UnicodeDecodeError:
+        return None
+    if header != HEADER + hashlib.sha256(text.encode("utf-8")).hexdigest():
+        return None  # truncated, emptied or edited
+    return text
+
+
+def cached_text(
+    kind: str, parts: list[str], compute: Callable[[], str], valid: Callable[[str], bool] | None = None
+) -> str:
+    """``compute()``, or the text it gave before for the same ``kind``, ``parts`` and code; an
+    entry that fails ``valid`` is recomputed, as is one that is not sound (module docstring)."""
+    root = cache_root()
+    if root is None:
         return compute()
     digest = hashlib.sha256(code_digest().encode())
     for part in [kind, *parts]:
         digest.update(hashlib.sha256(part.encode()).digest())  # fixed-length: parts cannot run together
-    path = folder / kind / digest.hexdigest()
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        pass
-    else:
+    path = root / kind / digest.hexdigest()
+    text = _read_entry(path)
+    if text is not None and (valid is None or valid(text)):
         try:
             os.utime(path)  # used now: pruning removes the least recently used first
         except OSError:
@@ -85,21 +177,28 @@ def cached_text(kind: str, parts: list[str], compute: Callable[[], str]) -> str:
         return text
     text = compute()
     try:
-        write_text_atomic(path, text)
-    except OutputError:
+        path.parent.mkdir(mode=0o700, exist_ok=True)
+        if path.is_symlink():
+            path.unlink()  # write_text_atomic writes through a link: never to where a planted one points
+        write_text_atomic(path, HEADER + hashlib.sha256(text.encode("utf-8")).hexdigest() + "\n" + text)
+    except OSError:
         return text  # a read-only home: no cache, the same result
-    prune(folder)
+    prune(root)
     return text
 
 
 def prune(folder: Path, now: float | None = None, force: bool = False) -> list[Path]:
-    """Remove the entries of the cache in ``folder`` that are unused for :data:`MAX_AGE_DAYS`,
-    then the least recently used while the rest exceed :data:`MAX_BYTES`; returns those removed.
+    """Remove the entries of the cache in ``folder`` (:func:`cache_root`) that are unused for
+    :data:`MAX_AGE_DAYS`, then the least recently used while the rest exceed :data:`MAX_BYTES`;
+    returns those removed.
 
     Does nothing if the cache was pruned less than :data:`PRUNE_INTERVAL_S` ago, unless
-    ``force``. Only entries (:data:`ENTRY_NAME`, one folder down) are considered; those that
-    vanish meanwhile (another process pruning) are skipped.
+    ``force``, or if ``folder`` has no ``CACHEDIR.TAG``: it is not the cache's own. Only entries
+    (:data:`ENTRY_NAME`, one folder down) are considered; those that vanish meanwhile (another
+    process pruning) are skipped.
     """
+    if not (folder / TAG).is_file():
+        return []
     now = time.time() if now is None else now
     marker = folder / PRUNED_MARKER
     try:

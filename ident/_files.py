@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import json
 import os
 import tempfile
 from collections.abc import Iterator
@@ -38,9 +39,12 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
 
     The temporary file is ``.<name>.<pid>.<random>.tmp`` beside the target. An exception or a
     signal that ident handles removes it; a SIGKILL cannot, so every write first removes the
-    temporary files of writers that are no longer running.
+    temporary files of writers that are no longer running. A ``path`` that is a symlink is
+    written through: its target is updated, and the link stays.
     """
     target = Path(path)
+    if target.is_symlink():
+        target = target.resolve()
     if target.is_dir():
         raise OutputError(f"{target}: is a folder, not a file")
     try:
@@ -143,6 +147,10 @@ def load_yaml(path: str | os.PathLike[str]) -> object:
         keys = {}
         for key_node, _ in node.value:
             key = loader.construct_object(key_node)
+            if not isinstance(key, str):  # a list or mapping as a key (`? [1, 2]`) names nothing
+                raise DataError(
+                    f"{path}, line {key_node.start_mark.line + 1}: key {key!r} is not a plain name; keys are text"
+                )
             if key in keys:
                 raise DataError(
                     f"{path}, line {key_node.start_mark.line + 1}: key {key!r} given twice (first on line {keys[key]})"
@@ -161,6 +169,32 @@ def load_yaml(path: str | os.PathLike[str]) -> object:
         raise DataError(f"{path}: nested too deep") from None
 
 
+def loads_json(text: str, source: str, error: type[Exception] = DataError) -> object:
+    """JSON text parsed strictly: a key given twice in one object is an ``error`` naming it (the
+    standard parser lets the last one win, silently), as is text that is not JSON.
+
+    >>> loads_json('{"delay_s": 0.0, "delay_s": 5.0}', "m.json")
+    Traceback (most recent call last):
+    ...
+    ident.errors.DataError: m.json: key 'delay_s' given twice in one object
+    """
+
+    def unique(pairs: list[tuple[str, object]]) -> dict[str, object]:
+        found: dict[str, object] = {}
+        for key, value in pairs:
+            if key in found:
+                raise error(f"{source}: key {key!r} given twice in one object")
+            found[key] = value
+        return found
+
+    try:
+        return json.loads(text, object_pairs_hook=unique)
+    except json.JSONDecodeError as exc:
+        raise error(f"{source}, line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise error(f"{source}: nested too deep") from None
+
+
 def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
     """``pandas.read_csv(path, **options)``, with a missing or unparsable file as one
     :class:`ident.errors.DataError` that names the file."""
@@ -168,6 +202,7 @@ def load_csv(path: str | os.PathLike[str], **options: object) -> pd.DataFrame:
         raise DataError(f"{path}: no such file")
     import pandas as pd  # here: only the commands that read CSV pay for it
 
+    options.setdefault("encoding", "utf-8-sig")  # a BOM (Excel's "CSV UTF-8") is not part of the first name
     try:
         return pd.read_csv(path, **options)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

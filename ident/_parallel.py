@@ -8,14 +8,20 @@ and terminates the workers, instead of waiting for the tasks they are running.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import TypeVar
 
-from ident.errors import DataError
+from ident.errors import DataError, WorkerLostError
+
+#: prctl(2)'s request for the signal a process gets when its parent dies.
+PR_SET_PDEATHSIG = 1
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -26,11 +32,28 @@ def available_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _ignore_interrupts() -> None:
+def _ignore_interrupts(parent: int | None = None) -> None:
     # forked workers inherit the parent's handlers; SIGTERM, which the parent sends to stop
     # them, must simply end them, without the parent's one-line message or a traceback
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if parent is not None:
+        _end_with_parent(parent)
+
+
+def _end_with_parent(parent: int) -> None:
+    """Have the kernel send this worker SIGTERM when its parent dies, by any signal, SIGKILL
+    included (Linux's PR_SET_PDEATHSIG); without it a killed ``ident`` leaves its workers
+    asleep forever. A parent that died before the request was made is checked for after it."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 _STOPS = {signal.SIGINT, signal.SIGTERM}
@@ -85,13 +108,21 @@ def map_in_processes(
             results.append(task(item))
             done()
         return results
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_ignore_interrupts)
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(items)), initializer=_ignore_interrupts, initargs=(os.getpid(),)
+    )
     try:
         with _forking_workers():  # the workers are forked on the first submit
             futures = [pool.submit(task, item) for item in items]
         for _ in as_completed(futures):
             done()
         results = [future.result() for future in futures]
+    except BrokenProcessPool:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise WorkerLostError(
+            f"a worker process was killed from outside (by the kernel's out-of-memory killer, or a kill) while "
+            f"running {len(items)} tasks on {workers} processes: rerun with --jobs 1, or with more memory"
+        ) from None
     except BaseException:
         running = list((getattr(pool, "_processes", None) or {}).values())  # no public API stops a task
         pool.shutdown(wait=False, cancel_futures=True)

@@ -150,7 +150,7 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Run]:
         a run without channels, or two runs that give the same row.
     """
     path = Path(path)
-    reader = csv.reader(io.StringIO(read_text(path)))
+    reader = csv.reader(io.StringIO(read_text(path).removeprefix("\ufeff")))  # Excel's "CSV UTF-8" starts so
     header = [name.strip() for name in next(reader, [])]
     missing = [name for name in RUN_COLUMNS if name not in header]
     if missing:

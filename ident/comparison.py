@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ident._cache import cached_text
+from ident._files import loads_json
 from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
-from ident.errors import IdentError
+from ident.errors import IdentError, SchemaError
 from ident.fit.channel.structure import table2_preset
 from ident.models.document import IndependentSettings, ModelDocument, load_model, load_models, parse_model
 from ident.models.formatting import format_transfer_function
@@ -28,6 +28,15 @@ INDEPENDENT_SUBDIR = "independent"
 EMM_SUBDIR = "emm"
 
 
+def _is_model(text: str) -> bool:
+    """A cached fit that parses as a model document (a truncated or edited entry is refitted)."""
+    try:
+        parse_model(loads_json(text, "cached fit", SchemaError), "cached fit")
+    except SchemaError:
+        return False
+    return True
+
+
 def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
     """The independent fit of one channel at the paper's structure (``--poles independent``),
     cached by data and code (:mod:`ident._cache`); a task for a worker process."""
@@ -40,8 +49,11 @@ def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
         "independent-fit",
         [source.path, source.sha256, tank, channel, repr(settings)],
         lambda: fit_document(source, tank, channel, settings).dumps(),
+        valid=_is_model,
     )
-    return parse_model(json.loads(text), f"cached fit of {tank}/{channel}")
+    return parse_model(
+        loads_json(text, f"cached fit of {tank}/{channel}", SchemaError), f"cached fit of {tank}/{channel}"
+    )
 
 
 def independent_fits(

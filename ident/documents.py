@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import re
 from pathlib import Path
 
 import pandas as pd
@@ -22,14 +21,9 @@ from ident.models.document import (
 )
 from ident.models.rounding import round_floats
 from ident.models.transfer_function import TransferFunction
-from ident.source import DataSource
+from ident.source import DataSource, model_filename
 
 INPUT_NAME = {"pitch": "theta", "roll": "phi", "yaw": "psi"}
-
-
-def model_filename(tank: str, channel: str) -> str:
-    """``<tank>_<channel>.json``, with characters unsafe in file names replaced by ``_``."""
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", f"{tank}_{channel}") + ".json"
 
 
 def _signals(rows: pd.DataFrame, channel: str) -> tuple[Signal, Signal]:

@@ -47,6 +47,10 @@ class OutputError(IdentError, OSError):
     """A file could not be written (the old file, if any, is left as it was)."""
 
 
+class WorkerLostError(IdentError, RuntimeError):
+    """A worker process died from outside (the kernel's OOM killer, a kill): not ident's error."""
+
+
 class FitError(IdentError, RuntimeError):
     """A fit failed to produce an acceptable model."""
 

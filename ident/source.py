@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import PurePath
 
@@ -11,7 +12,7 @@ import pandas as pd
 from ident._files import sha256_of_file
 from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_channel
 from ident.data.resolution import phase_step_deg
-from ident.errors import ModelSpecError
+from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
 from ident.version import __version__
 
@@ -65,13 +66,36 @@ class DataSource:
         return select_channel(self.table, tank, channel, self.path)
 
 
+def model_filename(tank: str, channel: str) -> str:
+    """``<tank>_<channel>.json``, with characters unsafe in file names replaced by ``_``."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", f"{tank}_{channel}") + ".json"
+
+
 def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSource:
     """Load and validate a harmonic CSV, remembering its path and SHA-256.
 
     ``name`` is the path recorded in provenance (default: ``path`` as given).
     """
     table = load_harmonic_csv(path)
-    return DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
+    source = DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
+    _check_file_names(source)
+    return source
+
+
+def _check_file_names(source: DataSource) -> None:
+    """Refuse two (tank, channel) pairs whose models would share one file (``aft`` + ``lox_Fsx``
+    and ``aft_lox`` + ``Fsx``, or names that differ only in characters a file name cannot hold):
+    one would overwrite the other."""
+    seen: dict[str, tuple[str, str]] = {}
+    for pair in source.channels():
+        name = model_filename(*pair)
+        if name in seen:
+            first = "/".join(seen[name])
+            raise DataError(
+                f"{source.path}: {first} and {'/'.join(pair)} would both be written to {name}: rename a tank or "
+                "a channel"
+            )
+        seen[name] = pair
 
 
 def data_warnings(source: DataSource) -> list[str]:

@@ -147,7 +147,10 @@ def _bad_csv(tmp_path: Path, kind: str) -> Path:
     [
         ("malformed", ["malformed.csv", "not a readable CSV"]),
         ("nan", ["nan.csv", "line 6", "field output_amplitude", "not a finite number"]),
-        ("negative frequency", ["negative_frequency.csv", "line 6", "field omega_rad_s", "greater than 0"]),
+        (
+            "negative frequency",
+            ["negative_frequency.csv", "line 6", "field omega_rad_s", "greater than or equal to 0.000001"],
+        ),
     ],
 )
 def test_bad_data_fails_cleanly_and_leaves_good_files_alone(tmp_path: Path, kind: str, fragments) -> None:

@@ -51,7 +51,11 @@ def test_complex_and_polar_means_differ_where_phase_moves_with_amplitude() -> No
 @pytest.mark.parametrize(
     ("lines", "header", "message"),
     [
-        ([GOOD.replace("1.05", "-1.05")], HEADER, r"line 2, field omega_rad_s: Input should be greater than 0"),
+        (
+            [GOOD.replace("1.05", "-1.05")],
+            HEADER,
+            r"line 2, field omega_rad_s: Input should be greater than or equal to 0.000001",
+        ),
         ([GOOD.replace("140", "nan")], HEADER, r"line 2, field output_amplitude: 'nan' is not a finite number"),
         ([GOOD, GOOD.replace(",140,", ",,")], HEADER, r"line 3, field output_amplitude: empty cell"),
         ([GOOD.replace("1.05", "fast")], HEADER, r"line 2, field omega_rad_s: Input should be a valid number"),

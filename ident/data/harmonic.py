@@ -265,21 +265,31 @@ def _quoted(cell: str) -> str:
 #: A group whose phases all lie within ±π "degrees" but not all near zero looks like radians.
 _RADIAN_LIMIT_DEG = np.pi
 _NOT_ZERO_DEG = 0.1
+#: Input amplitudes all below this (degrees) read as radians: 10° is 0.1745 rad.
+_SMALL_AMPLITUDE_DEG = 1.0
 
 
 def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str]:
-    """Warnings for phases that look as if they were written in radians, not degrees.
+    """Warnings for phases, or input amplitudes, that look as if they were written in radians.
 
     The CSV's ``output_phase_deg`` is in degrees. A (tank, channel, amplitude) group whose
     phases all lie within ±π, some of them clearly non-zero, reads naturally as radians; the
     warning is stronger when the other amplitudes of the same channel do not (one group
-    converted and the rest not). Real data with all phases within ±3.14° exist (a nearly
+    converted and the rest not). So does a channel whose phases all lie within 0…2π (radians
+    written from 0 to a full turn), and a file whose input amplitudes are all below
+    :data:`_SMALL_AMPLITUDE_DEG`. Real data with all phases within ±3.14° exist (a nearly
     static load), so this warns and does not refuse.
     """
     warnings = []
     for (tank, channel), rows in table.groupby(["tank", "channel"], sort=False):
         phases = {a: np.abs(g["output_phase_deg"].to_numpy(float)) for a, g in rows.groupby("input_amplitude_deg")}
         small = {a for a, p in phases.items() if p.max() <= _RADIAN_LIMIT_DEG and p.max() >= _NOT_ZERO_DEG}
+        signed = rows["output_phase_deg"].to_numpy(float)
+        if not small and signed.min() >= 0 and _RADIAN_LIMIT_DEG < signed.max() <= 2 * np.pi:
+            warnings.append(
+                f"{source}, line {int(rows.index[0]) + 2}: every phase of {tank}/{channel} lies within 0…2π (at most "
+                f"{signed.max():.3g}°): are they radians? output_phase_deg is in degrees"
+            )
         if not small:
             continue
         first_line = int(rows.index[rows["input_amplitude_deg"].isin(small)][0]) + 2
@@ -294,4 +304,10 @@ def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str
                 f"{source}, line {first_line}: every phase of {tank}/{channel} lies within ±π (at most "
                 f"{max(p.max() for p in phases.values()):.3g}°): are they radians? output_phase_deg is in degrees"
             )
+    amplitudes = table["input_amplitude_deg"].to_numpy(float)
+    if amplitudes.size and amplitudes.max() < _SMALL_AMPLITUDE_DEG:
+        warnings.append(
+            f"{source}, line 2: every input amplitude is below {_SMALL_AMPLITUDE_DEG:g}° (at most "
+            f"{amplitudes.max():.4g}°): are they radians? input_amplitude_deg is in degrees"
+        )
     return warnings

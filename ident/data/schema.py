@@ -43,7 +43,9 @@ class HarmonicRow(BaseModel):
     tank: Name
     motion: Literal["pitch", "roll", "yaw"]
     input_amplitude_deg: float = Field(gt=0, le=90, description="input amplitude A, degrees")
-    omega_rad_s: float = Field(gt=0, description="excitation frequency ω, rad/s")
+    omega_rad_s: float = Field(
+        ge=1e-6, le=1e6, description="excitation frequency ω, rad/s: 10⁻⁶ to 10⁶ (periods of 6 µs to 73 days)"
+    )
     channel: Name
     output_amplitude: float = Field(ge=0, description="amplitude of the load, in output_unit")
     output_phase_deg: float = Field(ge=-360, le=360, description="phase of the load, degrees")

@@ -205,7 +205,7 @@ def _split_name(column: str) -> tuple[str | None, str]:
 
 
 def _header_of(path: Path) -> list[str] | None:
-    with open(path, encoding="utf-8") as handle:
+    with open(path, encoding="utf-8-sig") as handle:  # a BOM is not data
         for line in handle:
             text = line.strip()
             if text and not text.startswith("#"):
@@ -239,7 +239,7 @@ def _read_new_openfoam(path: Path, components: list[str]) -> dict[str, History]:
 def _read_new_openfoam_by_line(path: Path, components: list[str]) -> tuple[list[str], NDArray]:
     header: list[str] | None = None
     rows: list[list[float]] = []
-    with open(path, encoding="utf-8") as handle:
+    with open(path, encoding="utf-8-sig") as handle:  # a BOM is not data
         for number, line in enumerate(handle, start=1):
             text = line.strip()
             if not text:
@@ -308,7 +308,7 @@ def _old_openfoam_table(path: Path) -> tuple[NDArray, int]:
 def _old_openfoam_by_line(path: Path) -> tuple[NDArray, int]:
     """Line by line, to name the line at fault; the porous vector is zero where it is absent."""
     rows = []
-    with open(path, encoding="utf-8") as handle:
+    with open(path, encoding="utf-8-sig") as handle:  # a BOM is not data
         for number, line in enumerate(handle, start=1):
             text = line.strip()
             if not text or text.startswith("#"):
@@ -341,7 +341,7 @@ def _read_old_openfoam(path: Path, columns: list[str]) -> dict[str, History]:
 
 def _first_data_line(path: Path) -> str:
     """The first line that is neither blank nor a ``#`` comment, stripped ("" if none)."""
-    with open(path, encoding="utf-8") as handle:
+    with open(path, encoding="utf-8-sig") as handle:  # a BOM is not data
         return next((text for text in map(str.strip, handle) if text and not text.startswith("#")), "")
 
 

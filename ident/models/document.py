@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ident._files import check_nesting, read_text, write_text_atomic
+from ident._files import check_nesting, loads_json, read_text, write_text_atomic
 from ident._validation import first_error
 from ident.errors import DataError, ModelSpecError, SchemaError
 from ident.models.export import DEFAULT_OMEGA_RANGE, mechanical_to_control, to_control, to_scipy
@@ -594,13 +594,7 @@ def load_model(path: str | os.PathLike[str]) -> ModelDocument:
     source = str(path)
     text = read_text(path, SchemaError)
     check_nesting(text, source, SchemaError)
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SchemaError(f"{source}, line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})") from None
-    except RecursionError:
-        raise SchemaError(f"{source}: nested too deep") from None
-    return parse_model(raw, source)
+    return parse_model(loads_json(text, source, SchemaError), source)
 
 
 class FittedOn(Protocol):

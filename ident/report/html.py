@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import statistics
 from collections.abc import Callable
 from pathlib import Path
@@ -14,10 +15,11 @@ import numpy as np
 from markupsafe import Markup
 
 from ident._cache import cached_text
-from ident._files import write_text_atomic
+from ident._files import loads_json, write_text_atomic
 from ident._parallel import available_cores, map_in_processes
 from ident.analysis.resultant import Vehicle, destabilising_bands, load_vehicle, local_maxima, resultant_response
 from ident.comparison import emm_fits, independent_fit, independent_fit_keys, shipped_independent_fits
+from ident.errors import DataError, OutputError
 from ident.models.document import ModelDocument, load_models
 from ident.models.formatting import describe_roots, format_delay, format_number, format_transfer_function
 from ident.models.tanks import TOLERANCE, TankFile
@@ -35,14 +37,32 @@ def _roots(values: np.ndarray) -> list[dict[str, str]]:
     return [{"value": r, "natural": w, "damping": z} for r, w, z in describe_roots(values, html=True)]
 
 
+#: What an SVG pasted into the page may not hold: scripts, event handlers, script URLs, or
+#: foreign (HTML) content. matplotlib writes none of them; a planted figure would.
+UNSAFE_SVG = re.compile(r"<\s*script|<\s*foreignObject|javascript:|\son[a-z]+\s*=", re.IGNORECASE)
+
+
+def _safe_svg(text: str) -> bool:
+    """An SVG figure fit to paste into the page (:data:`UNSAFE_SVG`)."""
+    return text.lstrip().startswith(("<svg", "<?xml")) and UNSAFE_SVG.search(text) is None
+
+
+def _figure(kind: str, inputs: list[str], draw: Callable[[], str]) -> str:
+    """A figure from the cache or drawn, checked: whatever its source, nothing unsafe is embedded."""
+    text = cached_text(kind, inputs, draw, valid=_safe_svg)
+    if not _safe_svg(text):
+        raise OutputError(f"a {kind} figure holds content a report may not embed (a script or an event handler)")
+    return text
+
+
 def _figures(task: tuple[Any, ModelDocument, ModelDocument | None, ModelDocument | None]) -> tuple[str, str]:
     """The Bode and Nyquist SVGs of one channel (a task for a worker process)."""
     rows, ours, paper, emm = task
     key = f"{ours.tank}-{ours.channel}"
     inputs = [rows.to_csv(index=False), ours.dumps(), paper.dumps() if paper else "", emm.dumps() if emm else ""]
     return (
-        cached_text("bode", inputs, lambda: svg_text(bode(rows, ours, paper, blank_axes("bode"), emm), f"{key}-bode")),
-        cached_text(
+        _figure("bode", inputs, lambda: svg_text(bode(rows, ours, paper, blank_axes("bode"), emm), f"{key}-bode")),
+        _figure(
             "nyquist",
             inputs,
             lambda: svg_text(nyquist(rows, ours, paper, *blank_axes("nyquist"), emm=emm), f"{key}-nyquist"),
@@ -56,8 +76,18 @@ def _vehicle_text(task: tuple[Any, ...]) -> str:
     inputs = [label, vehicle.model_dump_json(), source.path, source.sha256, *(d.dumps() for d in fitted.values()),
               *(d.dumps() for d in papers.values())]  # fmt: skip
     return cached_text(
-        "vehicle-section", inputs, lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source))
+        "vehicle-section",
+        inputs,
+        lambda: json.dumps(_vehicle_section(vehicle, label, fitted, papers, source)),
+        valid=_is_json_object,
     )
+
+
+def _is_json_object(text: str) -> bool:
+    try:
+        return isinstance(loads_json(text, "cached vehicle section"), dict)
+    except DataError:
+        return False
 
 
 def _report_task(task: tuple[str, Any]) -> Any:
@@ -316,7 +346,7 @@ def render_report(
     results = map_in_processes(_report_task, tasks, available_cores(), on_done)
     if missing:
         independent.update(zip(missing, results.pop(0), strict=True))
-    vehicle_section = json.loads(results.pop(0)) if vehicle is not None else None
+    vehicle_section = loads_json(results.pop(0), "vehicle section") if vehicle is not None else None
     channels = [  # what remains are the figures
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), results, strict=True)
     ]
