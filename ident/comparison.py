@@ -13,6 +13,7 @@ from ident._parallel import available_cores, map_in_processes
 from ident.documents import model_filename
 from ident.errors import IdentError, SchemaError
 from ident.fit.channel.structure import table2_preset
+from ident.metrics import channel_metrics
 from ident.models.document import IndependentSettings, ModelDocument, load_model, load_models, parse_model
 from ident.models.formatting import format_transfer_function
 from ident.paper.documents import paper_documents
@@ -201,6 +202,7 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
         paper = papers.get((tank, channel))
         ours = alone.get((tank, channel))
         kept = shipped[tank, channel]
+        _check_stored_metrics(kept, source, Path(models_dir) / model_filename(tank, channel))
         emm = mechanical.get((tank, channel))
         records.append(
             {
@@ -218,6 +220,25 @@ def table2_comparison(source: DataSource, models_dir: str | os.PathLike[str]) ->
             }
         )
     return records
+
+
+#: Stored and recomputed errors further apart than this (relative) mean an edited file: the
+#: stored one is rounded to 6 significant digits.
+METRIC_TOLERANCE = 1e-4
+
+
+def _check_stored_metrics(document: ModelDocument, source: DataSource, path: Path) -> None:
+    """Refuse a model whose stored error is not what its coefficients give on ``source``: a file
+    edited after its fit would otherwise be printed with the error of the fit it no longer is."""
+    stored = document.metrics.rel_err
+    recomputed = channel_metrics(document.transfer_function, source.rows(document.tank, document.channel))["rel_err"]
+    if stored is None or recomputed is None:
+        return
+    if abs(float(recomputed) - stored) > METRIC_TOLERANCE * max(abs(stored), 1e-12):
+        raise SchemaError(
+            f"{path}: its stored rel_err {stored:.6g} is not what its coefficients give on {source.path} "
+            f"({float(recomputed):.6g}): the file was edited after its fit; refit it, or remove it"
+        )
 
 
 def _mechanical_lines(records: list[dict[str, Any]]) -> list[str]:

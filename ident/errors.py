@@ -55,5 +55,9 @@ class FitError(IdentError, RuntimeError):
     """A fit failed to produce an acceptable model."""
 
 
+class ModelWarning(UserWarning):
+    """A model that is valid but suspect: a pole in the right half-plane (an unstable model)."""
+
+
 class PadeWarning(UserWarning):
     """A delay was replaced by a Padé approximation; the message states its error bound."""

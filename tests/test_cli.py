@@ -246,3 +246,31 @@ def test_a_tank_or_channel_in_the_wrong_case_gets_a_suggestion(tmp_path: Path) -
     result = runner.invoke(app, ["fit", "--tank", "LOX", "--channel", "fsz", "--out-dir", str(tmp_path)])
     assert result.exit_code == 1 and "(did you mean lox/Fsz?)" in result.output
     assert not any(tmp_path.iterdir())
+
+
+def test_flags_show_no_value_in_any_help() -> None:
+    """typer printed every flag as `--all <bool>`, as if it took a value (issue #23)."""
+    from ident.cli.main import app as main_app
+
+    commands = [c.name or c.callback.__name__ for c in main_app.registered_commands]
+    assert len(commands) >= 13
+    for command in commands:
+        result = runner.invoke(main_app, [command, "--help"], terminal_width=200)
+        assert result.exit_code == 0 and "--help" in result.output, command
+        assert "<bool>" not in result.output, command
+
+
+def test_export_scipy_holds_the_improper_default_models() -> None:
+    """`export --format scipy` of lox_Msy refused "cannot hold an improper model", while
+    to_scipy() holds it (issue #23): the exported code now builds the same response."""
+    from ident.models import load_model
+
+    path = ROOT / "fitted_models" / "lox_Msy.json"
+    result = runner.invoke(app, ["export", str(path), "--format", "scipy"])
+    assert result.exit_code == 0, result.output
+    namespace: dict[str, object] = {}
+    exec(result.stdout, namespace)
+    omega = np.array([1.05, 2.09, 3.14])
+    _, response = namespace["G"].freqresp(omega)
+    expected = load_model(path).freqresp(omega)
+    assert np.allclose(response, expected, rtol=1e-5)

@@ -84,8 +84,7 @@ def test_improper_model_state_space_with_input_derivative_gains() -> None:
     assert np.max(np.abs(state_space(improper).freqresp(OMEGA) - improper.freqresp(OMEGA))) < 1e-9 * np.max(
         np.abs(improper.freqresp(OMEGA))
     )
-    with pytest.raises(ModelSpecError, match="statespace"):
-        export_text(fsz, "scipy", (0.5, 7.0))
+    assert "signal.TransferFunction([1183.0, 0.0, -722.3], [1.0])" in export_text(fsz, "scipy", (0.5, 7.0))
     with pytest.raises(ValueError, match=r"improper|proper"):
         control.tf2ss(control.tf([1183.0, 0.0, -722.3], [1.0]))  # why the treatment is needed
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +121,7 @@ def test_ingest_appends_rows_and_refuses_duplicates(tmp_path: Path) -> None:
     out = tmp_path / "harmonic.csv"
     result = _ingest(out, "--amplitude-deg", "10")
     assert result.exit_code == 0, result.output
-    assert "mean (stationary part, removed)" in result.stdout
+    assert re.search(r"mean \(stationary part, removed\) \S+ N\n", result.stdout)  # with its unit
     rows = load_harmonic_csv(out)
     assert len(rows) == 1 and rows.source_table[0].startswith("generic.csv@")
     _assert_recovered(rows.output_amplitude[0], rows.output_phase_deg[0], SAMPLES["force"])

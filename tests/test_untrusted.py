@@ -166,3 +166,64 @@ def test_a_bom_and_crlf_line_ends_are_the_same_manifest_and_weights(tmp_path: Pa
     plain.write_text("omega_rad_s,weight\n1.05,2\n2.09,1\n")
     excel.write_bytes(b"\xef\xbb\xbf" + plain.read_text().replace("\n", "\r\n").encode())
     assert load_user_weights(excel) == load_user_weights(plain)
+
+
+def _with_den(tmp_path: Path, den: list[float], name: str) -> Path:
+    document = json.loads((ROOT / "fitted_models" / "lox_Msx.json").read_text())  # a constant: 503.2
+    document["num"], document["den"] = [503.2 * d for d in den], den
+    document.pop("parallel_form", None)
+    path = tmp_path / name
+    path.write_text(json.dumps(document))
+    return path
+
+
+def test_an_undamped_pole_is_refused_and_an_unstable_one_named(tmp_path: Path) -> None:
+    """An undamped pole at a data frequency made resultant print +nan with a raw numpy warning;
+    a mode mirrored into the right half-plane went unmentioned."""
+    undamped = _with_den(tmp_path, [1.0, 0.0, 2.09**2], "undamped.json")
+    _one_error_line(_ident("export", str(undamped), "--format", "control"), "imaginary axis", "ω = 2.09 rad/s")
+    unstable = _with_den(tmp_path, [1.0, -0.5, 4.0], "unstable.json")
+    result = _ident("export", str(unstable), "--format", "control")
+    assert result.returncode == 0, result.stderr
+    named = [line for line in result.stderr.splitlines() if "right half-plane" in line]
+    assert len(named) == 1 and named[0].startswith("warning: ") and "Warning" not in named[0], result.stderr
+
+
+def test_table_refuses_a_model_edited_after_its_fit(tmp_path: Path) -> None:
+    """A numerator ×10 printed with its old rel_err (0.2210 for an error of 8.78 on the data)."""
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(ROOT / "fitted_models", models)
+    path = models / "lox_Msy.json"
+    document = json.loads(path.read_text())
+    document["num"] = [10 * c for c in document["num"]]
+    document.pop("parallel_form", None)
+    path.write_text(json.dumps(document))
+    _one_error_line(_ident("table", "--models", str(models)), str(path), "the file was edited after its fit")
+
+
+@pytest.mark.parametrize("tank", [r"$\frac{a$", "a$^$b"])
+def test_a_name_is_drawn_as_text_never_as_mathtext(tmp_path: Path, tank: str) -> None:
+    """matplotlib reads `$…$` as math: such a tank name was an internal error in plot."""
+    lines = (ROOT / "cfd_data" / "appendix_b.csv").read_text().splitlines()
+    rows = [r.replace("lox,", f'"{tank}",', 1) for r in lines[1:] if r.startswith("lox,pitch,")]
+    data = tmp_path / "runs.csv"
+    data.write_text("\n".join([lines[0], *rows]) + "\n")
+    fitted = _ident("fit", "--all", "--data", str(data), "--out-dir", str(tmp_path / "models"))
+    assert fitted.returncode == 0, fitted.stderr
+    figure = tmp_path / "figure.svg"
+    result = _ident("plot", "--tank", tank, "--channel", "Fsz", "--data", str(data), "--models",
+                    str(tmp_path / "models"), "--out", str(figure))  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert figure.read_text().count("<svg") == 1
+
+
+@pytest.mark.parametrize("value", [".inf", ".nan", "1e12"])
+def test_a_vehicle_mass_that_is_not_a_plausible_number_is_refused(tmp_path: Path, value: str) -> None:
+    """`propellant_mass_kg: .inf` was an internal error (ZeroDivisionError) in resultant."""
+    text = (ROOT / "cfd_data" / "example_vehicle.yaml").read_text()
+    assert "propellant_mass_kg: 500" in text
+    vehicle = tmp_path / "vehicle.yaml"
+    vehicle.write_text(text.replace("propellant_mass_kg: 500", f"propellant_mass_kg: {value}", 1))
+    _one_error_line(_ident("resultant", "--vehicle", str(vehicle)), str(vehicle), "propellant_mass_kg")

@@ -48,6 +48,8 @@ from ident.models.document import ModelDocument, Signal
 Axis = Literal["pitch", "roll"]
 #: A tank further than this from the CG is a typo or a unit error (mm for m), not a vehicle.
 MAX_POSITION_M = 1000.0
+#: A tank's propellant mass above this (kg) is a unit error: a Saturn V's first stage held 2·10⁶ kg.
+MAX_PROPELLANT_KG = 1e7
 CHANNELS = {"pitch": ("Fsx", "Fsz", "Msy"), "roll": ("Fsy", "Msx", "Msz")}
 OUTPUT = {"pitch": 1, "roll": 0}  # the body axis of G_Ms (y) and G_Ls (x)
 
@@ -60,7 +62,11 @@ class Tank(BaseModel):
     position_m: list[float] = Field(min_length=3, max_length=3, description="tank-frame origin from the CG, body axes")
     rotation_to_body: list[list[float]] = Field(default=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])
     propellant_mass_kg: float | None = Field(
-        default=None, gt=0, description="liquid mass; with it the Fsz model's inertia term gives the lever arm"
+        default=None,
+        gt=0,
+        le=MAX_PROPELLANT_KG,
+        allow_inf_nan=False,
+        description="liquid mass, kg (at most 10⁷); with it the Fsz model's inertia term gives the lever arm",
     )
     note: str = ""
 

@@ -17,6 +17,14 @@ if TYPE_CHECKING:
     from ident.models.document import ModelDocument
 
 
+#: A fitted delay below this (s) is the search's round-off at τ = 0 (2.7e-18 s was printed).
+ROUND_OFF_DELAY_S = 1e-9
+
+
+def _delay_text(delay_s: float) -> str:
+    return f"with delay {delay_s:.3g} s" if abs(delay_s) >= ROUND_OFF_DELAY_S else "without delay (τ = 0)"
+
+
 def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
     """What the CFD data say beside the models (see :func:`ident.analysis.commands.data_checks`)."""
     lines = []
@@ -96,7 +104,7 @@ def resultant(
             f"{record['moment']} about the CG from {models} with {vehicle} (tank positions: see its assumptions)",
             f"  the model is destabilising ({damping} = Im G/ω > 0) over {bands} within the data band; "
             + (f"strongest adverse damping at {peaks}" if peaks else "no adverse damping peak"),
-            f"  rational fit {fit['num_order']}/{fit['den_order']} with delay {fit['delay_s']:.3g} s: "
+            f"  rational fit {fit['num_order']}/{fit['den_order']} {_delay_text(fit['delay_s'])}: "
             f"rel. error {fit['rel_err_over_band']:.2e} over the band, stable: {fit['stable']}",
         ]
         for row in record.get("modes", []):

@@ -71,7 +71,7 @@ def ingest(
         typer.echo(
             f"{tank}/{channel} at A = {row['input_amplitude_deg']:.4g}°, ω = {omega_rad_s:g} rad/s: "
             f"{row['output_amplitude']:.6g} {row['output_unit']} at {row['output_phase_deg']:.3f}°; "
-            f"mean (stationary part, removed) {estimate.mean:.6g}"
+            f"mean (stationary part, removed) {estimate.mean:.6g} {row['output_unit']}"
         )
         typer.echo(
             f"  {history.time.size} samples; window {estimate.window_s[0]:.4g}–{estimate.window_s[1]:.4g} s, "

@@ -6,6 +6,7 @@ import gc
 import os
 import signal
 import sys
+import warnings
 from typing import Annotated
 
 import typer
@@ -85,7 +86,17 @@ def run() -> None:
         gc.freeze()
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
+    """A warning as ``warning: <message>`` on stderr, one line: never Python's file, line and
+    source, nor a raw numpy RuntimeWarning."""
+    text = " ".join(str(message).split())
+    if issubclass(category, RuntimeWarning):
+        text = f"numerical: {text}"
+    print(f"warning: {text}", file=sys.stderr)
+
+
 def _run_app() -> None:
+    warnings.showwarning = _one_line_warning
     # typer vendors its own click (typer._click) in newer versions: take the classes from typer
     usage_error, click_exception = (
         next(c for c in typer.BadParameter.__mro__ if c.__name__ == name) for name in ("UsageError", "ClickException")

@@ -12,6 +12,24 @@ import typer
 
 from ident.errors import IdentError
 
+
+def _flags_show_no_value() -> None:
+    """typer 0.2x prints every flag as ``--all <bool>``, as if it took a value; a flag takes
+    none, so its help shows none (typer's own ``--help`` included)."""
+    option = getattr(typer.core, "TyperOption", None)
+    original = getattr(option, "display_type", None)
+    if original is None or getattr(original, "flags_show_no_value", False):
+        return
+
+    def display_type(self: typer.core.TyperOption, ctx: object) -> str:
+        return "" if getattr(self, "is_flag", False) else original(self, ctx)
+
+    display_type.flags_show_no_value = True  # type: ignore[attr-defined]
+    option.display_type = display_type
+
+
+_flags_show_no_value()
+
 DEFAULT_DATA = Path("cfd_data") / "appendix_b.csv"
 DEFAULT_MODELS = Path("fitted_models")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
@@ -24,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ident._files import check_nesting, loads_json, read_text, write_text_atomic
 from ident._validation import first_error
-from ident.errors import DataError, ModelSpecError, SchemaError
+from ident.errors import DataError, ModelSpecError, ModelWarning, SchemaError
 from ident.models.export import DEFAULT_OMEGA_RANGE, mechanical_to_control, to_control, to_scipy
 from ident.models.mechanical import CONVENTIONS, GRAVITY, MechanicalModel, SloshMode
 from ident.models.tanks import TankSpec
@@ -594,7 +595,39 @@ def load_model(path: str | os.PathLike[str]) -> ModelDocument:
     source = str(path)
     text = read_text(path, SchemaError)
     check_nesting(text, source, SchemaError)
-    return parse_model(loads_json(text, source, SchemaError), source)
+    document = parse_model(loads_json(text, source, SchemaError), source)
+    check_poles(document, source)
+    return document
+
+
+#: A pole closer than this (relative to its size, or absolutely at 0) to the imaginary axis is undamped.
+UNDAMPED = 1e-9
+
+
+def check_poles(document: ModelDocument, source: str) -> None:
+    """Refuse a model with an undamped pole (on the imaginary axis: its response is infinite at
+    that frequency, and every command that evaluates it there would print nan), and name a pole
+    in the right half-plane (:class:`ident.errors.ModelWarning`): the model is unstable.
+
+    Raises
+    ------
+    SchemaError
+        for an undamped pole, naming the file and the frequency.
+    """
+    poles = document.poles()
+    undamped = [p for p in poles if abs(p.real) <= UNDAMPED * max(abs(p), 1.0)]
+    if undamped:
+        where = ", ".join(dict.fromkeys(f"{abs(p.imag):.6g}" for p in undamped))  # a pair is one frequency
+        raise SchemaError(
+            f"{source}: a pole lies on the imaginary axis (undamped), so the response is infinite at ω = {where} "
+            "rad/s: ident refuses such a model"
+        )
+    unstable = [p for p in poles if p.real > 0]
+    if unstable:
+        where = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in unstable)
+        warnings.warn(
+            f"{source}: pole {where} rad/s lies in the right half-plane: the model is unstable", ModelWarning, 2
+        )
 
 
 class FittedOn(Protocol):

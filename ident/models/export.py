@@ -235,11 +235,11 @@ def export_text(
             p_num, p_den = control.pade(model.delay_s, pade_order)
             num, den = np.polymul(num, p_num), np.polymul(den, p_den)
             lines.append(f"# {pade_note} (multiplied into num and den)")
-        if len(num) > len(den):
-            raise ModelSpecError(
-                "scipy.signal.lti cannot hold an improper model; use --format statespace (input-derivative gains)"
+        if len(num) > len(den):  # TransferFunction holds it (freqresp, bode); lsim and step do not
+            lines.append(
+                "# improper (more zeros than poles): scipy's freqresp and bode take it, its lsim and step do not"
             )
-        lines.append(f"G = signal.lti({_array(num)}, {_array(den)})")
+        lines.append(f"G = signal.TransferFunction({_array(num)}, {_array(den)})")
         return "\n".join(lines) + "\n"
     if file_format == "matlab":
         comment = f"% {description}\n" if description else ""

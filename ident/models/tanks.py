@@ -52,11 +52,13 @@ class TankSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     geometry: Literal["horizontal_cylinder", "vertical_cylinder", "box"]
-    propellant_mass_kg: float = Field(gt=0)
-    density_kg_m3: float = Field(gt=0)
-    diameter_m: float | None = Field(default=None, gt=0, description="cylinders")
-    length_m: float | None = Field(default=None, gt=0, description="horizontal cylinder (its axis) and box: along x")
-    width_m: float | None = Field(default=None, gt=0, description="box: along y")
+    propellant_mass_kg: float = Field(gt=0, le=1e7, allow_inf_nan=False)
+    density_kg_m3: float = Field(gt=0, le=3e4, allow_inf_nan=False, description="kg/m³; osmium is 22 590")
+    diameter_m: float | None = Field(default=None, gt=0, le=1e3, allow_inf_nan=False, description="cylinders")
+    length_m: float | None = Field(
+        default=None, gt=0, le=1e3, allow_inf_nan=False, description="horizontal cylinder (its axis) and box: along x"
+    )
+    width_m: float | None = Field(default=None, gt=0, le=1e3, allow_inf_nan=False, description="box: along y")
     position_x_m: float | None = Field(
         default=None,
         description="the propellant's centroid ahead of the pitch axis (the point the moments are taken about), "

@@ -36,6 +36,16 @@ LAYOUTS = {"bode": (2, (7.0, 5.4)), "nyquist": (1, (5.0, 4.6))}
 _canvases: dict[str, tuple[Figure, list[Axes]]] = {}
 
 
+def plain_text(text: str) -> str:
+    """Free text (a tank or channel name) as matplotlib shows it literally: a ``$`` would start
+    mathtext, where ``$\\frac{a$`` is a parse error, not a name.
+
+    >>> print(plain_text("a$^$b"))
+    a\\$^\\$b
+    """
+    return text.replace("$", "\\$")
+
+
 def _near(phase_deg: np.ndarray, reference_deg: np.ndarray) -> np.ndarray:
     """Shift each phase by whole turns to lie nearest its reference (for readable plots)."""
     return phase_deg - 360.0 * np.round((phase_deg - reference_deg) / 360.0)
@@ -211,7 +221,7 @@ def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str,
     ours = load_models(models_dir, source, [(tank, channel)])[tank, channel]
     paper = next((p for p in paper_documents(source) if (p.tank, p.channel) == (tank, channel)), None)
     figure = bode(rows, ours, paper)
-    figure.suptitle(f"{tank}/{channel}")
+    figure.suptitle(plain_text(f"{tank}/{channel}"))
     target = Path(target)
     buffer = io.BytesIO()
     with matplotlib.rc_context({"svg.hashsalt": f"{tank}-{channel}", "svg.fonttype": "path"}):

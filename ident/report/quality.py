@@ -29,7 +29,7 @@ def _overview(records: list[dict[str, object]], tank: str, channel: str) -> str:
     """Gain per radian of input and phase against ω, one marker per input amplitude."""
     from matplotlib.figure import Figure
 
-    from ident.report.plots import svg_text
+    from ident.report.plots import plain_text, svg_text
 
     figure = Figure(figsize=(5.2, 3.4))
     gain_axis, phase_axis = figure.subplots(2, 1, sharex=True)
@@ -42,7 +42,7 @@ def _overview(records: list[dict[str, object]], tank: str, channel: str) -> str:
         phase_axis.plot(omega, [r["output_phase_deg"] for r in points], "o-", markersize=4, linewidth=0.8)
         warned = [k for k, r in enumerate(points) if r["warnings"]]
         gain_axis.plot(omega[warned], gain[warned], "x", color="#d35400", markersize=9)
-    gain_axis.set_title(f"{tank}/{channel}", fontsize=9)
+    gain_axis.set_title(plain_text(f"{tank}/{channel}"), fontsize=9)
     gain_axis.set_ylabel("|F|/A per rad", fontsize=8)
     phase_axis.set_ylabel("phase (°)", fontsize=8)
     phase_axis.set_xlabel("ω (rad/s)", fontsize=8)
