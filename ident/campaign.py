@@ -278,7 +278,7 @@ def run_campaign(
         rows = dict(existing)
         failures, computed = [], 0
         for result in results:
-            clash = next((k for k in map(_key, result.rows) if k in existing and not replace), None)
+            clash = None if replace else next((_key(r) for r in result.rows if _conflicts(r, existing)), None)
             if result.error is not None:
                 failures.append((result.run, DataError(result.error)))
             elif clash is not None:
@@ -291,6 +291,22 @@ def run_campaign(
         written = _write_rows(out, list(rows.values())) if computed else None
     quality = [record for result in results for record in result.quality]
     return CampaignResult(computed, len(runs) - len(fresh), failures, quality, written)
+
+
+def _conflicts(row: dict[str, object], existing: dict[tuple[str, str, float, float], dict[str, object]]) -> bool:
+    """Whether ``out`` holds another row under ``row``'s key: one that this run would not write
+    identically (its own earlier extraction, or ``ident ingest`` of the same files, is none)."""
+    old = existing.get(_key(row))
+    if old is None:
+        return False
+    for name in COLUMNS:
+        a, b = old[name], row[name]
+        if isinstance(a, str) or isinstance(b, str):
+            if str(a) != str(b):
+                return True
+        elif not np.isclose(float(a), float(b), rtol=1e-12, atol=0.0):
+            return True
+    return False
 
 
 def _unchanged(run: Run, label: str | None, existing: dict[tuple[str, str, float, float], dict[str, object]]) -> bool:

@@ -245,7 +245,7 @@ def test_a_failing_group_on_a_worker_is_one_error_line_and_no_worker_traceback(t
     data.write_text("\n".join([rows[0], *many, *few]) + "\n")
     result = _ident("fit", "--all", "--jobs", "2", "--data", str(data), "--out-dir", str(tmp_path / "m"))
     _one_error_line(result)
-    assert "at least 3 frequencies" in result.stderr
+    assert "lox/pitch has 2 frequencies (1.57, 2.09 rad/s)" in result.stderr and "needs at least 3" in result.stderr
     assert not (tmp_path / "m").exists()
 
 

@@ -133,6 +133,13 @@ def fit_group_documents(
     allow_delay = settings.delay != NONE
     selection_block = None
     if structure is None:
+        if data_omega.size < 3:  # no interior frequency to leave out: nothing to choose a structure by
+            listed = ", ".join(f"{w:g}" for w in data_omega)
+            raise ModelSpecError(
+                f"{source.path}: {tank}/{motion} has {data_omega.size} frequencies ({listed} rad/s); choosing its "
+                "shared structure needs at least 3, one inside the band to leave out: add runs, or fit one channel "
+                "with a fixed structure (--model independent --num-order N --den-order D)"
+            )
         zeros = [dc_zeros(motion, name) for name in names]
         effort = settings.options.search_effort
         selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros, effort)
