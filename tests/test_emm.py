@@ -227,7 +227,8 @@ def test_resultant_fsc_export_and_report_take_the_shipped_emm_models(tmp_path: P
 
 def test_the_classical_formulas_meet_their_textbook_limits() -> None:
     """Shallow water: ω → π√(g h)/a and m₁/M → 8/π²; deep: ω² → πg/a; the upright cylinder's
-    deep limit ω² → ξ₁ g/R; a horizontal cylinder's fill height holds the propellant's volume."""
+    deep limit ω² → ξ₁ g/R; a horizontal cylinder's and a sphere's fill heights hold the
+    propellant's volume; a shallow sphere's mode is g/R."""
     from ident.models.tanks import TankSpec, classical_first_mode
 
     def box(height: float) -> TankSpec:
@@ -248,6 +249,14 @@ def test_the_classical_formulas_meet_their_textbook_limits() -> None:
     segment = r**2 * np.arccos((r - h) / r) - (r - h) * np.sqrt(2 * r * h - h**2)
     assert segment * 3.0 == pytest.approx(500.0 / 1141.0, rel=1e-9)
     assert classical_first_mode(lying, "roll").omega_rad_s == pytest.approx(np.sqrt(9.80665 / r))
+    # a sphere half full holds h = R; shallow, its liquid is a pendulum of radius R, deep no closed form
+    half = TankSpec(geometry="sphere", propellant_mass_kg=2 / 3 * np.pi * 1000.0, density_kg_m3=1000.0, diameter_m=2.0)
+    assert half.fill_height_m() == pytest.approx(1.0, rel=1e-9) and classical_first_mode(half, "pitch") is None
+    puddle = TankSpec(geometry="sphere", propellant_mass_kg=100.0, density_kg_m3=1000.0, diameter_m=2.0)
+    h = puddle.fill_height_m()
+    assert np.pi * h**2 * (3 - h) / 3 == pytest.approx(0.1, rel=1e-9)
+    mode = classical_first_mode(puddle, "roll")
+    assert mode.omega_rad_s == pytest.approx(np.sqrt(9.80665)) and mode.slosh_mass_kg == 100.0
 
 
 def test_the_tank_file_checks_the_fit_and_a_bad_one_is_refused(shipped_source: DataSource, tmp_path: Path) -> None:

@@ -23,6 +23,10 @@ horizontal cylinder of radius R and length L, its axis along x
     pendulum of radius R on the circular bottom, with :math:`m_1 = M` (Budiansky 1960, J. Aerospace
     Sci. 27, 161–173; Dodge 2000, ch. 3), stated only for fills below :data:`SHALLOW_FILL` of the
     diameter: deeper, the frequency rises and the slosh mass falls, and no closed form is used.
+sphere of radius R
+    the same low-fill limit, :math:`\omega_1^2 = g/R` and :math:`m_1 = M` (the frequency
+    parameter :math:`\omega_1^2 R/g` tends to 1 as the fill vanishes; Budiansky 1960; SP-106
+    ch. 2, whose charts give deeper fills), below :data:`SHALLOW_FILL` of the diameter only.
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ class TankSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    geometry: Literal["horizontal_cylinder", "vertical_cylinder", "box"]
+    geometry: Literal["horizontal_cylinder", "vertical_cylinder", "sphere", "box"]
     propellant_mass_kg: float = Field(gt=0, le=1e7, allow_inf_nan=False)
     density_kg_m3: float = Field(gt=0, le=3e4, allow_inf_nan=False, description="kg/m³; osmium is 22 590")
     diameter_m: float | None = Field(default=None, gt=0, le=1e3, allow_inf_nan=False, description="cylinders")
@@ -73,6 +77,7 @@ class TankSpec(BaseModel):
         needed = {
             "horizontal_cylinder": ("diameter_m", "length_m"),
             "vertical_cylinder": ("diameter_m",),
+            "sphere": ("diameter_m",),
             "box": ("length_m", "width_m"),
         }[self.geometry]
         missing = [name for name in needed if getattr(self, name) is None]
@@ -111,7 +116,23 @@ class TankSpec(BaseModel):
             return None if theta is None else self._size("diameter_m") / 2 * (1 - float(np.cos(theta / 2)))
         if self.geometry == "vertical_cylinder":
             return self.volume_m3 / (np.pi * (self._size("diameter_m") / 2) ** 2)
+        if self.geometry == "sphere":
+            return self._cap_height()
         return self.volume_m3 / (self._size("length_m") * self._size("width_m"))
+
+    def _cap_height(self) -> float | None:
+        """h of the spherical cap the liquid fills, V = π h² (3R − h)/3, by bisection (V increases
+        with h on [0, 2R]); None if the liquid does not fit."""
+        radius = self._size("diameter_m") / 2
+        if self.volume_m3 >= 4 / 3 * np.pi * radius**3:
+            return None
+        low, high = 0.0, 2 * radius
+        for _ in range(60):
+            middle = (low + high) / 2
+            low, high = (
+                (middle, high) if np.pi * middle**2 * (3 * radius - middle) / 3 < self.volume_m3 else (low, middle)
+            )
+        return (low + high) / 2
 
 
 class TankFile(BaseModel):
@@ -153,7 +174,8 @@ def _canal(length: float, depth: float, mass: float) -> tuple[float, float]:
 
 def classical_first_mode(tank: TankSpec, motion: str) -> ClassicalMode | None:
     """The first mode of ``tank`` rocked in ``motion`` (pitch: slosh along x; roll: along y) by
-    the formulas above; None where none applies (a deep transverse fill of a horizontal cylinder)."""
+    the formulas above; None where none applies (a deep transverse fill of a horizontal cylinder,
+    a deep fill of a sphere)."""
     h, mass = tank.fill_height_m(), tank.propellant_mass_kg
     assert h is not None  # validated
     if tank.geometry == "box":
@@ -165,6 +187,10 @@ def classical_first_mode(tank: TankSpec, motion: str) -> ClassicalMode | None:
         omega = float(np.sqrt(XI_1 * GRAVITY / radius * ratio))
         slosh = float(mass * 2 * radius / (XI_1 * (XI_1**2 - 1) * h) * ratio)
         return ClassicalMode(omega, slosh, h, "upright circular cylinder, first mode (SP-106 ch. 6)")
+    if tank.geometry == "sphere":
+        if h > SHALLOW_FILL * 2 * radius:
+            return None
+        return ClassicalMode(float(np.sqrt(GRAVITY / radius)), mass, h, "sphere, low-fill limit g/R (Budiansky 1960)")
     if motion == "pitch":
         theta = tank._segment_angle()
         assert theta is not None
