@@ -41,7 +41,7 @@ def test_eighteen_pole_case_is_recovered_to_near_machine_precision(method: str) 
     # 1e-13: the response is evaluated from the parallel form; num/den alone give 1e-11 here
     assert result.model.parallel is not None
     assert np.linalg.norm(result.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
-    assert _pole_error(result.model.poles(), gustavsen_ex2_poles()) < 1e-12
+    assert _pole_error(result.model.poles, gustavsen_ex2_poles()) < 1e-12
     if method == "vf":  # vector fitting alone, before any refinement
         alone = fit_rational(omega, g, Structure(19, 18, "none"), FitOptions(method="vf", refine=False))
         assert np.linalg.norm(alone.model.freqresp(omega) - g) / np.linalg.norm(g) < 1e-13
@@ -134,9 +134,9 @@ def test_unstable_poles_are_kept_in_the_parallel_form_when_allowed() -> None:
     omega = np.geomspace(0.3, 20.0, 60)
     free = fit_rational(omega, true.freqresp(omega), Structure(7, 8, "none"), FitOptions(allow_unstable=True))
     assert free.model.parallel is not None
-    np.testing.assert_allclose(np.sort_complex(free.model.poles()), np.sort_complex(true.poles()), rtol=1e-10)
+    np.testing.assert_allclose(np.sort_complex(free.model.poles), np.sort_complex(true.poles), rtol=1e-10)
     stable = fit_rational(omega, true.freqresp(omega), Structure(7, 8, "none"))
-    assert np.all(stable.model.poles().real < 0)
+    assert np.all(stable.model.poles.real < 0)
 
 
 @pytest.mark.parametrize(
@@ -164,9 +164,9 @@ def test_unstable_poles_are_reflected_by_default_and_kept_when_allowed() -> None
     g = unstable.freqresp(omega)
     for method in ("levy", "sk", "vf"):
         stable = fit_rational(omega, g, Structure(1, 2, "none"), FitOptions(method=method))
-        assert np.all(stable.model.poles().real < 0)
+        assert np.all(stable.model.poles.real < 0)
     free = fit_rational(omega, g, Structure(1, 2, "none"), FitOptions(allow_unstable=True))
-    np.testing.assert_allclose(np.sort_complex(free.model.poles()), np.sort_complex(unstable.poles()), rtol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(free.model.poles), np.sort_complex(unstable.poles), rtol=1e-8)
 
 
 def test_a_start_that_fits_to_round_off_skips_the_global_search() -> None:
@@ -232,7 +232,7 @@ def test_known_systems_are_recovered_from_the_command_line(name: str, tmp_path: 
     document = json.loads((tmp_path / "sim_F.json").read_text())
     model = TransferFunction(document["num"], document["den"], document["delay_s"])
     if n:
-        assert _pole_error(model.poles(), true.poles()) < 0.08
+        assert _pole_error(model.poles, true.poles) < 0.08
     assert abs(model.delay_s - true.delay_s) < 0.05
     delay = next(p for p in document["fit"]["parameters"] if p["name"] == "delay_s")
     assert delay["stderr"] is not None and delay["stderr"] > 0
@@ -256,7 +256,7 @@ def test_a_four_resonance_system_with_delay_is_recovered_in_parallel_form(tmp_pa
     assert result.exit_code == 0, result.output
     document = load_model(tmp_path / "sim_F.json")
     assert document.parallel_form is not None
-    assert _pole_error(document.poles(), true.poles()) < 0.01
+    assert _pole_error(document.poles, true.poles) < 0.01
     assert abs(document.delay_s - 0.15) < 0.05 and document.delay_stderr > 0
 
 
@@ -370,8 +370,8 @@ def test_order_selection_finds_the_true_structure() -> None:
     true_cv = next(s.cv_rel_err for s in scores if (s.structure.num_order, s.structure.den_order) == (1, 2))
     chosen = next(s for s in scores if s.structure == result.structure)
     assert chosen.cv_rel_err <= true_cv
-    resonance = true.poles()[true.poles().imag > 0][0]
-    assert np.min(np.abs(result.model.poles() - resonance)) < 0.02 * abs(resonance)
+    resonance = true.poles[true.poles.imag > 0][0]
+    assert np.min(np.abs(result.model.poles - resonance)) < 0.02 * abs(resonance)
 
 
 def test_order_selection_from_the_command_line(tmp_path: Path) -> None:

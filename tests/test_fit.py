@@ -71,7 +71,7 @@ def test_known_system_recovery(name: str) -> None:
     model = result.model
     assert model.is_stable()
     if true.den_order:
-        assert _matched_pole_error(model.poles(), true.poles()) < 0.08
+        assert _matched_pole_error(model.poles, true.poles) < 0.08
     assert abs(model.delay_s - true.delay_s) < 0.05
     dense = np.geomspace(0.8, 6.0, 50)
     fitted, exact = model.freqresp(dense), true.freqresp(dense)

@@ -111,7 +111,7 @@ def test_shipped_models_share_their_modes_within_each_group(shipped_source: Data
             for mode in group.modes:
                 pair = -mode.zeta * mode.omega_n_rad_s + 1j * mode.omega_n_rad_s * np.sqrt(complex(1 - mode.zeta**2))
                 # both written to 6 digits: the mode's ωn and ζ, and the coefficients the poles come from
-                assert np.min(np.abs(other.poles() - pair)) < 10 * WRITTEN * mode.omega_n_rad_s
+                assert np.min(np.abs(other.poles - pair)) < 10 * WRITTEN * mode.omega_n_rad_s
     assert seen == GROUPS
 
 
@@ -128,7 +128,7 @@ def test_quasi_static_channels_stay_polynomials(shipped_source: DataSource) -> N
 def test_no_shipped_model_has_a_pole_the_data_cannot_place(shipped_source: DataSource) -> None:
     for (tank, channel), document in _shipped_documents(shipped_source).items():
         omega = shipped_source.rows(tank, channel)["omega_rad_s"].to_numpy(float)
-        assert forbidden_poles(document.poles(), omega) == [], (tank, channel, document.poles())
+        assert forbidden_poles(document.poles, omega) == [], (tank, channel, document.poles)
 
 
 def test_forbidden_poles_follow_the_two_rules() -> None:

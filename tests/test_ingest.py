@@ -199,6 +199,6 @@ def test_end_to_end_files_to_ingest_to_fit(tmp_path: Path) -> None:
     assert fit.exit_code == 0, fit.output
     document = json.loads((tmp_path / "models" / "sim_Fz.json").read_text())
     model = TransferFunction(document["num"], document["den"], document["delay_s"])
-    for pole in true.poles():
-        assert np.min(np.abs(model.poles() - pole)) / abs(pole) < 0.02
+    for pole in true.poles:
+        assert np.min(np.abs(model.poles - pole)) / abs(pole) < 0.02
     assert abs(model.delay_s - 0.3) < 0.02

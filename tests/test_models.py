@@ -48,8 +48,8 @@ def test_delay_and_pade() -> None:
 def test_improper_model_is_evaluated_and_held_by_scipy_and_control() -> None:
     model = TransferFunction([1183.0, 0.0, -722.3])
     assert model.freqresp([1.0])[0] == pytest.approx(-1183.0 - 722.3)  # 1183·(j)² − 722.3, by hand
-    assert model.poles().size == 0
-    np.testing.assert_allclose(model.zeros(), [-np.sqrt(722.3 / 1183), np.sqrt(722.3 / 1183)])
+    assert model.poles.size == 0
+    np.testing.assert_allclose(model.zeros, [-np.sqrt(722.3 / 1183), np.sqrt(722.3 / 1183)])
     omega = np.array([0.5, 2.0, 7.0])
     _, via_scipy = signal.freqresp(to_scipy(model), omega)
     np.testing.assert_allclose(via_scipy, -1183.0 * omega**2 - 722.3, rtol=1e-12)
@@ -79,7 +79,7 @@ def test_parallel_form_expands_to_the_same_num_and_den() -> None:
     s = 1j * np.array([0.1, 2.0, 30.0])
     by_hand = (1 / (s + 1) + (s + 2) / (s**2 + s + 4) + 3) * np.exp(-0.2 * s)
     np.testing.assert_allclose(model.freqresp(s.imag), by_hand, rtol=1e-15)
-    np.testing.assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.roots(model.den)), rtol=1e-12)
+    np.testing.assert_allclose(np.sort_complex(model.poles), np.sort_complex(np.roots(model.den)), rtol=1e-12)
 
 
 def test_a_parallel_form_that_disagrees_with_num_den_is_refused() -> None:
@@ -115,7 +115,7 @@ def test_document_delegates_to_the_model() -> None:
     document = load_model(EXAMPLE)
     assert document.delay_s == 1.0
     np.testing.assert_allclose(document.freqresp([1.0]), document.transfer_function.freqresp([1.0]))
-    assert np.all(document.poles().real < 0)
+    assert np.all(document.poles.real < 0)
     with pytest.warns(PadeWarning):
         assert isinstance(document.to_control(pade_order=4), control.TransferFunction)
     assert document.schema == "ident.transfer_function"  # the field, not pydantic's method
@@ -201,3 +201,17 @@ def test_fit_settings_are_typed_by_the_kind_of_fit() -> None:
     raw["fit"]["settings"]["colour"] = "blue"  # fits none of the three kinds
     with pytest.raises(SchemaError, match=r"fit\.settings"):
         parse_model(raw, "m.json")
+
+
+def test_a_model_prints_in_two_lines_and_its_poles_are_a_property() -> None:
+    """Printing a model dumped 21,462 characters; python-control prints a short transfer function
+    (issue #23). poles and zeros are properties, as numbers are."""
+    document = load_model(ROOT / "fitted_models" / "lox_Msy.json")
+    text = repr(document)
+    assert text == str(document) and text.count("\n") == 1 and len(text) < 300
+    assert text.startswith("ModelDocument(lox/Msy, shared, rad → N*m, rel_err ")
+    assert "G(s) = (1252 s^5 + " in text
+    assert repr(document.transfer_function).startswith("TransferFunction((1252 s^5")
+    np.testing.assert_allclose(np.sort_complex(document.poles), np.sort_complex(np.roots(document.den)), rtol=1e-6)
+    np.testing.assert_allclose(np.sort_complex(document.zeros), np.sort_complex(np.roots(document.num)), rtol=1e-6)
+    assert '<span class="frac">' in document._repr_html_()

@@ -70,7 +70,7 @@ def test_fsc_past_the_data_is_refused_and_allowed_only_with_a_warning(tmp_path: 
     assert "outside the data (1.05–3.14 rad/s)" in refused.output and not any(tmp_path.iterdir())
     allowed = runner.invoke(app, [*args, "--allow-extrapolation"])
     assert allowed.exit_code == 0 and "warning: FSC points at" in allowed.output
-    poles = load_model(tmp_path / "vehicle_G_Ms.json").poles()
+    poles = load_model(tmp_path / "vehicle_G_Ms.json").poles
     assert poles.size == 0 or np.min(-poles.real / np.abs(poles)) >= 0.01
 
 
@@ -83,5 +83,5 @@ def test_no_fsc_model_has_a_pole_damped_below_one_percent() -> None:
     omega = np.array([1.5, 2.0, 2.5, 3.5])
     truth = TransferFunction([9.0], [1.0, 2 * 0.001 * 3.0, 9.0])
     fit = fit_fsc(omega, truth.freqresp(omega), allow_delay=False)
-    poles = fit.result.model.poles()
+    poles = fit.result.model.poles
     assert poles.size == 0 or np.min(-poles.real / np.abs(poles)) >= MIN_POLE_DAMPING

@@ -120,7 +120,7 @@ def fit_fsc(
                     result = fit_rational(w, g, structure, FitOptions(uncertainty=False, polish=False))
                 except FitError:
                     continue
-                poles = result.model.poles()
+                poles = result.model.poles
                 if poles.size and np.min(-poles.real / np.abs(poles)) < MIN_POLE_DAMPING:
                     continue  # a (nearly) undamped pole placed where no point checks it
                 error = relative_error(g, result.model.freqresp(w))

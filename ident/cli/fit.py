@@ -54,7 +54,7 @@ def summary(document: ModelDocument) -> str:
         f"{document.tank}/{document.channel}  [{document.output.unit}/{document.input.unit}]",
         *_candidate_table(document),
         f"  G(s) = {format_transfer_function(model)}",
-        f"  poles: {format_poles(model.poles()) or 'none'}",
+        f"  poles: {format_poles(model.poles) or 'none'}",
     ]
     delay = _delay_line(document)
     if delay:

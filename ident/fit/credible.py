@@ -219,7 +219,7 @@ def pole_warnings(omega: NDArray, model: TransferFunction) -> list[str]:
     """
     low, high = float(omega.min()), float(omega.max())
     messages = []
-    for pole, natural, _ in natural_frequencies(model.poles()):
+    for pole, natural, _ in natural_frequencies(model.poles):
         if low / OUT_OF_BAND <= natural <= OUT_OF_BAND * high:
             continue
         above = natural > high

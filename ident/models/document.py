@@ -555,8 +555,31 @@ class ModelDocument(_Strict):
         """Complex response at ``omega`` (rad/s), in ``output.unit`` per rad."""
         return self.transfer_function.freqresp(omega)
 
+    def __repr__(self) -> str:
+        """Two lines, as python-control prints a system: what it is, and its transfer function."""
+        error = "" if self.metrics.rel_err is None else f", rel_err {self.metrics.rel_err:.3g}"
+        return (
+            f"ModelDocument({self.tank}/{self.channel}, {self.kind}, {self.input.unit} → {self.output.unit}{error})\n"
+            f"  G(s) = {self.transfer_function}"
+        )
+
+    __str__ = __repr__
+
+    def _repr_html_(self) -> str:
+        return (
+            f"<p>{self.tank}/{self.channel} ({self.kind}), {self.input.unit} → {self.output.unit}: "
+            f"G(s) = {self.transfer_function._repr_html_()}</p>"
+        )
+
+    @property
     def poles(self) -> NDArray[np.complex128]:
-        return self.transfer_function.poles()
+        """The model's poles, rad/s (:attr:`TransferFunction.poles`)."""
+        return self.transfer_function.poles
+
+    @property
+    def zeros(self) -> NDArray[np.complex128]:
+        """The finite zeros of its rational part, rad/s."""
+        return self.transfer_function.zeros
 
     @property
     def schema(self) -> str:  # type: ignore[override]
@@ -614,7 +637,7 @@ def check_poles(document: ModelDocument, source: str) -> None:
     SchemaError
         for an undamped pole, naming the file and the frequency.
     """
-    poles = document.poles()
+    poles = document.poles
     undamped = [p for p in poles if abs(p.real) <= UNDAMPED * max(abs(p), 1.0)]
     if undamped:
         where = ", ".join(dict.fromkeys(f"{abs(p.imag):.6g}" for p in undamped))  # a pair is one frequency

@@ -244,21 +244,30 @@ class TransferFunction:
                 rational = np.polyval(self.num, s) / np.polyval(self.den, s)
         return rational * np.exp(-s * self.delay_s)
 
+    @property
     def poles(self) -> NDArray[np.complex128]:
         """Roots of the denominator, sorted by natural frequency then imaginary part."""
         roots = self.parallel.poles() if self.parallel is not None else np.roots(self.den)
         return _sorted(roots)
 
+    @property
     def zeros(self) -> NDArray[np.complex128]:
         """Roots of the numerator (finite zeros of the rational part)."""
         return _sorted(np.roots(self.num))
 
     def is_stable(self) -> bool:
         """True if every pole lies strictly in the left half-plane."""
-        return bool(np.all(self.poles().real < 0))
+        return bool(np.all(self.poles.real < 0))
 
     def __str__(self) -> str:
         return format_transfer_function(self)
+
+    def __repr__(self) -> str:
+        return f"TransferFunction({format_transfer_function(self)})"
+
+    def _repr_html_(self) -> str:
+        """The fraction set as a fraction, in a notebook."""
+        return format_transfer_function(self, html=True)
 
 
 def _sorted(roots: NDArray) -> NDArray[np.complex128]:

@@ -297,7 +297,7 @@ class FitProblem:
         if model.den_order != self.n:
             raise ModelSpecError(f"a warm start must have denominator order {self.n}, not {model.den_order}")
         tau = min(model.delay_s, self.max_delay_s) if self.structure.delay_is_free else self.structure.fixed_delay_s
-        den_params = self.den_params_from_poles(model.poles() / self.omega_scale) if self.n else np.zeros(0)
+        den_params = self.den_params_from_poles(model.poles / self.omega_scale) if self.n else np.zeros(0)
         linear, _ = self.projected(den_params, tau)
         return self.pack(linear, den_params, tau)
 

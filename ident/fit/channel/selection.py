@@ -200,7 +200,7 @@ def select_structure(
         rel_err = relative_error(g, result.model.freqresp(w))
         # a pole that the data cannot place: not a candidate (item 3 of the credible poles), and
         # not worth its folds
-        forbidden = not allow_out_of_band and forbidden_poles(result.model.poles(), w)
+        forbidden = not allow_out_of_band and forbidden_poles(result.model.poles, w)
         cv = None if forbidden else cross_validation_error(w, g, row_weights, structure, options)
         fits.append(result)
         scores.append(CandidateScore(structure, k, rel_err, aicc, bic, *(cv or (None, None))))

@@ -71,7 +71,7 @@ def _group_fit_info(
     part = fit.structure.parts[index]
     shared = uncertainty.shared if part.dynamic else ()
     parameters = [Parameter(name=n, value=v, stderr=e) for n, v, e in (*shared, *uncertainty.own[index])]
-    warnings = forbidden_pole_warnings(model.poles(), data_omega)  # possible with --allow-out-of-band only
+    warnings = forbidden_pole_warnings(model.poles, data_omega)  # possible with --allow-out-of-band only
     if part.dynamic:
         warnings += poles_on_bounds(fit.modes, fit.real_poles, data_omega, settings.allow_out_of_band)
     return FitInfo(
