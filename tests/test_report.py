@@ -314,3 +314,11 @@ def test_the_report_lists_each_groups_candidates_with_the_chosen_and_the_rejecte
         (models / name).write_text(json.dumps(document))
     edited = build_report(SHIPPED_DATA, models, tmp_path / "edited").read_text()
     assert edited.count(f"rejected: {reason}") == 1
+
+
+def test_the_shipped_report_leaks_no_raw_value_and_marks_where_the_paper_is_closer() -> None:
+    """Issue #23: "structure None" was printed, and kerosene Fsx's 0.43× (the paper closer to
+    the data than ident) was shown like any other cell."""
+    page = (ROOT / "reports" / "index.html").read_text(encoding="utf-8")
+    assert "None" not in re.sub(r"<[^>]+>", " ", page).replace("Nonetheless", "")
+    assert re.search(r'class="worse">0\.\d+× \(the paper is closer\)', page)

@@ -47,6 +47,16 @@ def _safe_svg(text: str) -> bool:
     return text.lstrip().startswith(("<svg", "<?xml")) and UNSAFE_SVG.search(text) is None
 
 
+def _structure_origin(fit: Any) -> str:
+    """Where a fit's structure came from, in words (never a raw None)."""
+    preset = getattr(fit.settings, "preset", None)
+    if preset is not None:
+        return "the paper's (Table 2)" if preset == "table2" else "the user's"
+    return {"shared": "chosen by held-out prediction, per group", "emm": "the mechanical model's"}.get(
+        fit.kind, str(fit.kind)
+    )
+
+
 def _figure(kind: str, inputs: list[str], draw: Callable[[], str]) -> str:
     """A figure from the cache or drawn, checked: whatever its source, nothing unsafe is embedded."""
     text = cached_text(kind, inputs, draw, valid=_safe_svg)
@@ -351,7 +361,7 @@ def render_report(
         _channel(papers.get(key), ours, pair) for (key, ours), pair in zip(fitted.items(), results, strict=True)
     ]
     fits = [c["ours"].fit for c in channels if c["ours"].fit]
-    settings = sorted({(f.method, f.weighting, str(getattr(f.settings, "preset", None))) for f in fits})
+    settings = sorted({(f.method, f.weighting, _structure_origin(f)) for f in fits})
     groups = _groups(fitted, independent) if grouped else []
     mechanical = _mechanical(emm or fitted, fitted, vehicle_model)
     trust = _trust({"shipped": fitted, "emm": emm} if emm else {"shipped": fitted}, source)
