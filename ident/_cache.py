@@ -115,17 +115,16 @@ def cache_root() -> Path | None:
     own = folder / OWN_FOLDER
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        _check_private(folder)
         own.mkdir(mode=0o700, exist_ok=True)
-        _check_private(own)
-        if not (own / TAG).is_file():
-            write_text_atomic(own / TAG, TAG_TEXT)
-    except OutputError as exc:
-        if "refusing" in str(exc):
-            raise
-        return None
     except OSError:
-        return None
+        return None  # a read-only home: nothing is cached
+    _check_private(folder)
+    _check_private(own)
+    if not (own / TAG).is_file():
+        try:
+            write_text_atomic(own / TAG, TAG_TEXT)
+        except OutputError:
+            return None
     return own
 
 

@@ -8,11 +8,12 @@ it minimised,
 with J the residual's Jacobian at the optimum, n the real residuals and k the parameters. Where
 the data's phases lie on a grid (:mod:`ident.data.resolution`), the rounding is a measurement
 error of its own, which the residual cannot see: the rows of one frequency (its amplitudes)
-were rounded from nearly the same phase, so they share one error δ, uniform on ±Δ/2. It moves a
-weighted response y by :math:`j y \\delta`; with M the columns of those moves
-(:func:`phase_error_columns`, one per channel and frequency, times σ = Δ/√12) it adds
-:math:`J^{+} M M^T J^{+T}` to the covariance (the sandwich form of a known error covariance
-:math:`M M^T`). It is
+that print the same phase were rounded from nearly the same phase, so they share one error δ,
+uniform on ±Δ/2. It moves a weighted response y by :math:`j y \\delta`; with M the columns of
+those moves (:func:`phase_error_columns`, one per channel, frequency and printed phase, times
+σ = Δ/√12) it adds :math:`J^{+} M M^T J^{+T}` to the covariance (the sandwich form of a known
+error covariance :math:`M M^T`), and the share of :math:`\\lVert r\\rVert^2` that it explains on
+average, :math:`\\mathrm{tr}((I - JJ^{+}) M M^T)`, is taken out of :math:`s^2`. It is
 computed from the singular values of J, not from JᵀJ, which would square their spread; the
 directions whose singular values fall below :data:`RCOND` of the largest, which the data do not
 determine, are left out (a pseudo-inverse). The band of :math:`|\\hat G|` and :math:`\\angle\\hat G`
@@ -89,7 +90,8 @@ def phase_error_columns(channels: Sequence[tuple[NDArray, NDArray]], sigma_rad: 
     ``channels`` are, in the residual's order, each channel's (ω per row, y per row): y the
     weighted response in the residual's own units, whose block of the residual is [Re; Im].
     A phase error δ moves y by j y δ (Re by −Im y δ, Im by Re y δ); the rows of one frequency
-    share it. One column per channel and frequency, scaled by ``sigma_rad``; None without a grid.
+    that print the same grid point share it. One column per channel, frequency and printed
+    point, scaled by ``sigma_rad``; None without a grid.
     """
     if not sigma_rad:
         return None
