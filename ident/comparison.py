@@ -52,9 +52,8 @@ def independent_fit(task: tuple[DataSource, str, str]) -> ModelDocument:
         lambda: fit_document(source, tank, channel, settings).dumps(),
         valid=_is_model,
     )
-    return parse_model(
-        loads_json(text, f"cached fit of {tank}/{channel}", SchemaError), f"cached fit of {tank}/{channel}"
-    )
+    label = f"cached fit of {tank}/{channel}"
+    return parse_model(loads_json(text, label, SchemaError), label)
 
 
 def independent_fits(

@@ -27,7 +27,7 @@ from ident.analysis.resultant import (
     susceptible_frequency,
 )
 from ident.data.harmonic import complex_response, frequency_means
-from ident.data.resolution import imaginary_part_interval, phase_step_deg
+from ident.data.resolution import imaginary_part_interval
 from ident.data.schema import COLUMNS
 from ident.documents import model_document
 from ident.errors import DataError, ModelSpecError
@@ -114,7 +114,7 @@ def data_checks(
     rows = []
     contributing = source.table[source.table["channel"].isin(CHANNELS[axis])
                                 & source.table["tank"].isin(list(vehicle.tanks))]  # fmt: skip
-    step = phase_step_deg(source.table["output_phase_deg"])  # the file's grid, not a subset's coincidence
+    step = source.phase_step_deg()  # the file's grid, not a subset's coincidence
     weights = resultant_weights(vehicle, axis)
     data = measured_resultant(vehicle, measured, axis)  # None unless every channel has data
     if data is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -292,11 +293,13 @@ JobsOption = Annotated[
 
 def _echo_resolution(source: DataSource) -> None:
     """Say the grid the data's phases lie on, which every standard error and band carries."""
+    from ident.data.resolution import phase_sigma_rad
+
     step = source.phase_step_deg()
     if step is not None:
         typer.echo(
-            f"{source.path}: phases on a {step:g}° grid, a rounding of σ = {step / 12**0.5:.3g}° (uniform, "
-            "±half a step): in every standard error and band"
+            f"{source.path}: phases on a {step:g}° grid, a rounding of σ = {math.degrees(phase_sigma_rad(step)):.3g}° "
+            "(uniform, ±half a step): in every standard error and band"
         )
 
 

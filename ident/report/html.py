@@ -59,10 +59,14 @@ def _structure_origin(fit: Any) -> str:
 
 def _figure(kind: str, inputs: list[str], draw: Callable[[], str]) -> str:
     """A figure from the cache or drawn, checked: whatever its source, nothing unsafe is embedded."""
-    text = cached_text(kind, inputs, draw, valid=_safe_svg)
-    if not _safe_svg(text):
-        raise OutputError(f"a {kind} figure holds content a report may not embed (a script or an event handler)")
-    return text
+
+    def drawn() -> str:
+        text = draw()
+        if not _safe_svg(text):
+            raise OutputError(f"a {kind} figure holds content a report may not embed (a script or an event handler)")
+        return text
+
+    return cached_text(kind, inputs, drawn, valid=_safe_svg)
 
 
 def _figures(task: tuple[Any, ModelDocument, ModelDocument | None, ModelDocument | None]) -> tuple[str, str]:

@@ -222,9 +222,11 @@ def fit_emm_documents(
     """
     settings = settings or FitSettings(kind=ModelKind.EMM)
     names = source.group_channels(tank, motion)
-    sigma = phase_sigma_rad(source.phase_step_deg())
+    step = source.phase_step_deg()
     channels = [
-        ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights), sigma)
+        ChannelData(
+            *weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights), phase_sigma_rad(step)
+        )
         for n in names
     ]
     fit = fit_emm(motion, names, channels, settings.slosh_modes, settings.options.search_effort)
@@ -243,7 +245,7 @@ def fit_emm_documents(
         transfer_function = model.transfer_function(name)
         info = FitInfo(
             kind=ModelKind.EMM.value,
-            phase_step_deg=source.phase_step_deg(),
+            phase_step_deg=step,
             method="emm",
             refined=True,
             weighting=settings.weighting,

@@ -118,8 +118,8 @@ def fit_group_documents(
     """
     settings = settings or FitSettings()
     names = source.group_channels(tank, motion)
-    sigma = phase_sigma_rad(source.phase_step_deg())
-    channels = [_channel_data(source.rows(tank, name), settings, sigma) for name in names]
+    step = source.phase_step_deg()
+    channels = [_channel_data(source.rows(tank, name), settings, phase_sigma_rad(step)) for name in names]
     data_omega = data_frequencies(channels)
     for name, channel in zip(names, channels, strict=True):
         missing = np.setdiff1d(data_omega, channel.omega)
@@ -177,7 +177,7 @@ def fit_group_documents(
             selection=selection_block,
         )
         info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
-        info = info.model_copy(update={"phase_step_deg": source.phase_step_deg()})
+        info = info.model_copy(update={"phase_step_deg": step})
         documents.append(
             source_document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )

@@ -251,6 +251,19 @@ def _best_parts(
     return tuple(parts), tuple(errors), tuple(stderrs)
 
 
+def _not_placed(fit: GroupFit, data_omega: NDArray, allow_out_of_band: bool) -> str | None:
+    """Why ``fit`` may not ship: a mode on its damping floor, or a pole on a bound of the search,
+    where the data cannot place it; None if neither (nor with ``allow_out_of_band``)."""
+    if allow_out_of_band:
+        return None
+    held = modes_on_damping_floor(fit.modes, data_omega)
+    if held:
+        modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
+        return f"its mode ({modes}) sits on the damping floor: the data cannot place it"
+    bounded = poles_on_bounds(fit.modes, fit.real_poles, data_omega)
+    return "; ".join(bounded) if bounded else None
+
+
 def _grounded(options: Sequence[ChannelPart], dc_zeros: int) -> list[ChannelPart]:
     """The ``options`` with ``dc_zeros`` zeros at DC and the same total polynomial order, where
     one remains (:meth:`ChannelPart.grounded`)."""
@@ -322,10 +335,7 @@ def _grounded_twin(
         )
     else:
         twin_fit = fit_group(channels, twin.structure, max_delay_s, allow_out_of_band, effort)
-        data_omega = data_frequencies(channels)
-        held = [] if allow_out_of_band else modes_on_damping_floor(twin_fit.modes, data_omega)
-        bounded = [] if allow_out_of_band else poles_on_bounds(twin_fit.modes, twin_fit.real_poles, data_omega)
-        if not held and not bounded:
+        if _not_placed(twin_fit, data_frequencies(channels), allow_out_of_band) is None:
             return (
                 twin,
                 twin_fit,
@@ -405,9 +415,8 @@ def select_group(
             (c for c in standing if c.score <= least * (1 + TIE)), key=lambda c: (c.structure.n_parameters(), c.score)
         )
         fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band, effort)
-        held = [] if allow_out_of_band else modes_on_damping_floor(fit.modes, data_omega)
-        bounded = [] if allow_out_of_band else poles_on_bounds(fit.modes, fit.real_poles, data_omega)
-        if not held and not bounded:
+        reason = _not_placed(fit, data_omega, allow_out_of_band)
+        if reason is None:
             fold_omega = tuple(float(w) for w in folds)
             options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
             twin = _grounded_twin(channels, chosen, fit, zeros, options, max_delay_s, allow_out_of_band, effort)
@@ -419,9 +428,4 @@ def select_group(
             if twin_fit is not None and score is not None:
                 return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note)
             return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note)
-        if held:
-            modes = ", ".join(f"ωn {m.omega_n:.4g} rad/s, ζ {m.zeta:.3g}" for m in held)
-            reason = f"its mode ({modes}) sits on the damping floor: the data cannot place it"
-        else:
-            reason = "; ".join(bounded)
         candidates[candidates.index(chosen)] = replace(chosen, rejected=reason)
