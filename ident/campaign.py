@@ -31,13 +31,16 @@ from ident._files import locked, read_text, write_text_atomic
 from ident._parallel import Executor
 from ident._validation import first_error
 from ident.data.harmonic import KEY, harmonic_csv_text, load_harmonic_csv, validate_frame
-from ident.data.schema import COLUMNS
+from ident.data.schema import COLUMNS, OMEGA_RANGE
 from ident.errors import DataError, IdentError
-from ident.ingest import Motion, harmonic_rows, source_label
+from ident.ingest import Motion, extraction_label, harmonic_rows, source_label
 
 #: Manifest columns that are not channels.
 RUN_COLUMNS = ("run", "format", "tank", "motion", "amplitude_deg", "omega_rad_s")
 OPTIONAL_COLUMNS = ("force_unit", "moment_unit", "time_origin_s", "transient_s")
+#: Times in a manifest (t0, the transient), s: a billion seconds is 32 years of simulated time,
+#: so anything beyond is a unit or typing error, and would overflow the phase ω·t0.
+TIME_LIMIT_S = 1e9
 NUMBER_COLUMNS = ("amplitude_deg", "omega_rad_s", "time_origin_s", "transient_s")
 QUALITY_COLUMNS = (
     "run", "tank", "motion", "channel", "input_amplitude_deg", "omega_rad_s", "output_amplitude",
@@ -58,15 +61,24 @@ class ManifestRow(BaseModel):
     )
     format: Literal["starccm", "openfoam", "csv"]
     tank: str = Field(min_length=1)
-    motion: str = Field(min_length=1, description="pitch, roll or yaw.")
-    amplitude_deg: float = Field(gt=0, le=90, description="Input amplitude A of θ = A sin ωt, degrees.")
-    omega_rad_s: float = Field(gt=0, description="Excitation frequency ω, rad/s.")
+    motion: Literal["pitch", "roll", "yaw"]
+    amplitude_deg: float = Field(
+        gt=0, le=90, allow_inf_nan=False, description="Input amplitude A of θ = A sin ωt, degrees."
+    )
+    omega_rad_s: float = Field(
+        ge=OMEGA_RANGE[0], le=OMEGA_RANGE[1], allow_inf_nan=False,
+        description="Excitation frequency ω, rad/s: 10⁻⁶ to 10⁶, as in the harmonic CSV.",
+    )  # fmt: skip
     force_unit: Literal["N", ""] = Field("", description="Unit of the force columns where the file states none.")
     moment_unit: Literal["N*m", ""] = Field("", description="Unit of the moment columns where the file states none.")
-    time_origin_s: float = Field(0.0, description="t0 of the motion θ = A sin ω(t − t0), s.")
+    time_origin_s: float = Field(
+        0.0, ge=-TIME_LIMIT_S, le=TIME_LIMIT_S, allow_inf_nan=False,
+        description="t0 of the motion θ = A sin ω(t − t0), s: within ±10⁹ s.",
+    )  # fmt: skip
     transient_s: float | None = Field(
-        None, ge=0, description="Start-up transient to discard, s (empty: detected, as in ident ingest)."
-    )
+        None, ge=0, le=TIME_LIMIT_S, allow_inf_nan=False,
+        description="Start-up transient to discard, s (empty: detected, as in ident ingest).",
+    )  # fmt: skip
 
 
 def manifest_schema() -> dict[str, object]:
@@ -260,7 +272,7 @@ def run_campaign(
 
     A run whose rows are already in ``out`` with the same file hash is kept unless ``replace``.
     A failed run does not stop the others: its error is in ``failures`` and the good rows are
-    written. A row of ``out`` with the same key from other files is an error for that run
+    written. A row of ``out`` with the same key from other files or settings is an error for that run
     unless ``replace``.
     """
     runs = read_manifest(manifest)
@@ -282,8 +294,9 @@ def run_campaign(
             if result.error is not None:
                 failures.append((result.run, DataError(result.error)))
             elif clash is not None:
-                message = (f"{out} already has {clash[0]}/{clash[1]} at A = {clash[2]:g}°, ω = {clash[3]:g} rad/s "
-                           f"from other files ({existing[clash]['source_table']}); give {{r}} to replace")  # fmt: skip
+                source = existing[clash]["source_table"]
+                message = (f"{out} already has {clash[0]}/{clash[1]} at A = {clash[2]:g}°, ω = {clash[3]:g} "
+                           f"rad/s from other files or settings ({source}); give {{r}} to replace")  # fmt: skip
                 failures.append((result.run, DataError(message, r="replace")))
             else:
                 rows.update({_key(row): row for row in result.rows})
@@ -310,8 +323,16 @@ def _conflicts(row: dict[str, object], existing: dict[tuple[str, str, float, flo
 
 
 def _unchanged(run: Run, label: str | None, existing: dict[tuple[str, str, float, float], dict[str, object]]) -> bool:
-    """Whether every row of ``run`` is in the output already, from files that hash as they do now."""
-    return all(key in existing and existing[key]["source_table"] == label for key in run.keys())
+    """Whether every row of ``run`` is in the output already, from files that hash as they do now,
+    extracted with the same settings (t0, transient) and motion."""
+    if label is None:
+        return False
+    settings = Motion(run.omega_rad_s, run.amplitude_deg, time_origin_s=run.time_origin_s)
+    source_table = extraction_label(label, settings, run.transient_s)
+    return all(
+        key in existing and existing[key]["source_table"] == source_table and existing[key]["motion"] == run.motion
+        for key in run.keys()
+    )
 
 
 def _write_rows(out: Path, rows: list[dict[str, object]]) -> Path:

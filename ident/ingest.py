@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,23 @@ def source_label(paths: list[Path]) -> str:
         for item in [path] if path.is_file() else sorted(path.rglob("*.dat")):
             update_digest(digest, item)
     return "+".join(p.name for p in paths) + "@" + digest.hexdigest()[:12]
+
+
+def extraction_label(files_label: str, motion: Motion, transient_s: float | None, harmonics: int = 1) -> str:
+    """The ``source_table`` of a run: its files' :func:`source_label`, then every extraction setting
+    that changes the numbers and is not the default (t0, the transient, the harmonics fitted).
+
+    Two extractions of the same files with other settings must not pass for one: a campaign keeps
+    a run whose rows carry this label, and treats another ingest of the same label as no conflict.
+    """
+    settings = [files_label]
+    if motion.time_origin_s != 0.0:
+        settings.append(f"t0={motion.time_origin_s:.12g}s")
+    if transient_s is not None:
+        settings.append(f"transient={transient_s:.12g}s")
+    if harmonics != 1:
+        settings.append(f"harmonics={harmonics}")
+    return ";".join(settings)
 
 
 def _input_amplitude(motion: Motion, histories: dict[str, History], force: HarmonicEstimate) -> tuple[float, float]:
@@ -119,7 +136,8 @@ def harmonic_rows(
         differs is an error.
     source_table
         The files' :func:`source_label`, when the caller has it already (a campaign hashes
-        every run first to find the unchanged ones); else it is computed here.
+        every run first to find the unchanged ones); else it is computed here. The rows carry
+        it with the settings, as :func:`extraction_label` writes it.
     """
     files = [Path(p) for p in paths]
     units = units or {}
@@ -131,12 +149,14 @@ def harmonic_rows(
             label = pool.submit(source_label, files)  # hashlib lets go of the GIL: it hashes while we parse
             histories = read_histories(list(files), file_format, wanted, time_column)
             source_table = label.result()
+    source_table = extraction_label(source_table, motion, transient_s, harmonics)
     extracted = []
     for channel, column in columns.items():
         history = histories[column]
         estimate = extract_harmonic(
             history.time, history.value, motion.omega_rad_s, motion.time_origin_s, transient_s, harmonics, thresholds
         )
+        estimate = replace(estimate, warnings=history.warnings + estimate.warnings)
         amplitude_deg, motion_phase = _input_amplitude(motion, histories, estimate)
         row = {
             "tank": tank,

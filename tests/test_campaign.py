@@ -144,6 +144,12 @@ def test_an_openfoam_run_without_a_unit_is_an_error_naming_the_run(campaign: Pat
         (lambda t: t.replace("openfoam,lox,pitch,10,1.26", "openfoam,lox,pitch,nan,1.26", 1), "'amplitude_deg'"),
         (lambda t: t.replace("openfoam,lox", "fluent,lox", 1), "'format'"),
         (lambda t: t + t.splitlines()[1] + "\n", "gives the same row as line 2"),
+        (lambda t: t.replace("openfoam,lox,pitch,10,1.26", "openfoam,lox,yawn,10,1.26", 1), "line 2, field 'motion'"),
+        (lambda t: t.replace("openfoam,lox,pitch,10,1.26", "openfoam,lox,pitch,10,2e308", 1), "'omega_rad_s'"),
+        (lambda t: t.replace("openfoam,lox,pitch,10,1.26", "openfoam,lox,pitch,10,1e7", 1), "'omega_rad_s'"),
+        (lambda t: _with_column(t, "time_origin_s", "nan"), "line 2, field 'time_origin_s'"),
+        (lambda t: _with_column(t, "time_origin_s", "1e308"), "line 2, field 'time_origin_s'"),
+        (lambda t: _with_column(t, "transient_s", "inf"), "line 2, field 'transient_s'"),
     ],
 )
 def test_a_bad_manifest_is_one_error_naming_line_and_field(campaign: Path, edit, message: str) -> None:
@@ -151,6 +157,31 @@ def test_a_bad_manifest_is_one_error_naming_line_and_field(campaign: Path, edit,
     with pytest.raises(DataError, match=r"manifest\.csv") as caught:
         read_manifest(campaign)
     assert message in str(caught.value)
+
+
+def _with_column(text: str, name: str, first_value: str) -> str:
+    """The manifest with one more column, set on its first run only."""
+    header, *rows = text.splitlines()
+    cells = [f"{header},{name}", f"{rows[0]},{first_value}", *(f"{row}," for row in rows[1:])]
+    return "\n".join(cells) + "\n"
+
+
+def test_a_run_extracted_with_other_settings_is_not_kept(campaign: Path, tmp_path: Path) -> None:
+    """The file hash alone would keep a run whose t0 changed: its rows would be silently stale."""
+    out = tmp_path / "harmonic.csv"
+    assert _campaign(campaign, out).exit_code == 0
+    before = out.read_bytes()
+    campaign.write_text(_with_column(campaign.read_text(), "time_origin_s", "0.25"))
+    changed = _campaign(campaign, out)
+    assert changed.exit_code == 1 and "from other files or settings" in changed.stderr
+    assert "11 kept" in changed.stdout and out.read_bytes() == before
+    replaced = _campaign(campaign, out, "--replace")
+    assert replaced.exit_code == 0
+    rows = load_harmonic_csv(out)
+    shifted = rows[rows.source_table.str.endswith(";t0=0.25s")]
+    assert len(shifted) == 3  # the first run's three channels, labelled with the setting
+    again = _campaign(campaign, out)
+    assert again.exit_code == 0 and "12 kept" in again.stdout
 
 
 def test_quality_report_lists_every_row(campaign: Path, tmp_path: Path) -> None:

@@ -365,6 +365,53 @@ def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() 
     assert np.max(np.abs(problem.jacobian(z) - numeric)) < 1e-6 * np.max(np.abs(numeric))
 
 
+def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three amplitudes per frequency, with scatter and unequal weights, two delayed channels:
+    the merged problem (:func:`per_frequency`) has the rows' cost, gradient, Gauss–Newton matrix
+    and optimality cosine at every point, so the fit finds the same poles and delays."""
+    from importlib import import_module
+
+    from ident.fit.group.problem import Merged, per_frequency
+    from ident.fit.group.solve import fit_poles
+    from ident.fit.search import optimality
+
+    rng = np.random.default_rng(3)
+    omega = np.repeat(np.geomspace(0.8, 4.0, 6), 3)
+    truth = 1.0 / (-(omega**2) + 2 * 0.1 * 2.0j * omega + 4.0)
+    parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1, delay=True)]
+    channels = [
+        ChannelData(
+            omega,
+            (k + 1) * truth * np.exp(-0.05j * omega) * (1 + 0.2 * rng.normal(size=omega.size)),
+            rng.uniform(0.5, 2.0, omega.size),
+        )
+        for k in range(2)
+    ]
+    assert per_frequency(channels[0]).channel.omega.size == 6
+
+    def problem() -> GroupProblem:
+        return GroupProblem(channels, 1, 0, parts, 0.3, False, np.unique(omega))
+
+    merged = problem()
+    merged_fit = fit_poles(channels, 1, 0, parts, 0.3)
+    with monkeypatch.context() as patch:
+        for name in ("ident.fit.group.problem", "ident.fit.group.solve"):  # ident.fit is also a function
+            patch.setattr(import_module(name), "per_frequency", lambda c: Merged(c, 0.0, 0.0))
+        rows = problem()
+        rows_fit = fit_poles(channels, 1, 0, parts, 0.3)
+    assert merged.residual(merged.lower).size < rows.residual(rows.lower).size
+    for z in rng.uniform(merged.lower, np.minimum(merged.upper, 1.0), size=(5, merged.lower.size)):
+        jm, rm, jr, rr = merged.jacobian(z), merged.residual(z), rows.jacobian(z), rows.residual(z)
+        assert merged.cost(z) == pytest.approx(rows.cost(z), rel=1e-12)
+        np.testing.assert_allclose(jm.T @ rm, jr.T @ rr, rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(jm.T @ jm, jr.T @ jr, rtol=1e-10, atol=1e-13)
+        free = np.ones(z.size, dtype=bool)
+        assert optimality(jm, rm, free) == pytest.approx(optimality(jr, rr, free), rel=1e-9)
+    pairs = [(m.omega_n, m.zeta) for fit in (merged_fit, rows_fit) for m in fit.modes]
+    assert pairs[0] == pytest.approx(pairs[1], rel=1e-9)
+    assert merged_fit.cost == pytest.approx(rows_fit.cost, rel=1e-10)
+
+
 def test_report_and_table_work_on_data_without_the_papers_channels(tmp_path: Path) -> None:
     """A user's own tank: shared modes fitted with no orders given, then reported and tabled."""
     den = np.polymul([1.0, 0.6, 4.0], [1.0, 1.0])

@@ -6,6 +6,7 @@ Each test here failed on the code before the fix it names.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from ident.data import complex_response, load_harmonic_csv
 from ident.data.synthetic import simulate_history, write_starccm_csv
 from ident.data.timeseries import History, join_segments, read_history
 from ident.errors import DataError
+from ident.ingest import Motion, harmonic_rows
 from ident.models.transfer_function import TransferFunction
 
 from .conftest import ROOT, SHIPPED_DATA, TEST_DATA
@@ -85,6 +87,48 @@ def test_a_gap_between_restart_segments_is_an_error_not_a_singular_matrix() -> N
     b = History(np.linspace(20.0, 30.0, 101), np.zeros(101), "b.dat")
     with pytest.raises(DataError, match=r"b\.dat: starts at t = 20 s, 10 s after a\.dat ends"):
         join_segments([a, b])
+
+
+def test_a_restart_that_ends_before_the_segment_it_replaces_warns(tmp_path: Path) -> None:
+    """Issue #24: a restart cut short silently dropped the earlier segment's later periods."""
+    t, _, f = simulate_history(FSZ, 10.0, 2.09, 40.0, seed=3)
+    first, restart = t < 40.0, (t >= 12.5) & (t < 25.0)
+    segments = [_star_segment(tmp_path / "a.csv", t[first], f[first], "N"),
+                _star_segment(tmp_path / "b.csv", t[restart], f[restart], "N")]  # fmt: skip
+    rows = harmonic_rows(segments, "starccm", {"Fsz": "Fz Monitor"}, "lox", "pitch", Motion(2.09, 10.0))
+    (warning,) = [w for w in rows[0].estimate.warnings if "restart" in w]
+    assert "b.csv: the restart ends at t = 24.9" in warning and "truncated restart segment" in warning
+    whole = harmonic_rows(segments[:1], "starccm", {"Fsz": "Fz Monitor"}, "lox", "pitch", Motion(2.09, 10.0))
+    assert not [w for w in whole[0].estimate.warnings if "restart" in w or "level" in w]
+
+
+@pytest.mark.parametrize("factor", [1e3, 1e-3, 9.81])
+def test_a_quantity_that_switches_within_a_run_warns(tmp_path: Path, factor: float) -> None:
+    """A STAR-CCM+ monitor re-pointed mid-run (×1000: kN → N; ×9.81: kgf → N) was accepted silently."""
+    t, _, f = simulate_history(FSZ, 10.0, 2.09, 60.0, seed=4)
+    f = np.where(t > 33.0, f * factor, f)
+    run = _star_segment(tmp_path / "run.csv", t, f, "N")
+    (row,) = harmonic_rows([run], "starccm", {"Fsz": "Fz Monitor"}, "lox", "pitch", Motion(2.09, 10.0))
+    (warning,) = [w for w in row.estimate.warnings if "level steps" in w]
+    assert "switches within the run" in warning
+    assert abs(row.estimate.level_step_at_s - 33.0) < 2 * np.pi / 2.09
+    assert row.estimate.level_step == pytest.approx(max(factor, 1 / factor), rel=0.05)
+
+
+def test_a_later_restart_segment_of_another_quantity_warns(tmp_path: Path) -> None:
+    """OpenFOAM: the restart folder's force.dat holds a moment (N·m ≈ 6.4 m × N): the join is a step."""
+    source = TEST_DATA / "openfoam" / "postProcessing" / "forces"
+    run = tmp_path / "forces"
+    shutil.copytree(source, run)
+    later = run / "12.5" / "force.dat"
+    lines = later.read_text().splitlines()
+    scaled = [line if line.startswith("#") else " ".join(
+        [line.split()[0], *(f"{6.4 * float(x):.9g}" for x in line.split()[1:])]) for line in lines]  # fmt: skip
+    later.write_text("\n".join(scaled) + "\n")
+    motion = Motion(2.09, 10.0)  # the samples' ω and A: tests/data/make_cfd_samples.py
+    (row,) = harmonic_rows([run], "openfoam", {"Fsz": "force.total_z"}, "lox", "pitch", motion,
+                           {"Fsz": "N"})  # fmt: skip
+    assert any("level steps" in w for w in row.estimate.warnings), row.estimate.warnings
 
 
 # --- output: quoting, concurrent appends, temporary files --------------------------------------

@@ -29,7 +29,11 @@ Quality figures (each warns past its threshold, :class:`Thresholds`)
   of the window (fewer harmonics where the sampling cannot resolve 5); with ``harmonics > 1``
   the higher harmonics are fitted over those periods too;
 * residual RMS of the fit, relative to :math:`A_F`;
-* samples per period at the coarsest time step in the window.
+* samples per period at the coarsest time step in the window;
+* a level step: the RMS of whole periods, compared over every split of the record (the
+  median of up to 3 periods on each side); a step past 4× is a quantity or unit that switches
+  within the run (a monitor re-pointed, a restart segment of another quantity), which a slosh
+  load's start-up (≈ linear growth) and beats (a dip, not a step) do not make.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ class Thresholds:
     max_thd_pct: float = 10.0
     max_residual_rms_pct: float = 5.0
     min_samples_per_period: float = 20.0
+    max_level_step: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,9 @@ class HarmonicEstimate:
     samples_per_period: float
     harmonics: tuple[tuple[int, float, float], ...] = ()
     warnings: tuple[str, ...] = field(default=())
+    #: The largest step of the level over the record (see the module docstring), and where.
+    level_step: float = 1.0
+    level_step_at_s: float | None = None
 
 
 def _weights(time: NDArray) -> NDArray:
@@ -156,6 +164,12 @@ class _WindowFits:
     def _last(self, ends: ArrayLike) -> NDArray:
         return np.searchsorted(self.time, np.asarray(ends), side="right")
 
+    def rms(self, starts: NDArray, ends: NDArray) -> NDArray:
+        """The RMS of the signal over each window [start, end] (edges given to the constructor)."""
+        first, last = np.searchsorted(self.points, self._first(starts)), np.searchsorted(self.points, self._last(ends))
+        w, yy = self.sums[[0, 9]][:, last] - self.sums[[0, 9]][:, first]
+        return np.sqrt(np.maximum(yy, 0.0) / w)
+
     def fit(self, starts: NDArray, ends: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
         """Mean, amplitude, phase (deg) and residual RMS of each window [start, end]; starts and
         ends must be among the edges given to the constructor."""
@@ -179,6 +193,25 @@ def _window(time: NDArray, value: NDArray, start: float, end: float) -> tuple[ND
     first = int(np.searchsorted(time, start - 1e-12 * max(abs(start), 1.0), side="left"))
     last = int(np.searchsorted(time, end, side="right"))
     return time[first:last], value[first:last]
+
+
+def _level_step(fits: _WindowFits, edges: NDArray, available: int) -> tuple[float, float | None]:
+    """The largest ratio of the median period RMS on the two sides of a split, and its time.
+
+    Splits with at least 2 periods on each side; the medians are of up to 3 periods, so that
+    one period's dip (a beat node) cannot make a step.
+    """
+    if available < 4:
+        return 1.0, None
+    level = fits.rms(edges[available:0:-1], edges[available - 1 :: -1])  # oldest period first
+    best, at = 1.0, None
+    for split in range(2, available - 1):
+        before, after = np.median(level[max(split - 3, 0) : split]), np.median(level[split : split + 3])
+        low, high = sorted((before, after))
+        ratio = high / low if low > 0 else (np.inf if high > 0 else 1.0)
+        if ratio > best:
+            best, at = float(ratio), float(edges[available - split])
+    return best, at
 
 
 def _steady_periods(fits: _WindowFits, edges: NDArray, available: int) -> int:
@@ -262,6 +295,7 @@ def extract_harmonic(
     thd_fit, _ = _fit(ts, vs, omega, time_origin, below_nyquist)
     levels = [np.hypot(thd_fit[2 * k - 1], thd_fit[2 * k]) for k in range(1, below_nyquist + 1)]
     thd = 100.0 * float(np.sqrt(np.sum(np.square(levels[1:])))) / levels[0] if levels[0] else np.inf
+    level_step, level_step_at = _level_step(fits, edges, available)
     estimate = HarmonicEstimate(
         amplitude=amplitude,
         phase_deg=wrap_degrees(phase),
@@ -274,6 +308,8 @@ def extract_harmonic(
         residual_rms_pct=100.0 * rms / amplitude if amplitude else np.inf,
         samples_per_period=samples_per_period,
         harmonics=tuple((k, *_polar(coefficients[2 * k - 1], coefficients[2 * k])) for k in range(2, harmonics + 1)),
+        level_step=level_step,
+        level_step_at_s=level_step_at,
     )
     return replace(estimate, warnings=tuple(quality_warnings(estimate, thresholds)))
 
@@ -304,5 +340,10 @@ def quality_warnings(estimate: HarmonicEstimate, thresholds: Thresholds) -> list
         messages.append(
             f"time step too coarse: {estimate.samples_per_period:.1f} samples per period at the largest step "
             f"(< {thresholds.min_samples_per_period:g})"
+        )
+    if estimate.level_step > thresholds.max_level_step:
+        messages.append(
+            f"the signal's level steps {estimate.level_step:.3g}× at t = {estimate.level_step_at_s:.6g} s "
+            f"(> {thresholds.max_level_step:g}×): a quantity or unit that switches within the run?"
         )
     return messages

@@ -63,11 +63,16 @@ def _inside_bounds(field: str, values: NDArray) -> NDArray[np.bool_]:
     return inside
 
 
-def _float_or_nan(value: object) -> float:
-    try:
-        return float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return float("nan")
+_NOT_PLAIN = str.maketrans("", "", "0123456789eE+-.")
+
+
+def _plain(column: pd.Series) -> NDArray[np.bool_]:
+    """Where a cell's text is a plain number (:data:`_PLAIN_NUMBER`): in one pass over the joined
+    column when every cell is (the common case: C speed, 4·10⁶ cells in 0.1 s), else cell by cell.
+    An empty cell is not plain, and is flagged by its missing value."""
+    if not "".join(column).translate(_NOT_PLAIN):
+        return np.ones(len(column), dtype=bool)
+    return column.str.match(_PLAIN_NUMBER).to_numpy(bool)
 
 
 def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]]:
@@ -85,20 +90,23 @@ def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]
     for field in COLUMNS:
         column = text[field]
         if field in NUMERIC:
-            values = np.array([_float_or_nan(v) for v in column], dtype=float)
+            # pandas parses decimal text correctly rounded, as float() does; anything else is NaN
+            # here and, not being a plain number, goes to the per-row check
+            values = pd.to_numeric(column, errors="coerce").to_numpy(float)
             inside = _inside_bounds(field, values)
             if field == "output_amplitude":  # HarmonicRow's own validator: 0, or not beyond float's range
                 inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
-            plain = column.str.match(_PLAIN_NUMBER).to_numpy(bool)
+            plain = _plain(column)
             suspect |= ~(inside & plain)
             typed[field] = values
         elif get_origin(HarmonicRow.model_fields[field].annotation) is Literal:
             suspect |= ~column.isin(get_args(HarmonicRow.model_fields[field].annotation)).to_numpy(bool)
             typed[field] = column.to_numpy(object)
         else:
-            stripped = column.str.strip()
-            suspect |= (stripped == "").to_numpy(bool)
-            typed[field] = stripped.to_numpy(object)
+            codes, names = pd.factorize(column)  # a name column holds a few names: strip each once
+            stripped = np.asarray(pd.Index(names).str.strip(), dtype=object)[codes]
+            suspect |= stripped == ""
+            typed[field] = stripped
     return pd.DataFrame(typed, columns=list(COLUMNS)), suspect
 
 
@@ -282,8 +290,9 @@ def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str
     """
     warnings = []
     for (tank, channel), rows in table.groupby(["tank", "channel"], sort=False):
-        phases = {a: np.abs(g["output_phase_deg"].to_numpy(float)) for a, g in rows.groupby("input_amplitude_deg")}
-        small = {a for a, p in phases.items() if p.max() <= _RADIAN_LIMIT_DEG and p.max() >= _NOT_ZERO_DEG}
+        # the largest |phase| of each amplitude, by one groupby: a dense sweep has 10⁵ amplitudes
+        peak = rows["output_phase_deg"].astype(float).abs().groupby(rows["input_amplitude_deg"]).max()
+        small = set(peak.index[(peak <= _RADIAN_LIMIT_DEG) & (peak >= _NOT_ZERO_DEG)])
         signed = rows["output_phase_deg"].to_numpy(float)
         if not small and signed.min() >= 0 and _RADIAN_LIMIT_DEG < signed.max() <= 2 * np.pi:
             warnings.append(
@@ -293,16 +302,16 @@ def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str
         if not small:
             continue
         first_line = int(rows.index[rows["input_amplitude_deg"].isin(small)][0]) + 2
-        if len(small) < len(phases) and any(phases[a].max() > 10.0 for a in phases if a not in small):
+        if len(small) < len(peak) and bool((peak[~peak.index.isin(small)] > 10.0).any()):
             amplitudes = ", ".join(f"{a:g}°" for a in sorted(small))
             warnings.append(
                 f"{source}, line {first_line}: {tank}/{channel} at A = {amplitudes} has every phase within ±π "
                 "while its other amplitudes reach past 10°: radians among degrees? output_phase_deg is in degrees"
             )
-        elif len(small) == len(phases):
+        elif len(small) == len(peak):
             warnings.append(
                 f"{source}, line {first_line}: every phase of {tank}/{channel} lies within ±π (at most "
-                f"{max(p.max() for p in phases.values()):.3g}°): are they radians? output_phase_deg is in degrees"
+                f"{peak.max():.3g}°): are they radians? output_phase_deg is in degrees"
             )
     amplitudes = table["input_amplitude_deg"].to_numpy(float)
     if amplitudes.size and amplitudes.max() < _SMALL_AMPLITUDE_DEG:

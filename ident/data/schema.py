@@ -32,6 +32,10 @@ COLUMNS: tuple[str, ...] = (
 #: or N·m comes near them, so such a value is a unit or export error.
 AMPLITUDE_RANGE = (1e-100, 1e100)
 
+#: Excitation frequencies, rad/s: periods of 6 µs to 73 days hold every CFD run; beyond them a
+#: value is a unit error, and ω = 5e-324 would make the fits' bases singular.
+OMEGA_RANGE = (1e-6, 1e6)
+
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
 
 
@@ -44,7 +48,9 @@ class HarmonicRow(BaseModel):
     motion: Literal["pitch", "roll", "yaw"]
     input_amplitude_deg: float = Field(gt=0, le=90, description="input amplitude A, degrees")
     omega_rad_s: float = Field(
-        ge=1e-6, le=1e6, description="excitation frequency ω, rad/s: 10⁻⁶ to 10⁶ (periods of 6 µs to 73 days)"
+        ge=OMEGA_RANGE[0],
+        le=OMEGA_RANGE[1],
+        description="excitation frequency ω, rad/s: 10⁻⁶ to 10⁶ (periods of 6 µs to 73 days)",
     )
     channel: Name
     output_amplitude: float = Field(ge=0, description="amplitude of the load, in output_unit")

@@ -57,6 +57,8 @@ class History:
     value: NDArray[np.float64]
     source: str
     unit: str | None = None
+    #: What the join of restart segments found suspect but could not refuse (a truncated segment).
+    warnings: tuple[str, ...] = ()
 
 
 def _check(time: NDArray, value: NDArray, source: str) -> History:
@@ -73,7 +75,11 @@ def _check(time: NDArray, value: NDArray, source: str) -> History:
 
 
 def join_segments(segments: list[History]) -> History:
-    """One history from restart segments: later segments replace the overlapping times."""
+    """One history from restart segments: later segments replace the overlapping times.
+
+    A gap between segments is refused. A restart that ends before the segment it replaces is
+    kept, with a warning: it is what was computed last, but it may be a restart cut short.
+    """
     if not segments:
         raise DataError("no history to join")
     ordered = sorted(segments, key=lambda h: h.time[0])
@@ -88,6 +94,17 @@ def join_segments(segments: list[History]) -> History:
                 f"{later.source}: starts at t = {later.time[0]:g} s, {later.time[0] - earlier.time[-1]:g} s after "
                 f"{earlier.source} ends; a gap in the history (restart from a later state?)"
             )
+    warnings = []
+    for k, later in enumerate(ordered[1:], 1):
+        earlier = max(ordered[:k], key=lambda h: h.time[-1])
+        step = np.median(np.diff(later.time))
+        if earlier.time[-1] - later.time[-1] > _GAP_STEPS * step:
+            short_by = earlier.time[-1] - later.time[-1]
+            warnings.append(
+                f"{later.source}: the restart ends at t = {later.time[-1]:g} s, {short_by:g} s "
+                f"before {earlier.source}, which it replaces from t = {later.time[0]:g} s: a truncated restart "
+                "segment? The later times of the earlier one are not used"
+            )
     times, values = [], []
     for k, segment in enumerate(ordered):
         end = ordered[k + 1].time[0] if k + 1 < len(ordered) else np.inf
@@ -95,7 +112,7 @@ def join_segments(segments: list[History]) -> History:
         times.append(segment.time[keep])
         values.append(segment.value[keep])
     joined = _check(np.concatenate(times), np.concatenate(values), " + ".join(h.source for h in ordered))
-    return History(joined.time, joined.value, joined.source, ordered[0].unit)
+    return History(joined.time, joined.value, joined.source, ordered[0].unit, tuple(warnings))
 
 
 def _pick(columns: list[str], wanted: str, source: str, what: str) -> str:

@@ -4,6 +4,7 @@ its Jacobian (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +17,45 @@ from ident.fit.least_squares import solve_scaled
 #: Starting grid of the global search: natural frequencies per mode, damping excesses.
 START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
+
+
+class Merged(NamedTuple):
+    """A channel with the rows of each frequency merged (:func:`per_frequency`), and what the
+    merge takes out of its least-squares problem."""
+
+    channel: ChannelData
+    #: S, the norm of the scatter between amplitudes: ‖w (y − ȳ)‖ over the rows
+    scatter: float
+    #: the norm of ∂(scatter)/∂τ, ‖ω w (y − ȳ)‖: a delay turns the scatter, not its norm
+    scatter_turn: float
+
+
+def per_frequency(channel: ChannelData) -> Merged:
+    r"""The rows of each frequency merged into one, and what the merge takes out.
+
+    For any model g(ω) that does not depend on the input amplitude (every model of the group
+    engine), :math:`\sum_i w_i^2 |g - y_i|^2 = W^2 |g - \bar y|^2 + S^2` over the rows i of one
+    frequency, with :math:`W^2 = \sum_i w_i^2`, :math:`\bar y = \sum_i w_i^2 y_i / W^2` and
+    :math:`S^2 = \sum_i w_i^2 |y_i - \bar y|^2`, the scatter between amplitudes, which no pole
+    can change: the same minimiser and gradient, at a cost per frequency, not per row (a dense
+    amplitude sweep of 4·10⁶ rows is six frequencies). A delay moved onto the data turns each
+    row's scatter by e^{jωτ}: its norm stays, but the Gauss–Newton matrix of the rows has
+    :math:`\sum_i \omega_i^2 w_i^2 |y_i - \bar y|^2` more in the delay's diagonal. A search
+    that keeps S as one constant residual and that turn as one Jacobian row of its own (zero
+    residual) sees the rows' cost, gradient, optimality cosine and Gauss–Newton matrix, so it
+    takes the steps it took on the rows.
+    """
+    omega, inverse = np.unique(channel.omega, return_inverse=True)
+    if omega.size == channel.omega.size:
+        return Merged(channel, 0.0, 0.0)
+    squared = channel.weights**2
+    total = np.bincount(inverse, squared)
+    real = np.bincount(inverse, squared * channel.response.real)
+    imag = np.bincount(inverse, squared * channel.response.imag)
+    mean = (real + 1j * imag) / np.where(total > 0, total, 1.0)
+    spread = channel.weights * (channel.response - mean[inverse])
+    merged = ChannelData(omega, mean, np.sqrt(total), channel.phase_sigma_rad)
+    return Merged(merged, float(np.linalg.norm(spread)), float(np.linalg.norm(channel.omega * spread)))
 
 
 class GroupProblem:
@@ -36,14 +76,19 @@ class GroupProblem:
         data_omega: NDArray,
     ) -> None:
         self.pairs, self.reals, self.parts = pairs, reals, tuple(parts)
+        # each channel's weighted rows, normalised to unit norm: the cost is Σ rel_err²
+        norms = [np.linalg.norm(c.weights * c.response) or 1.0 for c in channels]
+        merged = [per_frequency(c) for c in channels]
+        channels = [m.channel for m in merged]
+        # what the merge took out, kept so that the search sees the rows' problem (per_frequency)
+        self.scatter = float(np.hypot.reduce([m.scatter / n for m, n in zip(merged, norms, strict=True)] + [0.0]))
+        self.scatter_turns = [m.scatter_turn / n for m, n in zip(merged, norms, strict=True)]
         self.channels = channels
         self.data_omega = data_omega
         self.omega_scale = float(np.sqrt(data_omega.min() * data_omega.max()))
         self.allow_out_of_band = allow_out_of_band
         self.max_delay_s = max_delay_s
         self.s = [1j * c.omega / self.omega_scale for c in channels]
-        # each channel's weighted rows, normalised to unit norm: the cost is Σ rel_err²
-        norms = [np.linalg.norm(c.weights * c.response) or 1.0 for c in channels]
         self.row_weights = [c.weights / n for c, n in zip(channels, norms, strict=True)]
         self.delayed = [k for k, part in enumerate(self.parts) if part.delay]
         mode_band, real_band = search_bands(data_omega, allow_out_of_band)
@@ -123,8 +168,11 @@ class GroupProblem:
         return solved
 
     def residual(self, z: NDArray) -> NDArray:
-        """The projected residual: each channel's weighted Ax − b, stacked."""
-        return np.concatenate([r for *_, r in self._solved(z)])
+        """The projected residual: each channel's weighted Ax − b, stacked, then the scatter
+        between amplitudes that the merge of a frequency's rows took out (a constant) and a zero
+        for each delay's turn of it (:func:`per_frequency`)."""
+        turns = np.zeros(len(self.delayed))
+        return np.concatenate([*(r for *_, r in self._solved(z)), [self.scatter], turns])
 
     def jacobian(self, z: NDArray) -> NDArray:
         """The projected residual's Jacobian, in Kaufman's approximation.
@@ -160,7 +208,11 @@ class GroupProblem:
                 q_basis, _ = np.linalg.qr(a)
                 d = d - q_basis @ (q_basis.T @ d)
             blocks.append(d)
-        return np.vstack(blocks)
+        # the scatter does not depend on z; each delay turns its channel's scatter
+        turns = np.zeros((1 + len(self.delayed), z.size))
+        for k, c in enumerate(self.delayed):
+            turns[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
+        return np.vstack([*blocks, turns])
 
     def profile_delays(self, z: NDArray) -> NDArray:
         """z with each free delay set to the best on a grid for z's poles (one QR per channel)."""

@@ -33,7 +33,7 @@ from ident.fit.group.model import (
     channel_basis,
     data_frequencies,
 )
-from ident.fit.group.problem import GroupProblem
+from ident.fit.group.problem import GroupProblem, per_frequency
 from ident.fit.least_squares import solve_scaled
 from ident.fit.search import SearchResult, least_squares_in_box
 from ident.fit.validation import parameter_budget
@@ -82,7 +82,9 @@ def fit_to_poles(
 ) -> TransferFunction:
     """One channel's part fitted with the poles held: its linear parameters by least squares and,
     for a delayed part, τ from the best point of :func:`delay_grid`, converged by the search of
-    :mod:`ident.fit.search`."""
+    :mod:`ident.fit.search`. The rows of a frequency are merged first (:func:`per_frequency`):
+    the same least-squares solution; what they took out is kept as one constant residual."""
+    channel, scatter, scatter_turn = per_frequency(channel)
     omega_n = np.array([m.omega_n for m in modes])
     zeta = np.array([m.zeta for m in modes])
     reals = np.array(real_poles, dtype=float)
@@ -97,7 +99,7 @@ def fit_to_poles(
         y = delayed(tau)
         b = np.concatenate([y.real, y.imag])
         x = solve_scaled(a, b)
-        return x, a @ x - b
+        return x, np.concatenate([a @ x - b, [scatter, 0.0]])
 
     tau = 0.0
     if part.delay:
@@ -109,7 +111,8 @@ def fit_to_poles(
             # Kaufman: ∂r/∂τ = −P⊥ ∂b/∂τ, with b the delayed data
             d = 1j * channel.omega * delayed(float(t[0]))
             d = -np.concatenate([d.real, d.imag])[:, None]
-            return d - orthonormal @ (orthonormal.T @ d)
+            # the scatter: a constant residual, turned by τ (per_frequency)
+            return np.vstack([d - orthonormal @ (orthonormal.T @ d), [[0.0]], [[scatter_turn]]])
 
         tau = float(
             least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
