@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import PurePath
+from typing import Any
 
 import pandas as pd
 
@@ -24,6 +25,8 @@ class DataSource:
     path: str
     sha256: str
     table: pd.DataFrame
+    #: what is found once from the table: (tank, name) pairs, a channel's rows
+    _found: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def provenance(self) -> Provenance:
@@ -31,13 +34,17 @@ class DataSource:
 
     def channels(self) -> list[tuple[str, str]]:
         """(tank, channel) pairs in file order."""
-        pairs = self.table[["tank", "channel"]].drop_duplicates()
-        return [(str(t), str(c)) for t, c in pairs.itertuples(index=False)]
+        return list(self._pairs("channel"))
 
     def groups(self) -> list[tuple[str, str]]:
         """(tank, motion) pairs in file order."""
-        pairs = self.table[["tank", "motion"]].drop_duplicates()
-        return [(str(t), str(m)) for t, m in pairs.itertuples(index=False)]
+        return list(self._pairs("motion"))
+
+    def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
+        if column not in self._found:  # 0.7 s on 4·10⁶ rows: found once (the table does not change)
+            pairs = self.table[["tank", column]].drop_duplicates()
+            self._found[column] = tuple((str(t), str(c)) for t, c in pairs.itertuples(index=False))
+        return self._found[column]
 
     def group_channels(self, tank: str, motion: str) -> list[str]:
         """The channels of ``tank`` under ``motion``, in file order.
@@ -55,7 +62,7 @@ class DataSource:
                 f"{self.path}: no rows for tank {tank!r} under motion {motion!r} "
                 f"(its motions: {', '.join(motions) or 'none; no such tank'})"
             )
-        return [str(c) for c in dict.fromkeys(rows["channel"])]
+        return [str(c) for c in pd.unique(rows["channel"])]  # in file order
 
     def phase_step_deg(self) -> float | None:
         """The grid the file's phases lie on (:func:`ident.data.resolution.phase_step_deg`),
@@ -63,7 +70,12 @@ class DataSource:
         return phase_step_deg(self.table["output_phase_deg"])
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
-        return select_channel(self.table, tank, channel, self.path)
+        """The rows of ``tank``/``channel`` (:func:`ident.data.harmonic.select_channel`): found
+        once, as a fit and its document both ask (0.8 s on 4·10⁶ rows); a copy each time."""
+        key = f"rows\0{tank}\0{channel}"
+        if key not in self._found:
+            self._found[key] = select_channel(self.table, tank, channel, self.path)
+        return self._found[key].copy()
 
 
 def model_filename(tank: str, channel: str) -> str:

@@ -371,7 +371,7 @@ def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeyp
     and optimality cosine at every point, so the fit finds the same poles and delays."""
     from importlib import import_module
 
-    from ident.fit.group.problem import Merged, per_frequency
+    from ident.fit.group.problem import per_frequency
     from ident.fit.group.solve import fit_poles
     from ident.fit.search import optimality
 
@@ -387,7 +387,7 @@ def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeyp
         )
         for k in range(2)
     ]
-    assert per_frequency(channels[0]).channel.omega.size == 6
+    assert per_frequency(channels[0]).omega.size == 6
 
     def problem() -> GroupProblem:
         return GroupProblem(channels, 1, 0, parts, 0.3, False, np.unique(omega))
@@ -396,7 +396,7 @@ def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeyp
     merged_fit = fit_poles(channels, 1, 0, parts, 0.3)
     with monkeypatch.context() as patch:
         for name in ("ident.fit.group.problem", "ident.fit.group.solve"):  # ident.fit is also a function
-            patch.setattr(import_module(name), "per_frequency", lambda c: Merged(c, 0.0, 0.0))
+            patch.setattr(import_module(name), "per_frequency", lambda c: c)
         rows = problem()
         rows_fit = fit_poles(channels, 1, 0, parts, 0.3)
     assert merged.residual(merged.lower).size < rows.residual(rows.lower).size

@@ -70,9 +70,60 @@ def _plain(column: pd.Series) -> NDArray[np.bool_]:
     """Where a cell's text is a plain number (:data:`_PLAIN_NUMBER`): in one pass over the joined
     column when every cell is (the common case: C speed, 4·10⁶ cells in 0.1 s), else cell by cell.
     An empty cell is not plain, and is flagged by its missing value."""
-    if not "".join(column).translate(_NOT_PLAIN):
+    if not "".join(column.tolist()).translate(_NOT_PLAIN):  # a list: iterating a Series is slow
         return np.ones(len(column), dtype=bool)
     return column.str.match(_PLAIN_NUMBER).to_numpy(bool)
+
+
+def _read_numbers(path: str | os.PathLike[str]) -> pd.DataFrame | None:
+    """The file with its number columns parsed by pandas' C reader (10× faster than text, then
+    :func:`pandas.to_numeric`), or None where a number cell is not a number or the columns are
+    not :data:`COLUMNS`: the text path then finds the fault and words it."""
+    try:
+        frame = load_csv(
+            path,
+            dtype={c: (float if c in NUMERIC else "category") for c in COLUMNS},  # a name: codes, once
+            keep_default_na=False,
+            skipinitialspace=True,
+        )
+    except (ValueError, TypeError):  # a number cell that is not a number
+        return None
+    return frame if list(frame.columns) == list(COLUMNS) else None
+
+
+def _checked_numbers(frame: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, NDArray]] | None:
+    """``frame`` (from :func:`_read_numbers`) typed as :func:`_typed_columns` types it, or None
+    where any row would be flagged: such a file takes the text path, for its messages. With it,
+    each name column as integer codes (for :func:`_checked_table`)."""
+    typed, name_codes = {}, {}
+    for field in COLUMNS:
+        column = frame[field]
+        if field in NUMERIC:
+            values = column.to_numpy(float)
+            inside = _inside_bounds(field, values)
+            if field == "output_amplitude":
+                inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
+            if not inside.all():
+                return None
+            typed[field] = values
+        else:
+            codes = column.cat.codes.to_numpy()
+            names = column.cat.categories
+            # pandas reads categories that all look like numbers as numbers ("00" as 0): text path
+            if not all(isinstance(name, str) for name in names) or (codes.size and codes.min() < 0):
+                return None  # or a missing cell
+            if get_origin(HarmonicRow.model_fields[field].annotation) is Literal:
+                allowed = names.isin(get_args(HarmonicRow.model_fields[field].annotation))
+                if not allowed[np.unique(codes)].all():
+                    return None
+            else:
+                names = names.str.strip()
+                if (names[np.unique(codes)] == "").any():
+                    return None
+            unique, index = np.unique(np.asarray(names, dtype=object), return_inverse=True)  # names stripped alike
+            name_codes[field] = index[codes]
+            typed[field] = unique[name_codes[field]]
+    return pd.DataFrame(typed, columns=list(COLUMNS)), name_codes
 
 
 def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]]:
@@ -130,22 +181,45 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
     data, suspect = _typed_columns(cells)
     for index in np.flatnonzero(suspect):  # the per-row check, with its messages, where a column check doubts
         _validate_row(cells.iloc[index].to_dict(), index + 2, source)
-    duplicated = data.duplicated(list(KEY), keep="first")
+    return _checked_table(data, source)
+
+
+def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArray] | None = None) -> pd.DataFrame:
+    """``data`` (typed, every row valid) checked as a table: no duplicate rows, one unit and
+    motion per channel, a channel with a response.
+
+    ``name_codes``: the tank and channel columns as integer codes, where the reader has them
+    (:func:`_checked_numbers`); hashing 4·10⁶ names again takes 0.3 s a column. The checks run
+    on integer codes, which is what ``DataFrame.duplicated`` and ``groupby`` do inside.
+    """
+    codes = dict(name_codes or {})
+    for field in KEY:
+        if field not in codes:
+            codes[field] = pd.factorize(data[field])[0]
+    pair = codes["tank"].astype(np.int64) * (int(codes["channel"].max(initial=0)) + 1) + codes["channel"]
+    key = pair
+    for field in ("input_amplitude_deg", "omega_rad_s"):
+        key = key * (int(codes[field].max(initial=0)) + 1) + codes[field]
+    duplicated = pd.Series(key).duplicated(keep="first").to_numpy()
     if duplicated.any():
-        line = int(np.flatnonzero(duplicated.to_numpy())[0]) + 2
+        line = int(np.flatnonzero(duplicated)[0]) + 2
         raise DataError(
             f"{source}, line {line}: duplicate row for the same tank, channel, input_amplitude_deg and omega_rad_s"
         )
-    for (tank, channel), group in data.groupby(["tank", "channel"], sort=False):
+    order = np.argsort(pair, kind="stable")  # each channel's rows together, in file order
+    bounds = np.append(np.flatnonzero(np.diff(pair[order], prepend=-1)), order.size)
+    for g in sorted(range(bounds.size - 1), key=lambda g: order[bounds[g]]):  # channels in file order
+        rows = order[bounds[g] : bounds[g + 1]]
+        tank, channel = data["tank"].iat[rows[0]], data["channel"].iat[rows[0]]
         for field in ("output_unit", "motion"):
-            if group[field].nunique() > 1:
-                line = int(group.index[group[field] != group[field].iloc[0]][0]) + 2
-                raise DataError(
-                    f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(group[field]))}"
-                )
-        if not group["output_amplitude"].any():
+            values = data[field].to_numpy()[rows]
+            differ = values != values[0]
+            if differ.any():
+                line = int(rows[np.argmax(differ)]) + 2
+                raise DataError(f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(values))}")
+        if not data["output_amplitude"].to_numpy()[rows].any():
             raise DataError(
-                f"{source}, line {int(group.index[0]) + 2}, field output_amplitude: every row of {tank}/{channel} "
+                f"{source}, line {int(rows[0]) + 2}, field output_amplitude: every row of {tank}/{channel} "
                 "is 0: a channel without a response has nothing to identify (leave it out)"
             )
     return data
@@ -165,6 +239,10 @@ def load_harmonic_csv(path: str | os.PathLike[str]) -> pd.DataFrame:
         One validated row per (tank, channel, input amplitude, ω), in file order.
     """
     source = str(path)
+    numbers = _read_numbers(path)
+    typed = None if numbers is None or numbers.empty else _checked_numbers(numbers)
+    if typed is not None:  # every cell as HarmonicRow reads it: the table checks remain
+        return _checked_table(*typed[:1], source, typed[1])
     raw = load_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
     return validate_frame(raw, source)
 

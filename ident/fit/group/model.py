@@ -108,12 +108,41 @@ class GroupStructure:
 class ChannelData:
     """One channel's rows: frequencies (rad/s), complex responses and weights, shape (N,); and
     σ of the phase grid they were printed on (rad, :func:`ident.data.resolution.phase_sigma_rad`),
-    which the covariance carries as a measurement error (:mod:`ident.fit.band`)."""
+    which the covariance carries as a measurement error (:mod:`ident.fit.band`).
+
+    A row may stand for several rows of one frequency (:func:`ident.fit.group.problem.
+    per_frequency`): ``scatter_sq`` then holds what the merge took out of the least-squares
+    cost, :math:`\\sum_i w_i^2 |y_i - \bar y|^2`, and ``row_mean`` the plain mean of the rows'
+    responses, which a held-out frequency is scored against. None: the rows are the CFD's own.
+    """
 
     omega: NDArray[np.float64]
     response: NDArray[np.complex128]
     weights: NDArray[np.float64]
     phase_sigma_rad: float | None = None
+    scatter_sq: NDArray[np.float64] | None = None
+    row_mean: NDArray[np.complex128] | None = None
+
+    def select(self, keep: NDArray[np.bool_]) -> ChannelData:
+        """The rows where ``keep``, with what they stand for."""
+        return ChannelData(
+            self.omega[keep],
+            self.response[keep],
+            self.weights[keep],
+            self.phase_sigma_rad,
+            None if self.scatter_sq is None else self.scatter_sq[keep],
+            None if self.row_mean is None else self.row_mean[keep],
+        )
+
+    def mean_at(self, omega: float) -> complex:
+        """The plain mean of the responses of the rows at ``omega``: what a fold predicts."""
+        at = self.omega == omega
+        return complex(np.mean((self.response if self.row_mean is None else self.row_mean)[at]))
+
+    def norm(self) -> float:
+        """‖w y‖ over the rows that the rows stand for."""
+        norm = float(np.linalg.norm(self.weights * self.response))
+        return norm if self.scatter_sq is None else float(np.sqrt(norm**2 + np.sum(self.scatter_sq)))
 
 
 @dataclass(frozen=True)

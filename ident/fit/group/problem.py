@@ -4,7 +4,6 @@ its Jacobian (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,43 +18,45 @@ START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
 
 
-class Merged(NamedTuple):
-    """A channel with the rows of each frequency merged (:func:`per_frequency`), and what the
-    merge takes out of its least-squares problem."""
-
-    channel: ChannelData
-    #: S, the norm of the scatter between amplitudes: ‖w (y − ȳ)‖ over the rows
-    scatter: float
-    #: the norm of ∂(scatter)/∂τ, ‖ω w (y − ȳ)‖: a delay turns the scatter, not its norm
-    scatter_turn: float
-
-
-def per_frequency(channel: ChannelData) -> Merged:
-    r"""The rows of each frequency merged into one, and what the merge takes out.
+def per_frequency(channel: ChannelData) -> ChannelData:
+    r"""The rows of each frequency merged into one, with what the merge takes out.
 
     For any model g(ω) that does not depend on the input amplitude (every model of the group
     engine), :math:`\sum_i w_i^2 |g - y_i|^2 = W^2 |g - \bar y|^2 + S^2` over the rows i of one
     frequency, with :math:`W^2 = \sum_i w_i^2`, :math:`\bar y = \sum_i w_i^2 y_i / W^2` and
     :math:`S^2 = \sum_i w_i^2 |y_i - \bar y|^2`, the scatter between amplitudes, which no pole
     can change: the same minimiser and gradient, at a cost per frequency, not per row (a dense
-    amplitude sweep of 4·10⁶ rows is six frequencies). A delay moved onto the data turns each
-    row's scatter by e^{jωτ}: its norm stays, but the Gauss–Newton matrix of the rows has
-    :math:`\sum_i \omega_i^2 w_i^2 |y_i - \bar y|^2` more in the delay's diagonal. A search
-    that keeps S as one constant residual and that turn as one Jacobian row of its own (zero
-    residual) sees the rows' cost, gradient, optimality cosine and Gauss–Newton matrix, so it
-    takes the steps it took on the rows.
+    amplitude sweep of 4·10⁶ rows is six frequencies). S² is kept as ``scatter_sq`` (summed with
+    what earlier merges kept), and the rows' plain mean as ``row_mean``. A delay moved onto the
+    data turns each row's scatter by e^{jωτ}: its norm stays, but the Gauss–Newton matrix of the
+    rows has :math:`\sum \omega^2 S^2` more in the delay's diagonal. A search that keeps S as one
+    constant residual and that turn as one Jacobian row of its own (zero residual) sees the rows'
+    cost, gradient, optimality cosine and Gauss–Newton matrix, so it takes the steps it took on
+    the rows (:class:`GroupProblem`, :func:`ident.fit.group.solve.fit_to_poles`).
     """
-    omega, inverse = np.unique(channel.omega, return_inverse=True)
+    omega, inverse, counts = np.unique(channel.omega, return_inverse=True, return_counts=True)
     if omega.size == channel.omega.size:
-        return Merged(channel, 0.0, 0.0)
+        return channel
     squared = channel.weights**2
     total = np.bincount(inverse, squared)
-    real = np.bincount(inverse, squared * channel.response.real)
-    imag = np.bincount(inverse, squared * channel.response.imag)
-    mean = (real + 1j * imag) / np.where(total > 0, total, 1.0)
-    spread = channel.weights * (channel.response - mean[inverse])
-    merged = ChannelData(omega, mean, np.sqrt(total), channel.phase_sigma_rad)
-    return Merged(merged, float(np.linalg.norm(spread)), float(np.linalg.norm(channel.omega * spread)))
+    mean = (
+        np.bincount(inverse, squared * channel.response.real)
+        + 1j * np.bincount(inverse, squared * channel.response.imag)
+    ) / np.where(total > 0, total, 1.0)
+    scatter_sq = np.bincount(inverse, squared * np.abs(channel.response - mean[inverse]) ** 2)
+    if channel.scatter_sq is not None:
+        scatter_sq = scatter_sq + np.bincount(inverse, channel.scatter_sq)
+    plain = channel.response if channel.row_mean is None else channel.row_mean
+    row_mean = (np.bincount(inverse, plain.real) + 1j * np.bincount(inverse, plain.imag)) / counts
+    return ChannelData(omega, mean, np.sqrt(total), channel.phase_sigma_rad, scatter_sq, row_mean)
+
+
+def scatter_norms(channel: ChannelData) -> tuple[float, float]:
+    """S, the norm of what merging took out of a channel's rows (:func:`per_frequency`), and
+    the norm of its turn by a delay, ‖ω S‖; 0 for rows that are the CFD's own."""
+    if channel.scatter_sq is None:
+        return 0.0, 0.0
+    return float(np.sqrt(np.sum(channel.scatter_sq))), float(np.sqrt(np.sum(channel.omega**2 * channel.scatter_sq)))
 
 
 class GroupProblem:
@@ -77,12 +78,12 @@ class GroupProblem:
     ) -> None:
         self.pairs, self.reals, self.parts = pairs, reals, tuple(parts)
         # each channel's weighted rows, normalised to unit norm: the cost is Σ rel_err²
-        norms = [np.linalg.norm(c.weights * c.response) or 1.0 for c in channels]
-        merged = [per_frequency(c) for c in channels]
-        channels = [m.channel for m in merged]
+        norms = [c.norm() or 1.0 for c in channels]
+        channels = [per_frequency(c) for c in channels]
         # what the merge took out, kept so that the search sees the rows' problem (per_frequency)
-        self.scatter = float(np.hypot.reduce([m.scatter / n for m, n in zip(merged, norms, strict=True)] + [0.0]))
-        self.scatter_turns = [m.scatter_turn / n for m, n in zip(merged, norms, strict=True)]
+        scatter = [scatter_norms(c) for c in channels]
+        self.scatter = float(np.hypot.reduce([s / n for (s, _), n in zip(scatter, norms, strict=True)] + [0.0]))
+        self.scatter_turns = [turn / n for (_, turn), n in zip(scatter, norms, strict=True)]
         self.channels = channels
         self.data_omega = data_omega
         self.omega_scale = float(np.sqrt(data_omega.min() * data_omega.max()))

@@ -63,6 +63,7 @@ from ident.errors import ModelSpecError
 from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
+from ident.fit.group.problem import per_frequency
 from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
 from ident.fit.group.uncertainty import dc_gains
 from ident.fit.validation import held_out_error, held_out_error_stderr, held_out_frequencies, parameter_budget
@@ -136,16 +137,11 @@ def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]
 
 def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:
     """The channels with every row at ``omega`` removed."""
-    return [
-        ChannelData(
-            c.omega[c.omega != omega], c.response[c.omega != omega], c.weights[c.omega != omega], c.phase_sigma_rad
-        )
-        for c in channels
-    ]
+    return [c.select(c.omega != omega) for c in channels]
 
 
 def _fold_means(channel: ChannelData, folds: NDArray) -> list[complex]:
-    return [np.mean(channel.response[channel.omega == w]) for w in folds]
+    return [channel.mean_at(w) for w in folds]
 
 
 def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
@@ -272,6 +268,7 @@ def _grounded(options: Sequence[ChannelPart], dc_zeros: int) -> list[ChannelPart
 
 def _grounded_twin(
     channels: Sequence[ChannelData],
+    merged: Sequence[ChannelData],
     chosen: GroupScore,
     fit: GroupFit,
     zeros: Sequence[int],
@@ -309,7 +306,7 @@ def _grounded_twin(
     )
     twin_structure = GroupStructure(structure.pairs, structure.reals, pole_parts, pole_parts)
     try:
-        fold_poles = _fold_poles(channels, twin_structure, max_delay_s, allow_out_of_band, effort)
+        fold_poles = _fold_poles(merged, twin_structure, max_delay_s, allow_out_of_band, effort)
     except ModelSpecError:
         return None
     kept = [o for o in options if not o.dynamic or o.delay == base.delay]
@@ -317,7 +314,7 @@ def _grounded_twin(
         _grounded(kept, n) if k in grounded else [part]
         for k, (n, part) in enumerate(zip(zeros, structure.parts, strict=True))
     ]
-    parts, errors, stderrs = _best_parts(channels, own, fold_poles, max_delay_s)
+    parts, errors, stderrs = _best_parts(merged, own, fold_poles, max_delay_s)
     twin = GroupScore(
         GroupStructure(structure.pairs, structure.reals, parts, pole_parts),
         errors,
@@ -375,8 +372,10 @@ def select_group(
     n_frequencies = min(np.unique(c.omega).size for c in channels)
     zeros = tuple(dc_zeros) if dc_zeros is not None else (0,) * len(channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
+    # the folds' many refits take each frequency's rows merged once: the same fits (per_frequency)
+    merged = [per_frequency(c) for c in channels]
     static_options = channel_options(n_frequencies, 0, 0, False)
-    static, static_cv, static_se = _best_parts(channels, [static_options] * len(channels), no_poles, max_delay_s)
+    static, static_cv, static_se = _best_parts(merged, [static_options] * len(channels), no_poles, max_delay_s)
     candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv, cv_stderrs=static_se)]
     carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
     for pairs, reals in DENOMINATORS if any(carriers) else ():
@@ -387,7 +386,7 @@ def select_group(
             pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
             structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
             try:
-                fold_poles = _fold_poles(channels, structure, max_delay_s, allow_out_of_band, effort)
+                fold_poles = _fold_poles(merged, structure, max_delay_s, allow_out_of_band, effort)
             except ModelSpecError:
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
@@ -395,7 +394,7 @@ def select_group(
             # and a quasi-static channel stays a polynomial: it takes no part in placing the poles
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             own = [kept if carrier else static_options for carrier in carriers]
-            parts, errors, stderrs = _best_parts(channels, own, fold_poles, max_delay_s)
+            parts, errors, stderrs = _best_parts(merged, own, fold_poles, max_delay_s)
             unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
             rejected = None
             if unconverged:
@@ -419,7 +418,7 @@ def select_group(
         if reason is None:
             fold_omega = tuple(float(w) for w in folds)
             options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
-            twin = _grounded_twin(channels, chosen, fit, zeros, options, max_delay_s, allow_out_of_band, effort)
+            twin = _grounded_twin(channels, merged, chosen, fit, zeros, options, max_delay_s, allow_out_of_band, effort)
             if twin is None:
                 return GroupSelection(fit, chosen, tuple(candidates), fold_omega)
             score, twin_fit, note = twin

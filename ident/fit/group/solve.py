@@ -33,7 +33,7 @@ from ident.fit.group.model import (
     channel_basis,
     data_frequencies,
 )
-from ident.fit.group.problem import GroupProblem, per_frequency
+from ident.fit.group.problem import GroupProblem, per_frequency, scatter_norms
 from ident.fit.least_squares import solve_scaled
 from ident.fit.search import SearchResult, least_squares_in_box
 from ident.fit.validation import parameter_budget
@@ -84,7 +84,8 @@ def fit_to_poles(
     for a delayed part, τ from the best point of :func:`delay_grid`, converged by the search of
     :mod:`ident.fit.search`. The rows of a frequency are merged first (:func:`per_frequency`):
     the same least-squares solution; what they took out is kept as one constant residual."""
-    channel, scatter, scatter_turn = per_frequency(channel)
+    channel = per_frequency(channel)
+    scatter, scatter_turn = scatter_norms(channel)
     omega_n = np.array([m.omega_n for m in modes])
     zeta = np.array([m.zeta for m in modes])
     reals = np.array(real_poles, dtype=float)

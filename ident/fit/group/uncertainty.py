@@ -119,7 +119,9 @@ def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) 
     residuals, blocks, weighted = [], [], []
     for k, c in enumerate(channels):
         scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
-        response, derivatives = parameters.response(theta, k, c.omega)
+        omega, row = np.unique(c.omega, return_inverse=True)  # a dense sweep: many rows, few ω
+        response, derivatives = parameters.response(theta, k, omega)
+        response, derivatives = response[row], derivatives[row]
         r, d = scale * (response - c.response), scale[:, None] * derivatives
         residuals += [r.real, r.imag]
         blocks += [d.real, d.imag]
