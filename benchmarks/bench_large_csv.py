@@ -34,20 +34,22 @@ OMEGAS = (1.05, 1.26, 1.57, 2.09, 2.51, 3.14)  # rad/s, Appendix B's pitch frequ
 def write_rows(path: Path, rows: int, seed: int = 1) -> None:
     """``rows`` rows of one channel: Appendix B's six pitch frequencies, each at ``rows/6`` distinct
     input amplitudes in 1–60°, the true response with 1 % complex noise (an amplitude sweep
-    as dense as a campaign could ever hold, so that the cost is the rows, not the frequencies)."""
+    as dense as a campaign could ever hold, so that the cost is the rows, not the frequencies).
+    Written one frequency at a time, so that the benchmark's own memory stays small."""
     rng = np.random.default_rng(seed)
     amplitudes = np.linspace(1.0, 60.0, rows // len(OMEGAS))
-    frames = []
-    for omega in OMEGAS:
-        response = TRUE.freqresp(np.array([omega]))[0]
-        noise = rng.standard_normal(amplitudes.size) + 1j * rng.standard_normal(amplitudes.size)
-        noisy = response * (1 + 0.01 * noise)
-        frames.append(pd.DataFrame({
-            "tank": "lox", "motion": "pitch", "input_amplitude_deg": amplitudes, "omega_rad_s": omega,
-            "channel": "Fsx", "output_amplitude": np.abs(noisy), "output_phase_deg": np.degrees(np.angle(noisy)),
-            "output_unit": "N", "source_table": "synthetic",
-        }))  # fmt: skip
-    path.write_text(harmonic_csv_text(pd.concat(frames, ignore_index=True)))
+    with open(path, "w", encoding="utf-8") as handle:
+        for k, omega in enumerate(OMEGAS):
+            response = TRUE.freqresp(np.array([omega]))[0]
+            noise = rng.standard_normal(amplitudes.size) + 1j * rng.standard_normal(amplitudes.size)
+            noisy = response * (1 + 0.01 * noise)
+            frame = pd.DataFrame({
+                "tank": "lox", "motion": "pitch", "input_amplitude_deg": amplitudes, "omega_rad_s": omega,
+                "channel": "Fsx", "output_amplitude": np.abs(noisy), "output_phase_deg": np.degrees(np.angle(noisy)),
+                "output_unit": "N", "source_table": "synthetic",
+            })  # fmt: skip
+            text = harmonic_csv_text(frame)
+            handle.write(text if k == 0 else text.split("\n", 1)[1])  # one header
 
 
 def main() -> None:

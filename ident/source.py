@@ -41,10 +41,12 @@ class DataSource:
         return list(self._pairs("motion"))
 
     def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
-        if column not in self._found:  # 0.7 s on 4·10⁶ rows: found once (the table does not change)
-            pairs = self.table[["tank", column]].drop_duplicates()
-            self._found[column] = tuple((str(t), str(c)) for t, c in pairs.itertuples(index=False))
-        return self._found[column]
+        if "triples" not in self._found:  # 0.7 s on 4·10⁶ rows: found once (the table does not change)
+            triples = self.table[["tank", "motion", "channel"]].drop_duplicates()
+            self._found["triples"] = [(str(t), str(m), str(c)) for t, m, c in triples.itertuples(index=False)]
+        # a pair's first row is its first triple's: the same order as the pairs' own first rows
+        index = 1 if column == "motion" else 2
+        return tuple(dict.fromkeys((t[0], t[index]) for t in self._found["triples"]))
 
     def group_channels(self, tank: str, motion: str) -> list[str]:
         """The channels of ``tank`` under ``motion``, in file order.

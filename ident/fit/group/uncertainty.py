@@ -113,6 +113,25 @@ class _Parameters:
         return response, derivatives
 
 
+#: The last covariance worked out, with the fit and channels it is of: the choice of a group's
+#: structure asks for it (:func:`dc_gains`) and its document again (:func:`group_uncertainty`),
+#: which on a dense sweep is an SVD of 8·10⁶ rows twice. Both are immutable; held here, their
+#: identities cannot be reused by other objects.
+_last_covariance: list[tuple[GroupFit, tuple[ChannelData, ...], NDArray | None]] = []
+
+
+def _joint_covariance_of(fit: GroupFit, parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+    """:func:`_joint_covariance`, once for the same fit and channels (:data:`_last_covariance`)."""
+    if _last_covariance:
+        last_fit, last_channels, covariance = _last_covariance[0]
+        same = last_fit is fit and len(last_channels) == len(channels)
+        if same and all(a is b for a, b in zip(last_channels, channels, strict=True)):
+            return covariance
+    covariance = _joint_covariance(parameters, channels)
+    _last_covariance[:] = [(fit, tuple(channels), covariance)]
+    return covariance
+
+
 def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
     """cov(θ) of the module docstring, at the fitted θ."""
     theta = parameters.values
@@ -135,7 +154,7 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUn
     errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`."""
     parameters = _Parameters(fit)
     theta = parameters.values
-    joint = _joint_covariance(parameters, channels)
+    joint = _joint_covariance_of(fit, parameters, channels)
     stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
@@ -164,7 +183,7 @@ def dc_gains(fit: GroupFit, channels: Sequence[ChannelData]) -> list[tuple[float
     resolve a static part, or leave the DC to the physics."""
     parameters = _Parameters(fit)
     theta = parameters.values
-    joint = _joint_covariance(parameters, channels)
+    joint = _joint_covariance_of(fit, parameters, channels)
     gains = []
     for k in range(len(channels)):
         response, derivatives = parameters.response(theta, k, np.zeros(1))
