@@ -150,3 +150,49 @@ def test_a_planted_figure_is_redrawn_and_the_page_forbids_scripts(tmp_path: Path
     for page in (root / "reports" / "index.html", *sorted((root / "cfd_data").glob("**/quality.html"))):
         text = page.read_text(encoding="utf-8")
         assert "Content-Security-Policy\" content=\"default-src 'none'" in text and "<script" not in text, page
+
+
+def _report(cache: Path, out: Path) -> bytes:
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    environment = {**os.environ, "IDENT_CACHE_DIR": str(cache)}
+    result = subprocess.run(
+        [sys.executable, "-m", "ident", "report", "--out", str(out)],
+        cwd=root, env=environment, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return (out / "index.html").read_bytes()
+
+
+def test_a_report_from_a_cache_poisoned_every_way_is_the_uncached_report(tmp_path: Path) -> None:
+    """Issue #24's acceptance: every entry of a warm cache poisoned (cut, emptied, edited,
+    replaced by an unsigned script, a symlink to another file of the user's, a FIFO) gives the
+    page byte for byte that an empty cache gives, with none of the planted content."""
+    cache = tmp_path / "cache"
+    uncached = _report(cache, tmp_path / "uncached")
+    entries = sorted(p for p in (cache / _cache.OWN_FOLDER).rglob("*") if p.is_file() and p.name != "CACHEDIR.TAG")
+    assert len(entries) >= 6, "too few entries to poison every way"
+    secret = tmp_path / "secret.txt"
+    secret.write_text("<svg>PLANTED secret</svg>")
+    for k, entry in enumerate(entries):
+        signed = entry.read_text()
+        entry.unlink()
+        kind = k % 6
+        if kind == 0:
+            entry.write_text(signed[: len(signed) // 2])
+        elif kind == 1:
+            entry.write_text("")
+        elif kind == 2:
+            entry.write_text(signed[:-20] + "PLANTED" + signed[-13:])
+        elif kind == 3:
+            entry.write_text("<svg><script>PLANTED</script></svg>")
+        elif kind == 4:
+            entry.symlink_to(secret)
+        else:
+            os.mkfifo(entry)
+    poisoned = _report(cache, tmp_path / "poisoned")
+    assert poisoned == uncached
+    assert b"PLANTED" not in poisoned and secret.read_text() == "<svg>PLANTED secret</svg>"
+    assert _report(cache, tmp_path / "healed") == uncached  # the entries were written anew, and serve

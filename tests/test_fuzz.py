@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -302,9 +303,54 @@ def _history_cases() -> list[Case]:
     return cases
 
 
+def _second_round_cases() -> list[Case]:
+    """Issue #24's classes, in variants of their own: a key given twice, absurd poles, names that
+    share a file, frequencies at the edge of float, manifest fields out of range, vehicle keys."""
+    model = json.dumps(GOOD_MODEL, indent=1)
+    twice = model.replace('"tank": "lox"', '"tank": "lox", "tank": "kerosene"', 1)
+    assert twice != model, "the model's tank field changed: update the corpus"
+    on_axis = json.dumps(dict(GOOD_MODEL, num=[4.0], den=[1.0, 0.0, 1.57**2], parallel_form=None))
+    models = {"tank given twice": twice.encode(), "undamped pole at 1.57 rad/s": on_axis.encode()}
+    cases = [
+        Case(f"model {name}: {command}", {"m.json": body}, [command, "{dir}/m.json", *extra])
+        for name, body in models.items()
+        for command, extra in (("export", ["--format", "control"]), ("sample", ["--n", "3"]))
+    ]
+    fit_all = ["fit", "--all", "--data", "{dir}/data.csv", "--out-dir", "{dir}/out"]
+    for value in ("1e-320", "4e6"):  # a subnormal ω, and one past the stated range
+        body = _csv([_set_field(GOOD_ROWS[0], "omega_rad_s", value), *GOOD_ROWS[1:]])
+        cases.append(Case(f"csv omega_rad_s = {value}: fit", {"data.csv": body}, fit_all))
+    # "fwd" + "lox_Fsz" and "fwd_lox" + "Fsz" both make fwd_lox_Fsz.json
+    rows = [_set_field(_set_field(r, "tank", "fwd"), "channel", "lox_" + r.split(",")[4]) for r in GOOD_ROWS]
+    rows += [_set_field(r, "tank", "fwd_lox") for r in GOOD_ROWS]
+    cases.append(Case("csv two channels, one file name: fit", {"data.csv": _csv(rows)}, fit_all))
+    header = "run,format,tank,motion,amplitude_deg,omega_rad_s,time_origin_s,transient_s,Fsz"
+    manifests = {
+        "omega 1e300": "h.csv,csv,lox,pitch,10,1e300,0,,Fz",
+        "time origin inf": "h.csv,csv,lox,pitch,10,2.09,inf,,Fz",
+        "time origin 1e12": "h.csv,csv,lox,pitch,10,2.09,1e12,,Fz",
+        "transient nan": "h.csv,csv,lox,pitch,10,2.09,0,nan,Fz",
+        "motion surge": "h.csv,csv,lox,surge,10,2.09,0,,Fz",
+    }
+    for name, line in manifests.items():
+        files = {"m.csv": f"{header}\n{line}\n".encode(), "h.csv": GOOD_HISTORY.encode()}
+        campaign = ["campaign", "{dir}/m.csv", "--out", "{dir}/out.csv", "--workers", "1"]
+        cases.append(Case(f"manifest {name}", files, campaign))
+    mass = "propellant_mass_kg: 500"
+    assert mass in GOOD_VEHICLE, "the example vehicle changed: update the corpus"
+    vehicles = {
+        "a mapping as a key": GOOD_VEHICLE + "\n? {a: 1}\n: 2\n",
+        "mass -inf": GOOD_VEHICLE.replace(mass, "propellant_mass_kg: -.inf"),
+        "mass nan": GOOD_VEHICLE.replace(mass, "propellant_mass_kg: .nan"),
+    }
+    for name, body in vehicles.items():
+        cases.append(Case(f"vehicle {name}", {"v.yaml": body.encode()}, ["resultant", "--vehicle", "{dir}/v.yaml"]))
+    return cases
+
+
 def corpus() -> list[Case]:
     rng = random.Random(SEED)
-    return [*_csv_cases(rng), *_model_cases(rng), *_vehicle_cases(), *_history_cases()]
+    return [*_csv_cases(rng), *_model_cases(rng), *_vehicle_cases(), *_history_cases(), *_second_round_cases()]
 
 
 CORPUS = corpus()
@@ -351,6 +397,52 @@ def test_hostile_input_gets_one_error_line_and_changes_nothing(
     errors = [line for line in stderr.splitlines() if line.startswith("error: ")]
     assert len(errors) == 1, stderr
     assert _snapshot(tmp_path) == before, "a file was changed or left behind"
+
+
+# --- what cannot be refused is warned about ------------------------------------------------------
+
+
+def _warning_cases() -> list[tuple[Case, str]]:
+    """Input that may be real but reads as a mistake (issue #24, point 4): the command runs, and
+    one warning names it."""
+    phases, amplitudes = [], []
+    for row in [r for r in GOOD_ROWS if r.split(",")[COLUMNS.index("channel")] == "Fsz"]:  # one warning each
+        phase = float(row.split(",")[COLUMNS.index("output_phase_deg")])
+        phases.append(_set_field(row, "output_phase_deg", repr(round(float(np.radians(phase % 360.0)), 4))))
+        amplitude = float(row.split(",")[COLUMNS.index("input_amplitude_deg")])
+        amplitudes.append(_set_field(row, "input_amplitude_deg", repr(round(float(np.radians(amplitude)), 5))))
+    fit = ["fit", "--tank", "lox", "--channel", "Fsz", "--poles", "independent", "--data", "{dir}/data.csv"]
+    fit += ["--out-dir", "{dir}/out"]
+    lines = GOOD_HISTORY.splitlines()
+    stepped = [lines[0]]
+    for line in lines[1:]:  # the signal ×500 from the middle of the run on: another quantity or unit
+        t, value, theta = line.split(",")
+        late = float(t) > float(lines[-1].split(",")[0]) / 2
+        stepped.append(f"{t},{float(value) * 500 if late else value},{theta}")
+    ingest = ["ingest", "{dir}/h.csv", "--format", "csv", "--column", "Fz", "--tank", "lox", "--channel", "Fsz"]
+    ingest += ["--omega-rad-s", "2.09", "--motion-column", "theta_deg", "--unit", "N", "--out", "{dir}/out.csv"]
+    return [
+        (Case("phases in radians over a full turn", {"data.csv": _csv(phases)}, fit), "0…2π"),
+        (Case("amplitudes in radians", {"data.csv": _csv(amplitudes)}, fit), "are they radians?"),
+        (Case("a signal that steps ×500", {"h.csv": ("\n".join(stepped) + "\n").encode()}, ingest), "level steps"),
+    ]
+
+
+WARNING_CASES = _warning_cases()
+
+
+@pytest.mark.parametrize(("case", "needle"), WARNING_CASES, ids=[case.name for case, _ in WARNING_CASES])
+def test_what_reads_as_a_mistake_runs_with_one_warning_naming_it(
+    case: Case, needle: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(ROOT)
+    for name, body in case.files.items():
+        (tmp_path / name).write_bytes(body)
+    code, stderr = _invoke([arg.replace("{dir}", str(tmp_path)) for arg in case.argv], capsys)
+    assert code in (0, None), stderr
+    assert "Traceback" not in stderr
+    named = [line for line in stderr.splitlines() if line.lstrip().startswith("warning: ") and needle in line]
+    assert len(named) == 1, stderr
 
 
 # --- property tests -----------------------------------------------------------------------------
