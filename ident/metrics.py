@@ -121,7 +121,8 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     w_means = means["omega_rad_s"].to_numpy(float)
     g_means = means["G"].to_numpy(complex)
     fitted_means = model.freqresp(w_means)
-    error = relative_error(g, model.freqresp(omega))
+    distinct, at = np.unique(omega, return_inverse=True)  # a dense sweep: many rows, few ω
+    error = relative_error(g, model.freqresp(distinct)[at])
     floor = nonlinearity_floor(omega, g)
     gain = model.is_pure_gain
     return {

@@ -366,7 +366,7 @@ def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() 
 
 
 def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Three amplitudes per frequency, with scatter and unequal weights, two delayed channels:
+    """Eight amplitudes per frequency, with scatter and unequal weights, two delayed channels:
     the merged problem (:func:`per_frequency`) has the rows' cost, gradient, Gauss–Newton matrix
     and optimality cosine at every point, so the fit finds the same poles and delays."""
     from importlib import import_module
@@ -376,7 +376,7 @@ def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeyp
     from ident.fit.search import optimality
 
     rng = np.random.default_rng(3)
-    omega = np.repeat(np.geomspace(0.8, 4.0, 6), 3)
+    omega = np.repeat(np.geomspace(0.8, 4.0, 6), 8)
     truth = 1.0 / (-(omega**2) + 2 * 0.1 * 2.0j * omega + 4.0)
     parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1, delay=True)]
     channels = [
@@ -388,6 +388,8 @@ def test_merging_a_frequencys_rows_leaves_the_search_on_the_rows_problem(monkeyp
         for k in range(2)
     ]
     assert per_frequency(channels[0]).omega.size == 6
+    sparse = ChannelData(omega[::4], channels[0].response[::4], channels[0].weights[::4])
+    assert per_frequency(sparse) is sparse  # 2 rows a frequency: kept as they are
 
     def problem() -> GroupProblem:
         return GroupProblem(channels, 1, 0, parts, 0.3, False, np.unique(omega))

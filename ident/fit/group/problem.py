@@ -18,6 +18,14 @@ START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
 
 
+#: Rows are merged only where a frequency has this many on average: the merge leaves the search's
+#: steps as they were, but not their round-off, and a fold at the edge of convergence can then end
+#: on the other side of the bound on one CPU's BLAS kernel and not on another's (a 16-parameter
+#: lox-roll candidate did). Sparse data (Appendix B: 3 amplitudes) keep the rows' problem as it
+#: was validated; a dense sweep, where the merge pays, is merged.
+MERGE_ROWS_PER_FREQUENCY = 8
+
+
 def per_frequency(channel: ChannelData) -> ChannelData:
     r"""The rows of each frequency merged into one, with what the merge takes out.
 
@@ -32,10 +40,11 @@ def per_frequency(channel: ChannelData) -> ChannelData:
     rows has :math:`\sum \omega^2 S^2` more in the delay's diagonal. A search that keeps S as one
     constant residual and that turn as one Jacobian row of its own (zero residual) sees the rows'
     cost, gradient, optimality cosine and Gauss–Newton matrix, so it takes the steps it took on
-    the rows (:class:`GroupProblem`, :func:`ident.fit.group.solve.fit_to_poles`).
+    the rows (:class:`GroupProblem`, :func:`ident.fit.group.solve.fit_to_poles`). Channels with
+    fewer than :data:`MERGE_ROWS_PER_FREQUENCY` rows per frequency are returned as they are.
     """
     omega, inverse, counts = np.unique(channel.omega, return_inverse=True, return_counts=True)
-    if omega.size == channel.omega.size:
+    if channel.omega.size < MERGE_ROWS_PER_FREQUENCY * omega.size:
         return channel
     squared = channel.weights**2
     total = np.bincount(inverse, squared)
