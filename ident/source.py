@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 from dataclasses import dataclass, field
 from pathlib import PurePath
-from typing import Any
+from typing import Any, Literal
 
 import pandas as pd
 
@@ -47,6 +48,31 @@ class DataSource:
         # a pair's first row is its first triple's: the same order as the pairs' own first rows
         index = 1 if column == "motion" else 2
         return tuple(dict.fromkeys((t[0], t[index]) for t in self._found["triples"]))
+
+    def resolve(self, kind: Literal["tank", "channel"], given: str, tank: str | None = None) -> str:
+        """The ``kind`` name of the file that ``given`` means: itself, else the one name that
+        differs from it only in case (``LOX`` for ``lox``); the channels are those of ``tank``.
+
+        Raises
+        ------
+        DataError
+            where no name matches, with the near misses (``lx``: did you mean lox?), or where
+            several differ from ``given`` only in case, naming them.
+        """
+        pairs = self.channels()
+        names = list(dict.fromkeys(t for t, _ in pairs) if kind == "tank" else (c for t, c in pairs if t == tank))
+        if given in names:
+            return given
+        folded = [name for name in names if name.casefold() == given.casefold()]
+        if len(folded) == 1:
+            return folded[0]
+        where = "" if kind == "tank" else f" of tank {tank!r}"
+        if folded:
+            raise DataError(f"{self.path}: {kind} {given!r} could be {' or '.join(map(repr, folded))}: give it exactly")
+        by_folded = {name.casefold(): name for name in names}
+        close = [by_folded[n] for n in difflib.get_close_matches(given.casefold(), list(by_folded), n=3, cutoff=0.6)]
+        hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+        raise DataError(f"{self.path}: no {kind} {given!r}{where}{hint}; the file holds {', '.join(names) or 'none'}")
 
     def group_channels(self, tank: str, motion: str) -> list[str]:
         """The channels of ``tank`` under ``motion``, in file order.

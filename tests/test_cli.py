@@ -167,7 +167,7 @@ def test_bad_data_fails_cleanly_and_leaves_good_files_alone(tmp_path: Path, kind
 
 def test_unknown_channel(tmp_path: Path) -> None:
     result = _run("fit", "--tank", "lox", "--channel", "Fzz", "--data", SHIPPED_DATA, "--out-dir", tmp_path / "o")
-    _assert_clean_failure(result, "appendix_b.csv", "no rows for tank 'lox', channel 'Fzz'", "lox/Msy")
+    _assert_clean_failure(result, "appendix_b.csv", "no channel 'Fzz' of tank 'lox'", "did you mean 'Fsz'?", "Msy")
     assert not (tmp_path / "o").exists()
 
 
@@ -242,12 +242,6 @@ def test_an_unwritable_output_is_a_one_line_error(tmp_path: Path) -> None:
     assert blocker.read_text() == "not a folder"
 
 
-def test_a_tank_or_channel_in_the_wrong_case_gets_a_suggestion(tmp_path: Path) -> None:
-    result = runner.invoke(app, ["fit", "--tank", "LOX", "--channel", "fsz", "--out-dir", str(tmp_path)])
-    assert result.exit_code == 1 and "(did you mean lox/Fsz?)" in result.output
-    assert not any(tmp_path.iterdir())
-
-
 def test_flags_show_no_value_in_any_help() -> None:
     """typer printed every flag as `--all <bool>`, as if it took a value (issue #23)."""
     from ident.cli.main import app as main_app
@@ -274,3 +268,24 @@ def test_export_scipy_holds_the_improper_default_models() -> None:
     _, response = namespace["G"].freqresp(omega)
     expected = load_model(path).freqresp(omega)
     assert np.allclose(response, expected, rtol=1e-5)
+
+
+def test_a_name_in_another_case_is_read_and_a_near_miss_gets_a_suggestion(tmp_path: Path) -> None:
+    """Issue #23: `--tank LOX --channel fsz` fits lox/Fsz, saying so; `--tank lx` suggests lox;
+    names that differ only in case (a user's own tanks may) are never guessed between."""
+    import pandas as pd
+
+    from ident.errors import DataError
+    from ident.source import DataSource
+
+    result = _run("fit", "--tank", "LOX", "--channel", "fsz", "--out-dir", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    assert "note: reading LOX/fsz as lox/Fsz" in result.output
+    assert json.loads((tmp_path / "lox_Fsz.json").read_text())["channel"] == "Fsz"
+    _assert_clean_failure(_run("fit", "--tank", "lx", "--channel", "Fsz", "--out-dir", str(tmp_path)),
+                          "no tank 'lx'", "did you mean 'lox'?")  # fmt: skip
+    table = pd.DataFrame({"tank": ["Lox", "lox"], "channel": ["Fsz", "Fsz"], "motion": ["pitch", "pitch"]})
+    source = DataSource("t.csv", "0" * 64, table)
+    assert source.resolve("tank", "Lox") == "Lox"
+    with pytest.raises(DataError, match="'LOX' could be 'Lox' or 'lox': give it exactly"):
+        source.resolve("tank", "LOX")

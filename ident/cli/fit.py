@@ -181,6 +181,19 @@ class WeightingChoice(StrEnum):
     user = "user"
 
 
+def _resolved(source: DataSource, tank: str | None, channel: str | None) -> tuple[str | None, str | None]:
+    """The file's names for --tank and --channel (LOX for lox: the one name that differs only in
+    case, :meth:`ident.source.DataSource.resolve`), said so where they differ from those given."""
+    if tank is None:
+        return tank, channel
+    found = source.resolve("tank", tank)
+    found_channel = None if channel is None else source.resolve("channel", channel, found)
+    given, read = "/".join(filter(None, (tank, channel))), "/".join(filter(None, (found, found_channel)))
+    if given != read:
+        typer.echo(f"note: reading {given} as {read}", err=True)
+    return found, found_channel
+
+
 def _check_what(all_channels: bool, tank: str | None, channel: str | None, motion: str | None) -> None:
     """One of --all, --tank with --channel, or --tank with --motion."""
     if all_channels == (tank is not None or channel is not None or motion is not None):
@@ -358,6 +371,7 @@ def fit(
         for warning in data_warnings(source):
             typer.echo(f"warning: {warning}", err=True)
         _echo_resolution(source)
+        tank, channel = _resolved(source, tank, channel)
         _write(
             _fit(source, settings, (None, None, None) if all_channels else (tank, channel, motion), structure_of, jobs),
             out_dir,

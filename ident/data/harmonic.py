@@ -196,10 +196,16 @@ def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArra
     for field in KEY:
         if field not in codes:
             codes[field] = pd.factorize(data[field])[0]
-    pair = codes["tank"].astype(np.int64) * (int(codes["channel"].max(initial=0)) + 1) + codes["channel"]
-    key = pair
-    for field in ("input_amplitude_deg", "omega_rad_s"):
-        key = key * (int(codes[field].max(initial=0)) + 1) + codes[field]
+
+    def joined(left: NDArray, right: NDArray) -> NDArray:
+        """One code per distinct (left, right); renumbered where the product could overflow."""
+        span = int(right.max(initial=0)) + 1
+        if (int(left.max(initial=0)) + 1) * span < 2**62:
+            return left.astype(np.int64) * span + right
+        return pd.MultiIndex.from_arrays([left, right]).factorize()[0]
+
+    pair = joined(codes["tank"], codes["channel"])
+    key = joined(joined(pair, codes["input_amplitude_deg"]), codes["omega_rad_s"])
     duplicated = pd.Series(key).duplicated(keep="first").to_numpy()
     if duplicated.any():
         line = int(np.flatnonzero(duplicated)[0]) + 2
@@ -242,7 +248,8 @@ def load_harmonic_csv(path: str | os.PathLike[str]) -> pd.DataFrame:
     numbers = _read_numbers(path)
     typed = None if numbers is None or numbers.empty else _checked_numbers(numbers)
     if typed is not None:  # every cell as HarmonicRow reads it: the table checks remain
-        return _checked_table(*typed[:1], source, typed[1])
+        table, name_codes = typed
+        return _checked_table(table, source, name_codes)
     raw = load_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
     return validate_frame(raw, source)
 

@@ -112,7 +112,7 @@ class ChannelData:
 
     A row may stand for several rows of one frequency (:func:`ident.fit.group.problem.
     per_frequency`): ``scatter_sq`` then holds what the merge took out of the least-squares
-    cost, :math:`\\sum_i w_i^2 |y_i - \bar y|^2`, and ``row_mean`` the plain mean of the rows'
+    cost, :math:`\\sum_i w_i^2 |y_i - \\bar y|^2`, and ``row_mean`` the plain mean of the rows'
     responses, which a held-out frequency is scored against. None: the rows are the CFD's own.
     """
 
