@@ -6,7 +6,6 @@ import difflib
 import os
 import re
 from dataclasses import dataclass, field
-from pathlib import PurePath
 from typing import Any, Literal
 
 import pandas as pd
@@ -16,6 +15,7 @@ from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_c
 from ident.data.resolution import phase_step_deg
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
+from ident.shipped import recorded_path
 from ident.version import __version__
 
 
@@ -114,10 +114,11 @@ def model_filename(tank: str, channel: str) -> str:
 def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSource:
     """Load and validate a harmonic CSV, remembering its path and SHA-256.
 
-    ``name`` is the path recorded in provenance (default: ``path`` as given).
+    ``name`` is the path recorded in provenance (default: ``path`` as given; the package's copy of
+    the Appendix-B data as ``cfd_data/appendix_b.csv``, see :mod:`ident.shipped`).
     """
     table = load_harmonic_csv(path)
-    source = DataSource(path=name or PurePath(path).as_posix(), sha256=sha256_of_file(path), table=table)
+    source = DataSource(path=name or recorded_path(path), sha256=sha256_of_file(path), table=table)
     _check_file_names(source)
     return source
 

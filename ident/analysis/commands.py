@@ -44,6 +44,7 @@ from ident.models.document import (
     load_models,
 )
 from ident.models.transfer_function import TransferFunction
+from ident.shipped import recorded_path
 from ident.source import DataSource
 from ident.version import __version__
 
@@ -248,7 +249,7 @@ def resultant_analysis(
         "conventions": "body axes x forward, y right, z down, origin at the CG; moments right-handed; "
         "M_q,eq = Im G(jω)/ω, > 0 destabilising",
         "vehicle": {
-            "file": Path(vehicle_path).as_posix(),
+            "file": recorded_path(vehicle_path),
             "sha256": sha256_of_file(vehicle_path),
             "assumptions": vehicle.assumptions,
         },
@@ -455,9 +456,9 @@ def fsc_resultant(
     fit = fsc_of_resultant(vehicle, models, axis, chosen, max_order, allow_delay, source)
     g = resultant_response(vehicle, models, axis, chosen).response
     rows = _rows_from(chosen, g, axis, f"resultant of {Path(models_dir).as_posix()}")
-    provenance = Provenance(data_file=Path(vehicle_path).as_posix(), data_sha256=sha256_of_file(vehicle_path),
+    provenance = Provenance(data_file=recorded_path(vehicle_path), data_sha256=sha256_of_file(vehicle_path),
                             ident_version=__version__)  # fmt: skip
-    settings = {"vehicle": Path(vehicle_path).as_posix(), "models_dir": Path(models_dir).as_posix(),
+    settings = {"vehicle": recorded_path(vehicle_path), "models_dir": Path(models_dir).as_posix(),
                 "assumptions": vehicle.assumptions}  # fmt: skip
     return _document_from(
         fit.result.model, fit, rows, "vehicle", RESULTANT_CHANNEL[axis], provenance, settings

@@ -10,7 +10,15 @@ import typer
 
 from ident._files import write_text_atomic
 from ident.cli.fit import summary
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, Axis, DataOption, ModelsOption, exit_on_error
+from ident.cli.options import (
+    DEFAULT_DATA,
+    DEFAULT_MODELS,
+    Axis,
+    DataOption,
+    ModelsOption,
+    exit_on_error,
+    input_or_shipped,
+)
 from ident.errors import ModelSpecError
 
 if TYPE_CHECKING:
@@ -61,7 +69,9 @@ def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
 
 
 def resultant(
-    vehicle: Annotated[Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.")],
+    vehicle: Annotated[
+        Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.", callback=input_or_shipped)
+    ],
     models: ModelsOption = DEFAULT_MODELS,
     axis: Annotated[Axis, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = Axis.pitch,
     band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s (the report uses the default).")] = "0.8:4",
@@ -146,7 +156,9 @@ def fsc(
     resultant_axis: Annotated[
         Axis | None, typer.Option("--resultant", help="Model G_Ms (pitch) or G_Ls (roll) instead of a channel.")
     ] = None,
-    vehicle: Annotated[Path | None, typer.Option(help="Vehicle file, with --resultant.")] = None,
+    vehicle: Annotated[
+        Path | None, typer.Option(help="Vehicle file, with --resultant.", callback=input_or_shipped)
+    ] = None,
     points: Annotated[str | None, typer.Option(help="Frequencies to fit, rad/s: 1.57,2.09,2.51.")] = None,
     band: Annotated[str | None, typer.Option(help="Or a band LOW:HIGH, rad/s.")] = None,
     max_order: Annotated[int, typer.Option(help="Highest numerator/denominator order.")] = 2,

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, exit_on_error, input_or_shipped
 from ident.errors import ModelSpecError
 from ident.fit.settings import ModelKind
 
@@ -283,7 +283,10 @@ ModelOption = Annotated[
 SloshModesOption = Annotated[int, typer.Option(min=1, max=2, help="Slosh modes of a mechanical model (--model emm).")]
 TanksOption = Annotated[
     Path | None,
-    typer.Option(help="Tank file (YAML): check a mechanical model against the classical modes of its geometry."),
+    typer.Option(
+        help="Tank file (YAML): check a mechanical model against the classical modes of its geometry.",
+        callback=input_or_shipped,
+    ),
 ]
 OutOfBandOption = Annotated[
     bool, typer.Option("--allow-out-of-band", help="Let poles lie where the data cannot place them (warns).")

@@ -33,9 +33,27 @@ _flags_show_no_value()
 DEFAULT_DATA = Path("cfd_data") / "appendix_b.csv"
 DEFAULT_MODELS = Path("fitted_models")
 
+
+def input_or_shipped(value: Path | None) -> Path | None:
+    """A shipped input's repository path (``cfd_data/appendix_b.csv``) in a folder that lacks it:
+    the package's copy, said on stderr. Any other path as given."""
+    from ident.shipped import input_or_shipped as found
+
+    if value is None or found(value) == value:
+        return value
+    typer.echo(f"note: no {value.as_posix()} in this folder: reading the copy shipped with ident", err=True)
+    return found(value)
+
+
 DataOption = Annotated[
     Path,
-    typer.Option("--data", help="Harmonic CSV in the Appendix-B format (see cfd_data/README.md).", show_default=True),
+    typer.Option(
+        "--data",
+        help="Harmonic CSV in the Appendix-B format (see cfd_data/README.md); without one here, the copy shipped "
+        "with ident.",
+        show_default=True,
+        callback=input_or_shipped,
+    ),
 ]
 ModelsOption = Annotated[Path, typer.Option("--models", help="Folder of fitted model JSON files.", show_default=True)]
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error, input_or_shipped
 from ident.errors import ModelSpecError
 
 DEFAULT_REPORTS = Path("reports")
@@ -18,10 +18,16 @@ def report(
     data: DataOption = DEFAULT_DATA,
     out: Annotated[Path, typer.Option(help="Folder for index.html.")] = DEFAULT_REPORTS,
     vehicle: Annotated[
-        Path | None, typer.Option(help="Vehicle file: adds the resultant moment, damping and FSC section.")
+        Path | None,
+        typer.Option(
+            help="Vehicle file: adds the resultant moment, damping and FSC section.", callback=input_or_shipped
+        ),
     ] = None,
     tanks: Annotated[
-        Path | None, typer.Option(help="Tank file: the mechanical models checked against their tanks' geometry.")
+        Path | None,
+        typer.Option(
+            help="Tank file: the mechanical models checked against their tanks' geometry.", callback=input_or_shipped
+        ),
     ] = None,
 ) -> None:
     """Write a self-contained HTML fit report (figures inline, no external resources)."""

@@ -25,6 +25,7 @@ from ident.models.formatting import describe_roots, format_delay, format_number,
 from ident.models.tanks import TOLERANCE, TankFile
 from ident.paper.documents import paper_documents
 from ident.report.plots import blank_axes, bode, damping_plot, nyquist, svg_text
+from ident.shipped import recorded_path
 from ident.source import DataSource, load_source
 from ident.version import __version__
 
@@ -352,7 +353,7 @@ def render_report(
     vehicle_model = None
     if vehicle is not None:
         # read and checked here, so that a bad file fails before any work starts
-        label = vehicle_label or Path(vehicle).as_posix()
+        label = vehicle_label or recorded_path(vehicle)
         vehicle_model = load_vehicle(vehicle)
         tasks.append(("vehicle", (vehicle_model, label, fitted, papers, source)))
     emm = {} if all(d.kind == "emm" for d in fitted.values()) else emm_fits(source, models_dir, tanks)
