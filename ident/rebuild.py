@@ -14,7 +14,8 @@
   under each motion, checked against the tank file (``ident fit --all --model emm --tanks
   cfd_data/tanks.yaml``), which ``ident table`` and the report show beside the rational models;
 * ``reports/index.html`` — the fit report (``ident report --vehicle cfd_data/example_vehicle.yaml
-  --tanks cfd_data/tanks.yaml``).
+  --tanks cfd_data/tanks.yaml``);
+* ``reports/lox_Msy_bode.svg`` — the README's figure (``ident plot --tank lox --channel Msy``).
 
 The test suite rebuilds into a temporary folder and fails when the committed copies are stale
 (:func:`stale_fields`): another structure, another data hash, or a number more than one unit of
@@ -41,6 +42,7 @@ from ident.models.tanks import TankFile, load_tanks
 from ident.paper.appendix_b import appendix_b_csv_text
 from ident.paper.documents import paper_documents
 from ident.report.html import render_report
+from ident.report.plots import save_bode
 from ident.source import DataSource, load_source
 
 SHIPPED_DATA = Path("cfd_data") / "appendix_b.csv"
@@ -49,6 +51,8 @@ PAPER_MODELS_DIR = MODELS_DIR / "paper"
 INDEPENDENT_MODELS_DIR = MODELS_DIR / INDEPENDENT_SUBDIR
 EMM_MODELS_DIR = MODELS_DIR / EMM_SUBDIR
 REPORT = Path("reports") / "index.html"
+#: The README's figure: a channel with a mode, a delay and a paper model that predicts it poorly.
+FIGURE = Path("reports") / "lox_Msy_bode.svg"
 EXAMPLE_VEHICLE = Path("cfd_data") / "example_vehicle.yaml"
 TANKS = Path("cfd_data") / "tanks.yaml"
 #: The kinds whose honest held-out errors (ident validate, every scheme) the shipped models carry.
@@ -89,6 +93,7 @@ def rebuild(root: str | os.PathLike[str] = ".", inputs: str | os.PathLike[str] |
         written.append(write_text_atomic(root / relative, document.dumps()))
     page = render_report(source, root / MODELS_DIR, vehicle, vehicle_label=EXAMPLE_VEHICLE.as_posix(), tanks=tanks)
     written.append(write_text_atomic(root / REPORT, page))
+    written.append(save_bode(source, root / MODELS_DIR, "lox", "Msy", root / FIGURE))
     return written
 
 

@@ -6,6 +6,7 @@ import difflib
 import os
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import pandas as pd
@@ -15,7 +16,7 @@ from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_c
 from ident.data.resolution import phase_step_deg
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
-from ident.shipped import recorded_path
+from ident.shipped import input_or_shipped, recorded_path
 from ident.version import __version__
 
 
@@ -115,8 +116,11 @@ def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSo
     """Load and validate a harmonic CSV, remembering its path and SHA-256.
 
     ``name`` is the path recorded in provenance (default: ``path`` as given; the package's copy of
-    the Appendix-B data as ``cfd_data/appendix_b.csv``, see :mod:`ident.shipped`).
+    the Appendix-B data as ``cfd_data/appendix_b.csv``, see :mod:`ident.shipped`). The path
+    ``cfd_data/appendix_b.csv`` in a folder that lacks it reads the package's copy, as the
+    command line does.
     """
+    path = input_or_shipped(Path(path))
     table = load_harmonic_csv(path)
     source = DataSource(path=name or recorded_path(path), sha256=sha256_of_file(path), table=table)
     _check_file_names(source)

@@ -253,7 +253,7 @@ def test_options_of_a_fit_alone_are_refused_with_shared_poles(option: list[str],
 
 
 def test_a_pole_held_by_a_bound_of_the_search_is_named() -> None:
-    """The bounds as the README states them: ωn ≤ 1.25 ω_max = 3.925, ζ ≤ ζ_min + 2, a real pole
+    """The bounds as docs/concepts.md states them: ωn ≤ 1.25 ω_max = 3.925, ζ ≤ ζ_min + 2, a real pole
     within a decade (≤ 31.4 rad/s)."""
     from ident.fit.credible import Mode, poles_on_bounds
 
@@ -309,7 +309,7 @@ def test_a_structure_whose_mode_sits_on_the_damping_floor_is_not_chosen(
 
 def test_shipped_models_say_which_poles_their_bounds_hold(shipped_source: DataSource) -> None:
     """Each shipped model warns of exactly the shared poles that sit on a bound of the search, the
-    bounds taken from the rule as the README states it: ωn in [ω_min/1.5, 1.25 ω_max], ζ at most
+    bounds taken from the rule as docs/concepts.md states it: ωn in [ω_min/1.5, 1.25 ω_max], ζ at most
     ζ_min + 2, a real pole within a decade of the band; "on" within 0.1 %."""
     documents = _shipped_documents(shipped_source)
     for document in documents.values():

@@ -24,7 +24,7 @@ def _shipped(root: Path) -> list[Path]:
     files += sorted((root / "fitted_models" / "paper").glob("*.json"))
     files += sorted((root / "fitted_models" / "independent").glob("*.json"))
     files += sorted((root / "fitted_models").glob("*.json"))
-    files += sorted((root / "reports").glob("*.html"))
+    files += sorted((root / "reports").glob("*.html")) + sorted((root / "reports").glob("*.svg"))
     return [f.relative_to(root) for f in files]
 
 
@@ -36,7 +36,7 @@ def _without_figures(html: str) -> str:
 
 def test_the_same_files_are_shipped(rebuilt: Path) -> None:
     assert _shipped(rebuilt) == _shipped(ROOT)
-    assert len(_shipped(ROOT)) == 1 + 12 + 12 + 12 + 1
+    assert len(_shipped(ROOT)) == 1 + 12 + 12 + 12 + 1 + 1
 
 
 def test_shipped_data_is_current(rebuilt: Path) -> None:
@@ -88,11 +88,22 @@ def test_shipped_report_is_current(rebuilt: Path) -> None:
     assert _without_figures(fresh) == _without_figures(committed), "reports/index.html is stale: run `ident rebuild`"
 
 
+def test_the_readmes_figure_is_current(rebuilt: Path) -> None:
+    """Its curves, to a tenth of a point (path data may differ in the last digits between
+    matplotlib builds; a refitted model moves them by more; .ci/run checks the bytes)."""
+    fresh, committed = ((root / "reports" / "lox_Msy_bode.svg").read_text() for root in (rebuilt, ROOT))
+
+    def coarse(svg: str) -> str:
+        return re.sub(r"-?\d+\.\d+", lambda m: f"{float(m[0]):.1f}", svg)
+
+    assert coarse(fresh) == coarse(committed), "reports/lox_Msy_bode.svg is stale: run `ident rebuild`"
+
+
 def test_fit_all_writes_the_same_bytes_on_two_workers_as_rebuild_on_one(
     rebuilt: Path, cli_fits: dict[str, Path]
 ) -> None:
     """Two runs on this machine, with 1 and 2 worker processes: the files are byte-identical.
-    The README and ident.rebuild name `ident fit --all [--model independent]` as what writes them
+    The quick start and ident.rebuild name `ident fit --all [--model independent]` as what writes them
     (and `ident validate --write` their held-out errors)."""
     for poles, subfolder in (("shared", ""), ("independent", "independent")):
         written = sorted(cli_fits[poles].iterdir())

@@ -296,7 +296,7 @@ def test_the_report_lists_each_groups_candidates_with_the_chosen_and_the_rejecte
     row = section[section.index('<tr class="chosen">') :]
     row = row[: row.index("</tr>")]
     assert f"<td>{chosen['n_parameters']}</td>" in row and "<b>chosen</b>" in row
-    assert f"<td>{format_number(chosen['score'], 3, html=True)}</td>" in row  # 0.632: the held-out table in the README
+    assert f"<td>{format_number(chosen['score'], 3, html=True)}</td>" in row  # the held-out score, as ident prints it
     rejections = [
         c["rejected"]
         for name in ("lox_Fsx", "kerosene_Fsx", "lox_Fsy", "kerosene_Fsy")  # one channel of each group

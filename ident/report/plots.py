@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 import numpy as np
@@ -23,6 +24,9 @@ from ident._files import write_bytes_atomic
 from ident.data.harmonic import complex_response, frequency_means
 from ident.fit.band import band_grid
 from ident.models.document import ModelDocument
+
+if TYPE_CHECKING:
+    from ident.source import DataSource
 
 #: Figure margins in inches: room for tick labels such as −12000 and the axis labels, and for
 #: the title that ``ident plot`` adds.
@@ -210,13 +214,15 @@ def svg_text(figure: Figure, salt: str) -> str:
     return text[text.index("<svg") :]
 
 
-def save_bode(data: str | Path, models_dir: str | Path, tank: str, channel: str, target: str | Path) -> Path:
+def save_bode(
+    data: str | Path | DataSource, models_dir: str | Path, tank: str, channel: str, target: str | Path
+) -> Path:
     """Write the Bode figure of one channel to an .svg or .png file, atomically."""
     from ident.models.document import load_models
     from ident.paper.documents import paper_documents
-    from ident.source import load_source
+    from ident.source import DataSource, load_source
 
-    source = load_source(data)
+    source = data if isinstance(data, DataSource) else load_source(data)
     rows = source.rows(tank, channel)
     ours = load_models(models_dir, source, [(tank, channel)])[tank, channel]
     paper = next((p for p in paper_documents(source) if (p.tank, p.channel) == (tank, channel)), None)
