@@ -43,7 +43,7 @@ OPTIONAL_COLUMNS = ("force_unit", "moment_unit", "time_origin_s", "transient_s")
 TIME_LIMIT_S = 1e9
 NUMBER_COLUMNS = ("amplitude_deg", "omega_rad_s", "time_origin_s", "transient_s")
 QUALITY_COLUMNS = (
-    "run", "tank", "motion", "channel", "input_amplitude_deg", "omega_rad_s", "output_amplitude",
+    "run", "tank", "motion", "channel", "input_amplitude_deg", "omega_rad_s", "output_amplitude", "output_unit",
     "output_phase_deg", "periods", "amplitude_drift_pct", "phase_drift_deg", "thd_pct", "residual_rms_pct",
     "samples_per_period", "warnings",
 )  # fmt: skip
@@ -231,7 +231,7 @@ def extract_run(task: tuple[Run, str | None]) -> RunResult:
         estimate = item.estimate
         quality.append({
             "run": str(run.path), **{k: item.row[k] for k in ("tank", "motion", "channel", "input_amplitude_deg",
-            "omega_rad_s", "output_amplitude", "output_phase_deg")}, "periods": estimate.periods,
+            "omega_rad_s", "output_amplitude", "output_unit", "output_phase_deg")}, "periods": estimate.periods,
             "amplitude_drift_pct": estimate.amplitude_drift_pct, "phase_drift_deg": estimate.phase_drift_deg,
             "thd_pct": estimate.thd_pct, "residual_rms_pct": estimate.residual_rms_pct,
             "samples_per_period": estimate.samples_per_period, "warnings": "; ".join(estimate.warnings),

@@ -258,35 +258,48 @@ def _mechanical_lines(records: list[dict[str, Any]]) -> list[str]:
     return ["equivalent mechanical models (--model emm, 1σ):", *lines, ""] if lines else []
 
 
-def _cv(metrics: dict[str, Any]) -> str:
-    return "n/a" if metrics.get("cv_rel_err") is None else f"{metrics['cv_rel_err']:.4f}"
+def _held_out(metrics: dict[str, Any]) -> str:
+    """The held-out error with each interior frequency left out: the honest one (``ident
+    validate``, structure re-chosen in each fold) where the model carries it; else the
+    fixed-structure ``cv_rel_err``, marked ``*`` (honest for a structure fixed in advance, as the
+    paper's are; biased low for one that was chosen)."""
+    honest = (metrics.get("held_out") or {}).get("loo")
+    if honest is not None:
+        return f"{honest:.3f} "
+    return "n/a " if metrics.get("cv_rel_err") is None else f"{metrics['cv_rel_err']:.3f}*"
 
 
 def _number(value: float | None, width: int, digits: int) -> str:
     return f"{'—':>{width}}" if value is None else f"{value:{width}.{digits}f}"
 
 
+#: The table's column groups: (title, width in characters).
+_GROUPS = (("", 13), ("R (%)", 19), ("r̄σ (%)", 11), ("error, all rows", 20), ("to means", 13),
+           ("held-out", 14), ("shipped", 6))  # fmt: skip
+
+
 def format_comparison(records: list[dict[str, Any]]) -> str:
-    """The comparison as a fixed-width text table, then each pair of transfer functions."""
+    """The comparison as a fixed-width text table (under 100 columns), then each pair of
+    transfer functions."""
+    titles = " ".join(f"{title:^{width}}" for title, width in _GROUPS)
     header = (
-        f"{'tank':9} {'chan':4} | {'R printed':>9} {'R paper':>8} {'R ours':>7} | "
-        f"{'r̄σ printed':>10} {'r̄σ data':>8} | {'err paper':>9} {'err ours':>8} {'floor':>6} | "
-        f"{'dist paper':>10} {'dist ours':>9} | {'cv ours':>7} | {'err shipped':>11} {'cv shipped':>10}"
+        f"{'channel':13} {'printed':>7} {'paper':>5} {'ours':>5} {'print':>5} {'data':>5} {'paper':>6} {'ours':>6} "
+        f"{'floor':>6} {'paper':>6} {'ours':>6} {'ours':>7} {'shipped':>6} {'error':>6}"
     )
-    lines = [header, "-" * len(header)]
+    lines = [titles.rstrip(), header, "-" * len(header)]
     for r in records:
         shipped = r["shipped"]["metrics"]  # the data's own figures (r̄σ, floor) are the same in every model
         p = r["paper"]["metrics"] if r["paper"] else {}
         o = r["ours"]["metrics"] if r["ours"] else {}
         printed = r["paper"] or {}
         lines.append(
-            f"{r['tank']:9} {r['channel']:4} | {_number(printed.get('printed_R_pct'), 9, 1)} "
-            f"{_number(p.get('R_pct'), 8, 1)} {_number(o.get('R_pct'), 7, 1)} | "
-            f"{_number(printed.get('printed_r_sigma_pct'), 10, 2)} {_number(shipped['r_sigma_pct'], 8, 2)} | "
-            f"{_number(p.get('rel_err'), 9, 4)} {_number(o.get('rel_err'), 8, 4)} "
-            f"{shipped['nonlinearity_floor']:6.3f} | "
-            f"{_number(p.get('rel_err_means'), 10, 4)} {_number(o.get('rel_err_means'), 9, 4)} | "
-            f"{_cv(o) if o else '—':>7} | {shipped['rel_err']:11.4f} {_cv(shipped):>10}"
+            f"{r['tank'] + '/' + r['channel']:13} {_number(printed.get('printed_R_pct'), 7, 1)} "
+            f"{_number(p.get('R_pct'), 5, 1)} {_number(o.get('R_pct'), 5, 1)} "
+            f"{_number(printed.get('printed_r_sigma_pct'), 5, 2)} {_number(shipped['r_sigma_pct'], 5, 2)} "
+            f"{_number(p.get('rel_err'), 6, 3)} {_number(o.get('rel_err'), 6, 3)} "
+            f"{shipped['nonlinearity_floor']:6.3f} "
+            f"{_number(p.get('rel_err_means'), 6, 3)} {_number(o.get('rel_err_means'), 6, 3)} "
+            f"{_held_out(o) if o else '—':>7} {_held_out(shipped):>7} {shipped['rel_err']:6.3f}"
         )
     lines += [
         "",
@@ -295,10 +308,11 @@ def format_comparison(records: list[dict[str, Any]]) -> str:
         "a pure gain, whose least-squares fit is the data's mean, R's reference. r̄σ: Appendix C in the",
         "convention that reproduces Tables A6/A7 (dB magnitudes, sample deviation). err: ‖G−Ĝ‖/‖G‖ over",
         "all rows; floor: err of the per-frequency means themselves; dist: ‖Ḡ−Ĝ‖/‖Ḡ‖ over the means.",
-        "ours: the paper's structure fitted to the same data at its optimum (--poles independent). shipped: the",
-        "model in the models folder, by default the shared-mode fit, chosen for its held-out error. cv: the",
-        "held-out error ‖Ĝ−Ḡ‖/‖Ḡ‖ with each interior frequency left out and the model refitted from scratch;",
-        "a model 2× closer to its own data can predict the runs it has not seen worse (see the cv columns).",
+        "ours: the paper's structure fitted to the same data at its optimum (--model independent). shipped: the",
+        "model in the models folder, by default the shared-mode fit, chosen for its held-out error. held-out:",
+        "‖Ĝ−Ḡ‖/‖Ḡ‖ with each interior frequency left out and the model refitted from scratch (ident validate);",
+        "*: the structure held fixed in each fold (honest for the paper's fixed structures, biased low for a",
+        "chosen one). A model 2× closer to its own data can predict the runs it has not seen worse.",
         "—: not defined, or no paper model of that channel.",
         "",
         *_mechanical_lines(records),

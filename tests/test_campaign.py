@@ -225,3 +225,23 @@ def test_the_shipped_sample_campaign_is_current_and_recovers_its_systems(tmp_pat
         g = SYSTEMS[row.channel].freqresp([row.omega_rad_s])[0]
         assert row.output_amplitude == pytest.approx(np.deg2rad(row.input_amplitude_deg) * abs(g), rel=0.005)
         assert abs((row.output_phase_deg - np.degrees(np.angle(g)) + 180) % 360 - 180) < 0.5
+
+
+def test_the_quality_overview_draws_phases_across_180_degrees_without_a_jump() -> None:
+    """Issue #23: +179.98° and −179.96° are 0.06° apart, not a 360° drop; and the gain axis names
+    the output unit."""
+    from ident.report.quality import overview_figure
+
+    records = [
+        {"run": f"r{k}", "tank": "lox", "motion": "pitch", "channel": "Fsz", "input_amplitude_deg": 10.0,
+         "omega_rad_s": omega, "output_amplitude": 1000.0, "output_unit": "N", "output_phase_deg": phase,
+         "warnings": ""}
+        for k, (omega, phase) in enumerate(((1.57, 179.98), (2.09, -179.96), (2.51, 179.99)))
+    ]  # fmt: skip
+    gain_axis, phase_axis = overview_figure(records, "lox", "Fsz").axes
+    (phase_line,) = phase_axis.get_lines()
+    phases = np.asarray(phase_line.get_ydata(), dtype=float)
+    assert np.ptp(phases) < 0.1 and -180.0 < np.median(phases) <= 180.0
+    low, high = phase_axis.get_ylim()
+    assert high - low >= 20.0  # a 0.06° spread is not drawn as a trend
+    assert gain_axis.get_ylabel() == "|F|/A (N/rad)"

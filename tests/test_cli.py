@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from ident._files import write_text_atomic
 from ident.cli.main import app
 from ident.data import COLUMNS, complex_response, load_harmonic_csv
+from ident.models.document import load_model
 
 from .conftest import ROOT, SHIPPED_DATA
 
@@ -113,14 +114,18 @@ def test_single_amplitude_data_gives_valid_json_without_r_sigma(tmp_path: Path) 
 def test_table_side_by_side_and_json() -> None:
     result = _run("table", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models")
     assert result.exit_code == 0, result.output
-    assert "lox       Msy" in result.stdout and "paper: e^(−1 s)" in result.stdout
+    assert "lox/Msy" in result.stdout and "paper: e^(−1 s)" in result.stdout
+    table = result.stdout[: result.stdout.index("\n\n")].splitlines()
+    assert max(len(line) for line in table) <= 105  # issue #23: it was 152 columns wide
     # the paper's models scored on its own data, beside the R it prints (Table A6): reproduced for
     # LOX Fsz (94.1 %), not for LOX Fsy (93.8 % printed), as the footer says of pitch and roll
-    rows = {tuple(line.split()[:2]): line.split("|") for line in result.stdout.splitlines() if "|" in line}
-    printed, paper = (float(v) for v in rows["lox", "Fsz"][1].split()[:2])
+    rows = {line.split()[0]: line.split()[1:] for line in table[3:]}
+    printed, paper = (float(v) for v in rows["lox/Fsz"][:2])
     assert printed == 94.1 and abs(paper - 94.1) <= 1.5
-    printed, paper = (float(v) for v in rows["lox", "Fsy"][1].split()[:2])
+    printed, paper = (float(v) for v in rows["lox/Fsy"][:2])
     assert printed == 93.8 and paper < 93.8 - 10
+    # the shipped model's held-out error is the honest one its JSON carries, unmarked
+    assert rows["lox/Fsy"][-2] == f"{load_model(ROOT / 'fitted_models' / 'lox_Fsy.json').metrics.held_out['loo']:.3f}"
     records = json.loads(_run("table", "--json", "--data", SHIPPED_DATA, "--models", ROOT / "fitted_models").stdout)
     assert len(records) == 12
     assert records[2]["paper"]["printed_R_pct"] == 78.9
@@ -289,3 +294,47 @@ def test_a_name_in_another_case_is_read_and_a_near_miss_gets_a_suggestion(tmp_pa
     assert source.resolve("tank", "Lox") == "Lox"
     with pytest.raises(DataError, match="'LOX' could be 'Lox' or 'lox': give it exactly"):
         source.resolve("tank", "LOX")
+
+
+def test_a_bootstrap_shows_each_replicate_and_quiet_silences_every_bar(tmp_path: Path, monkeypatch) -> None:
+    """Issue #23: `fit --bootstrap N` advances a bar once per replicate; `ident -q` (or
+    IDENT_QUIET=1) shows no bar, even on a terminal."""
+    import sys
+
+    from ident import FitSettings, fit
+    from ident._progress import reporting
+    from ident.cli import progress
+
+    steps: list[int] = []
+    with reporting(lambda: steps.append(1)):
+        fit(SHIPPED_DATA, "lox", "Msy", FitSettings(kind="independent", bootstrap=4))
+    assert len(steps) == 4
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    monkeypatch.setitem(progress.QUIET, "on", False)
+    with progress.progress_bar("shown", 3) as bar:
+        assert bar._progress is not None
+    result = _run("-q", "fit", "--tank", "lox", "--channel", "Fsz", "--model", "independent", "--out-dir",
+                  tmp_path)  # fmt: skip
+    assert result.exit_code == 0 and progress.QUIET["on"]
+    with progress.progress_bar("hidden", 3) as bar:
+        assert bar._progress is None
+    monkeypatch.setitem(progress.QUIET, "on", False)
+    monkeypatch.setenv("IDENT_QUIET", "1")
+    with progress.progress_bar("hidden", 3) as bar:
+        assert bar._progress is None
+
+
+def test_a_command_says_which_models_it_reads_and_names_a_mix(tmp_path: Path) -> None:
+    """Issue #23: table, report, resultant, fsc and plot name the folder, its kinds and data; a
+    model of another kind among them (another command's output) is named."""
+    import shutil
+
+    for model in (ROOT / "fitted_models").glob("*.json"):
+        shutil.copy(model, tmp_path / model.name)
+    shipped = _run("table", "--models", tmp_path)
+    assert "models: " + tmp_path.as_posix() + " (12 shared; fitted on cfd_data/appendix_b.csv)" in shipped.stderr
+    assert "mixes" not in shipped.stderr
+    shutil.copy(ROOT / "fitted_models" / "independent" / "lox_Fsx.json", tmp_path / "lox_Fsx.json")
+    mixed = _run("table", "--models", tmp_path)
+    assert mixed.exit_code == 0
+    assert f"note: {tmp_path.as_posix()} mixes kinds: lox/Fsx (independent) beside 11 shared" in mixed.stderr

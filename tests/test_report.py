@@ -11,6 +11,7 @@ import shutil
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -233,8 +234,8 @@ def test_table_plot_and_report_run_on_a_users_own_tanks_and_channels(tmp_path: P
     assert fit.exit_code == 0, fit.output
     table = runner.invoke(app, ["table", "--data", str(data), "--models", str(models)])
     assert table.exit_code == 0, table.output
-    rows = [line for line in table.stdout.splitlines() if line.startswith("aft ")]
-    assert len(rows) == 2 and all(line.split("|")[1].split() == ["—", "—", "—"] for line in rows)
+    rows = [line for line in table.stdout.splitlines() if line.startswith("aft/") and " " in line]
+    assert len(rows) == 2 and all(line.split()[1:4] == ["—", "—", "—"] for line in rows)  # no paper: no R
     plot = runner.invoke(app, ["plot", "--data", str(data), "--models", str(models), "--tank", "aft",
                                "--channel", "My", "--out", str(tmp_path / "my.svg")])  # fmt: skip
     assert plot.exit_code == 0, plot.output
@@ -322,3 +323,61 @@ def test_the_shipped_report_leaks_no_raw_value_and_marks_where_the_paper_is_clos
     page = (ROOT / "reports" / "index.html").read_text(encoding="utf-8")
     assert "None" not in re.sub(r"<[^>]+>", " ", page).replace("Nonetheless", "")
     assert re.search(r'class="worse">0\.\d+× \(the paper is closer\)', page)
+
+
+def test_a_nyquist_plot_labels_the_data_frequencies_and_shows_the_way_omega_grows(shipped_source) -> None:
+    """Issue #23: each data frequency on the model's curve is labelled (in rad/s), points closer
+    than the labels' room share one label, and an arrow points the way ω grows."""
+    from ident.models.document import load_models
+
+    rows = shipped_source.rows("lox", "Msy")
+    ours = load_models(ROOT / "fitted_models", shipped_source, [("lox", "Msy")])["lox", "Msy"]
+    axis = nyquist(rows, ours).axes[0]
+    labels = [t.get_text() for t in axis.texts if t.get_text()]
+    assert labels[0] == "1.05 rad/s"
+    assert sorted(w for label in labels for w in label.replace(" rad/s", "").split(", ")) == sorted(
+        f"{w:g}" for w in sorted(set(rows["omega_rad_s"]))
+    )
+    (arrow,) = [t for t in axis.texts if not t.get_text()]
+    tail, tip = (complex(*xy) for xy in (arrow.xyann, arrow.xy))
+    grid = np.geomspace(rows["omega_rad_s"].min(), rows["omega_rad_s"].max(), 200)
+    g = ours.freqresp(grid)
+    k = int(np.argmin(abs(g - tail)))
+    assert abs(g[k + 1] - tip) < 1e-9 * abs(tip)  # tail → tip is ω → the next larger ω
+    assert "ω increasing" in [t.get_text() for t in axis.get_legend().get_texts()]
+
+
+def test_the_band_past_the_data_is_labelled_extrapolated_and_hatched(shipped_source) -> None:
+    from ident.models.document import load_models
+
+    rows = shipped_source.rows("lox", "Msy")
+    ours = load_models(ROOT / "fitted_models", shipped_source, [("lox", "Msy")])["lox", "Msy"]
+    magnitude = bode(rows, ours).axes[0]
+    legend = [t.get_text() for t in magnitude.get_legend().get_texts()]
+    assert "95 % band" in legend and "95 % band, extrapolated" in legend
+    hatched = [c for c in magnitude.collections if c.get_hatch()]
+    shaded = [c for c in magnitude.collections if not c.get_hatch() and c.get_label() == "95 % band"]
+    assert len(hatched) == 1 and len(shaded) == 1
+    low, high = rows["omega_rad_s"].min(), rows["omega_rad_s"].max()
+    hatched_x = np.concatenate([p.vertices[:, 0] for p in hatched[0].get_paths()])
+    shaded_x = np.concatenate([p.vertices[:, 0] for p in shaded[0].get_paths()])
+    assert shaded_x.min() > low * 0.95 and shaded_x.max() < high * 1.05  # within the data, to a sample
+    assert hatched_x.min() < low * 0.9 and hatched_x.max() > high * 1.1
+
+
+def test_the_report_leads_with_held_out_prediction(report: Path) -> None:
+    """Issue #23: the first cards are the shipped models' held-out errors (the numbers of their
+    JSON), and closeness to the fitted data is labelled in-sample, with the paper's wins named."""
+    import statistics
+
+    from ident.models.document import load_models
+
+    page = report.read_text()
+    cards = re.findall(r'<div class="card[^"]*"><span>(.*?)</span><b>(.*?)</b>', page[: page.index("<nav>")])
+    assert cards[0][0].startswith("held-out error, each interior frequency held out")
+    assert cards[1][0].startswith("held-out error, a band edge held out")
+    models = load_models(ROOT / "fitted_models", load_source(SHIPPED_DATA), None)
+    median = statistics.median(m.metrics.held_out["loo"] for m in models.values())
+    assert cards[0][1] == format_number(median, 3)
+    assert cards[-1][0].startswith("in-sample, not a prediction")
+    assert re.search(r'class="note worse">the paper is closer on kerosene/Fsx', page)

@@ -18,6 +18,7 @@ from ident.cli.options import (
     ModelsOption,
     exit_on_error,
     input_or_shipped,
+    say_which_models,
 )
 from ident.errors import ModelSpecError
 
@@ -128,6 +129,7 @@ def resultant(
         typer.echo("\n".join(lines))
         if out is not None:
             typer.echo(f"  wrote {write_text_atomic(out, json.dumps(record, indent=2, ensure_ascii=False) + chr(10))}")
+    say_which_models(models)
 
 
 def _fsc_line(document: ModelDocument) -> str:
@@ -206,3 +208,4 @@ def fsc(
         typer.echo(summary(document))
         typer.echo(_fsc_line(document))
         typer.echo(f"  wrote {write_text_atomic(output_path(out_dir, document), document.dumps())}")
+    say_which_models(models)

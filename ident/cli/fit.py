@@ -211,6 +211,7 @@ def _fit(
 ) -> list[ModelDocument]:
     """The documents of what was asked: every channel (tank None), a group (motion), or one channel."""
     from ident._parallel import available_cores
+    from ident._progress import reporting
     from ident.cli.progress import progress_bar
     from ident.fit import fit, fit_all
     from ident.fit.engine import engine
@@ -232,11 +233,17 @@ def _fit(
         if settings.kind is ModelKind.EMM:
             if structure_of is not None:
                 raise ModelSpecError("--structure-of refits a shared-mode structure; it does not go with --model emm")
-            return engine(settings.kind).fit_unit(source, tank, motion, settings)
+            with progress_bar(f"fitting {tank}/{motion}"):
+                return engine(settings.kind).fit_unit(source, tank, motion, settings)
         structure = None if structure_of is None else group_structure(load_model(structure_of))
-        return fit_group_documents(source, tank, motion, settings, structure)
+        with progress_bar(f"fitting {tank}/{motion}"):
+            return fit_group_documents(source, tank, motion, settings, structure)
     typer.echo(f"fitting {tank}/{channel} …", err=True)
-    return [fit(source, tank, channel, settings)]
+    if settings.bootstrap:  # the long step: one bar step per replicate
+        with progress_bar(f"bootstrap {tank}/{channel}", settings.bootstrap) as bar, reporting(bar.advance):
+            return [fit(source, tank, channel, settings)]
+    with progress_bar(f"fitting {tank}/{channel}"):
+        return [fit(source, tank, channel, settings)]
 
 
 def _write(documents: list[ModelDocument], out_dir: Path) -> None:

@@ -55,8 +55,15 @@ def main(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
     ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress bars (as IDENT_QUIET=1), e.g. ident -q fit --all.")
+    ] = False,
 ) -> None:
     """System identification of propellant-sloshing transfer functions from CFD harmonic data."""
+    if quiet:
+        from ident.cli.progress import QUIET
+
+        QUIET["on"] = True
 
 
 class Interrupted(BaseException):

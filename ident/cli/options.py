@@ -65,6 +65,20 @@ class Axis(StrEnum):
     roll = "roll"
 
 
+def say_which_models(folder: Path) -> None:
+    """On stderr, once a command has done its work: the models it read
+    (:func:`ident.models.document.describe_models`).
+    A folder that does not load says nothing here: the command's own reading reports it."""
+    from ident.models.document import describe_models, load_models
+
+    try:
+        models = load_models(folder)
+    except IdentError:
+        return
+    for line in describe_models(folder, models):
+        typer.echo(line, err=True)
+
+
 #: Library parameter names whose flag is not ``--`` + the name with ``_`` as ``-``.
 FLAGS = {"file_format": "--format", "kind": "--model", "user_weights": "--weights", "refine": "--no-refine"}
 

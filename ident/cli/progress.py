@@ -1,7 +1,9 @@
-"""Progress bars on stderr, only when stderr is a terminal: piped and CI output stays clean."""
+"""Progress bars on stderr, only when stderr is a terminal and ``--quiet`` (or ``IDENT_QUIET=1``)
+was not given: piped and CI output stays clean."""
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -27,10 +29,19 @@ class Bar:
             self._progress.advance(self._task)
 
 
+#: Set by ``ident --quiet``: no bar at all.
+QUIET = {"on": False}
+
+
+def quiet() -> bool:
+    return QUIET["on"] or os.environ.get("IDENT_QUIET", "") not in ("", "0")
+
+
 @contextmanager
 def progress_bar(description: str, total: int | None = None) -> Iterator[Bar]:
-    """A rich progress bar on stderr, or a silent counter when stderr is not a terminal."""
-    if not sys.stderr.isatty():
+    """A rich progress bar on stderr, or a silent counter when stderr is not a terminal or the
+    user asked for quiet. Without a ``total``, the bar pulses and shows the time elapsed."""
+    if quiet() or not sys.stderr.isatty():
         yield Bar()
         return
     from rich.console import Console

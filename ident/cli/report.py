@@ -7,7 +7,15 @@ from typing import Annotated
 
 import typer
 
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error, input_or_shipped
+from ident.cli.options import (
+    DEFAULT_DATA,
+    DEFAULT_MODELS,
+    DataOption,
+    ModelsOption,
+    exit_on_error,
+    input_or_shipped,
+    say_which_models,
+)
 from ident.errors import ModelSpecError
 
 DEFAULT_REPORTS = Path("reports")
@@ -38,6 +46,7 @@ def report(
     with exit_on_error(), progress_bar("report: figures and comparison fits") as bar:
         tank_file = None if tanks is None else load_tanks(tanks)
         page = build_report(data, models, out, vehicle, on_done=bar.advance, tanks=tank_file)
+    say_which_models(models)
     typer.echo(f"wrote {page}")
 
 
@@ -55,4 +64,6 @@ def plot(
         target = out or Path(f"{tank}_{channel}.svg")
         if target.suffix.lower() not in (".svg", ".png"):
             raise ModelSpecError(f"--out must end in .svg or .png, got {target.name!r}")
-        typer.echo(f"wrote {save_bode(data, models, tank, channel, target)}")
+        written = save_bode(data, models, tank, channel, target)
+    say_which_models(models)
+    typer.echo(f"wrote {written}")

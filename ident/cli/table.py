@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error
+from ident.cli.options import DEFAULT_DATA, DEFAULT_MODELS, DataOption, ModelsOption, exit_on_error, say_which_models
 
 
 def table(
@@ -25,3 +25,4 @@ def table(
             typer.echo(json.dumps(records, indent=2, ensure_ascii=False))
         else:
             typer.echo(format_comparison(records))
+    say_which_models(models)

@@ -260,10 +260,8 @@ def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<
     if rows.empty:
         pairs = [(str(t), str(c)) for t, c in data[["tank", "channel"]].drop_duplicates().itertuples(index=False)]
         available = ", ".join(f"{t}/{c}" for t, c in pairs)
-        # names are case-sensitive (a user's own tanks may differ only in case), so suggest, never guess
-        close = [(t, c) for t, c in pairs if t.casefold() == tank.casefold() and c.casefold() == channel.casefold()]
-        hint = f" (did you mean {close[0][0]}/{close[0][1]}?)" if close else ""
-        raise DataError(f"{source}: no rows for tank {tank!r}, channel {channel!r}{hint}; the file holds {available}")
+        # names are exact here; DataSource.resolve reads another case and suggests near misses
+        raise DataError(f"{source}: no rows for tank {tank!r}, channel {channel!r}; the file holds {available}")
     return rows.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
 
 

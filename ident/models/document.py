@@ -14,7 +14,8 @@ from __future__ import annotations
 import json
 import os
 import warnings
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal, Protocol
@@ -737,6 +738,33 @@ def parse_model(raw: Any, source: str = "<model>") -> ModelDocument:
     except ValidationError as exc:
         field, message = first_error(exc, "(document)")
         raise SchemaError(f"{source}, field {field}: {message}") from None
+
+
+def describe_models(folder: str | os.PathLike[str], models: Mapping[tuple[str, str], ModelDocument]) -> list[str]:
+    """What a command reads from a folder of models, in words: one line naming the folder, how
+    many models of which kinds, and the data they were fitted on; then one line per mix that a
+    user should know of (kinds or data from different commands), naming the odd ones out.
+
+    Examples
+    --------
+    >>> describe_models("empty", {})
+    ['models: empty (none)']
+    """
+    where = Path(folder).as_posix()
+    if not models:
+        return [f"models: {where} (none)"]
+    kinds = Counter(document.kind for document in models.values())
+    data = Counter(document.provenance.data_file for document in models.values())
+    listed = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items(), key=lambda item: (-item[1], item[0])))
+    lines = [f"models: {where} ({listed}; fitted on {', '.join(sorted(data))})"]
+    facets = (("kinds", kinds, lambda d: d.kind), ("data files", data, lambda d: d.provenance.data_file))
+    for what, counts, of in facets:
+        if len(counts) > 1:
+            usual = counts.most_common(1)[0][0]
+            odd = sorted(f"{t}/{c} ({of(d)})" for (t, c), d in models.items() if of(d) != usual)
+            lines.append(f"note: {where} mixes {what}: {', '.join(odd)} beside {counts[usual]} {usual}; "
+                         "each was written by another command")  # fmt: skip
+    return lines
 
 
 def save_model(document: ModelDocument, path: str | os.PathLike[str]) -> Path:

@@ -295,6 +295,27 @@ def _trust(kinds: dict[str, Models], source: DataSource) -> dict[str, Any] | Non
     return {"kinds": list(carried), "schemes": list(SCHEMES), "rows": rows, "summary": summary}
 
 
+#: The held-out schemes the report's header leads with: interpolation, then extrapolation.
+HEADLINE_SCHEMES = {"loo": "each interior frequency held out", "edges": "a band edge held out (extrapolation)"}
+
+
+def _held_out_cards(trust: dict[str, Any] | None) -> list[dict[str, str]]:
+    """The header's first cards: the shipped models' held-out errors, median and worst channel,
+    for each scheme of :data:`HEADLINE_SCHEMES`; none where the models carry no held-out errors."""
+    if trust is None or "shipped" not in trust["kinds"]:
+        return []
+    cards = []
+    for scheme, what in HEADLINE_SCHEMES.items():
+        index = trust["kinds"].index("shipped") * len(trust["schemes"]) + trust["schemes"].index(scheme)
+        scored = [(row["values"][index], row["channel"]) for row in trust["rows"] if row["values"][index] is not None]
+        if scored:
+            worst, where = max(scored)
+            cards.append({"label": f"held-out error, {what}: median of {len(scored)} channels",
+                          "value": format_number(statistics.median(v for v, _ in scored), 3),
+                          "note": f"worst {format_number(worst, 3)} ({where})"})  # fmt: skip
+    return cards
+
+
 def _groups(fitted: Models, independent: Models) -> list[dict[str, Any]]:
     """Per shared-mode group: its modes and which channels carry them, and per channel the fit
     error and the held-out error of the shipped model beside those of the independent fit."""
@@ -378,6 +399,7 @@ def render_report(
             mechanical=mechanical,
             tolerance=TOLERANCE,
             trust=trust,
+            held_out_cards=_held_out_cards(trust),
             vehicle=vehicle_section,
             channels=channels,
             source=source,

@@ -103,6 +103,29 @@ def _limit_to_curves(axis: Axes, margin: float) -> None:
         axis.set_ylim(values.min() - margin, values.max() + margin)
 
 
+def _shade_band(
+    axis: Axes,
+    omega: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    data_band: tuple[float, float],
+    legend: bool = False,
+) -> None:
+    """The 95 % band: shaded within the data's frequencies, hatched and labelled "extrapolated"
+    beyond them, where only the model's form, not a CFD run, sets it."""
+    inside = (omega >= data_band[0]) & (omega <= data_band[1])
+    beyond = ~inside
+    # each part reaches its neighbour's first sample, so the two meet without a gap
+    inside_drawn = inside | np.convolve(inside, [1, 1, 1], mode="same").astype(bool)
+    axis.fill_between(omega, low, high, where=inside_drawn, color=OURS["color"], alpha=0.15, linewidth=0,
+                      label="95 % band" if legend else None)  # fmt: skip
+    if beyond.any():
+        beyond_drawn = np.convolve(beyond, [1, 1, 1], mode="same").astype(bool)
+        axis.fill_between(omega, low, high, where=beyond_drawn, facecolor="none", edgecolor=OURS["color"],
+                          alpha=0.35, hatch="////", linewidth=0,
+                          label="95 % band, extrapolated" if legend else None)  # fmt: skip
+
+
 def bode(
     rows: pd.DataFrame,
     ours: ModelDocument | None = None,
@@ -144,11 +167,11 @@ def bode(
     if band is not None:
         w = np.array(band.omega_rad_s)
         lower = np.maximum(np.array(band.magnitude_lower), 1e-300)
-        ax_mag.fill_between(w, 20 * np.log10(lower), 20 * np.log10(band.magnitude_upper), color=OURS["color"],
-                            alpha=0.15, linewidth=0, label="95 % band")  # fmt: skip
+        data_band = (omega_rows.min(), omega_rows.max())
+        _shade_band(ax_mag, w, 20 * np.log10(lower), 20 * np.log10(band.magnitude_upper), data_band, legend=True)
         centre = phase_of(w, np.array(band.magnitude) * np.exp(1j * np.deg2rad(band.phase_deg)))
         half = (np.array(band.phase_upper_deg) - np.array(band.phase_lower_deg)) / 2
-        ax_phase.fill_between(w, centre - half, centre + half, color=OURS["color"], alpha=0.15, linewidth=0)
+        _shade_band(ax_phase, w, centre - half, centre + half, data_band)
     for k, (amplitude, group) in enumerate(rows.groupby("input_amplitude_deg", sort=True)):
         w, g = group["omega_rad_s"].to_numpy(float), complex_response(group)
         marker = MARKERS[k % len(MARKERS)]
@@ -192,6 +215,9 @@ def nyquist(
         g = complex_response(group)
         axis.plot(g.real, g.imag, MARKERS[k % len(MARKERS)], markerfacecolor="none", color="0.25",
                   label=f"CFD A = {amplitude:g}°")  # fmt: skip
+    labelled = next((m for m in (ours, paper, emm) if m is not None), None)
+    if labelled is not None:
+        _frequency_marks(axis, labelled, np.unique(omega_rows), grid)
     unit = str(rows["output_unit"].iloc[0]).replace("*", "·")
     axis.set_xlabel(f"Re G ({unit}/rad)")
     axis.set_ylabel(f"Im G ({unit}/rad)")
@@ -203,6 +229,29 @@ def nyquist(
     # otherwise be stretched until its round-off (Im G ~ 10⁻¹³) fills the plot
     axis.set_aspect("equal", adjustable="datalim")
     return figure
+
+
+def _frequency_marks(axis: Axes, model: ModelDocument, omega_data: np.ndarray, grid: np.ndarray) -> None:
+    """On a Nyquist curve: the data frequencies, labelled in rad/s, and an arrow the way ω grows."""
+    at_data = model.freqresp(omega_data)
+    curve = model.freqresp(grid)
+    axis.plot(at_data.real, at_data.imag, "o", color="black", markersize=2.5)
+    # points closer than 4 % of the curve's extent share one label ("1.57, 2.09"): no overprint
+    near = 0.04 * max(np.ptp(curve.real), np.ptp(curve.imag), 1e-300)
+    labels: list[tuple[complex, list[str]]] = []
+    for omega, g in zip(omega_data, at_data, strict=True):
+        if labels and abs(g - labels[-1][0]) < near:
+            labels[-1][1].append(f"{omega:g}")
+        else:
+            labels.append((g, [f"{omega:g}"]))
+    for k, (g, texts) in enumerate(labels):
+        text = ", ".join(texts) + (" rad/s" if k == 0 else "")
+        axis.annotate(text, (g.real, g.imag), textcoords="offset points", xytext=(4, 4), fontsize=6.5, color="0.2")
+    middle = len(grid) // 2
+    arrow = {"arrowstyle": "-|>", "color": "black", "linewidth": 1.0, "mutation_scale": 12}
+    tip, tail = curve[middle + 1], curve[middle]
+    axis.annotate("", xy=(tip.real, tip.imag), xytext=(tail.real, tail.imag), arrowprops=arrow)
+    axis.plot([], [], marker=r"$\rightarrow$", linestyle="none", color="black", label="ω increasing")
 
 
 def svg_text(figure: Figure, salt: str) -> str:

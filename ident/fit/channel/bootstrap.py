@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ident._progress import step_done
 from ident.errors import FitError
 from ident.fit.channel.optimize import fit_rational
 from ident.fit.channel.structure import Structure
@@ -57,6 +58,8 @@ def bootstrap(
             result = fit_rational(w[index], g[index], structure, options, row_weights[index])
         except FitError:
             continue
+        finally:
+            step_done()
         names = [p.name for p in result.parameters]
         values.append([p.value for p in result.parameters])
     if not values:
