@@ -257,6 +257,10 @@ def test_flags_show_no_value_in_any_help() -> None:
         result = runner.invoke(main_app, [command, "--help"], terminal_width=200)
         assert result.exit_code == 0 and "--help" in result.output, command
         assert "<bool>" not in result.output, command
+        # a value shows what it is (TANK), not its type; a choice shows its choices
+        assert not re.search(r"<(str|path|float|int|int range|float range)>", result.output), command
+    fit_help = runner.invoke(main_app, ["fit", "--help"], terminal_width=200).output
+    assert re.search(r"--tank\s+TANK\b", fit_help) and "<levy|sk|vf>" in fit_help
 
 
 def test_export_scipy_holds_the_improper_default_models() -> None:

@@ -69,10 +69,13 @@ def _data_lines(record: dict, damping: str, extrapolated: str) -> list[str]:
     return lines + [f"  warning: {w}" for w in record.get("warnings", [])]
 
 
+VehicleOption = Annotated[
+    Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.", callback=input_or_shipped)
+]
+
+
 def resultant(
-    vehicle: Annotated[
-        Path, typer.Option(help="Vehicle YAML/JSON: tank positions and frames.", callback=input_or_shipped)
-    ],
+    vehicle: VehicleOption,
     models: ModelsOption = DEFAULT_MODELS,
     axis: Annotated[Axis, typer.Option(help="pitch (G_Ms) or roll (G_Ls).")] = Axis.pitch,
     band: Annotated[str, typer.Option(help="Frequency band LOW:HIGH, rad/s (the report uses the default).")] = "0.8:4",

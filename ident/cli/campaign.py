@@ -12,7 +12,9 @@ from ident.errors import DataError
 
 
 def campaign(
-    manifest: Annotated[Path, typer.Argument(help="Manifest CSV, one row per CFD run (see cfd_data/README.md).")],
+    manifest: Annotated[
+        Path, typer.Argument(metavar="MANIFEST", help="Manifest CSV, one row per CFD run (see cfd_data/README.md).")
+    ],
     out: Annotated[Path, typer.Option(help="Harmonic CSV to create or update.")],
     workers: Annotated[
         int | None, typer.Option(min=1, help="Local worker processes (default: the available cores).")

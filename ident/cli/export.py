@@ -30,7 +30,7 @@ class ExportFormat(StrEnum):
 
 
 def export(
-    model: Annotated[Path, typer.Argument(help="Model JSON file.")],
+    model: Annotated[Path, typer.Argument(metavar="MODEL", help="Model JSON file.")],
     file_format: Annotated[ExportFormat, typer.Option("--format", help="What to write the model as.")],
     pade_order: Annotated[
         int | None, typer.Option(min=1, max=20, help="Padé order for a delay (default: least with error ≤ 1e-3).")
@@ -87,7 +87,7 @@ def schema(
 
 
 def sample(
-    model: Annotated[Path, typer.Argument(help="Model JSON file.")],
+    model: Annotated[Path, typer.Argument(metavar="MODEL", help="Model JSON file.")],
     n: Annotated[int, typer.Option("--n", min=1, help="Number of samples.")] = 200,
     amplitude_3sigma: Annotated[float, typer.Option(help="3σ of the amplitude deviation Δ (0.5 = 50 %).")] = 0.5,
     delay_3sigma: Annotated[float, typer.Option(help="3σ of the delay τ in s.")] = 0.7,

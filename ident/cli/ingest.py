@@ -24,8 +24,13 @@ class AngleUnit(StrEnum):
     rad = "rad"
 
 
+FilesArgument = Annotated[
+    list[Path], typer.Argument(metavar="FILES", help="History files of one run (restart segments are joined).")
+]
+
+
 def ingest(
-    files: Annotated[list[Path], typer.Argument(help="History files of one run (restart segments are joined).")],
+    files: FilesArgument,
     file_format: Annotated[HistoryFormat, typer.Option("--format", help="The tool that wrote the history.")],
     column: Annotated[
         str, typer.Option(help="Signal column: a STAR-CCM+ header (or a unique part), force.total_z, or a CSV name.")

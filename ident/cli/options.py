@@ -14,18 +14,29 @@ from ident.errors import IdentError
 
 
 def _flags_show_no_value() -> None:
-    """typer 0.2x prints every flag as ``--all <bool>``, as if it took a value; a flag takes
-    none, so its help shows none (typer's own ``--help`` included)."""
-    option = getattr(typer.core, "TyperOption", None)
-    original = getattr(option, "display_type", None)
-    if original is None or getattr(original, "flags_show_no_value", False):
-        return
+    """typer 0.2x prints every flag as ``--all <bool>``, as if it took a value, and every value as
+    its type (``--tank <str>``, ``--bootstrap <int range>``, ``MANIFEST <path>``). A flag takes
+    none, so its help shows none (typer's own ``--help`` included); an option's value shows what
+    it is, ``--tank TANK``; an argument's name says it already; a choice shows its choices
+    (``<shared|independent|emm>``)."""
+    for kind in ("TyperOption", "TyperArgument"):
+        parameter = getattr(typer.core, kind, None)
+        original = getattr(parameter, "display_type", None)
+        if original is None or getattr(original, "flags_show_no_value", False):
+            continue
 
-    def display_type(self: typer.core.TyperOption, ctx: object) -> str:
-        return "" if getattr(self, "is_flag", False) else original(self, ctx)
+        def display_type(self: typer.core.TyperOption, ctx: object, original=original) -> str:
+            if getattr(self, "is_flag", False):
+                return ""
+            shown = original(self, ctx)
+            if "|" in shown or not self.name:
+                return shown
+            if isinstance(self, typer.core.TyperArgument):
+                return ""
+            return self.metavar or self.name.upper()
 
-    display_type.flags_show_no_value = True  # type: ignore[attr-defined]
-    option.display_type = display_type
+        display_type.flags_show_no_value = True  # type: ignore[attr-defined]
+        parameter.display_type = display_type
 
 
 _flags_show_no_value()
