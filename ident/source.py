@@ -9,10 +9,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 
 from ident._files import sha256_of_file
-from ident.data.harmonic import load_harmonic_csv, phase_unit_warnings, select_channel
+from ident.data.harmonic import joined_codes, load_harmonic_table, name_codes, phase_unit_warnings, select_channel
 from ident.data.resolution import phase_step_deg
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
@@ -42,10 +43,20 @@ class DataSource:
         """(tank, motion) pairs in file order."""
         return list(self._pairs("motion"))
 
+    def codes(self) -> dict[str, Any]:
+        """The tank, motion and channel columns as integer codes
+        (:func:`ident.data.harmonic.name_codes`): the reader's, else worked out once."""
+        if "codes" not in self._found:
+            self._found["codes"] = name_codes(self.table)
+        return self._found["codes"]
+
     def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
-        if "triples" not in self._found:  # 0.7 s on 4·10⁶ rows: found once (the table does not change)
-            triples = self.table[["tank", "motion", "channel"]].drop_duplicates()
-            self._found["triples"] = [(str(t), str(m), str(c)) for t, m, c in triples.itertuples(index=False)]
+        if "triples" not in self._found:  # found once, on integer codes (the table does not change)
+            codes = self.codes()
+            triple = joined_codes(joined_codes(codes["tank"], codes["motion"]), codes["channel"])
+            first = np.flatnonzero(~pd.Series(triple).duplicated().to_numpy())
+            names = self.table[["tank", "motion", "channel"]].take(first)
+            self._found["triples"] = [(str(t), str(m), str(c)) for t, m, c in names.itertuples(index=False)]
         # a pair's first row is its first triple's: the same order as the pairs' own first rows
         index = 1 if column == "motion" else 2
         return tuple(dict.fromkeys((t[0], t[index]) for t in self._found["triples"]))
@@ -121,8 +132,9 @@ def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSo
     command line does.
     """
     path = input_or_shipped(Path(path))
-    table = load_harmonic_csv(path)
+    table, codes = load_harmonic_table(path)
     source = DataSource(path=name or recorded_path(path), sha256=sha256_of_file(path), table=table)
+    source._found["codes"] = codes
     _check_file_names(source)
     return source
 
@@ -145,4 +157,4 @@ def _check_file_names(source: DataSource) -> None:
 
 def data_warnings(source: DataSource) -> list[str]:
     """What looks wrong in the data without being invalid (phases that look like radians)."""
-    return phase_unit_warnings(source.table, source.path)
+    return phase_unit_warnings(source.table, source.path, source.codes())

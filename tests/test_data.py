@@ -100,3 +100,17 @@ def test_unknown_channel_lists_what_the_file_holds() -> None:
     data = load_harmonic_csv(SHIPPED_DATA)
     with pytest.raises(DataError, match=r"no rows for tank 'lox', channel 'Fzz'; the file holds lox/Fsx, lox/Fsz"):
         select_channel(data, "lox", "Fzz")
+
+
+def test_the_groupings_on_integer_codes_are_those_on_names(shipped_source) -> None:
+    """Issue #24: the reader's codes stand in for the names (no 4·10⁶-row hashing again): the
+    same pairs in file order, the same channels' rows, the same warnings."""
+    from ident.data.harmonic import name_codes, phase_unit_warnings, rows_by_code
+
+    table = shipped_source.table.copy()
+    table.loc[table["channel"] == "Msy", "output_phase_deg"] /= 57.3  # radians among degrees: warned
+    assert shipped_source.channels() == list(dict.fromkeys(zip(table["tank"], table["channel"], strict=True)))
+    by_names = phase_unit_warnings(table, "t.csv", codes={})  # empty: worked out from the names
+    assert by_names and by_names == phase_unit_warnings(table, "t.csv", name_codes(table))
+    groups = rows_by_code(np.array([2, 0, 2, 1, 0]))
+    assert [g.tolist() for g in groups] == [[0, 2], [1, 4], [3]]

@@ -184,6 +184,30 @@ def validate_frame(frame: pd.DataFrame, source: str = "<data>") -> pd.DataFrame:
     return _checked_table(data, source)
 
 
+def joined_codes(left: NDArray, right: NDArray) -> NDArray[np.int64]:
+    """One integer code per distinct (left, right) pair of integer codes; renumbered where the
+    product could overflow."""
+    span = int(right.max(initial=0)) + 1
+    if (int(left.max(initial=0)) + 1) * span < 2**62:
+        return left.astype(np.int64) * span + right
+    return pd.MultiIndex.from_arrays([left, right]).factorize()[0]
+
+
+def name_codes(table: pd.DataFrame, fields: tuple[str, ...] = ("tank", "motion", "channel")) -> dict[str, NDArray]:
+    """Each name column of ``table`` as integer codes (:func:`pandas.factorize`): what the reader
+    hands over where it has them, and what the checks and groupings run on."""
+    return {f: pd.factorize(table[f])[0] for f in fields}
+
+
+def rows_by_code(codes: NDArray) -> list[NDArray[np.intp]]:
+    """The row indices of each distinct code, groups in the order of their first row, rows in
+    file order: a groupby on integers, without hashing names again."""
+    order = np.argsort(codes, kind="stable")
+    bounds = np.append(np.flatnonzero(np.diff(codes[order], prepend=-1)), order.size)
+    groups = [order[bounds[g] : bounds[g + 1]] for g in range(bounds.size - 1)]
+    return sorted(groups, key=lambda rows: rows[0])
+
+
 def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArray] | None = None) -> pd.DataFrame:
     """``data`` (typed, every row valid) checked as a table: no duplicate rows, one unit and
     motion per channel, a channel with a response.
@@ -197,25 +221,15 @@ def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArra
         if field not in codes:
             codes[field] = pd.factorize(data[field])[0]
 
-    def joined(left: NDArray, right: NDArray) -> NDArray:
-        """One code per distinct (left, right); renumbered where the product could overflow."""
-        span = int(right.max(initial=0)) + 1
-        if (int(left.max(initial=0)) + 1) * span < 2**62:
-            return left.astype(np.int64) * span + right
-        return pd.MultiIndex.from_arrays([left, right]).factorize()[0]
-
-    pair = joined(codes["tank"], codes["channel"])
-    key = joined(joined(pair, codes["input_amplitude_deg"]), codes["omega_rad_s"])
+    pair = joined_codes(codes["tank"], codes["channel"])
+    key = joined_codes(joined_codes(pair, codes["input_amplitude_deg"]), codes["omega_rad_s"])
     duplicated = pd.Series(key).duplicated(keep="first").to_numpy()
     if duplicated.any():
         line = int(np.flatnonzero(duplicated)[0]) + 2
         raise DataError(
             f"{source}, line {line}: duplicate row for the same tank, channel, input_amplitude_deg and omega_rad_s"
         )
-    order = np.argsort(pair, kind="stable")  # each channel's rows together, in file order
-    bounds = np.append(np.flatnonzero(np.diff(pair[order], prepend=-1)), order.size)
-    for g in sorted(range(bounds.size - 1), key=lambda g: order[bounds[g]]):  # channels in file order
-        rows = order[bounds[g] : bounds[g + 1]]
+    for rows in rows_by_code(pair):  # channels in file order
         tank, channel = data["tank"].iat[rows[0]], data["channel"].iat[rows[0]]
         for field in ("output_unit", "motion"):
             values = data[field].to_numpy()[rows]
@@ -244,14 +258,21 @@ def load_harmonic_csv(path: str | os.PathLike[str]) -> pd.DataFrame:
     pandas.DataFrame
         One validated row per (tank, channel, input amplitude, ω), in file order.
     """
+    return load_harmonic_table(path)[0]
+
+
+def load_harmonic_table(path: str | os.PathLike[str]) -> tuple[pd.DataFrame, dict[str, NDArray]]:
+    """:func:`load_harmonic_csv`, with the tank, motion and channel columns as integer codes
+    (:func:`name_codes`): the fast reader has them, so a 4·10⁶-row table is not hashed again."""
     source = str(path)
     numbers = _read_numbers(path)
     typed = None if numbers is None or numbers.empty else _checked_numbers(numbers)
     if typed is not None:  # every cell as HarmonicRow reads it: the table checks remain
-        table, name_codes = typed
-        return _checked_table(table, source, name_codes)
+        table, codes = typed
+        return _checked_table(table, source, codes), {f: codes[f] for f in ("tank", "motion", "channel")}
     raw = load_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    return validate_frame(raw, source)
+    table = validate_frame(raw, source)
+    return table, name_codes(table)
 
 
 def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<data>") -> pd.DataFrame:
@@ -360,7 +381,9 @@ _NOT_ZERO_DEG = 0.1
 _SMALL_AMPLITUDE_DEG = 1.0
 
 
-def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str]:
+def phase_unit_warnings(
+    table: pd.DataFrame, source: str = "<data>", codes: dict[str, NDArray] | None = None
+) -> list[str]:
     """Warnings for phases, or input amplitudes, that look as if they were written in radians.
 
     The CSV's ``output_phase_deg`` is in degrees. A (tank, channel, amplitude) group whose
@@ -372,7 +395,10 @@ def phase_unit_warnings(table: pd.DataFrame, source: str = "<data>") -> list[str
     static load), so this warns and does not refuse.
     """
     warnings = []
-    for (tank, channel), rows in table.groupby(["tank", "channel"], sort=False):
+    codes = codes or name_codes(table, ("tank", "channel"))
+    for index in rows_by_code(joined_codes(codes["tank"], codes["channel"])):  # channels in file order
+        rows = table.iloc[index]
+        tank, channel = rows["tank"].iat[0], rows["channel"].iat[0]
         # the largest |phase| of each amplitude, by one groupby: a dense sweep has 10⁵ amplitudes
         peak = rows["output_phase_deg"].astype(float).abs().groupby(rows["input_amplitude_deg"]).max()
         small = set(peak.index[(peak <= _RADIAN_LIMIT_DEG) & (peak >= _NOT_ZERO_DEG)])
