@@ -20,6 +20,7 @@ from ident.cli.options import (
     input_or_shipped,
     say_which_models,
 )
+from ident.cli.progress import progress_bar
 from ident.errors import ModelSpecError
 
 if TYPE_CHECKING:
@@ -93,15 +94,9 @@ def resultant(
 
     with exit_on_error():
         mode_list = None if modes is None else parse_points(modes, "modes", least=1).tolist()
-        record = resultant_analysis(
-            vehicle,
-            models,
-            axis.value,  # type: ignore[arg-type]
-            parse_band(band),
-            mode_list,
-            resultant_structure(num_order, den_order),
-            load_source(data),
-        )
+        with progress_bar(f"resultant ({axis.value})"):
+            record = resultant_analysis(vehicle, models, axis.value, parse_band(band), mode_list,  # type: ignore[arg-type]
+                                        resultant_structure(num_order, den_order), load_source(data))  # fmt: skip
         inside = record.get("destabilising_bands_in_data_rad_s", record["destabilising_bands_rad_s"])
         bands = ", ".join(
             f"{low:.3g}–{high:.3g} rad/s ({band_finding(record.get('damping_check') or [], low, high)})"
@@ -191,23 +186,16 @@ def fsc(
         if resultant_axis is not None:
             if vehicle is None or tank or channel:
                 raise ModelSpecError("--resultant takes --vehicle, and no --tank/--channel")
-            document, warnings = fsc_resultant(
-                vehicle,
-                models,
-                resultant_axis.value,  # type: ignore[arg-type]
-                chosen,
-                span,
-                max_order,
-                not no_delay,
-                load_source(data),
-                allow_extrapolation,
-            )
+            with progress_bar(f"fsc of the {resultant_axis.value} resultant"):
+                document, warnings = fsc_resultant(vehicle, models, resultant_axis.value, chosen, span, max_order,  # type: ignore[arg-type]
+                                                   not no_delay, load_source(data), allow_extrapolation)  # fmt: skip
             for warning in warnings:
                 typer.echo(f"warning: {warning}", err=True)
         else:
             if tank is None or channel is None:
                 raise ModelSpecError("give --tank and --channel, or --resultant pitch|roll")
-            document = fsc_channel(load_source(data), tank, channel, models, chosen, span, max_order, not no_delay)
+            with progress_bar(f"fsc of {tank}/{channel}"):
+                document = fsc_channel(load_source(data), tank, channel, models, chosen, span, max_order, not no_delay)
         typer.echo(summary(document))
         typer.echo(_fsc_line(document))
         typer.echo(f"  wrote {write_text_atomic(output_path(out_dir, document), document.dumps())}")

@@ -58,12 +58,14 @@ def plot(
     out: Annotated[Path | None, typer.Option(help="Output file, .svg or .png (default <tank>_<channel>.svg).")] = None,
 ) -> None:
     """Save the Bode figure of one channel: CFD points, the paper's model and ours."""
+    from ident.cli.progress import progress_bar
     from ident.report.plots import save_bode  # matplotlib: only for the commands that draw
 
     with exit_on_error():
         target = out or Path(f"{tank}_{channel}.svg")
         if target.suffix.lower() not in (".svg", ".png"):
             raise ModelSpecError(f"--out must end in .svg or .png, got {target.name!r}")
-        written = save_bode(data, models, tank, channel, target)
+        with progress_bar(f"plot {tank}/{channel}"):
+            written = save_bode(data, models, tank, channel, target)
     say_which_models(models)
     typer.echo(f"wrote {written}")
