@@ -87,6 +87,16 @@ def test_report_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
         boxes = re.findall(rb"/MediaBox\s*\[\s*0 0 ([\d.]+) ([\d.]+)\s*\]", pdf)
         assert len(boxes) >= 13
         assert all(abs(float(w) - 595.3) < 1.5 and abs(float(h) - 841.9) < 1.5 for w, h in boxes), set(boxes)
+        # nothing is cut off: no horizontal overflow at 1400 px, nor in print at A4's text width
+        # (210 mm less 2 × 12 mm of margin = 703 px)
+        for width, media in ((1400, "screen"), (703, "print")):
+            browser.set_window_size(width, 1000)
+            browser.execute_cdp_cmd("Emulation.setEmulatedMedia", {"media": media})
+            browser.get(report.resolve().as_uri())
+            scroll, client = browser.execute_script(
+                "return [document.documentElement.scrollWidth, document.documentElement.clientWidth];"
+            )
+            assert scroll <= client + 1, (width, media, scroll, client)
     finally:
         browser.quit()
 
