@@ -74,10 +74,12 @@ def _venv_with_wheel(tmp_path: Path) -> Path:
     python = env_dir / "bin" / "python"
     own = subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                          check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    # the wheel first, into the bare venv: with the dependencies' path already added, pip would
+    # see this interpreter's own ident (installed by `pip install '.[test]'`) and skip the wheel
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "--no-index",
+                    "--ignore-installed", "--quiet", str(wheel)], check=True, capture_output=True)  # fmt: skip
     outer = dict.fromkeys(sysconfig.get_paths()[k] for k in ("purelib", "platlib"))
     Path(own, "outer_dependencies.pth").write_text("".join(f"{p}\n" for p in outer))
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "--no-index",
-                    "--quiet", str(wheel)], check=True, capture_output=True)  # fmt: skip
     return env_dir / "bin"
 
 
@@ -93,7 +95,7 @@ def test_a_wheel_in_a_fresh_venv_fits_reports_and_validates_from_an_empty_folder
         return done
 
     where = subprocess.run([bin_dir / "python", "-c", "import ident; print(ident.__file__)"], cwd=work, env=env,
-                           check=True, capture_output=True, text=True).stdout  # fmt: skip
+                           check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
     assert Path(where).is_relative_to(tmp_path / "venv"), where  # the wheel, not the checkout
     ident("fit", "--all")
     ident("report")
