@@ -279,7 +279,7 @@ _GROUPS = (("", 13), ("R (%)", 19), ("r̄σ (%)", 11), ("error, all rows", 20), 
 
 
 def format_comparison(records: list[dict[str, Any]]) -> str:
-    """The comparison as a fixed-width text table (under 100 columns), then each pair of
+    """The comparison as a fixed-width text table (about 100 columns), then each pair of
     transfer functions."""
     titles = " ".join(f"{title:^{width}}" for title, width in _GROUPS)
     header = (
