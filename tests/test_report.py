@@ -332,7 +332,7 @@ def test_the_shipped_report_leaks_no_raw_value_and_marks_where_the_paper_is_clos
     the data than ident) was shown like any other cell."""
     page = (ROOT / "reports" / "index.html").read_text(encoding="utf-8")
     assert "None" not in re.sub(r"<[^>]+>", " ", page).replace("Nonetheless", "")
-    assert re.search(r'class="worse">0\.\d+× \(the paper is closer\)', page)
+    assert re.search(r'class="worse">0\.\d+× \(paper closer\)', page)
 
 
 def test_a_nyquist_plot_labels_the_data_frequencies_and_shows_the_way_omega_grows(shipped_source) -> None:
