@@ -1,10 +1,10 @@
 """The input files that ship inside the package, so that ident runs from any folder.
 
 The repository's ``cfd_data/`` holds the Appendix-B data, the example vehicle and the tank file;
-the package carries byte-identical copies in ``ident/cfd_data/`` (a test checks that, and
-``ident rebuild`` writes both copies of the generated one). A command whose ``--data`` is left at
-its default reads ``./cfd_data/appendix_b.csv`` where that exists, and the package's copy
-elsewhere. Provenance records the package's copy under its repository path,
+the package carries byte-identical copies in ``ident/cfd_data/`` (``tests/test_shipped.py``
+fails when a copy drifts; ``ident rebuild`` writes only the repository's). A path that names one
+of them, ``cfd_data/appendix_b.csv`` (the default ``--data``), reads that file where it exists
+and the package's copy elsewhere. Provenance records the package's copy under its repository path,
 ``cfd_data/appendix_b.csv``, beside its SHA-256: the same fit gives the same JSON whether it read
 the checkout or an installed wheel.
 """

@@ -50,10 +50,10 @@ def input_or_shipped(value: Path | None) -> Path | None:
     the package's copy, said on stderr. Any other path as given."""
     from ident.shipped import input_or_shipped as found
 
-    if value is None or found(value) == value:
-        return value
-    typer.echo(f"note: no {value.as_posix()} in this folder: reading the copy shipped with ident", err=True)
-    return found(value)
+    read = None if value is None else found(value)
+    if read != value:
+        typer.echo(f"note: no {value.as_posix()} in this folder: reading the copy shipped with ident", err=True)
+    return read
 
 
 DataOption = Annotated[

@@ -304,14 +304,16 @@ def _held_out_cards(trust: dict[str, Any] | None) -> list[dict[str, str]]:
     for each scheme of :data:`HEADLINE_SCHEMES`; none where the models carry no held-out errors."""
     if trust is None or "shipped" not in trust["kinds"]:
         return []
+    summary = dict(trust["summary"])  # the median and worst of each column, as the table shows them
     cards = []
     for scheme, what in HEADLINE_SCHEMES.items():
         index = trust["kinds"].index("shipped") * len(trust["schemes"]) + trust["schemes"].index(scheme)
-        scored = [(row["values"][index], row["channel"]) for row in trust["rows"] if row["values"][index] is not None]
+        scored = [row for row in trust["rows"] if row["values"][index] is not None]
         if scored:
-            worst, where = max(scored)
+            worst = summary["worst"][index]
+            where = next(row["channel"] for row in scored if row["values"][index] == worst)
             cards.append({"label": f"held-out error, {what}: median of {len(scored)} channels",
-                          "value": format_number(statistics.median(v for v, _ in scored), 3),
+                          "value": format_number(summary["median"][index], 3),
                           "note": f"worst {format_number(worst, 3)} ({where})"})  # fmt: skip
     return cards
 

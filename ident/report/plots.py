@@ -115,13 +115,15 @@ def _shade_band(
     beyond them, where only the model's form, not a CFD run, sets it."""
     inside = (omega >= data_band[0]) & (omega <= data_band[1])
     beyond = ~inside
-    # each part reaches its neighbour's first sample, so the two meet without a gap
-    inside_drawn = inside | np.convolve(inside, [1, 1, 1], mode="same").astype(bool)
-    axis.fill_between(omega, low, high, where=inside_drawn, color=OURS["color"], alpha=0.15, linewidth=0,
+
+    def reaching(mask: np.ndarray) -> np.ndarray:
+        """``mask`` and each sample next to it: the two parts meet without a gap."""
+        return np.convolve(mask, [1, 1, 1], mode="same").astype(bool)
+
+    axis.fill_between(omega, low, high, where=reaching(inside), color=OURS["color"], alpha=0.15, linewidth=0,
                       label="95 % band" if legend else None)  # fmt: skip
     if beyond.any():
-        beyond_drawn = np.convolve(beyond, [1, 1, 1], mode="same").astype(bool)
-        axis.fill_between(omega, low, high, where=beyond_drawn, facecolor="none", edgecolor=OURS["color"],
+        axis.fill_between(omega, low, high, where=reaching(beyond), facecolor="none", edgecolor=OURS["color"],
                           alpha=0.35, hatch="////", linewidth=0,
                           label="95 % band, extrapolated" if legend else None)  # fmt: skip
 
