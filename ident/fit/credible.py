@@ -57,6 +57,8 @@ RESONANCE_ZETA = 0.3
 #: Where the floors of the two nearest data frequencies are within this of each other, the
 #: damping floor blends them (:func:`minimum_damping`).
 FLOOR_BLEND = 0.01
+#: Above this many data frequencies, :func:`minimum_damping` looks only at a mode's neighbours.
+DENSE_DATA = 16
 #: Modes with ζ below this and ωn outside the band are not credible.
 OUT_OF_BAND_ZETA = 0.5
 #: A pole within this fraction of a bound of the search sits on it (the search holds a
@@ -95,10 +97,19 @@ def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
     >>> minimum_damping([1.57, 4.11], omega).round(4).tolist()  # on a data frequency; 23.6 % from 3.14
     [0.005, 0.118]
     """
-    data = np.asarray(data_omega, dtype=float).tolist()
+    data = np.asarray(data_omega, dtype=float)
+    modes = np.atleast_1d(np.asarray(omega_n, dtype=float)).tolist()  # a mode or two: plain floats are faster
+    if data.size > DENSE_DATA:
+        # the floor grows with the distance, so the two least floors are those of the two nearest
+        # frequencies, which lie among the two on either side: dense data cost no more than sparse
+        data = data if np.all(data[1:] >= data[:-1]) else np.sort(data)  # the searches pass them sorted
+        sides = np.searchsorted(data, modes).tolist()
+        neighbours = [data[max(side - 2, 0) : side + 2].tolist() for side in sides]
+    else:
+        neighbours = [data.tolist()] * len(modes)
     floors = []
-    for wn in np.atleast_1d(np.asarray(omega_n, dtype=float)).tolist():  # a mode or two: plain floats are faster
-        nearest = sorted(_floor_at_distance(abs(w - wn) / wn) for w in data)
+    for wn, near in zip(modes, neighbours, strict=True):
+        nearest = sorted(_floor_at_distance(abs(w - wn) / wn) for w in near)
         u = nearest[1] - nearest[0] if len(nearest) > 1 else FLOOR_BLEND
         floors.append(nearest[0] + (0.5 * u * (1 - u / FLOOR_BLEND) ** 2 if u < FLOOR_BLEND else 0.0))
     return np.array(floors)

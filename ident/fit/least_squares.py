@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
-__all__ = ["solve_complex", "solve_scaled"]
+__all__ = ["ScaledSolver", "solve_complex", "solve_scaled"]
 
 
 def solve_scaled(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -37,3 +38,59 @@ def solve_complex(matrix: NDArray[np.complex128], target: NDArray[np.complex128]
     """Real x minimising ‖matrix·x − target‖₂ for a complex matrix and target (stacked, then
     :func:`solve_scaled`)."""
     return solve_scaled(np.vstack([matrix.real, matrix.imag]), np.concatenate([target.real, target.imag]))
+
+
+class ScaledSolver:
+    """:func:`solve_scaled` for one matrix a and many right-hand sides: the columns scaled to
+    unit norm, then one QR, :math:`a D^{-1} = QR`, so that :math:`x = D^{-1}R^{-1}Q^Tb` and the
+    residual's projection :math:`P^\\perp = I - QQ^T` cost two small products each.
+
+    A search evaluates thousands of 15–40-row problems, where a call costs more in Python than
+    in arithmetic; so LAPACK's QR (``dgeqrf``, ``dorgqr``) and triangular solve (``dtrtrs``) are
+    called directly, which costs a third of :func:`numpy.linalg.qr` with a triangular solve, and
+    the variable projection's Jacobian reuses the same Q. Where a's scaled columns are dependent
+    to round-off (:math:`|R_{ii}|` below the relative cutoff ε·max(M, P) of lstsq's singular
+    values), x is lstsq's minimum-norm solution instead, as :func:`solve_scaled` gives it.
+
+    Examples
+    --------
+    >>> solver = ScaledSolver(np.array([[1.0, 1e6], [1.0, 2e6], [1.0, 3e6]]))
+    >>> solver.solve(np.array([3.0, 5.0, 7.0])).round(9).tolist()
+    [1.0, 2e-06]
+    """
+
+    def __init__(self, a: NDArray[np.float64]) -> None:
+        self.a = a
+        rows, columns = a.shape
+        scale = np.sqrt(np.add.reduce(a * a, axis=0))  # np.linalg.norm's arithmetic, without its overhead
+        scale[scale == 0] = 1.0
+        self.scale = scale
+        self.full_rank = columns <= rows
+        if columns == 0 or not self.full_rank:
+            self.q, self.r = np.zeros((rows, 0)), np.zeros((0, 0))
+            return
+        factors, tau, _, _ = lapack.dgeqrf(a / scale)
+        self.r = factors[:columns]  # R above the diagonal; dtrtrs reads no further
+        self.q = lapack.dorgqr(factors, tau)[0]
+        diagonal = np.abs(np.diag(self.r))
+        self.full_rank = bool(diagonal.min() > np.finfo(float).eps * rows * diagonal.max())
+
+    def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """x minimising ‖a x − b‖₂ (b of shape (M,) or (M, K))."""
+        if not self.full_rank:
+            return solve_scaled(self.a, b)
+        if self.a.shape[1] == 0:
+            return np.zeros((0, *b.shape[1:]))
+        rotated = self.q.T @ b
+        if b.ndim == 1:
+            return lapack.dtrtrs(self.r, rotated)[0] / self.scale
+        # a column at a time: OpenBLAS runs a triangular solve of several columns on threads, which
+        # then spin, and on matrices this small that costs more CPU than the solve
+        return np.stack([lapack.dtrtrs(self.r, column)[0] for column in rotated.T], axis=1) / self.scale[:, None]
+
+    def project_out(self, d: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:math:`(I - QQ^T) d`: what of d (shape (M,) or (M, K)) a's columns do not span."""
+        if not self.full_rank:
+            q = np.linalg.qr(self.a)[0]  # the span of a, whatever its rank to round-off
+            return d - q @ (q.T @ d)
+        return d - self.q @ (self.q.T @ d)

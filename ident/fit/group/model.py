@@ -189,12 +189,29 @@ def channel_basis(
     s̃/q_k and 1/q_k per mode (q_k = s̃² + 2ζ_k ω̃_k s̃ + ω̃_k²), 1/(s̃ + p̃_j) per real pole
     (a dynamic channel only), then s̃^m … s̃^0, all times s̃ⁿ for a part with n zeros at DC;
     s̃ = s/ω₀ and ω̃ = ω/ω₀."""
-    columns = []
+    return channel_bases(s, part, omega_n.reshape(1, -1), zeta.reshape(1, -1), reals.reshape(1, -1), omega_scale)[0]
+
+
+def channel_bases(
+    s: NDArray, part: ChannelPart, omega_n: NDArray, zeta: NDArray, reals: NDArray, omega_scale: float
+) -> NDArray:
+    """:func:`channel_basis` for K sets of poles at once, shape (K, N, linear parameters):
+    ``omega_n``, ``zeta`` of shape (K, modes), ``reals`` (K, real poles)."""
+    count = omega_n.shape[0]
+    n_columns = part.n_linear(omega_n.shape[1], reals.shape[1])
+    basis = np.empty((count, s.size, n_columns), dtype=complex)
+    k = 0
     if part.dynamic:
-        for wn, ze in zip(omega_n / omega_scale, zeta, strict=True):
+        for wn, ze in zip((omega_n / omega_scale).T, zeta.T, strict=True):
+            wn, ze = wn[:, None], ze[:, None]
             inverse = 1.0 / (s * s + 2 * ze * wn * s + wn * wn)
-            columns += [s * inverse, inverse]
-        columns += [1.0 / (s + p) for p in reals / omega_scale]
-    columns += [s**i for i in range(part.poly_order, -1, -1)]
-    basis = np.array(columns).T.reshape(s.size, len(columns))
-    return basis * (s**part.dc_zeros)[:, None] if part.dc_zeros else basis
+            basis[:, :, k] = s * inverse
+            basis[:, :, k + 1] = inverse
+            k += 2
+        for p in (reals / omega_scale).T:
+            basis[:, :, k] = 1.0 / (s + p[:, None])
+            k += 1
+    for i in range(part.poly_order, -1, -1):
+        basis[:, :, k] = s**i
+        k += 1
+    return basis * (s**part.dc_zeros)[None, :, None] if part.dc_zeros else basis

@@ -10,13 +10,26 @@ from numpy.typing import NDArray
 
 from ident.fit.credible import OUT_OF_BAND_ZETA_FLOOR, ZETA_EXCESS_MAX, minimum_damping, search_bands
 from ident.fit.delay import delay_grid
-from ident.fit.group.model import ChannelData, ChannelPart, channel_basis
-from ident.fit.least_squares import solve_scaled
+from ident.fit.group.model import ChannelData, ChannelPart, channel_bases, channel_basis
+from ident.fit.least_squares import ScaledSolver
 
 #: Starting grid of the global search: natural frequencies per mode, damping excesses.
 START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
+#: The most numbers of one channel's stacked bases that the scoring of starts holds at once.
+SCORING_CHUNK = 2_000_000
 
+
+#: One channel's solve at a z: its weighted stacked basis factored, its weighted data (complex;
+#: None where it has no delay, which alone needs it), the linear parameters x and the residual Ax − b.
+Solved = tuple[ScaledSolver, NDArray | None, NDArray, NDArray]
+
+#: Channels of at least this many rows share one factorisation where their weighted bases are
+#: proportional (:meth:`GroupProblem._proportional`). Sparse data keep one per channel, as they
+#: were validated: the same span, but not the same round-off, and a fold of the shipped lox-roll
+#: selection that ends at the convergence bound (ω = 3.7 rad/s left out) then converges under one
+#: CPU's BLAS kernel and not under another's, as it did when rows were merged (below).
+SHARED_FACTOR_ROWS = 64
 
 #: Rows are merged only where a frequency has this many on average: the merge leaves the search's
 #: steps as they were, but not their round-off, and a fold at the edge of convergence can then end
@@ -110,7 +123,34 @@ class GroupProblem:
         upper = [log(mode_band[1] / s0), ZETA_EXCESS_MAX] * pairs + [log(real_band[1] / s0)] * reals
         self.lower = np.array(lower + [0.0] * len(self.delayed))
         self.upper = np.array(upper + [max_delay_s] * len(self.delayed))
-        self._cache: tuple[bytes, list[tuple[NDArray, NDArray, NDArray, NDArray]]] | None = None
+        # channels at the same frequencies with the same part share one basis at every z
+        self.basis_of = [
+            next(k for k in range(c + 1) if self.parts[k] == self.parts[c] and np.array_equal(self.s[k], self.s[c]))
+            for c in range(len(channels))
+        ]
+        # of those, channels whose row weights are proportional (w_c = α w_k: the same weighting,
+        # other norms) have proportional weighted bases, with the same span and one factorisation
+        self.solver_of = [self._proportional(c) for c in range(len(channels))]
+        # an undelayed channel's target does not move with z
+        self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
+        # the zeros at DC scale every pole column alike
+        self.pole_weights = [
+            w * s**part.dc_zeros for w, s, part in zip(self.row_weights, self.s, self.parts, strict=True)
+        ]
+        self._cache: tuple[bytes, tuple[NDArray, NDArray, NDArray], list[Solved]] | None = None
+
+    def _proportional(self, c: int) -> tuple[int, float]:
+        """(k, α): the first channel k whose weighted basis is α times c's at every z (k = c, α = 1 if none)."""
+        w = self.row_weights[c]
+        if w.size < SHARED_FACTOR_ROWS:
+            return c, 1.0
+        for k in range(c):
+            u = self.row_weights[k]
+            if self.basis_of[k] == self.basis_of[c] and u.size and u[0] != 0:
+                alpha = float(w[0] / u[0])
+                if alpha > 0 and np.allclose(w, alpha * u, rtol=1e-12, atol=0.0):
+                    return k, alpha
+        return c, 1.0
 
     @property
     def n_pole_params(self) -> int:
@@ -133,12 +173,10 @@ class GroupProblem:
             taus[index] = float(z[self.n_pole_params + k])
         return taus
 
-    def _weighted_stack(self, channel: int, modes: tuple[NDArray, NDArray, NDArray]) -> NDArray:
-        """The channel's basis (:func:`channel_basis`) for ``modes`` = :meth:`modes`, weighted,
-        its real and imaginary parts stacked."""
-        basis = channel_basis(self.s[channel], self.parts[channel], *modes, self.omega_scale)
+    def _weighted_stack(self, channel: int, basis: NDArray) -> NDArray:
+        """The channel's ``basis`` (:func:`channel_basis`), weighted, its real and imaginary parts stacked."""
         basis = basis * self.row_weights[channel][:, None]
-        return np.vstack([basis.real, basis.imag])
+        return np.concatenate([basis.real, basis.imag])
 
     def _weighted_data(self, channel: int, tau: float) -> NDArray:
         c = self.channels[channel]
@@ -158,31 +196,40 @@ class GroupProblem:
         down = minimum_damping(omega_n * (1 - h), self.data_omega)
         return (up - down) / (2 * h)
 
-    def _solved(self, z: NDArray) -> list[tuple[NDArray, NDArray, NDArray, NDArray]]:
-        """Per channel: the weighted stacked basis A, the weighted data y (complex), x = A⁺b and
-        r = Ax − b; the last z's are kept, since the search asks for the Jacobian at the same z."""
+    def _solved(self, z: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]:
+        """:meth:`modes` of z and, per channel, the weighted stacked basis A factored
+        (:class:`ScaledSolver`), the weighted data y (complex), x = A⁺b and r = Ax − b; the last
+        z's are kept, since the search asks for the Jacobian at the same z, with the same factors."""
         key = z.tobytes()
         if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
+            return self._cache[1:]
         modes = self.modes(z)
         taus = self.delays(z)
         solved = []
+        bases: dict[int, NDArray] = {}
+        factored: dict[int, tuple[NDArray, ScaledSolver]] = {}
         for c in range(len(self.parts)):
-            a = self._weighted_stack(c, modes)
-            y = self._weighted_data(c, taus[c])
-            b = np.concatenate([y.real, y.imag])
-            x = solve_scaled(a, b)
-            r = a @ x - b
-            solved.append((a, y, x, r))
-        self._cache = (key, solved)
-        return solved
+            k, alpha = self.solver_of[c]
+            if k not in factored:
+                shared = self.basis_of[k]
+                if shared not in bases:
+                    bases[shared] = channel_basis(self.s[k], self.parts[k], *modes, self.omega_scale)
+                a = self._weighted_stack(k, bases[shared])
+                factored[k] = (a, ScaledSolver(a))
+            a, solver = factored[k]
+            y = self._weighted_data(c, taus[c]) if c in self.delayed else None
+            b = self.fixed_targets[c] if c in self.fixed_targets else np.concatenate([y.real, y.imag])
+            x = solver.solve(b)  # c's basis is α times a: the same residual, x/α its coefficients
+            solved.append((solver, y, x / alpha, a @ x - b))
+        self._cache = (key, modes, solved)
+        return modes, solved
 
     def residual(self, z: NDArray) -> NDArray:
         """The projected residual: each channel's weighted Ax − b, stacked, then the scatter
         between amplitudes that the merge of a frequency's rows took out (a constant) and a zero
         for each delay's turn of it (:func:`per_frequency`)."""
         turns = np.zeros(len(self.delayed))
-        return np.concatenate([*(r for *_, r in self._solved(z)), [self.scatter], turns])
+        return np.concatenate([*(r for *_, r in self._solved(z)[1]), [self.scatter], turns])
 
     def jacobian(self, z: NDArray) -> NDArray:
         """The projected residual's Jacobian, in Kaufman's approximation.
@@ -193,12 +240,11 @@ class GroupProblem:
         :math:`-P^\\perp\\,\\partial b/\\partial\\tau` for the channel's delay (Kaufman 1975,
         doi:10.1007/BF01931232). The dropped term vanishes at a zero-residual fit.
         """
-        omega_n, zeta, reals = self.modes(z)
+        (omega_n, zeta, reals), solved = self._solved(z)
         slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
         blocks = []
-        for c, (part, (a, y, x, _)) in enumerate(zip(self.parts, self._solved(z), strict=True)):
-            s, w = self.s[c], self.row_weights[c]
-            w = w * s**part.dc_zeros  # the zeros at DC scale every pole column alike
+        for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
+            s, w = self.s[c], self.pole_weights[c]
             derivatives = np.zeros((s.size, z.size), dtype=complex)
             if part.dynamic:
                 k = 0
@@ -213,32 +259,12 @@ class GroupProblem:
                     k += 1
             if part.delay:
                 derivatives[:, self.n_pole_params + self.delayed.index(c)] = -1j * self.channels[c].omega * y
-            d = np.vstack([derivatives.real, derivatives.imag])
-            if a.shape[1]:
-                q_basis, _ = np.linalg.qr(a)
-                d = d - q_basis @ (q_basis.T @ d)
-            blocks.append(d)
+            blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
         # the scatter does not depend on z; each delay turns its channel's scatter
         turns = np.zeros((1 + len(self.delayed), z.size))
         for k, c in enumerate(self.delayed):
             turns[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
-        return np.vstack([*blocks, turns])
-
-    def profile_delays(self, z: NDArray) -> NDArray:
-        """z with each free delay set to the best on a grid for z's poles (one QR per channel)."""
-        z = z.copy()
-        if not self.delayed:
-            return z
-        grid = delay_grid(self.max_delay_s, self.data_omega.max())
-        modes = self.modes(z)
-        for k, channel in enumerate(self.delayed):
-            a = self._weighted_stack(channel, modes)
-            targets = np.stack([self._target(channel, tau) for tau in grid], axis=1)
-            if a.shape[1]:
-                q, _ = np.linalg.qr(a)
-                targets = targets - q @ (q.T @ targets)
-            z[self.n_pole_params + k] = grid[int(np.argmin(np.sum(targets**2, axis=0)))]
-        return z
+        return np.concatenate([*blocks, turns])
 
     def start_points(self, effort: int = 1) -> list[NDArray]:
         """The global search's deterministic starting grid over the modes and real poles
@@ -257,6 +283,59 @@ class GroupProblem:
             starts = [[*s, r] for s in starts for r in real_grid if len(s) == 2 * pairs or r > s[-1]]
         tail = [0.0] * len(self.delayed)
         return [np.array(s + tail, dtype=float) for s in starts]
+
+    def score_starts(self, starts: Sequence[NDArray]) -> list[tuple[float, NDArray]]:
+        """Each start projected onto the box, each free delay set to the best on
+        :func:`delay_grid` for the start's poles, with its cost (:meth:`cost`), all starts at once.
+
+        The global search scores tens to hundreds of starts of a handful of rows each, where a
+        call per start costs more in Python than in arithmetic, so the starts are stacked: one
+        batched QR per channel, :math:`r = b - QQ^Tb` for every start and every τ of the grid.
+        Starts go in chunks of at most :data:`SCORING_CHUNK` numbers per channel basis, so that
+        dense data take no more memory than one start of them.
+        """
+        if not starts:
+            return []
+        z = np.clip(np.array(starts, dtype=float), self.lower, self.upper)
+        rows = max(
+            2 * s.size * max(p.n_linear(self.pairs, self.reals), 1) for s, p in zip(self.s, self.parts, strict=True)
+        )
+        chunk = max(1, SCORING_CHUNK // rows)
+        costs = np.concatenate([self._score_chunk(z[k : k + chunk]) for k in range(0, len(z), chunk)])
+        return [(float(c), point) for c, point in zip(costs, z, strict=True)]
+
+    def _score_chunk(self, z: NDArray) -> NDArray:
+        """Costs of the starts ``z`` (rows, inside the box); sets their delays in place."""
+        pairs = self.pairs
+        omega_n = self.omega_scale * np.exp(z[:, 0 : 2 * pairs : 2])
+        floor = (
+            np.full_like(omega_n, OUT_OF_BAND_ZETA_FLOOR)
+            if self.allow_out_of_band
+            else np.array([minimum_damping(w, self.data_omega) for w in omega_n]).reshape(omega_n.shape)
+        )
+        zeta = floor + z[:, 1 : 2 * pairs : 2]
+        reals = self.omega_scale * np.exp(z[:, 2 * pairs : self.n_pole_params])
+        squares = np.full(len(z), self.scatter**2)
+        grid = delay_grid(self.max_delay_s, self.data_omega.max()) if self.delayed else np.zeros(1)
+        for c in range(len(self.parts)):
+            basis = channel_bases(self.s[c], self.parts[c], omega_n, zeta, reals, self.omega_scale)
+            basis = basis * self.row_weights[c][None, :, None]
+            a = np.concatenate([basis.real, basis.imag], axis=1)
+            taus = grid if c in self.delayed else np.zeros(1)
+            targets = np.stack([self._target(c, tau) for tau in taus], axis=1)
+            if a.shape[2]:
+                scale = np.linalg.norm(a, axis=1, keepdims=True)
+                scale[scale == 0] = 1.0
+                q = np.linalg.qr(a / scale)[0]
+                left = targets[None] - q @ (np.swapaxes(q, 1, 2) @ targets)
+            else:
+                left = np.broadcast_to(targets, (len(z), *targets.shape))
+            sums = np.sum(left**2, axis=1)
+            best = np.argmin(sums, axis=1)
+            squares += sums[np.arange(len(z)), best]
+            if c in self.delayed:
+                z[:, self.n_pole_params + self.delayed.index(c)] = taus[best]
+        return 0.5 * squares
 
     def cost(self, z: NDArray) -> float:
         return 0.5 * float(np.sum(self.residual(z) ** 2))

@@ -34,7 +34,7 @@ from ident.fit.group.model import (
     data_frequencies,
 )
 from ident.fit.group.problem import GroupProblem, per_frequency, scatter_norms
-from ident.fit.least_squares import solve_scaled
+from ident.fit.least_squares import ScaledSolver
 from ident.fit.search import SearchResult, least_squares_in_box
 from ident.fit.validation import parameter_budget
 from ident.models.transfer_function import ParallelForm, TransferFunction
@@ -43,6 +43,9 @@ from ident.models.transfer_function import ParallelForm, TransferFunction
 #: best of them is then converged (:mod:`ident.fit.search`).
 LOCAL_SEARCHES = 3
 SCREENING_NFEV = 20
+#: Dense data score their starts and run the screening searches on this many of their
+#: frequencies (:func:`coarse_frequencies`); the converged search runs on all of them.
+COARSE_FREQUENCIES = 256
 
 
 def channel_model(
@@ -92,6 +95,7 @@ def fit_to_poles(
     basis = channel_basis(1j * channel.omega / omega_scale, part, omega_n, zeta, reals, omega_scale)
     basis = basis * channel.weights[:, None]
     a = np.vstack([basis.real, basis.imag])
+    solver = ScaledSolver(a)  # the poles are held: one factorisation serves every delay
 
     def delayed(tau: float) -> NDArray:
         return channel.weights * channel.response * np.exp(1j * channel.omega * tau)
@@ -99,21 +103,22 @@ def fit_to_poles(
     def residual(tau: float) -> tuple[NDArray, NDArray]:
         y = delayed(tau)
         b = np.concatenate([y.real, y.imag])
-        x = solve_scaled(a, b)
+        x = solver.solve(b)
         return x, np.concatenate([a @ x - b, [scatter, 0.0]])
 
     tau = 0.0
     if part.delay:
         grid = delay_grid(max_delay_s, channel.omega.max())
-        best = int(np.argmin([float(r @ r) for r in (residual(t)[1] for t in grid)]))
-        orthonormal = np.linalg.qr(a)[0] if a.shape[1] else np.zeros((a.shape[0], 0))
+        delayed_grid = np.stack([delayed(t) for t in grid], axis=1)
+        targets = np.concatenate([delayed_grid.real, delayed_grid.imag])
+        best = int(np.argmin(np.sum((a @ solver.solve(targets) - targets) ** 2, axis=0)))  # the scatter adds alike
 
         def jacobian(t: NDArray) -> NDArray:
             # Kaufman: ∂r/∂τ = −P⊥ ∂b/∂τ, with b the delayed data
             d = 1j * channel.omega * delayed(float(t[0]))
             d = -np.concatenate([d.real, d.imag])[:, None]
             # the scatter: a constant residual, turned by τ (per_frequency)
-            return np.vstack([d - orthonormal @ (orthonormal.T @ d), [[0.0]], [[scatter_turn]]])
+            return np.vstack([solver.project_out(d), [[0.0]], [[scatter_turn]]])
 
         tau = float(
             least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
@@ -132,6 +137,17 @@ def group_scale(channels: Sequence[ChannelData]) -> float:
     return float(np.sqrt(min(c.omega.min() for c in channels) * max(c.omega.max() for c in channels)))
 
 
+def coarse_frequencies(data_omega: NDArray) -> NDArray:
+    """The frequencies on which :func:`fit_poles` scores its starts and screens their basins:
+    all of sparse data; of more than :data:`COARSE_FREQUENCIES`, that many, evenly spaced by rank
+    (the lowest and the highest among them). Which basin the poles lie in shows at a few hundred
+    frequencies as it does at 10⁵; what a 10⁵-point sweep adds is precision, which the converged
+    search on every row gives."""
+    if data_omega.size <= COARSE_FREQUENCIES:
+        return data_omega
+    return data_omega[np.round(np.linspace(0, data_omega.size - 1, COARSE_FREQUENCIES)).astype(int)]
+
+
 def fit_poles(
     channels: Sequence[ChannelData],
     pairs: int,
@@ -145,7 +161,8 @@ def fit_poles(
 
     The global search scores every point of a fixed grid over the poles (:meth:`GroupProblem.
     start_points`), with each delay set to its best on a grid, runs short Levenberg–Marquardt
-    searches from the :data:`LOCAL_SEARCHES` best and converges the best of those. The grid
+    searches from the :data:`LOCAL_SEARCHES` best and converges the best of those. Dense data
+    score and screen on :func:`coarse_frequencies`, then converge on every row. The grid
     depends only on the data band, so the fit is deterministic. ``effort`` K multiplies the
     grid's frequencies and the short searches (``ident fit --search-effort K``).
     """
@@ -160,28 +177,29 @@ def fit_poles(
             f"{unknowns} parameters, but their frequencies determine at most {known}"
         )
     data_omega = data_frequencies(channels)
-    problem = GroupProblem(
-        [channels[k] for k in carriers],
-        pairs,
-        reals,
-        [parts[k] for k in carriers],
-        max_delay_s,
-        allow_out_of_band,
-        data_omega,
-    )
-    scored = []
-    for z in problem.start_points(effort):
-        z = np.clip(problem.profile_delays(np.clip(z, problem.lower, problem.upper)), problem.lower, problem.upper)
-        scored.append((problem.cost(z), z))
+    carrying = [channels[k] for k in carriers]
+    carrier_parts = [parts[k] for k in carriers]
+    problem = GroupProblem(carrying, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
+    # dense data pick their basin on a subset of their frequencies (the box stays the data's)
+    picked = coarse_frequencies(data_omega)
+    coarse = problem
+    if picked.size < data_omega.size:
+        subset = [c.select(np.isin(c.omega, picked)) for c in carrying]
+        coarse = GroupProblem(subset, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
+    scored = coarse.score_starts(coarse.start_points(effort))
     scored.sort(key=lambda item: item[0])
     best_cost, best = scored[0]
     nfev = len(scored)
     # short searches from the best starts pick the basin; the best one is then converged
     for _, z0 in scored[: LOCAL_SEARCHES * effort]:
-        screened = _local_search(problem, z0, SCREENING_NFEV)
+        screened = _local_search(coarse, z0, SCREENING_NFEV)
         nfev += screened.nfev
         if screened.cost < best_cost:
             best_cost, best = screened.cost, screened.x
+    if coarse is not problem:  # converged on the subset first: the search on every row then starts at its end
+        converged_coarse = _local_search(coarse, best)
+        nfev += converged_coarse.nfev
+        best = converged_coarse.x
     final = _local_search(problem, best)
     best, used = final.x, final.nfev
     omega_n, zeta, real_poles = problem.modes(best)

@@ -1,0 +1,173 @@
+"""Benchmark: the shared-mode group engine against scikit-rf's VectorFitting, dense data, same run.
+
+Run ``pip install '.[bench]' && python benchmarks/bench_group_engine.py`` from the repository
+root (``--quick`` stops at 10⁴ frequencies). It prints one table with the machine it ran on.
+
+The data: four channels that share two modes (ωn 2.0 and 3.3 rad/s, ζ 0.08 and 0.15), each its
+own residues and a constant, at N frequencies spaced logarithmically over 0.5–8 rad/s, with 1 %
+complex noise (seeded). Two fits of the same structure (2 modes, a constant per channel, no
+delay), each timed as the median of ``--repeats`` runs in this process:
+
+* *ident*: :func:`ident.fit.group.solve.fit_group` (stage 1, the poles by variable projection
+  from its grid of starts; stage 2, each channel's residues and constant);
+* *scikit-rf*: ``VectorFitting.vector_fit`` on the four responses as one 2-port, with two
+  complex poles and a constant, which is its common-pole fit of the same model.
+
+Accuracy is ‖Ĝ − G‖/‖G‖ over all channels against the noise-free truth; 1 % noise puts both
+near 0.006 when they find the modes.
+
+Then the default ``ident fit --all`` (the structure chosen by cross-validation: 10 candidates,
+12 folds each refitted from scratch) on the first three channels, as a harmonic CSV at 10⁴
+frequencies, run as a user runs it (a fresh process, CPU seconds of the process and its
+workers), against scikit-rf's fit of those three responses (a symmetric 2-port, s₁₂ = s₂₁,
+which gives scikit-rf a quarter more rows than the three channels hold).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
+from importlib import import_module
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ident.data.harmonic import harmonic_csv_text
+from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
+
+ROOT = Path(__file__).resolve().parents[1]
+MODES = ((2.0, 0.08), (3.3, 0.15))
+#: Per channel: the residue pair (u, v) of each mode, (u s + v)/(s² + 2ζωn s + ωn²), and a constant.
+CHANNELS = (
+    ((2.0, 5.0), (1.0, -3.0), 0.5),
+    ((-1.5, 2.0), (3.0, 4.0), -1.0),
+    ((0.5, -4.0), (-2.0, 6.0), 2.0),
+    ((1.0, 1.0), (1.5, -2.5), 0.2),
+)
+NOISE = 0.01
+
+
+def truth(omega: np.ndarray) -> np.ndarray:
+    """The four channels' noise-free responses at ω (rad/s), shape (4, N)."""
+    s = 1j * omega
+    rows = []
+    for residues, constant in ((c[:2], c[2]) for c in CHANNELS):
+        g = np.full(omega.size, constant, dtype=complex)
+        for (u, v), (wn, zeta) in zip(residues, MODES, strict=True):
+            g += (u * s + v) / (s * s + 2 * zeta * wn * s + wn * wn)
+        rows.append(g)
+    return np.array(rows)
+
+
+def noisy(omega: np.ndarray, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    g = truth(omega)
+    return g * (1 + NOISE * (rng.standard_normal(g.shape) + 1j * rng.standard_normal(g.shape)) / np.sqrt(2))
+
+
+def median_time(function: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.ndarray]:
+    times, result = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), result
+
+
+def relative(fitted: np.ndarray, target: np.ndarray) -> float:
+    return float(np.linalg.norm(fitted - target) / np.linalg.norm(target))
+
+
+def ident_group(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
+    fit_group = import_module("ident.fit.group.solve").fit_group
+    part = ChannelPart(True, 0)
+    channels = [ChannelData(omega, g, np.ones(omega.size)) for g in data]
+    fit = fit_group(channels, GroupStructure(2, 0, (part,) * len(channels), (part,) * len(channels)))
+    return np.array([model.freqresp(omega) for model in fit.models])
+
+
+def skrf_fit(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
+    """scikit-rf's common-pole fit of the responses ``data`` (4 of them, or 3 as a symmetric 2-port)."""
+    import skrf
+    from skrf.vectorFitting import VectorFitting
+
+    c = data if len(data) == 4 else np.array([data[0], data[1], data[1], data[2]])
+    frequency = skrf.Frequency.from_f(omega / (2 * np.pi), unit="hz")
+    network = skrf.Network(frequency=frequency, s=np.moveaxis(c.reshape(2, 2, -1), 2, 0))
+    fitter = VectorFitting(network)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitter.vector_fit(n_poles_real=0, n_poles_cmplx=2, init_pole_spacing="log", fit_constant=True,
+                          fit_proportional=False)  # fmt: skip
+    f = omega / (2 * np.pi)
+    responses = [fitter.get_model_response(i, j, f) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))]
+    return np.array(responses if len(data) == 4 else [responses[0], responses[1], responses[3]])
+
+
+def write_group_csv(path: Path, omega: np.ndarray, data: np.ndarray) -> None:
+    """The first three channels as LOX pitch Fsx, Fsz, Msy, one row per frequency at 5°."""
+    frames = []
+    for name, unit, g in zip(("Fsx", "Fsz", "Msy"), ("N", "N", "N*m"), data[:3], strict=True):
+        frame = {"tank": "lox", "motion": "pitch", "input_amplitude_deg": 5.0, "omega_rad_s": omega, "channel": name}
+        frame |= {"output_amplitude": np.abs(g), "output_phase_deg": np.degrees(np.angle(g)), "output_unit": unit}
+        frames.append(pd.DataFrame(frame | {"source_table": "synthetic"}))
+    path.write_text(harmonic_csv_text(pd.concat(frames, ignore_index=True)), encoding="utf-8")
+
+
+def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float]:
+    """Wall and CPU seconds (the process and its workers) of ``ident fit --all`` on the data."""
+    with tempfile.TemporaryDirectory() as folder:
+        csv = Path(folder) / "dense.csv"
+        write_group_csv(csv, omega, data)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "ident", "-q", "fit", "--all", "--data", str(csv), "--out-dir", folder],
+            cwd=ROOT, env={**os.environ, "IDENT_CACHE_DIR": "off"}, check=True, capture_output=True,
+        )  # fmt: skip
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="stop at 10⁴ frequencies")
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print("| case | N | ident s | scikit-rf s | ident / scikit-rf | ident error | scikit-rf error |")
+    print("|---|---|---|---|---|---|---|")
+    sizes = (100, 1_000, 10_000) if args.quick else (100, 1_000, 10_000, 100_000)
+    warm = np.geomspace(0.5, 8.0, 50)  # imports and first calls, outside the timing
+    ident_group(warm, noisy(warm)), skrf_fit(warm, noisy(warm))
+    for n in sizes:
+        omega = np.geomspace(0.5, 8.0, n)
+        data, exact = noisy(omega), truth(omega)
+        repeats = args.repeats if n <= 10_000 else 1
+        ours, fitted = median_time(lambda: ident_group(omega, data), repeats)  # noqa: B023
+        theirs, skrf_fitted = median_time(lambda: skrf_fit(omega, data), repeats)  # noqa: B023
+        print(
+            f"| group engine, fixed structure | {n} | {ours:.3f} | {theirs:.3f} | {ours / theirs:.2f} | "
+            f"{relative(fitted, exact):.4f} | {relative(skrf_fitted, exact):.4f} |"
+        )
+    omega = np.geomspace(0.5, 8.0, 10_000)
+    data = noisy(omega)
+    wall, cpu = default_fit_cpu(omega, data)
+    theirs, _ = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)
+    print(f"| default `ident fit --all`, 3 channels | 10000 | {wall:.2f} wall, {cpu:.2f} CPU | {theirs:.3f} | "
+          f"{wall / theirs:.1f} (wall) | | |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,136 @@
+"""The shortcuts that make the group engine fast give the numbers of the long way round.
+
+Each shortcut (a QR factored once per basis, the starts scored in one batch, dense data screened
+on a subset of their frequencies, proportional channels sharing one factorisation, the damping
+floor from a mode's neighbours) is checked against the computation it replaced.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+import numpy as np
+import pytest
+
+from ident.fit.credible import minimum_damping
+from ident.fit.delay import delay_grid
+from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
+from ident.fit.group.problem import GroupProblem
+from ident.fit.least_squares import ScaledSolver, solve_scaled
+
+solve = import_module("ident.fit.group.solve")
+problem_module = import_module("ident.fit.group.problem")
+
+MODES = ((2.0, 0.08), (3.3, 0.15))
+
+
+def _group(omega: np.ndarray, channels: int = 3, noise: float = 0.01, seed: int = 0) -> list[ChannelData]:
+    """Channels sharing MODES, each its own residues and constant, with complex noise."""
+    rng = np.random.default_rng(seed)
+    s = 1j * omega
+    data = []
+    for _ in range(channels):
+        g = np.full(omega.size, rng.normal(), dtype=complex)
+        for wn, zeta in MODES:
+            g += (rng.normal() * s + 3 * rng.normal()) / (s * s + 2 * zeta * wn * s + wn * wn)
+        g *= 1 + noise * (rng.standard_normal(omega.size) + 1j * rng.standard_normal(omega.size))
+        data.append(ChannelData(omega, g, np.ones(omega.size)))
+    return data
+
+
+@pytest.mark.parametrize("shape", [(24, 5), (12, 3), (40, 1)])
+def test_the_factored_solve_is_the_least_squares_solution(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(shape[0])
+    a = rng.standard_normal(shape) * np.geomspace(1e-3, 1e6, shape[1])  # columns of very different norms
+    b = rng.standard_normal((shape[0], 4))
+    solver = ScaledSolver(a)
+    assert solver.full_rank
+    expected = np.stack([solve_scaled(a, column) for column in b.T], axis=1)
+    assert np.allclose(solver.solve(b), expected, rtol=1e-9, atol=0)
+    assert np.allclose(solver.solve(b[:, 0]), expected[:, 0], rtol=1e-9, atol=0)
+    projector = np.eye(shape[0]) - a @ np.linalg.pinv(a)
+    assert np.allclose(solver.project_out(b), projector @ b, atol=1e-10)
+
+
+def test_dependent_columns_take_the_minimum_norm_solution() -> None:
+    """Two equal columns: the QR's R is singular, and lstsq's minimum-norm answer is given."""
+    rng = np.random.default_rng(1)
+    column = rng.standard_normal(10)
+    a = np.stack([column, column, rng.standard_normal(10)], axis=1)
+    b = rng.standard_normal(10)
+    solver = ScaledSolver(a)
+    assert not solver.full_rank
+    assert np.allclose(solver.solve(b), solve_scaled(a, b))
+    assert np.allclose(a.T @ solver.project_out(b), 0.0, atol=1e-12)
+
+
+def test_the_batched_starts_have_the_cost_and_the_best_delay_of_each_start_alone() -> None:
+    """Every start scored at once: its cost is :meth:`GroupProblem.cost` at the returned point, and
+    its delay is the best of the grid, found here one τ at a time."""
+    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    channels = _group(np.repeat(omega, 3), seed=2)
+    parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1), ChannelPart(True, 0, delay=True)]
+    problem = GroupProblem(channels, 1, 1, parts, 2.0, False, omega)
+    starts = problem.start_points()
+    scored = problem.score_starts(starts)
+    assert len(scored) == len(starts) == 84
+    grid = delay_grid(2.0, omega.max())
+    for cost, z in scored[::7]:
+        assert cost == pytest.approx(problem.cost(z), rel=1e-10)
+        for k in range(len(problem.delayed)):
+            index = problem.n_pole_params + k
+            alone = [problem.cost(np.concatenate([z[:index], [tau], z[index + 1 :]])) for tau in grid]
+            # each delay's target is its own channel's: the best τ of one does not move the other's cost
+            assert z[index] == grid[int(np.argmin(alone))]
+
+
+def test_dense_data_find_the_modes_that_every_start_scored_on_every_row_finds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """2 000 frequencies: starts scored and screened on 256 of them, then converged on all, give
+    the poles of the same search on every row, and the true modes to within the noise."""
+    omega = np.geomspace(0.5, 8.0, 2000)
+    channels = _group(omega, seed=4)
+    part = ChannelPart(True, 0)
+    structure = GroupStructure(2, 0, (part,) * 3, (part,) * 3)
+    picked = solve.coarse_frequencies(omega)
+    assert picked.size == solve.COARSE_FREQUENCIES and picked[0] == omega[0] and picked[-1] == omega[-1]
+    coarse = solve.fit_group(channels, structure)
+    monkeypatch.setattr(solve, "COARSE_FREQUENCIES", 10**9)
+    full = solve.fit_group(channels, structure)
+    for a, b in zip(coarse.modes, full.modes, strict=True):
+        assert a.omega_n == pytest.approx(b.omega_n, rel=1e-8) and a.zeta == pytest.approx(b.zeta, rel=1e-6)
+    for mode, (wn, zeta) in zip(coarse.modes, MODES, strict=True):
+        assert mode.omega_n == pytest.approx(wn, rel=2e-3) and mode.zeta == pytest.approx(zeta, rel=3e-2)
+    assert coarse.poles.converged
+
+
+def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Dense, unweighted channels have proportional weighted bases: one QR serves them all, and the
+    fit is the one with a QR per channel."""
+    omega = np.geomspace(0.5, 8.0, 600)
+    channels = _group(omega, channels=4, seed=5)
+    part = ChannelPart(True, 0)
+    problem = GroupProblem(channels, 2, 0, [part] * 4, 1.0, False, omega)
+    assert [k for k, _ in problem.solver_of] == [0, 0, 0, 0]
+    structure = GroupStructure(2, 0, (part,) * 4, (part,) * 4)
+    shared = solve.fit_group(channels, structure)
+    monkeypatch.setattr(problem_module, "SHARED_FACTOR_ROWS", 10**9)
+    assert [k for k, _ in GroupProblem(channels, 2, 0, [part] * 4, 1.0, False, omega).solver_of] == [0, 1, 2, 3]
+    alone = solve.fit_group(channels, structure)
+    for a, b in zip(shared.modes, alone.modes, strict=True):
+        assert a.omega_n == pytest.approx(b.omega_n, rel=1e-9) and a.zeta == pytest.approx(b.zeta, rel=1e-7)
+    assert np.allclose(shared.rel_errors, alone.rel_errors, rtol=1e-8)
+
+
+def test_the_damping_floor_from_a_modes_neighbours_is_the_floor_from_every_frequency(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Above DENSE_DATA frequencies only a mode's two neighbours on either side are looked at:
+    the same floors as over every frequency, in any order of the data, repeated ones included."""
+    credible = import_module("ident.fit.credible")
+    rng = np.random.default_rng(6)
+    data = np.sort(np.concatenate([rng.uniform(0.5, 10.0, 300), np.repeat(rng.uniform(0.5, 10.0, 20), 3)]))
+    modes = np.concatenate([rng.uniform(0.3, 12.0, 200), data[::25], (data[1:] + data[:-1])[::25] / 2])
+    assert data.size > credible.DENSE_DATA
+    near = minimum_damping(modes, rng.permutation(data))
+    monkeypatch.setattr(credible, "DENSE_DATA", 10**9)
+    assert np.array_equal(near, minimum_damping(modes, data))
