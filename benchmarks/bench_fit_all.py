@@ -6,8 +6,9 @@ Run from the repository root::
     python benchmarks/bench_fit_all.py --tree ../old-checkout  # another checkout, same way
 
 Each case runs ``ident fit --all`` in a fresh interpreter (start-up included, as a user pays
-it) ``--repeats`` times, alternating the cases so that a slow spell of the machine hits each
-alike, and prints the median and the range. Cases: the default (shared modes),
+it; no cache) ``--repeats`` times, alternating the cases so that a slow spell of the machine
+hits each alike, and prints the median and the range of its wall time and of its CPU time (the
+command and its worker processes: issue #25's target is CPU). Cases: the default (shared modes),
 ``--model independent`` (each channel alone, as before shared modes were the default; it now
 also refits every fold from scratch for its held-out error), and ``--model emm`` (the
 mechanical model of each tank under each motion). With ``--tree`` the same command
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,17 +35,21 @@ COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
 AUTO = ["--num-order", "auto", "--den-order", "auto", "--delay", "auto"]
 
 
-def run(tree: Path, options: list[str]) -> float:
+def run(tree: Path, options: list[str]) -> tuple[float, float]:
+    """Wall seconds and CPU seconds (user + system, the command and its workers) of one run."""
     with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run(
             [sys.executable, "-c", COMMAND, "fit", "--all", "--out-dir", out, *options],
             cwd=tree,
-            env={**os.environ, "PYTHONPATH": str(tree)},
+            env={**os.environ, "PYTHONPATH": str(tree), "IDENT_CACHE_DIR": "off"},
             check=True,
             capture_output=True,
         )
-        return time.perf_counter() - start
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> None:
@@ -58,15 +64,18 @@ def main() -> None:
     if args.auto:
         cases += [(f"{name}, automatic structure", tree, AUTO) for name, tree in [("this checkout", ROOT)]
                   + [(str(tree), tree.resolve()) for tree in args.tree]]  # fmt: skip
-    times: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name, _, _ in cases}
     for _ in range(args.repeats):
         for name, tree, options in cases:
             times[name].append(run(tree, options))
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print("| case | median s | min s | max s |")
-    print("|---|---|---|---|")
+    print("| case | median wall s | min | max | median CPU s | min | max |")
+    print("|---|---|---|---|---|---|---|")
     for name, values in times.items():
-        print(f"| {name} | {statistics.median(values):.2f} | {min(values):.2f} | {max(values):.2f} |")
+        cells = []
+        for series in zip(*values, strict=True):
+            cells += [f"{statistics.median(series):.2f}", f"{min(series):.2f}", f"{max(series):.2f}"]
+        print(f"| {name} | {' | '.join(cells)} |")
 
 
 if __name__ == "__main__":

@@ -90,6 +90,20 @@ def _forking_workers() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+def _on_one_blas_thread(task: Callable[[Item], Result], item: Item) -> Result:
+    """``task(item)`` with each BLAS library on one thread.
+
+    The processes already share the cores out, and a fit's matrices are small: OpenBLAS's
+    threads on a 4 000 × 5 QR take more time than they save, then spin. Measured on a dense
+    group (2 000 frequencies, ``ident fit --all --jobs 1``, 2 cores): 33.4 s wall and 32.4 s of
+    CPU on one thread, against 36.6 s wall and 67.0 s of CPU on OpenBLAS's default two.
+    """
+    from threadpoolctl import threadpool_limits  # its import and probe cost only where tasks run
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return task(item)
+
+
 def map_in_processes(
     task: Callable[[Item], Result],
     items: Sequence[Item],
@@ -98,14 +112,15 @@ def map_in_processes(
 ) -> list[Result]:
     """``[task(item) for item in items]``, on up to ``workers`` processes, in the items' order.
 
-    With one worker, or one item, the tasks run here, in series. ``on_done`` is called once
-    per finished task (a progress bar).
+    With one worker, or one item, the tasks run here, in series. Either way each task runs with
+    one BLAS thread (:func:`_on_one_blas_thread`). ``on_done`` is called once per finished task
+    (a progress bar).
     """
     done = on_done or (lambda: None)
     if workers <= 1 or len(items) <= 1:
         results = []
         for item in items:
-            results.append(task(item))
+            results.append(_on_one_blas_thread(task, item))
             done()
         return results
     pool = ProcessPoolExecutor(
@@ -113,7 +128,7 @@ def map_in_processes(
     )
     try:
         with _forking_workers():  # the workers are forked on the first submit
-            futures = [pool.submit(task, item) for item in items]
+            futures = [pool.submit(_on_one_blas_thread, task, item) for item in items]
         for _ in as_completed(futures):
             done()
         results = [future.result() for future in futures]

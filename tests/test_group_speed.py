@@ -134,3 +134,35 @@ def test_the_damping_floor_from_a_modes_neighbours_is_the_floor_from_every_frequ
     near = minimum_damping(modes, rng.permutation(data))
     monkeypatch.setattr(credible, "DENSE_DATA", 10**9)
     assert np.array_equal(near, minimum_damping(modes, data))
+
+
+def _blas_threads(_: int) -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_fits_run_on_one_blas_thread_in_series_and_on_workers(workers: int) -> None:
+    """The fits' small matrices lose on BLAS threads (:func:`ident._parallel._on_one_blas_thread`)."""
+    from ident._parallel import map_in_processes
+
+    for threads in map_in_processes(_blas_threads, [0, 1], workers):
+        assert threads and set(threads) == {1}
+
+
+def test_the_shared_jacobian_is_the_jacobian_of_each_channel_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One projection of the shared derivative columns, combined per channel, gives each channel's
+    own projected derivatives: two modes, a real pole and a delay on every channel."""
+    omega = np.geomspace(0.5, 8.0, 300)
+    channels = _group(omega, channels=3, seed=7)
+    parts = [ChannelPart(True, 1, delay=True)] * 3
+    z = np.array([-0.3, 0.05, 0.2, 0.1, 0.4, 0.2, 0.1, 0.3])
+    shared = GroupProblem(channels, 2, 1, parts, 1.0, False, omega)
+    assert shared.shared_leads == {0}
+    monkeypatch.setattr(problem_module, "SHARED_FACTOR_ROWS", 10**9)
+    alone = GroupProblem(channels, 2, 1, parts, 1.0, False, omega)
+    assert not alone.shared_leads
+    assert np.allclose(shared.residual(z), alone.residual(z), rtol=0, atol=1e-12)
+    expected = alone.jacobian(z)
+    assert np.max(np.abs(shared.jacobian(z) - expected)) <= 1e-10 * np.max(np.abs(expected))

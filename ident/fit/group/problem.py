@@ -131,6 +131,8 @@ class GroupProblem:
         # of those, channels whose row weights are proportional (w_c = α w_k: the same weighting,
         # other norms) have proportional weighted bases, with the same span and one factorisation
         self.solver_of = [self._proportional(c) for c in range(len(channels))]
+        leads = [k for k, _ in self.solver_of]
+        self.shared_leads = {k for k in leads if leads.count(k) > 1}
         # an undelayed channel's target does not move with z
         self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
         # the zeros at DC scale every pole column alike
@@ -198,8 +200,9 @@ class GroupProblem:
 
     def _solved(self, z: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]:
         """:meth:`modes` of z and, per channel, the weighted stacked basis A factored
-        (:class:`ScaledSolver`), the weighted data y (complex), x = A⁺b and r = Ax − b; the last
-        z's are kept, since the search asks for the Jacobian at the same z, with the same factors."""
+        (:class:`ScaledSolver`), the weighted data y (complex; None without a delay), x = A⁺b and
+        r = Ax − b; the last z's are kept, since the search asks for the Jacobian at the same z,
+        with the same factors."""
         key = z.tobytes()
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1:]
@@ -242,21 +245,33 @@ class GroupProblem:
         """
         (omega_n, zeta, reals), solved = self._solved(z)
         slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
-        blocks = []
+        wn, p = omega_n / self.omega_scale, reals / self.omega_scale
+        pairs, blocks = self.pairs, []
+        # per basis, shared by its channels: each mode's q = s̃² + 2ζω̃s̃ + ω̃², the factor of its
+        # derivative in log ω̃ (the damping floor's slope included), and (s̃ + p̃)² of each real pole
+        factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
+        projected: dict[int, NDArray] = {}  # per shared factorisation: P⊥ of its derivative columns
         for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
-            s, w = self.s[c], self.pole_weights[c]
+            s, w = self.s[c][:, None], self.pole_weights[c][:, None]
+            if part.dynamic and self.basis_of[c] not in factors:
+                q = s * s + 2 * zeta * wn * s + wn * wn
+                factors[self.basis_of[c]] = (q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2)
+            lead, alpha = self.solver_of[c]
+            if part.dynamic and lead in self.shared_leads:
+                if lead not in projected:
+                    projected[lead] = solver.project_out(
+                        self._derivative_columns(lead, factors[self.basis_of[c]], wn, p)
+                    )
+                blocks.append(self._combined_derivatives(c, projected[lead], alpha * x, z.size, y, solver))
+                continue
             derivatives = np.zeros((s.size, z.size), dtype=complex)
             if part.dynamic:
-                k = 0
-                for m, (wn, ze) in enumerate(zip(omega_n / self.omega_scale, zeta, strict=True)):
-                    q = s * s + 2 * ze * wn * s + wn * wn
-                    term = w * (x[k] * s + x[k + 1]) / q
-                    derivatives[:, 2 * m] = -term * (2 * s * wn * (slope[m] + ze) + 2 * wn * wn) / q
-                    derivatives[:, 2 * m + 1] = -term * 2 * wn * s / q
-                    k += 2
-                for j, p in enumerate(reals / self.omega_scale):
-                    derivatives[:, 2 * self.pairs + j] = -w * x[k] * p / (s + p) ** 2
-                    k += 1
+                q, stretch, real_square = factors[self.basis_of[c]]
+                term = w * (x[0 : 2 * pairs : 2] * s + x[1 : 2 * pairs : 2]) / q
+                derivatives[:, 0 : 2 * pairs : 2] = -term * stretch / q
+                derivatives[:, 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
+                real_x = x[2 * pairs : 2 * pairs + self.reals]
+                derivatives[:, 2 * pairs : self.n_pole_params] = -w * real_x * p / real_square
             if part.delay:
                 derivatives[:, self.n_pole_params + self.delayed.index(c)] = -1j * self.channels[c].omega * y
             blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
@@ -265,6 +280,44 @@ class GroupProblem:
         for k, c in enumerate(self.delayed):
             turns[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
         return np.concatenate([*blocks, turns])
+
+    def _derivative_columns(
+        self, lead: int, factors: tuple[NDArray, NDArray, NDArray], wn: NDArray, p: NDArray
+    ) -> NDArray:
+        """The columns whose real combinations are the pole derivatives of every channel that
+        shares ``lead``'s factorisation, stacked: per mode, the weighted basis columns
+        :math:`u = w\tilde s/q` and :math:`v = w/q` times the factor of ∂/∂(log ω̃), then the same
+        times that of ∂/∂Δζ, then :math:`w\tilde p/(\tilde s + \tilde p)^2` per real pole; for the
+        channel c = α·lead with coefficients x the derivative is −α Σ x times them
+        (:meth:`_combined_derivatives`)."""
+        s, w = self.s[lead][:, None], self.pole_weights[lead][:, None]
+        q, stretch, real_square = factors
+        up, down = w * s / q, w / q
+        turn = 2 * wn * s / q
+        columns = np.concatenate(
+            [up * (stretch / q), down * (stretch / q), up * turn, down * turn, w * p / real_square], axis=1
+        )
+        return np.concatenate([columns.real, columns.imag])
+
+    def _combined_derivatives(
+        self, c: int, projected: NDArray, x: NDArray, size: int, y: NDArray | None, solver: ScaledSolver
+    ) -> NDArray:
+        """Channel c's projected Jacobian block from its factorisation's projected columns
+        (:meth:`_derivative_columns`) and its coefficients scaled by α (``x``): one projection
+        serves every channel of a dense, unweighted group."""
+        pairs, reals = self.pairs, self.reals
+        # block = projected @ combine: each pole column a combination of the projected columns
+        combine = np.zeros((projected.shape[1], size))
+        for m in range(pairs):
+            combine[[m, pairs + m], 2 * m] = -x[2 * m : 2 * m + 2]
+            combine[[2 * pairs + m, 3 * pairs + m], 2 * m + 1] = -x[2 * m : 2 * m + 2]
+        for j in range(reals):
+            combine[4 * pairs + j, 2 * pairs + j] = -x[2 * pairs + j]
+        block = projected @ combine
+        if c in self.delayed:
+            d = -1j * self.channels[c].omega * y
+            block[:, self.n_pole_params + self.delayed.index(c)] = solver.project_out(np.concatenate([d.real, d.imag]))
+        return block
 
     def start_points(self, effort: int = 1) -> list[NDArray]:
         """The global search's deterministic starting grid over the modes and real poles
@@ -317,16 +370,20 @@ class GroupProblem:
         reals = self.omega_scale * np.exp(z[:, 2 * pairs : self.n_pole_params])
         squares = np.full(len(z), self.scatter**2)
         grid = delay_grid(self.max_delay_s, self.data_omega.max()) if self.delayed else np.zeros(1)
+        orthonormal: dict[int, NDArray] = {}  # Q of each factorisation (:meth:`_proportional`)
         for c in range(len(self.parts)):
-            basis = channel_bases(self.s[c], self.parts[c], omega_n, zeta, reals, self.omega_scale)
-            basis = basis * self.row_weights[c][None, :, None]
-            a = np.concatenate([basis.real, basis.imag], axis=1)
-            taus = grid if c in self.delayed else np.zeros(1)
-            targets = np.stack([self._target(c, tau) for tau in taus], axis=1)
-            if a.shape[2]:
+            k = self.solver_of[c][0]
+            if k not in orthonormal:
+                basis = channel_bases(self.s[k], self.parts[k], omega_n, zeta, reals, self.omega_scale)
+                basis = basis * self.row_weights[k][None, :, None]
+                a = np.concatenate([basis.real, basis.imag], axis=1)
                 scale = np.linalg.norm(a, axis=1, keepdims=True)
                 scale[scale == 0] = 1.0
-                q = np.linalg.qr(a / scale)[0]
+                orthonormal[k] = np.linalg.qr(a / scale)[0] if a.shape[2] else a
+            q = orthonormal[k]
+            taus = grid if c in self.delayed else np.zeros(1)
+            targets = np.stack([self._target(c, tau) for tau in taus], axis=1)
+            if q.shape[2]:
                 left = targets[None] - q @ (np.swapaxes(q, 1, 2) @ targets)
             else:
                 left = np.broadcast_to(targets, (len(z), *targets.shape))
