@@ -343,9 +343,10 @@ class GroupProblem:
 
         The global search scores tens to hundreds of starts of a handful of rows each, where a
         call per start costs more in Python than in arithmetic, so the starts are stacked: one
-        batched QR per channel (per shared factorisation, :meth:`_proportional`), :math:`r = b - QQ^Tb` for every start and every τ of the grid.
-        Starts go in chunks of at most :data:`SCORING_CHUNK` numbers per channel basis, so that
-        dense data take no more memory than one start of them.
+        batched QR per channel (per shared factorisation, :meth:`_proportional`), and
+        :math:`r = b - QQ^Tb` for every start and every τ of the grid. Starts go in chunks of
+        at most :data:`SCORING_CHUNK` numbers per channel basis, so that dense data take no
+        more memory than one start of them.
         """
         if not starts:
             return []
