@@ -44,10 +44,10 @@ import sys
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import median_time, relative_error
 
 from ident.data import complex_response, frequency_means
 from ident.data.synthetic import gustavsen_ex2
@@ -57,19 +57,6 @@ from ident.models.transfer_function import TransferFunction
 from ident.source import load_source
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _median_time(function: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.ndarray]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
-
-
-def _relative(fitted: np.ndarray, target: np.ndarray) -> float:
-    return float(np.linalg.norm(fitted - target) / np.linalg.norm(target))
 
 
 def _skrf_fit(omega: np.ndarray, response: np.ndarray, num_order: int, n_poles: int) -> np.ndarray | None:
@@ -110,7 +97,7 @@ def _lmfit_floor(rows: int, n_parameters: int, repeats: int) -> float:
             params.add(name, value=1.0)
         lmfit.minimize(lambda p: matrix @ values(p) - target, params, method="least_squares", jac=lambda p: matrix)
 
-    return _median_time(run, repeats)[0]
+    return median_time(run, repeats)[0]
 
 
 Result = tuple[float, float]  # (median seconds, relative error)
@@ -130,15 +117,15 @@ def _row(
 
 
 def _fit(omega: np.ndarray, g: np.ndarray, structure: Structure, options: FitOptions, repeats: int) -> Result:
-    elapsed, model = _median_time(lambda: fit_rational(omega, g, structure, options).model, repeats)
-    return elapsed, _relative(model.freqresp(omega), g)
+    elapsed, model = median_time(lambda: fit_rational(omega, g, structure, options).model, repeats)
+    return elapsed, relative_error(model.freqresp(omega), g)
 
 
 def _skrf(omega: np.ndarray, g: np.ndarray, num_order: int, n_poles: int, repeats: int) -> Result | None:
     if n_poles == 0:
         return None
-    elapsed, fitted = _median_time(lambda: _skrf_fit(omega, g, num_order, n_poles), repeats)
-    return elapsed, _relative(fitted, g)
+    elapsed, fitted = median_time(lambda: _skrf_fit(omega, g, num_order, n_poles), repeats)
+    return elapsed, relative_error(fitted, g)
 
 
 VF_ALONE = FitOptions(method="vf", refine=False)
@@ -153,9 +140,9 @@ def paper_channels(repeats: int) -> tuple[list[str], list[float]]:
         means = frequency_means(rows)
         w_means, g_means = means["omega_rad_s"].to_numpy(float), means["G"].to_numpy(complex)
         structure = Structure(preset.num_order, preset.den_order, "auto")
-        elapsed, model = _median_time(lambda: fit_rational(omega, g, structure).model, repeats)  # noqa: B023
+        elapsed, model = median_time(lambda: fit_rational(omega, g, structure).model, repeats)  # noqa: B023
         times.append(elapsed)
-        ident = (elapsed, _relative(model.freqresp(w_means), g_means))
+        ident = (elapsed, relative_error(model.freqresp(w_means), g_means))
         # the job scikit-rf does: vector fitting alone, no delay, on the means
         undelayed = Structure(preset.num_order, preset.den_order, "none")
         alone = _fit(w_means, g_means, undelayed, VF_ALONE, repeats) if preset.den_order else None

@@ -22,13 +22,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _timing import timed_process
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
@@ -38,18 +37,14 @@ AUTO = ["--num-order", "auto", "--den-order", "auto", "--delay", "auto"]
 def run(tree: Path, options: list[str]) -> tuple[float, float]:
     """Wall seconds and CPU seconds (user + system, the command and its workers) of one run."""
     with tempfile.TemporaryDirectory() as out:
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        subprocess.run(
+        _, wall, cpu = timed_process(
             [sys.executable, "-c", COMMAND, "fit", "--all", "--out-dir", out, *options],
             cwd=tree,
             env={**os.environ, "PYTHONPATH": str(tree), "IDENT_CACHE_DIR": "off"},
             check=True,
             capture_output=True,
         )
-        wall = time.perf_counter() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return wall, cpu
 
 
 def main() -> None:

@@ -28,19 +28,15 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import resource
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 import warnings
-from collections.abc import Callable
 from importlib import import_module
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _timing import median_time, relative_error, timed_process
 
 from ident.data.harmonic import harmonic_csv_text
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
@@ -73,19 +69,6 @@ def noisy(omega: np.ndarray, seed: int = 3) -> np.ndarray:
     rng = np.random.default_rng(seed)
     g = truth(omega)
     return g * (1 + NOISE * (rng.standard_normal(g.shape) + 1j * rng.standard_normal(g.shape)) / np.sqrt(2))
-
-
-def median_time(function: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.ndarray]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
-
-
-def relative(fitted: np.ndarray, target: np.ndarray) -> float:
-    return float(np.linalg.norm(fitted - target) / np.linalg.norm(target))
 
 
 def ident_group(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
@@ -129,15 +112,11 @@ def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as folder:
         csv = Path(folder) / "dense.csv"
         write_group_csv(csv, omega, data)
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        subprocess.run(
+        _, wall, cpu = timed_process(
             [sys.executable, "-m", "ident", "-q", "fit", "--all", "--data", str(csv), "--out-dir", folder],
             cwd=ROOT, env={**os.environ, "IDENT_CACHE_DIR": "off"}, check=True, capture_output=True,
         )  # fmt: skip
-        wall = time.perf_counter() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def main() -> None:
@@ -159,7 +138,7 @@ def main() -> None:
         theirs, skrf_fitted = median_time(lambda: skrf_fit(omega, data), repeats)  # noqa: B023
         print(
             f"| group engine, fixed structure | {n} | {ours:.3f} | {theirs:.3f} | {ours / theirs:.2f} | "
-            f"{relative(fitted, exact):.4f} | {relative(skrf_fitted, exact):.4f} |"
+            f"{relative_error(fitted, exact):.4f} | {relative_error(skrf_fitted, exact):.4f} |"
         )
     omega = np.geomspace(0.5, 8.0, 10_000)
     data = noisy(omega)

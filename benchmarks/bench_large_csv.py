@@ -13,15 +13,13 @@ import argparse
 import json
 import os
 import platform
-import resource
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _timing import timed_process
 
 from ident.data.harmonic import harmonic_csv_text
 from ident.models.transfer_function import TransferFunction
@@ -60,17 +58,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         data, out = Path(folder) / "large.csv", Path(folder) / "models"
         write_rows(data, rows)
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        result = subprocess.run(
+        result, wall, cpu = timed_process(
             [sys.executable, "-m", "ident", "fit", "--all", "--data", str(data), "--out-dir", str(out)],
             capture_output=True, text=True, check=False,
         )  # fmt: skip
-        wall = time.perf_counter() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if result.returncode != 0:
             sys.exit(f"ident fit failed ({result.returncode}): {result.stderr.strip()}")
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         model = json.loads((out / "lox_Fsx.json").read_text())
         poles = np.roots(model["den"])
         mode = poles[np.argmax(poles.imag)]

@@ -257,6 +257,9 @@ class GroupProblem:
                 q = s * s + 2 * zeta * wn * s + wn * wn
                 factors[self.basis_of[c]] = (q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2)
             lead, alpha = self.solver_of[c]
+            # a shared factorisation projects its derivative columns once for all its channels;
+            # a channel of its own keeps the arithmetic that sparse data were validated with
+            # (SHARED_FACTOR_ROWS says why its round-off must not move)
             if part.dynamic and lead in self.shared_leads:
                 if lead not in projected:
                     projected[lead] = solver.project_out(
