@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from ident.data.harmonic import FrequencyGroups, complex_response, frequency_means
+from ident.data.harmonic import FrequencyGroups, complex_response
 from ident.models.transfer_function import TransferFunction
 
 
@@ -56,7 +56,11 @@ def goodness_of_fit(measured: ArrayLike, predicted: ArrayLike, form: Literal["ro
 
 
 def magnitude_dispersion(
-    omega: ArrayLike, response: ArrayLike, convention: Literal["paper", "printed"] = "paper"
+    omega: ArrayLike,
+    response: ArrayLike,
+    convention: Literal["paper", "printed"] = "paper",
+    *,
+    groups: FrequencyGroups | None = None,
 ) -> float:
     """Magnitude dispersion r̄σ of Appendix C across input amplitudes, in percent.
 
@@ -73,6 +77,8 @@ def magnitude_dispersion(
     :math:`y_i = |G_i|` and the population deviation,
     :math:`\\sigma^2 = \\frac1n\\sum (y_i - \\bar y_j)^2`. It does not give the printed
     numbers (about 2–22 % against 0.5–3.6 %).
+
+    ``groups``: the rows of ``omega`` by frequency, where the caller has them (a sort of the rows).
     """
     omega = np.asarray(omega, dtype=float)
     magnitude = np.abs(np.asarray(response, dtype=complex))
@@ -82,7 +88,7 @@ def magnitude_dispersion(
         y, ddof = magnitude, 0
     else:
         raise ValueError(f"convention must be 'paper' or 'printed', got {convention!r}")
-    groups = FrequencyGroups(omega)
+    groups = groups or FrequencyGroups(omega)
     mean = groups.mean(y)
     deviation_sq = groups.sum((y - mean[groups.index]) ** 2)  # two passes, as np.std
     kept = groups.counts > ddof
@@ -92,14 +98,15 @@ def magnitude_dispersion(
     return float(100.0 * np.mean(ratios))
 
 
-def nonlinearity_floor(omega: ArrayLike, response: ArrayLike) -> float:
+def nonlinearity_floor(omega: ArrayLike, response: ArrayLike, *, groups: FrequencyGroups | None = None) -> float:
     """Relative error of the per-frequency complex means against every row.
 
     No linear time-invariant model can reproduce different responses at one frequency, so
     :math:`\\|G - \\bar G(\\omega)\\|_2/\\|G\\|_2` bounds :func:`relative_error` from below.
+    ``groups`` as in :func:`magnitude_dispersion`.
     """
     g = np.asarray(response, dtype=complex)
-    groups = FrequencyGroups(omega)
+    groups = groups or FrequencyGroups(omega)
     return relative_error(g, groups.mean(g)[groups.index])
 
 
@@ -117,23 +124,21 @@ def channel_metrics(model: TransferFunction, rows: pd.DataFrame) -> dict[str, fl
     """
     omega = rows["omega_rad_s"].to_numpy(float)
     g = complex_response(rows)
-    means = frequency_means(rows)
-    w_means = means["omega_rad_s"].to_numpy(float)
-    g_means = means["G"].to_numpy(complex)
-    fitted_means = model.freqresp(w_means)
-    distinct, at = np.unique(omega, return_inverse=True)  # a dense sweep: many rows, few ω
-    error = relative_error(g, model.freqresp(distinct)[at])
-    floor = nonlinearity_floor(omega, g)
+    groups = FrequencyGroups(omega)  # once: a dense sweep has many rows at few ω
+    g_means = groups.mean(g)  # as frequency_means(rows), without its second complex_response
+    fitted_means = model.freqresp(groups.omega)
+    error = relative_error(g, fitted_means[groups.index])
+    floor = nonlinearity_floor(omega, g, groups=groups)
     gain = model.is_pure_gain
     return {
         "R_pct": None if gain else _defined(goodness_of_fit(g_means, fitted_means, "root")),
         "R_squared_form_pct": None if gain else _defined(goodness_of_fit(g_means, fitted_means, "squared")),
-        "r_sigma_pct": _defined(magnitude_dispersion(omega, g, "paper")),
-        "r_sigma_printed_formula_pct": _defined(magnitude_dispersion(omega, g, "printed")),
+        "r_sigma_pct": _defined(magnitude_dispersion(omega, g, "paper", groups=groups)),
+        "r_sigma_printed_formula_pct": _defined(magnitude_dispersion(omega, g, "printed", groups=groups)),
         "rel_err": error,
         "rel_err_means": relative_error(g_means, fitted_means),
         "nonlinearity_floor": floor,
         "rel_err_over_floor": error / floor if floor > 0 else None,
         "n_rows": len(rows),
-        "n_frequencies": len(means),
+        "n_frequencies": groups.omega.size,
     }

@@ -11,14 +11,25 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from ident._files import sha256_of_file
-from ident.data.harmonic import joined_codes, load_harmonic_table, name_codes, phase_unit_warnings, select_channel
+from ident.data.harmonic import (
+    joined_codes,
+    load_harmonic_table,
+    name_codes,
+    phase_unit_warnings,
+    rows_by_code,
+    select_channel,
+)
 from ident.data.resolution import phase_step_deg
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
 from ident.shipped import input_or_shipped, recorded_path
 from ident.version import __version__
+
+#: pandas 3 copies on write: a shallow copy then shares the data until either side changes it.
+_COPY_ON_WRITE = int(pd.__version__.split(".")[0]) >= 3
 
 
 @dataclass(frozen=True)
@@ -28,6 +39,9 @@ class DataSource:
     path: str
     sha256: str
     table: pd.DataFrame
+    #: the tank, motion and channel columns as integer codes, where the reader has them
+    #: (:func:`ident.data.harmonic.load_harmonic_table`); else worked out when first asked
+    name_codes: dict[str, NDArray] | None = field(default=None, repr=False, compare=False)
     #: what is found once from the table: (tank, name) pairs, a channel's rows
     _found: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -47,7 +61,7 @@ class DataSource:
         """The tank, motion and channel columns as integer codes
         (:func:`ident.data.harmonic.name_codes`): the reader's, else worked out once."""
         if "codes" not in self._found:
-            self._found["codes"] = name_codes(self.table)
+            self._found["codes"] = self.name_codes if self.name_codes is not None else name_codes(self.table)
         return self._found["codes"]
 
     def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
@@ -94,28 +108,53 @@ class DataSource:
         ModelSpecError
             where the file has no rows of that tank under that motion, naming the tank's motions.
         """
-        table = self.table
-        rows = table[(table["tank"] == tank) & (table["motion"] == motion)]
-        if rows.empty:
+        self._pairs("motion")  # the (tank, motion, channel) triples, found once on integer codes
+        found = [c for t, m, c in self._found["triples"] if t == tank and m == motion]  # in file order
+        if not found:
+            table = self.table
             motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
             raise ModelSpecError(
                 f"{self.path}: no rows for tank {tank!r} under motion {motion!r} "
                 f"(its motions: {', '.join(motions) or 'none; no such tank'})"
             )
-        return [str(c) for c in pd.unique(rows["channel"])]  # in file order
+        return found
 
     def phase_step_deg(self) -> float | None:
         """The grid the file's phases lie on (:func:`ident.data.resolution.phase_step_deg`),
         found over the whole file: a channel's few phases can lie on a coarser grid by chance."""
-        return phase_step_deg(self.table["output_phase_deg"])
+        if "phase_step" not in self._found:
+            self._found["phase_step"] = phase_step_deg(self.table["output_phase_deg"])
+        return self._found["phase_step"]
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
-        """The rows of ``tank``/``channel`` (:func:`ident.data.harmonic.select_channel`): found
-        once, as a fit and its document both ask (0.8 s on 4·10⁶ rows); a copy each time."""
+        """The rows of ``tank``/``channel``, sorted by input amplitude then ω (as
+        :func:`ident.data.harmonic.select_channel` sorts them): found once, on the integer codes
+        of the names, as a fit and its document both ask (comparing 4·10⁶ names took 1.2 s).
+        A copy each time, so that no caller can change what the next one gets (under pandas'
+        copy-on-write, a lazy one)."""
         key = f"rows\0{tank}\0{channel}"
         if key not in self._found:
-            self._found[key] = select_channel(self.table, tank, channel, self.path)
-        return self._found[key].copy()
+            index = self._channel_rows().get((tank, channel))
+            if index is None:  # select_channel words the miss
+                self._found[key] = select_channel(self.table, tank, channel, self.path)
+            else:
+                table = self.table
+                amplitude = table["input_amplitude_deg"].to_numpy(float)[index]
+                omega = table["omega_rad_s"].to_numpy(float)[index]
+                order = index[np.lexsort((omega, amplitude))]  # stable: ties in file order
+                self._found[key] = table.take(order).reset_index(drop=True)
+        return self._found[key].copy(deep=not _COPY_ON_WRITE)
+
+    def _channel_rows(self) -> dict[tuple[str, str], NDArray[np.intp]]:
+        """The row indices of each (tank, channel) pair, in file order."""
+        if "channel_rows" not in self._found:
+            codes = self.codes()
+            table = self.table
+            groups = rows_by_code(joined_codes(codes["tank"], codes["channel"]))
+            self._found["channel_rows"] = {
+                (str(table["tank"].iat[g[0]]), str(table["channel"].iat[g[0]])): g for g in groups
+            }
+        return self._found["channel_rows"]
 
 
 def model_filename(tank: str, channel: str) -> str:
@@ -133,8 +172,7 @@ def load_source(path: str | os.PathLike[str], name: str | None = None) -> DataSo
     """
     path = input_or_shipped(Path(path))
     table, codes = load_harmonic_table(path)
-    source = DataSource(path=name or recorded_path(path), sha256=sha256_of_file(path), table=table)
-    source._found["codes"] = codes
+    source = DataSource(path=name or recorded_path(path), sha256=sha256_of_file(path), table=table, name_codes=codes)
     _check_file_names(source)
     return source
 

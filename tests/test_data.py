@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from ident.data import COLUMNS, complex_response, frequency_means, load_harmonic_csv, select_channel
-from ident.errors import DataError
+from ident.errors import DataError, ModelSpecError
 
 from .conftest import SHIPPED_DATA
 
@@ -114,3 +115,25 @@ def test_the_groupings_on_integer_codes_are_those_on_names(shipped_source) -> No
     assert by_names and by_names == phase_unit_warnings(table, "t.csv", name_codes(table))
     groups = rows_by_code(np.array([2, 0, 2, 1, 0]))
     assert [g.tolist() for g in groups] == [[0, 2], [1, 4], [3]]
+
+
+def test_a_sources_rows_and_groups_found_on_codes_are_those_found_on_names(shipped_source) -> None:
+    """Issue #24: DataSource finds a channel's rows, a group's channels and the phase-unit
+    warnings on integer codes and sorts; they are what the names and pandas give, in any file
+    order (shuffled rows, ties in input amplitude)."""
+    from ident.source import DataSource
+
+    table = shipped_source.table.sample(frac=1.0, random_state=3).reset_index(drop=True)
+    source = DataSource("shuffled.csv", "0" * 64, table)
+    for tank, channel in source.channels():
+        rows = source.rows(tank, channel)
+        pd.testing.assert_frame_equal(rows, select_channel(table, tank, channel), check_exact=True)
+        rows["output_amplitude"] = 0.0  # a caller's change does not reach the next caller
+        assert source.rows(tank, channel)["output_amplitude"].to_numpy().all()
+    for tank, motion in source.groups():
+        chosen = table[(table["tank"] == tank) & (table["motion"] == motion)]
+        assert source.group_channels(tank, motion) == list(pd.unique(chosen["channel"]))
+    with pytest.raises(DataError, match="no rows for tank 'lox', channel 'Fzz'"):
+        source.rows("lox", "Fzz")
+    with pytest.raises(ModelSpecError, match="no rows for tank 'lox' under motion 'yaw'"):
+        source.group_channels("lox", "yaw")

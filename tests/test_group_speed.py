@@ -166,3 +166,29 @@ def test_the_shared_jacobian_is_the_jacobian_of_each_channel_alone(monkeypatch: 
     assert np.allclose(shared.residual(z), alone.residual(z), rtol=0, atol=1e-12)
     expected = alone.jacobian(z)
     assert np.max(np.abs(shared.jacobian(z) - expected)) <= 1e-10 * np.max(np.abs(expected))
+
+
+@pytest.mark.parametrize("step_deg", [None, 11.25])
+def test_the_covariance_from_per_frequency_sums_is_the_covariance_of_the_rows(step_deg: float | None) -> None:
+    """A dense amplitude sweep's covariance (and its phase grid's term) from sums per frequency,
+    against the SVD of every row's J and the grid's M: the same standard errors."""
+    uncertainty = import_module("ident.fit.group.uncertainty")
+    omega = np.repeat(np.linspace(1.0, 4.5, 7), 12)  # 12 rows a frequency: merged
+    sigma = None if step_deg is None else float(np.radians(step_deg) / np.sqrt(12.0))
+    channels = []
+    for c in _group(omega, channels=2, noise=0.03, seed=4):
+        response = c.response
+        if step_deg is not None:  # phases printed on the grid
+            printed = np.radians(step_deg) * np.round(np.degrees(np.angle(response)) / step_deg)
+            response = np.abs(response) * np.exp(1j * printed)
+        weights = np.linspace(0.5, 1.5, omega.size)
+        channels.append(ChannelData(omega, response, weights, sigma))
+    parts = (ChannelPart(True, 0, False), ChannelPart(True, 0, True))
+    structure = GroupStructure(2, 0, parts, parts)
+    fit = solve.fit_group(channels, structure, max_delay_s=0.2)
+    parameters = uncertainty._Parameters(fit)
+    rows = uncertainty._row_joint_covariance(parameters, channels)
+    dense = uncertainty._dense_joint_covariance(parameters, channels)
+    assert uncertainty._joint_covariance(parameters, channels) is not None
+    assert np.allclose(np.sqrt(np.diag(dense)), np.sqrt(np.diag(rows)), rtol=1e-9, atol=0)
+    assert np.allclose(dense, rows, rtol=1e-8, atol=1e-12 * np.abs(rows).max())

@@ -54,13 +54,27 @@ def _validate_row(raw: dict[str, object], line: int, source: str) -> None:
 
 
 def _inside_bounds(field: str, values: NDArray) -> NDArray[np.bool_]:
-    """Where ``values`` meet the ``gt``/``ge``/``le``/``lt`` bounds that :class:`HarmonicRow` declares."""
+    """Where ``values`` meet the ``gt``/``ge``/``le``/``lt`` bounds that :class:`HarmonicRow` declares,
+    and, for ``output_amplitude``, its own validator: 0, or within :data:`AMPLITUDE_RANGE`."""
     inside = np.isfinite(values)
     for bound in HarmonicRow.model_fields[field].metadata:
         for name, compare in (("gt", np.greater), ("ge", np.greater_equal), ("lt", np.less), ("le", np.less_equal)):
             if getattr(bound, name, None) is not None:
                 inside &= compare(values, getattr(bound, name))
+    if field == "output_amplitude":
+        inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
     return inside
+
+
+def _read_names(field: str, names: pd.Index) -> tuple[NDArray[np.bool_], pd.Index]:
+    """Which of a name column's distinct ``names`` :class:`HarmonicRow` accepts, and each as it
+    reads it: a fixed set's names (motion) must be one of the set, as they are; a free name
+    (tank, channel, unit, table) is stripped, and must not be empty."""
+    annotation = HarmonicRow.model_fields[field].annotation
+    if get_origin(annotation) is Literal:
+        return np.asarray(names.isin(get_args(annotation)), dtype=bool), names
+    stripped = names.str.strip()
+    return np.asarray(stripped != "", dtype=bool), stripped
 
 
 _NOT_PLAIN = str.maketrans("", "", "0123456789eE+-.")
@@ -100,10 +114,7 @@ def _checked_numbers(frame: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, NDArr
         column = frame[field]
         if field in NUMERIC:
             values = column.to_numpy(float)
-            inside = _inside_bounds(field, values)
-            if field == "output_amplitude":
-                inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
-            if not inside.all():
+            if not _inside_bounds(field, values).all():
                 return None
             typed[field] = values
         else:
@@ -112,14 +123,9 @@ def _checked_numbers(frame: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, NDArr
             # pandas reads categories that all look like numbers as numbers ("00" as 0): text path
             if not all(isinstance(name, str) for name in names) or (codes.size and codes.min() < 0):
                 return None  # or a missing cell
-            if get_origin(HarmonicRow.model_fields[field].annotation) is Literal:
-                allowed = names.isin(get_args(HarmonicRow.model_fields[field].annotation))
-                if not allowed[np.unique(codes)].all():
-                    return None
-            else:
-                names = names.str.strip()
-                if (names[np.unique(codes)] == "").any():
-                    return None
+            accepted, names = _read_names(field, names)
+            if not accepted[np.bincount(codes, minlength=len(names)) > 0].all():  # of the names that rows hold
+                return None
             unique, index = np.unique(np.asarray(names, dtype=object), return_inverse=True)  # names stripped alike
             name_codes[field] = index[codes]
             typed[field] = unique[name_codes[field]]
@@ -144,20 +150,13 @@ def _typed_columns(cells: pd.DataFrame) -> tuple[pd.DataFrame, NDArray[np.bool_]
             # pandas parses decimal text correctly rounded, as float() does; anything else is NaN
             # here and, not being a plain number, goes to the per-row check
             values = pd.to_numeric(column, errors="coerce").to_numpy(float)
-            inside = _inside_bounds(field, values)
-            if field == "output_amplitude":  # HarmonicRow's own validator: 0, or not beyond float's range
-                inside &= (values == 0) | ((values >= AMPLITUDE_RANGE[0]) & (values <= AMPLITUDE_RANGE[1]))
-            plain = _plain(column)
-            suspect |= ~(inside & plain)
+            suspect |= ~(_inside_bounds(field, values) & _plain(column))
             typed[field] = values
-        elif get_origin(HarmonicRow.model_fields[field].annotation) is Literal:
-            suspect |= ~column.isin(get_args(HarmonicRow.model_fields[field].annotation)).to_numpy(bool)
-            typed[field] = column.to_numpy(object)
         else:
-            codes, names = pd.factorize(column)  # a name column holds a few names: strip each once
-            stripped = np.asarray(pd.Index(names).str.strip(), dtype=object)[codes]
-            suspect |= stripped == ""
-            typed[field] = stripped
+            codes, names = pd.factorize(column)  # a name column holds a few names: check each once
+            accepted, read = _read_names(field, pd.Index(names))
+            suspect |= ~accepted[codes]
+            typed[field] = np.asarray(read, dtype=object)[codes]
     return pd.DataFrame(typed, columns=list(COLUMNS)), suspect
 
 
@@ -317,7 +316,8 @@ class FrequencyGroups:
     cost O(N log N) with :func:`numpy.bincount`, not a pass over the rows per frequency."""
 
     def __init__(self, omega: ArrayLike) -> None:
-        _, self.index, counts = np.unique(np.asarray(omega, dtype=float), return_inverse=True, return_counts=True)
+        found = np.unique(np.asarray(omega, dtype=float), return_inverse=True, return_counts=True)
+        self.omega, self.index, counts = found  # the distinct frequencies, ascending; each row's
         self.counts = counts.astype(float)
 
     def sum(self, values: ArrayLike) -> NDArray:
@@ -396,28 +396,32 @@ def phase_unit_warnings(
     """
     warnings = []
     codes = codes or name_codes(table, ("tank", "channel"))
+    all_phases = table["output_phase_deg"].to_numpy(float)
+    all_amplitudes = table["input_amplitude_deg"].to_numpy(float)
     for index in rows_by_code(joined_codes(codes["tank"], codes["channel"])):  # channels in file order
-        rows = table.iloc[index]
-        tank, channel = rows["tank"].iat[0], rows["channel"].iat[0]
-        # the largest |phase| of each amplitude, by one groupby: a dense sweep has 10⁵ amplitudes
-        peak = rows["output_phase_deg"].astype(float).abs().groupby(rows["input_amplitude_deg"]).max()
-        small = set(peak.index[(peak <= _RADIAN_LIMIT_DEG) & (peak >= _NOT_ZERO_DEG)])
-        signed = rows["output_phase_deg"].to_numpy(float)
-        if not small and signed.min() >= 0 and _RADIAN_LIMIT_DEG < signed.max() <= 2 * np.pi:
+        tank, channel = table["tank"].iat[index[0]], table["channel"].iat[index[0]]
+        signed = all_phases[index]
+        # the largest |phase| of each amplitude, by a sort, not a groupby (hashing 4·10⁶ floats
+        # takes 1 s): a dense sweep has 10⁵ amplitudes
+        amplitudes, of_row = np.unique(all_amplitudes[index], return_inverse=True)
+        peak = np.zeros(amplitudes.size)
+        np.maximum.at(peak, of_row, np.abs(signed))
+        small = (peak <= _RADIAN_LIMIT_DEG) & (peak >= _NOT_ZERO_DEG)
+        if not small.any() and signed.min() >= 0 and _RADIAN_LIMIT_DEG < signed.max() <= 2 * np.pi:
             warnings.append(
-                f"{source}, line {int(rows.index[0]) + 2}: every phase of {tank}/{channel} lies within 0…2π (at most "
+                f"{source}, line {int(index[0]) + 2}: every phase of {tank}/{channel} lies within 0…2π (at most "
                 f"{signed.max():.3g}°): are they radians? output_phase_deg is in degrees"
             )
-        if not small:
+        if not small.any():
             continue
-        first_line = int(rows.index[rows["input_amplitude_deg"].isin(small)][0]) + 2
-        if len(small) < len(peak) and bool((peak[~peak.index.isin(small)] > 10.0).any()):
-            amplitudes = ", ".join(f"{a:g}°" for a in sorted(small))
+        first_line = int(index[np.argmax(small[of_row])]) + 2
+        if not small.all() and bool((peak[~small] > 10.0).any()):
+            listed = ", ".join(f"{a:g}°" for a in amplitudes[small])
             warnings.append(
-                f"{source}, line {first_line}: {tank}/{channel} at A = {amplitudes} has every phase within ±π "
+                f"{source}, line {first_line}: {tank}/{channel} at A = {listed} has every phase within ±π "
                 "while its other amplitudes reach past 10°: radians among degrees? output_phase_deg is in degrees"
             )
-        elif len(small) == len(peak):
+        elif small.all():
             warnings.append(
                 f"{source}, line {first_line}: every phase of {tank}/{channel} lies within ±π (at most "
                 f"{peak.max():.3g}°): are they radians? output_phase_deg is in degrees"

@@ -38,6 +38,7 @@ __all__ = [
     "band_from_derivatives",
     "band_grid",
     "confidence_band_block",
+    "covariance_from_moments",
     "parameter_covariance",
     "phase_error_columns",
 ]
@@ -84,6 +85,37 @@ def parameter_covariance(jacobian: NDArray, residual: NDArray, measurement: NDAr
         projected = u[:, keep].T @ measurement
         # the part of ‖r‖² that the rounding explains on average, tr((I − H) M Mᵀ), is not scatter
         squares = max(squares - (float(np.sum(measurement**2)) - float(np.sum(projected**2))), 0.0)
+        moved = (vt[keep].T * inverse[keep]) @ projected  # J⁺ M
+    covariance = squares / dof * (vt.T * inverse**2) @ vt
+    return covariance if moved is None else covariance + moved @ moved.T
+
+
+def covariance_from_moments(
+    jacobian: NDArray,
+    squares: float,
+    dof: int,
+    moved_by_rounding: NDArray | None = None,
+    rounding_sq: float = 0.0,
+) -> NDArray | None:
+    r""":func:`parameter_covariance` from what it needs of J, r and M, for rows that repeat (a
+    dense amplitude sweep: 4·10⁶ rows at six frequencies, where J itself would be 8·10⁶ × k).
+
+    ``jacobian`` is any J̃ with :math:`\tilde J^T\tilde J = J^TJ` (the rows of one frequency merged,
+    each √(Σ w²) times their common row), ``squares`` :math:`\lVert r\rVert^2` and ``dof`` n − k
+    of the rows. The rounding enters as :math:`J^TM` (``moved_by_rounding``, k × columns) and
+    :math:`\lVert M\rVert_F^2` (``rounding_sq``): with J = UΣVᵀ, :math:`U^TM = \Sigma^{-1}V^TJ^TM`
+    over the directions kept, so U, which has a row per row, is never formed. The same
+    covariance as :func:`parameter_covariance` in exact arithmetic; not the same round-off."""
+    if dof <= 0:
+        return None
+    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    keep = singular > RCOND * singular[0]
+    inverse = np.zeros_like(singular)
+    inverse[keep] = 1.0 / singular[keep]
+    moved = None
+    if moved_by_rounding is not None and moved_by_rounding.size:
+        projected = inverse[keep][:, None] * (vt[keep] @ moved_by_rounding)  # Uᵀ M
+        squares = max(squares - (rounding_sq - float(np.sum(projected**2))), 0.0)
         moved = (vt[keep].T * inverse[keep]) @ projected  # J⁺ M
     covariance = squares / dof * (vt.T * inverse**2) @ vt
     return covariance if moved is None else covariance + moved @ moved.T

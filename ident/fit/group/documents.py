@@ -131,7 +131,7 @@ def fit_group_documents(
             )
     max_delay = settings.options.max_delay_s or default_max_delay(data_omega)
     allow_delay = settings.delay != NONE
-    selection_block = None
+    selection_block, covariance = None, None
     if structure is None:
         if data_omega.size < 3:  # no interior frequency to leave out: nothing to choose a structure by
             listed = ", ".join(f"{w:g}" for w in data_omega)
@@ -143,7 +143,7 @@ def fit_group_documents(
         zeros = [dc_zeros(motion, name) for name in names]
         effort = settings.options.search_effort
         selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros, effort)
-        fit, cv_errors = selection.fit, selection.chosen.cv_rel_errors
+        fit, cv_errors, covariance = selection.fit, selection.chosen.cv_rel_errors, selection.covariance
         selection_block = GroupSelectionBlock(
             rule=RULE,
             folds_omega_rad_s=list(selection.folds_omega),
@@ -161,7 +161,7 @@ def fit_group_documents(
         except ModelSpecError:  # a fold has too few frequencies for the structure
             cv_errors = (None,) * len(names)
     carriers = [n for n, p in zip(names, fit.structure.parts, strict=True) if p.dynamic]
-    uncertainty = group_uncertainty(fit, channels)
+    uncertainty = group_uncertainty(fit, channels, covariance)
     documents = []
     for index, name in enumerate(names):
         group = GroupBlock(

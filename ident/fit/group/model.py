@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +29,13 @@ from numpy.typing import NDArray
 from ident.errors import ModelSpecError
 from ident.fit.credible import Mode
 from ident.models.transfer_function import TransferFunction
+
+#: Rows are merged only where a frequency has this many on average: the merge leaves the search's
+#: steps as they were, but not their round-off, and a fold at the edge of convergence can then end
+#: on the other side of the bound on one CPU's BLAS kernel and not on another's (a 16-parameter
+#: lox-roll candidate did). Sparse data (Appendix B: 3 amplitudes) keep the rows' problem as it
+#: was validated; a dense sweep, where the merge pays, is merged.
+MERGE_ROWS_PER_FREQUENCY = 8
 
 
 @dataclass(frozen=True)
@@ -139,6 +147,32 @@ class ChannelData:
         at = self.omega == omega
         return complex(np.mean((self.response if self.row_mean is None else self.row_mean)[at]))
 
+    @cached_property
+    def frequencies(self) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+        """The distinct frequencies (ascending), each row's index into them, and each one's rows
+        (:func:`numpy.unique`): found once (a dense sweep sorts 4·10⁶ rows for them)."""
+        return np.unique(self.omega, return_inverse=True, return_counts=True)
+
+    @cached_property
+    def merged(self) -> ChannelData:
+        """The rows of each frequency merged into one (:func:`ident.fit.group.problem.per_frequency`,
+        where the merge is explained), or the channel itself where a frequency has fewer than
+        :data:`MERGE_ROWS_PER_FREQUENCY` rows on average."""
+        omega, inverse, counts = self.frequencies
+        if self.omega.size < MERGE_ROWS_PER_FREQUENCY * omega.size:
+            return self
+        squared = self.weights**2
+        total = np.bincount(inverse, squared)
+        mean = (
+            np.bincount(inverse, squared * self.response.real) + 1j * np.bincount(inverse, squared * self.response.imag)
+        ) / np.where(total > 0, total, 1.0)
+        scatter_sq = np.bincount(inverse, squared * np.abs(self.response - mean[inverse]) ** 2)
+        if self.scatter_sq is not None:
+            scatter_sq = scatter_sq + np.bincount(inverse, self.scatter_sq)
+        plain = self.response if self.row_mean is None else self.row_mean
+        row_mean = (np.bincount(inverse, plain.real) + 1j * np.bincount(inverse, plain.imag)) / counts
+        return ChannelData(omega, mean, np.sqrt(total), self.phase_sigma_rad, scatter_sq, row_mean)
+
     def norm(self) -> float:
         """‖w y‖ over the rows that the rows stand for."""
         norm = float(np.linalg.norm(self.weights * self.response))
@@ -179,7 +213,7 @@ class GroupFit:
 
 def data_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
     """The distinct frequencies (rad/s) of a group's rows, ascending: where its data can place poles."""
-    return np.unique(np.concatenate([c.omega for c in channels]))
+    return np.unique(np.concatenate([c.frequencies[0] for c in channels]))
 
 
 def channel_basis(

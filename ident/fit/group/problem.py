@@ -31,13 +31,6 @@ Solved = tuple[ScaledSolver, NDArray | None, NDArray, NDArray]
 #: CPU's BLAS kernel and not under another's, as it did when rows were merged (below).
 SHARED_FACTOR_ROWS = 64
 
-#: Rows are merged only where a frequency has this many on average: the merge leaves the search's
-#: steps as they were, but not their round-off, and a fold at the edge of convergence can then end
-#: on the other side of the bound on one CPU's BLAS kernel and not on another's (a 16-parameter
-#: lox-roll candidate did). Sparse data (Appendix B: 3 amplitudes) keep the rows' problem as it
-#: was validated; a dense sweep, where the merge pays, is merged.
-MERGE_ROWS_PER_FREQUENCY = 8
-
 
 def per_frequency(channel: ChannelData) -> ChannelData:
     r"""The rows of each frequency merged into one, with what the merge takes out.
@@ -54,23 +47,10 @@ def per_frequency(channel: ChannelData) -> ChannelData:
     constant residual and that turn as one Jacobian row of its own (zero residual) sees the rows'
     cost, gradient, optimality cosine and Gauss–Newton matrix, so it takes the steps it took on
     the rows (:class:`GroupProblem`, :func:`ident.fit.group.solve.fit_to_poles`). Channels with
-    fewer than :data:`MERGE_ROWS_PER_FREQUENCY` rows per frequency are returned as they are.
+    fewer than :data:`ident.fit.group.model.MERGE_ROWS_PER_FREQUENCY` rows per frequency are returned as
+    they are.
     """
-    omega, inverse, counts = np.unique(channel.omega, return_inverse=True, return_counts=True)
-    if channel.omega.size < MERGE_ROWS_PER_FREQUENCY * omega.size:
-        return channel
-    squared = channel.weights**2
-    total = np.bincount(inverse, squared)
-    mean = (
-        np.bincount(inverse, squared * channel.response.real)
-        + 1j * np.bincount(inverse, squared * channel.response.imag)
-    ) / np.where(total > 0, total, 1.0)
-    scatter_sq = np.bincount(inverse, squared * np.abs(channel.response - mean[inverse]) ** 2)
-    if channel.scatter_sq is not None:
-        scatter_sq = scatter_sq + np.bincount(inverse, channel.scatter_sq)
-    plain = channel.response if channel.row_mean is None else channel.row_mean
-    row_mean = (np.bincount(inverse, plain.real) + 1j * np.bincount(inverse, plain.imag)) / counts
-    return ChannelData(omega, mean, np.sqrt(total), channel.phase_sigma_rad, scatter_sq, row_mean)
+    return channel.merged  # found once per channel: a dense sweep sorts 4·10⁶ rows
 
 
 def scatter_norms(channel: ChannelData) -> tuple[float, float]:

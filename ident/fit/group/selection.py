@@ -65,7 +65,7 @@ from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
 from ident.fit.group.problem import per_frequency
 from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
-from ident.fit.group.uncertainty import dc_gains
+from ident.fit.group.uncertainty import dc_gains, joint_covariance
 from ident.fit.validation import held_out_error, held_out_error_stderr, held_out_frequencies, parameter_budget
 
 #: Shared denominators tried: (modes, real poles).
@@ -128,6 +128,9 @@ class GroupSelection:
     candidates: tuple[GroupScore, ...]
     folds_omega: tuple[float, ...]
     dc_decision: str | None = None  # whether the loads with no static part were grounded, and why
+    #: cov(θ) at ``fit`` (:func:`ident.fit.group.uncertainty.joint_covariance`), where the choice
+    #: worked it out: the documents' standard errors then need not work it out again
+    covariance: NDArray | None = None
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
@@ -271,6 +274,7 @@ def _grounded_twin(
     merged: Sequence[ChannelData],
     chosen: GroupScore,
     fit: GroupFit,
+    covariance: NDArray | None,
     zeros: Sequence[int],
     options: Sequence[ChannelPart],
     max_delay_s: float,
@@ -279,6 +283,7 @@ def _grounded_twin(
 ) -> tuple[GroupScore | None, GroupFit | None, str] | None:
     """The chosen structure with the channels of ``zeros`` > 0 grounded (zero at DC, also while
     the poles are fitted), scored by the same folds and fitted, and why it is taken or not.
+    ``covariance`` is ``fit``'s (:func:`ident.fit.group.uncertainty.joint_covariance`).
 
     It is taken where the data leave the DC to the physics: every such channel's DC gain in
     ``fit`` lies within :data:`DC_RESOLVED` standard errors of zero (:func:`ident.fit.group.
@@ -291,7 +296,7 @@ def _grounded_twin(
     grounded = [k for k, (n, part) in enumerate(zip(zeros, structure.parts, strict=True)) if n and part.dynamic]
     if not grounded:
         return None
-    gains = dc_gains(fit, channels)
+    gains = dc_gains(fit, channels, covariance)
     resolved = [k for k in grounded if gains[k][1] is None or abs(gains[k][0]) > DC_RESOLVED * gains[k][1]]
     gain_text = ", ".join(f"{gains[k][0]:.4g} ± {gains[k][1] or float('nan'):.3g}" for k in grounded)
     if resolved:
@@ -369,7 +374,7 @@ def select_group(
     if folds.size == 0:
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
     max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
-    n_frequencies = min(np.unique(c.omega).size for c in channels)
+    n_frequencies = min(c.frequencies[0].size for c in channels)
     zeros = tuple(dc_zeros) if dc_zeros is not None else (0,) * len(channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
     # the folds' many refits take each frequency's rows merged once: the same fits (per_frequency)
@@ -418,13 +423,16 @@ def select_group(
         if reason is None:
             fold_omega = tuple(float(w) for w in folds)
             options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
-            twin = _grounded_twin(channels, merged, chosen, fit, zeros, options, max_delay_s, allow_out_of_band, effort)
+            covariance = joint_covariance(fit, channels)
+            twin = _grounded_twin(
+                channels, merged, chosen, fit, covariance, zeros, options, max_delay_s, allow_out_of_band, effort
+            )
             if twin is None:
-                return GroupSelection(fit, chosen, tuple(candidates), fold_omega)
+                return GroupSelection(fit, chosen, tuple(candidates), fold_omega, covariance=covariance)
             score, twin_fit, note = twin
             if score is not None:
                 candidates.append(score)
             if twin_fit is not None and score is not None:
                 return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note)
-            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note)
+            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note, covariance)
         candidates[candidates.index(chosen)] = replace(chosen, rejected=reason)

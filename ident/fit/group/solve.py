@@ -25,6 +25,7 @@ from ident.errors import ModelSpecError
 from ident.fit.credible import Mode
 from ident.fit.delay import default_max_delay, delay_grid
 from ident.fit.group.model import (
+    MERGE_ROWS_PER_FREQUENCY,
     ChannelData,
     ChannelPart,
     GroupFit,
@@ -170,7 +171,7 @@ def fit_poles(
     if not pairs + reals or not carriers:
         return PoleFit((), (), 0.0, 0, 0)
     unknowns = 2 * pairs + reals + sum(parts[k].n_linear(pairs, reals) + int(parts[k].delay) for k in carriers)
-    known = sum(parameter_budget(np.unique(channels[k].omega).size, spare=1) for k in carriers)
+    known = sum(parameter_budget(channels[k].frequencies[0].size, spare=1) for k in carriers)
     if unknowns > known:
         raise ModelSpecError(
             f"too few points for {pairs} mode(s) and {reals} real pole(s): the channels that carry them have "
@@ -218,7 +219,7 @@ def check_determined(channels: Sequence[ChannelData], structure: GroupStructure)
     """Raise :class:`ModelSpecError` if a channel has more parameters of its own than its
     frequencies determine beside the poles (:func:`ident.fit.validation.parameter_budget`, one spare)."""
     for c, part in [*zip(channels, structure.parts, strict=True), *zip(channels, structure.pole_parts, strict=True)]:
-        distinct = np.unique(c.omega).size
+        distinct = c.frequencies[0].size
         needed = part.n_linear(structure.pairs, structure.reals) + int(part.delay)
         budget = parameter_budget(distinct, spare=1)
         if needed > budget:
@@ -274,4 +275,8 @@ def fit_group(
 def weighted_rel_error(channel: ChannelData, model: TransferFunction) -> float:
     """‖w(G − Ĝ)‖/‖wG‖ over a channel's rows."""
     scale = np.linalg.norm(channel.weights * channel.response) or 1.0
-    return float(np.linalg.norm(channel.weights * (model.freqresp(channel.omega) - channel.response)) / scale)
+    omega, row, _ = channel.frequencies
+    # Ĝ once per frequency where a frequency has many rows (a dense sweep: 6 for 4·10⁶)
+    dense = channel.omega.size >= MERGE_ROWS_PER_FREQUENCY * omega.size
+    predicted = model.freqresp(omega)[row] if dense else model.freqresp(channel.omega)
+    return float(np.linalg.norm(channel.weights * (predicted - channel.response)) / scale)

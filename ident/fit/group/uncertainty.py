@@ -28,8 +28,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ident.fit.band import ResponseBand, band_from_derivatives, band_grid, parameter_covariance, phase_error_columns
-from ident.fit.group.model import ChannelData, GroupFit
+from ident.fit.band import (
+    ResponseBand,
+    band_from_derivatives,
+    band_grid,
+    covariance_from_moments,
+    parameter_covariance,
+    phase_error_columns,
+)
+from ident.fit.group.model import MERGE_ROWS_PER_FREQUENCY, ChannelData, GroupFit
 
 
 @dataclass(frozen=True)
@@ -113,32 +120,27 @@ class _Parameters:
         return response, derivatives
 
 
-#: The last covariance worked out, with the fit and channels it is of: the choice of a group's
-#: structure asks for it (:func:`dc_gains`) and its document again (:func:`group_uncertainty`),
-#: which on a dense sweep is an SVD of 8·10⁶ rows twice. Both are immutable; held here, their
-#: identities cannot be reused by other objects.
-_last_covariance: list[tuple[GroupFit, tuple[ChannelData, ...], NDArray | None]] = []
-
-
-def _joint_covariance_of(fit: GroupFit, parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
-    """:func:`_joint_covariance`, once for the same fit and channels (:data:`_last_covariance`)."""
-    if _last_covariance:
-        last_fit, last_channels, covariance = _last_covariance[0]
-        same = last_fit is fit and len(last_channels) == len(channels)
-        if same and all(a is b for a, b in zip(last_channels, channels, strict=True)):
-            return covariance
-    covariance = _joint_covariance(parameters, channels)
-    _last_covariance[:] = [(fit, tuple(channels), covariance)]
-    return covariance
+def joint_covariance(fit: GroupFit, channels: Sequence[ChannelData]) -> NDArray | None:
+    """cov(θ) of the module docstring at ``fit``, over θ in :class:`_Parameters`' order (None
+    where the rows leave no degree of freedom): worked out once by the choice of a group's
+    structure (:func:`dc_gains`), handed to its documents (:func:`group_uncertainty`)."""
+    return _joint_covariance(_Parameters(fit), channels)
 
 
 def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
     """cov(θ) of the module docstring, at the fitted θ."""
+    if all(c.omega.size >= MERGE_ROWS_PER_FREQUENCY * c.frequencies[0].size for c in channels):
+        return _dense_joint_covariance(parameters, channels)
+    return _row_joint_covariance(parameters, channels)
+
+
+def _row_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+    """:func:`_joint_covariance` from J and r of every row (:func:`ident.fit.band.parameter_covariance`)."""
     theta = parameters.values
     residuals, blocks, weighted = [], [], []
     for k, c in enumerate(channels):
         scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
-        omega, row = np.unique(c.omega, return_inverse=True)  # a dense sweep: many rows, few ω
+        omega, row, _ = c.frequencies  # a dense sweep: many rows, few ω
         response, derivatives = parameters.response(theta, k, omega)
         response, derivatives = response[row], derivatives[row]
         r, d = scale * (response - c.response), scale[:, None] * derivatives
@@ -149,12 +151,48 @@ def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) 
     return parameter_covariance(np.vstack(blocks), np.concatenate(residuals), rounding)
 
 
-def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData]) -> GroupUncertainty:
+def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+    r""":func:`_joint_covariance` for rows that repeat their frequencies (as many as
+    :func:`ident.fit.group.problem.per_frequency` merges), from sums over the rows of each
+    frequency (:func:`ident.fit.band.covariance_from_moments`): the rows of frequency f share
+    their derivative row :math:`D_f`, so JᵀJ is that of the rows :math:`\sqrt{\sum_i s_i^2}\,D_f`.
+    A column of the phase grid (rows i of one frequency and printed point, y = s G) has
+    :math:`J^TM = \sigma\,\mathrm{Re}(\bar D_f \cdot j\sum_i s_i y_i)`, a sum per column. 4·10⁶
+    rows: 0.3 s, where the rows' SVD took 3 s (and their M, a column per printed point, would
+    not fit in memory)."""
+    theta = parameters.values
+    sigma = channels[0].phase_sigma_rad if channels else None
+    blocks, moved = [], []
+    squares, rounding_sq, rows = 0.0, 0.0, 0
+    for k, c in enumerate(channels):
+        scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
+        omega, row, _ = c.frequencies
+        response, derivatives = parameters.response(theta, k, omega)
+        squares += float(np.sum(np.abs(scale * (response[row] - c.response)) ** 2))
+        merged = np.sqrt(np.bincount(row, scale**2, minlength=omega.size))[:, None] * derivatives
+        blocks += [merged.real, merged.imag]
+        rows += c.omega.size
+        if sigma:
+            y = scale * c.response
+            points = round(2 * np.pi / (sigma * np.sqrt(12.0)))
+            printed = np.round(np.angle(y) / (sigma * np.sqrt(12.0))) % points  # as phase_error_columns
+            cells, cell = np.unique(row * points + printed.astype(np.int64), return_inverse=True)
+            total = np.bincount(cell, scale * y.real) + 1j * np.bincount(cell, scale * y.imag)
+            d = derivatives[cells // points]
+            # M moves y by j y σ: its Re rows by −σ Im y, its Im rows by σ Re y
+            moved.append((sigma * (d.imag * total.real[:, None] - d.real * total.imag[:, None])).T)
+            rounding_sq += float(sigma**2 * np.sum(np.abs(y) ** 2))
+    rounding = np.hstack(moved) if moved else None
+    return covariance_from_moments(np.vstack(blocks), squares, 2 * rows - theta.size, rounding, rounding_sq)
+
+
+def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData], joint: NDArray | None = None) -> GroupUncertainty:
     """The covariance of the joint parameters at ``fit`` (see the module docstring), as standard
-    errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`."""
+    errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`.
+    ``joint``: that covariance (:func:`joint_covariance`), where the caller has it."""
     parameters = _Parameters(fit)
     theta = parameters.values
-    joint = _joint_covariance_of(fit, parameters, channels)
+    joint = _joint_covariance(parameters, channels) if joint is None else joint
     stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
@@ -177,13 +215,15 @@ def _band(parameters: _Parameters, theta: NDArray, channel: int, data: ChannelDa
     return band_from_derivatives(omega, response, derivatives, joint)
 
 
-def dc_gains(fit: GroupFit, channels: Sequence[ChannelData]) -> list[tuple[float, float | None]]:
+def dc_gains(
+    fit: GroupFit, channels: Sequence[ChannelData], joint: NDArray | None = None
+) -> list[tuple[float, float | None]]:
     """Each channel's DC gain :math:`\\hat G_c(0)` and its standard error from the joint
     covariance (delta method; None where the covariance is unavailable): whether the data
-    resolve a static part, or leave the DC to the physics."""
+    resolve a static part, or leave the DC to the physics. ``joint`` as in :func:`group_uncertainty`."""
     parameters = _Parameters(fit)
     theta = parameters.values
-    joint = _joint_covariance_of(fit, parameters, channels)
+    joint = _joint_covariance(parameters, channels) if joint is None else joint
     gains = []
     for k in range(len(channels)):
         response, derivatives = parameters.response(theta, k, np.zeros(1))
