@@ -18,7 +18,9 @@ What it serves ends up in a report, so it trusts nothing it did not write:
 - its folders are created with mode 0700;
 - an entry is read only if it is a regular file of this user (not a symlink, a FIFO or a
   device: opened with ``O_NOFOLLOW | O_NONBLOCK``), at most :data:`MAX_ENTRY_BYTES`, and its
-  first line holds the SHA-256 of the rest; the caller can check the content too (``valid``).
+  first line holds the SHA-256 of its own file name (its key) and the rest, so that an entry
+  copied or moved under another key is not served for it; the caller can check the content
+  too (``valid``).
   Anything else is recomputed and overwritten: an entry that cannot be read or written costs
   time, never a different answer.
 
@@ -56,7 +58,7 @@ ENTRY_NAME = re.compile("[0-9a-f]{64}")
 OWN_FOLDER = "entries-v2"
 TAG = "CACHEDIR.TAG"
 TAG_TEXT = "Signature: 8a477f597d28d172789f06886806bc55\n# This file is a cache directory tag created by ident.\n"
-#: An entry's first line: this, then the hex SHA-256 of the text that follows it.
+#: An entry's first line: this, then :func:`_signature` of its name and the text that follows it.
 HEADER = "ident-cache sha256="
 #: A larger entry is not read (a cold report's largest figure is about 300 kB).
 MAX_ENTRY_BYTES = 64 * 2**20
@@ -128,6 +130,12 @@ def cache_root() -> Path | None:
     return own
 
 
+def _signature(name: str, text: str) -> str:
+    """The hex SHA-256 of an entry's file name (its key) and its text: a sound entry's text
+    stands under its own key only."""
+    return hashlib.sha256(name.encode("ascii") + b"\n" + text.encode("utf-8")).hexdigest()
+
+
 def _read_entry(path: Path) -> str | None:
     """The text of a sound entry of this user's, or None (see the module docstring)."""
     try:
@@ -150,8 +158,8 @@ def _read_entry(path: Path) -> str | None:
         header, _, text = data.decode("utf-8").partition("\n")
     except UnicodeDecodeError:
         return None
-    if header != HEADER + hashlib.sha256(text.encode("utf-8")).hexdigest():
-        return None  # truncated, emptied or edited
+    if not ENTRY_NAME.fullmatch(path.name) or header != HEADER + _signature(path.name, text):
+        return None  # truncated, emptied, edited, or another key's
     return text
 
 
@@ -179,7 +187,7 @@ def cached_text(
         path.parent.mkdir(mode=0o700, exist_ok=True)
         if path.is_symlink():
             path.unlink()  # write_text_atomic writes through a link: never to where a planted one points
-        write_text_atomic(path, HEADER + hashlib.sha256(text.encode("utf-8")).hexdigest() + "\n" + text)
+        write_text_atomic(path, HEADER + _signature(path.name, text) + "\n" + text)
     except OSError:
         return text  # a read-only home: no cache, the same result
     prune(root)

@@ -9,6 +9,7 @@ console script's entry point (:func:`ident.cli.main.run`), as a user's shell wou
 from __future__ import annotations
 
 import json
+import os
 import random
 import signal
 import sys
@@ -348,9 +349,30 @@ def _second_round_cases() -> list[Case]:
     return cases
 
 
+def _third_round_cases() -> list[Case]:
+    """Issue #24's classes in further variants: stored metrics that no longer describe the
+    coefficients (a model edited after its fit: its poles moved, its gain ×3), and a subnormal
+    input amplitude."""
+    shipped = {f"models/{p.name}": p.read_bytes() for p in sorted((ROOT / "fitted_models").glob("*.json"))}
+    edited = {
+        "gain ×3": dict(GOOD_MODEL, num=[3 * c for c in GOOD_MODEL["num"]], parallel_form=None),
+        "poles moved": dict(GOOD_MODEL, den=[c * 1.5**k for k, c in enumerate(GOOD_MODEL["den"])], parallel_form=None),
+    }
+    table = ["table", "--models", "{dir}/models"]
+    cases = []
+    for name, body in edited.items():
+        files = {**shipped, "models/lox_Msy.json": json.dumps(body).encode()}
+        cases.append(Case(f"model edited after its fit ({name}): table", files, table))
+    fit_all = ["fit", "--all", "--data", "{dir}/data.csv", "--out-dir", "{dir}/out"]
+    body = _csv([_set_field(GOOD_ROWS[1], "input_amplitude_deg", "5e-324"), *GOOD_ROWS[2:]])
+    cases.append(Case("csv input_amplitude_deg = 5e-324: fit", {"data.csv": body}, fit_all))
+    return cases
+
+
 def corpus() -> list[Case]:
     rng = random.Random(SEED)
-    return [*_csv_cases(rng), *_model_cases(rng), *_vehicle_cases(), *_history_cases(), *_second_round_cases()]
+    rounds = [*_second_round_cases(), *_third_round_cases()]
+    return [*_csv_cases(rng), *_model_cases(rng), *_vehicle_cases(), *_history_cases(), *rounds]
 
 
 CORPUS = corpus()
@@ -443,6 +465,57 @@ def test_what_reads_as_a_mistake_runs_with_one_warning_naming_it(
     assert "Traceback" not in stderr
     named = [line for line in stderr.splitlines() if line.lstrip().startswith("warning: ") and needle in line]
     assert len(named) == 1, stderr
+
+
+# --- the cache as hostile input ------------------------------------------------------------------
+
+#: Ways to spoil a cache entry beyond tests/test_cache.py's (cut, emptied, edited, unsigned,
+#: symlink, FIFO): each is a miss, the value is recomputed, and nothing planted is served or
+#: written through.
+CACHE_POISONS = (
+    "another key's signed entry",
+    "a folder",
+    "bytes that are not UTF-8",
+    "larger than an entry may be",
+    "a CRLF header",
+    "a hard link to another file",
+)
+
+
+@pytest.mark.parametrize("poison", CACHE_POISONS)
+def test_a_cache_entry_spoiled_another_way_is_recomputed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, poison: str
+) -> None:
+    from ident import _cache
+
+    monkeypatch.setenv("IDENT_CACHE_DIR", str(tmp_path))
+    for key in ("mine", "theirs"):
+        _cache.cached_text("fit", [key], lambda key=key: f'{{"num": "{key}"}}')
+    mine, theirs = (p for key in ("mine", "theirs") for p in (tmp_path / _cache.OWN_FOLDER / "fit").iterdir()
+                    if _cache._read_entry(p) == f"{{\"num\": \"{key}\"}}")  # fmt: skip
+    signed = mine.read_bytes()
+    other = tmp_path / "other.txt"
+    other.write_text("PLANTED another file")
+    mine.unlink()
+    if poison == "another key's signed entry":
+        mine.write_bytes(theirs.read_bytes())
+    elif poison == "a folder":
+        mine.mkdir()
+    elif poison == "bytes that are not UTF-8":
+        mine.write_bytes(signed[:30] + b"\xff\xfePLANTED" + signed[30:])
+    elif poison == "larger than an entry may be":
+        mine.write_bytes(signed)
+        with open(mine, "r+b") as handle:
+            handle.truncate(_cache.MAX_ENTRY_BYTES + 1)  # sparse: costs no disk
+    elif poison == "a CRLF header":
+        mine.write_bytes(signed.replace(b"\n", b"\r\n", 1))
+    else:
+        os.link(other, mine)
+    served = _cache.cached_text("fit", ["mine"], lambda: '{"num": "recomputed"}')
+    assert served == '{"num": "recomputed"}'
+    assert other.read_text() == "PLANTED another file"  # never written through
+    if poison != "a folder":  # a folder in its place is left; the value is computed each time
+        assert _cache._read_entry(mine) == served
 
 
 # --- property tests -----------------------------------------------------------------------------

@@ -36,6 +36,10 @@ AMPLITUDE_RANGE = (1e-100, 1e100)
 #: value is a unit error, and ω = 5e-324 would make the fits' bases singular.
 OMEGA_RANGE = (1e-6, 1e6)
 
+#: Input amplitudes, degrees: a rocking of less than 10⁻⁶° moves no propellant that CFD can
+#: resolve, and A = 5e-324 makes every gain, output/A, infinite; beyond 90° is no small motion.
+INPUT_AMPLITUDE_RANGE_DEG = (1e-6, 90.0)
+
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
 
 
@@ -46,7 +50,11 @@ class HarmonicRow(BaseModel):
 
     tank: Name
     motion: Literal["pitch", "roll", "yaw"]
-    input_amplitude_deg: float = Field(gt=0, le=90, description="input amplitude A, degrees")
+    input_amplitude_deg: float = Field(
+        ge=INPUT_AMPLITUDE_RANGE_DEG[0],
+        le=INPUT_AMPLITUDE_RANGE_DEG[1],
+        description="input amplitude A, degrees: 10⁻⁶ to 90",
+    )
     omega_rad_s: float = Field(
         ge=OMEGA_RANGE[0],
         le=OMEGA_RANGE[1],
