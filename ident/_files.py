@@ -11,6 +11,7 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -123,15 +124,32 @@ def read_text(path: str | os.PathLike[str], error: type[Exception] = DataError) 
     return text
 
 
+#: What a bracket inside does not nest: a double-quoted string (JSON's, YAML's; backslash
+#: escapes), a single-quoted YAML string ('' escapes), each opening where a value can start, and
+#: a YAML comment (# after a space or at a line's start).
+_NOT_NESTING = re.compile(
+    r"""(?:(?<=^)|(?<=[\s\[{,:]))(?:"(?:[^"\\]|\\.)*"|'(?:[^']|'')*')|(?:(?<=^)|(?<=[ \t]))#[^\n]*""",
+    re.MULTILINE,
+)
+
+
 def check_nesting(text: str, source: str, error: type[Exception] = DataError) -> None:
-    """Refuse JSON/YAML text nested deeper than :data:`MAX_NESTING` before a parser recurses into it."""
-    depth = deepest = 0
-    for character in text:
-        if character in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif character in "]}":
-            depth -= 1
+    """Refuse JSON/YAML text nested deeper than :data:`MAX_NESTING` before a parser recurses into it.
+
+    Brackets in strings and comments do not nest (:data:`_NOT_NESTING`): a note of 100 ``[`` is
+    text. The depth is the running count of opening less closing brackets, over the rest.
+
+    >>> check_nesting('{"note": "' + "[" * 100 + '"}  # ' + "{" * 100, "v.yaml")
+    >>> check_nesting("[" * 65 + "]" * 65, "m.json")
+    Traceback (most recent call last):
+    ...
+    ident.errors.DataError: m.json: nested 65 levels deep (at most 64)
+    """
+    import numpy as np  # here: reading a vehicle file should not pay for it at import
+
+    rest = np.frombuffer(_NOT_NESTING.sub("", text).encode("utf-8"), dtype=np.uint8)
+    steps = np.isin(rest, (ord("["), ord("{"))).astype(np.int64) - np.isin(rest, (ord("]"), ord("}")))
+    deepest = int(np.cumsum(steps).max(initial=0))
     if deepest > MAX_NESTING:
         raise error(f"{source}: nested {deepest} levels deep (at most {MAX_NESTING})")
 

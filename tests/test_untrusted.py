@@ -227,3 +227,21 @@ def test_a_vehicle_mass_that_is_not_a_plausible_number_is_refused(tmp_path: Path
     vehicle = tmp_path / "vehicle.yaml"
     vehicle.write_text(text.replace("propellant_mass_kg: 500", f"propellant_mass_kg: {value}", 1))
     _one_error_line(_ident("resultant", "--vehicle", str(vehicle)), str(vehicle), "propellant_mass_kg")
+
+
+def test_brackets_in_a_note_or_a_comment_are_text_not_nesting(tmp_path: Path) -> None:
+    """A quoted note of 100 `[` was refused as "nested 101 levels deep"; so was a comment. Real
+    nesting past the limit is still refused, in a vehicle file and in a model."""
+    text = (ROOT / "cfd_data" / "example_vehicle.yaml").read_text()
+    note = 'note: "x from the Fsz inertia term (1186 / 500 kg); y and z offsets assumed 0"'
+    assert note in text
+    vehicle = tmp_path / "vehicle.yaml"
+    vehicle.write_text(text.replace(note, "note: '" + "[" * 100 + "{'", 1) + "# " + "[" * 100 + "\n")
+    result = _ident("resultant", "--vehicle", str(vehicle))
+    assert result.returncode == 0, result.stderr
+    vehicle.write_text(text + "extra: " + "[" * 70 + "]" * 70 + "\n")
+    _one_error_line(_ident("resultant", "--vehicle", str(vehicle)), str(vehicle), "nested 70 levels deep")
+    model = json.loads((ROOT / "fitted_models" / "lox_Fsz.json").read_text())
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps({**model, "fit": {**model["fit"], "message": "[" * 100}}))
+    assert _ident("export", str(path), "--format", "scipy").returncode == 0
