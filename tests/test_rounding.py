@@ -112,3 +112,23 @@ def test_the_shipped_data_say_their_grid(shipped_source: DataSource, tmp_path) -
     assert result.exit_code == 0 and "phases on a 11.25° grid, a rounding of σ = 3.25°" in result.output
     assert phase_sigma_rad(None) is None
     assert np.degrees(phase_sigma_rad(STEP_DEG)) == pytest.approx(STEP_DEG / np.sqrt(12))
+
+
+def test_inverse_variance_weights_carry_the_grid() -> None:
+    """Amplitudes that print the same gain and phase have no spread: without the grid their
+    frequency took the largest weight there is (the floor of σ); with it, σ_j² gains
+    σ_φ²·mean|G|², so a rounded frequency weighs by what its rounding leaves unknown."""
+    from ident.fit.weighting import row_weights
+
+    omega = np.repeat([1.0, 2.0, 3.0, 4.0], 3)
+    response = np.array([1 + 1j, 1.1 + 1j, 0.9 + 1j, 2, 2, 2, 3j, 3.3j, 2.7j, -1, -1.2, -0.8], dtype=complex)
+    sigma_phi = phase_sigma_rad(STEP_DEG)
+    plain = row_weights(omega, response, "inverse-variance")
+    rounded = row_weights(omega, response, "inverse-variance", phase_sigma_rad=sigma_phi)
+    spread = np.array([0.1, 0.0, 0.3, 0.2])  # the sample spread at each frequency
+    assert np.allclose(plain, 1 / np.repeat(np.maximum(spread, 0.1 * np.median(spread)), 3))
+    mean_sq = np.array([np.mean(np.abs(response[3 * k : 3 * k + 3]) ** 2) for k in range(4)])
+    expected = np.sqrt(spread**2 + sigma_phi**2 * mean_sq)
+    assert np.allclose(rounded, 1 / np.repeat(np.maximum(expected, 0.1 * np.median(expected)), 3), rtol=1e-12)
+    assert rounded[3] == pytest.approx(1 / (2 * sigma_phi))  # ω = 2: all the rounding, none of the spread
+    assert np.array_equal(row_weights(omega, response, "unweighted", phase_sigma_rad=sigma_phi), np.ones(12))

@@ -317,7 +317,8 @@ class FrequencyGroups:
 
     def __init__(self, omega: ArrayLike) -> None:
         found = np.unique(np.asarray(omega, dtype=float), return_inverse=True, return_counts=True)
-        self.omega, self.index, counts = found  # the distinct frequencies, ascending; each row's
+        # the distinct frequencies (ascending), each row's index into them, and each one's rows
+        self.omega, self.index, counts = found
         self.counts = counts.astype(float)
 
     def sum(self, values: ArrayLike) -> NDArray:

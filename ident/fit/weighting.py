@@ -14,8 +14,11 @@ Schemes
 ``inverse-variance``
     :math:`w_i = 1/\\sigma_j` at the row's frequency :math:`\\omega_j`, with
     :math:`\\sigma_j^2 = \\frac{1}{n-1}\\sum_{i \\in j}|G_i - \\bar G_j|^2` the spread across
-    amplitudes. A frequency where the amplitudes happen to agree would get an unbounded
-    weight, so :math:`\\sigma_j` is floored at a tenth of the median :math:`\\sigma`.
+    amplitudes. Where the phases lie on a grid (:mod:`ident.data.resolution`, σ_φ = Δ/√12),
+    the rounding is an error the spread does not see (amplitudes that print the same phase
+    share it), so :math:`\\sigma_j^2 + \\sigma_\\varphi^2\\,\\overline{|G|^2}_j` is used. A frequency
+    where the amplitudes happen to agree would still get an unbounded weight on unrounded
+    data, so :math:`\\sigma_j` is floored at a tenth of the median :math:`\\sigma`.
 ``user``
     Weights given per frequency (a CSV with columns ``omega_rad_s`` and ``weight``).
 """
@@ -76,8 +79,10 @@ def row_weights(
     response: ArrayLike,
     scheme: Weighting = "unweighted",
     user: dict[float, float] | None = None,
+    phase_sigma_rad: float | None = None,
 ) -> NDArray[np.float64]:
-    """Weights :math:`w_i` for every row under ``scheme`` (see the module docstring)."""
+    """Weights :math:`w_i` for every row under ``scheme`` (see the module docstring);
+    ``phase_sigma_rad`` is σ_φ of the phase grid (None: the phases are not rounded)."""
     w = np.asarray(omega, dtype=float)
     g = np.asarray(response, dtype=complex)
     if scheme == "unweighted":
@@ -89,6 +94,9 @@ def row_weights(
         return 1.0 / magnitude
     if scheme == "inverse-variance":
         sigma = spread_by_frequency(w, g)
+        if phase_sigma_rad:  # the rounding's variance |G|²σ_φ², averaged over the frequency's rows
+            groups = FrequencyGroups(w)
+            sigma = np.sqrt(sigma**2 + phase_sigma_rad**2 * groups.mean(np.abs(g) ** 2)[groups.index])
         return 1.0 / np.maximum(sigma, 0.1 * np.median(sigma))
     if scheme == "user":
         if not user:
@@ -101,9 +109,13 @@ def row_weights(
 
 
 def weighted_rows(
-    rows: pd.DataFrame, weighting: Weighting = "unweighted", user: dict[float, float] | None = None
+    rows: pd.DataFrame,
+    weighting: Weighting = "unweighted",
+    user: dict[float, float] | None = None,
+    phase_sigma_rad: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128], NDArray[np.float64]]:
-    """A channel's rows as a fit takes them: frequencies (rad/s), complex responses and weights."""
+    """A channel's rows as a fit takes them: frequencies (rad/s), complex responses and weights
+    (:func:`row_weights`)."""
     omega = rows["omega_rad_s"].to_numpy(float)
     response = complex_response(rows)
-    return omega, response, row_weights(omega, response, weighting, user)
+    return omega, response, row_weights(omega, response, weighting, user, phase_sigma_rad)

@@ -102,9 +102,9 @@ def fit_channel_document(source: DataSource, tank: str, channel: str, settings: 
     """One channel of ``source`` fitted alone, its orders and delay defaulting to the ``table2``
     preset (see the module docstring)."""
     rows = source.rows(tank, channel)
-    omega, response, weights = weighted_rows(rows, settings.weighting, settings.user_weights)
     step = source.phase_step_deg()
     sigma = phase_sigma_rad(step)
+    omega, response, weights = weighted_rows(rows, settings.weighting, settings.user_weights, sigma)
     if "auto" in (settings.num_order, settings.den_order):
         preset = table2_preset().get((tank, channel))
         delay = settings.delay if settings.delay is not None else (preset.delay if preset else NONE)

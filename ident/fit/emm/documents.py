@@ -223,10 +223,9 @@ def fit_emm_documents(
     settings = settings or FitSettings(kind=ModelKind.EMM)
     names = source.group_channels(tank, motion)
     step = source.phase_step_deg()
+    sigma = phase_sigma_rad(step)
     channels = [
-        ChannelData(
-            *weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights), phase_sigma_rad(step)
-        )
+        ChannelData(*weighted_rows(source.rows(tank, n), settings.weighting, settings.user_weights, sigma), sigma)
         for n in names
     ]
     fit = fit_emm(motion, names, channels, settings.slosh_modes, settings.options.search_effort)

@@ -36,7 +36,9 @@ from ident.source import DataSource
 
 
 def _channel_data(rows: pd.DataFrame, settings: FitSettings, phase_sigma_rad: float | None) -> ChannelData:
-    return ChannelData(*weighted_rows(rows, settings.weighting, settings.user_weights), phase_sigma_rad)
+    return ChannelData(
+        *weighted_rows(rows, settings.weighting, settings.user_weights, phase_sigma_rad), phase_sigma_rad
+    )
 
 
 def _part_block(part: ChannelPart) -> ChannelPartBlock:
