@@ -245,3 +245,22 @@ def test_brackets_in_a_note_or_a_comment_are_text_not_nesting(tmp_path: Path) ->
     path = tmp_path / "m.json"
     path.write_text(json.dumps({**model, "fit": {**model["fit"], "message": "[" * 100}}))
     assert _ident("export", str(path), "--format", "scipy").returncode == 0
+
+
+def test_an_unstable_model_is_named_once_by_a_command_that_reads_it_twice(tmp_path: Path) -> None:
+    """resultant reads its models for the data check and again for the computation: the
+    right-half-plane pole of one was named twice."""
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(ROOT / "fitted_models", models)
+    document = json.loads((models / "lox_Msy.json").read_text())
+    poles = np.roots(document["den"])
+    mirrored = np.where(poles.imag != 0, -poles.real + 1j * poles.imag, poles)  # the modes into the RHP
+    document["den"] = [float(c) for c in np.real(np.poly(mirrored))]
+    document.pop("parallel_form", None)
+    (models / "lox_Msy.json").write_text(json.dumps(document))
+    result = _ident("resultant", "--models", str(models), "--vehicle", str(ROOT / "cfd_data" / "example_vehicle.yaml"))
+    assert result.returncode == 0, result.stderr
+    named = [line for line in result.stderr.splitlines() if "right half-plane" in line]
+    assert len(named) == 1 and "lox_Msy.json" in named[0], result.stderr

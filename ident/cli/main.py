@@ -93,16 +93,24 @@ def run() -> None:
         gc.freeze()
 
 
+#: The warnings printed so far by this command: each once, however often its cause is met (a
+#: model read twice, by the data check and by the computation, names its unstable pole once).
+_PRINTED_WARNINGS: set[str] = set()
+
+
 def _one_line_warning(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
-    """A warning as ``warning: <message>`` on stderr, one line: never Python's file, line and
-    source, nor a raw numpy RuntimeWarning."""
+    """A warning as ``warning: <message>`` on stderr, one line and once: never Python's file,
+    line and source, nor a raw numpy RuntimeWarning."""
     text = " ".join(str(message).split())
     if issubclass(category, RuntimeWarning):
         text = f"numerical: {text}"
-    print(f"warning: {text}", file=sys.stderr)
+    if text not in _PRINTED_WARNINGS:
+        _PRINTED_WARNINGS.add(text)
+        print(f"warning: {text}", file=sys.stderr)
 
 
 def _run_app() -> None:
+    _PRINTED_WARNINGS.clear()  # a new command (tests run several in one process)
     warnings.showwarning = _one_line_warning
     # typer vendors its own click (typer._click) in newer versions: take the classes from typer
     usage_error, click_exception = (
