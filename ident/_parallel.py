@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
+from functools import partial
 from typing import TypeVar
 
 from ident.errors import DataError, WorkerLostError
@@ -163,7 +164,8 @@ def local_executor(workers: int) -> Executor:
 
 
 def dask_executor(address: str) -> Executor:
-    """Run tasks on the ``dask.distributed`` cluster at ``address``; a lost worker's tasks are rerun.
+    """Run tasks on the ``dask.distributed`` cluster at ``address``; a lost worker's tasks are
+    rerun. Each task runs with one BLAS thread (:func:`_on_one_blas_thread`).
 
     Raises
     ------
@@ -181,7 +183,8 @@ def dask_executor(address: str) -> Executor:
         except (OSError, TimeoutError) as exc:
             raise DataError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         with client:
-            futures = client.map(task, items, pure=False, retries=2)
+            # one BLAS thread per task, as on local workers: the same speed-up, the same arithmetic
+            futures = client.map(partial(_on_one_blas_thread, task), items, pure=False, retries=2)
             for _ in as_completed(futures):
                 on_done()
             return client.gather(futures)

@@ -151,6 +151,25 @@ def test_fits_run_on_one_blas_thread_in_series_and_on_workers(workers: int) -> N
         assert threads and set(threads) == {1}
 
 
+def test_tasks_on_a_dask_cluster_run_on_one_blas_thread_too() -> None:
+    """``--scheduler``: a real dask.distributed cluster (two worker processes) started here, its
+    workers given two BLAS threads (Dask's own default is one; a cluster set up otherwise is not)."""
+    import distributed
+
+    from ident._parallel import dask_executor
+
+    threads = {"OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2", "MKL_NUM_THREADS": "2"}
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, env=threads
+    )
+    try:
+        results = dask_executor(cluster.scheduler_address)(_blas_threads, [0, 1], lambda: None)
+    finally:
+        cluster.close()
+    for threads in results:
+        assert threads and set(threads) == {1}
+
+
 def test_the_shared_jacobian_is_the_jacobian_of_each_channel_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     """One projection of the shared derivative columns, combined per channel, gives each channel's
     own projected derivatives: two modes, a real pole and a delay on every channel."""
