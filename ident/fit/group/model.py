@@ -153,14 +153,20 @@ class ChannelData:
         (:func:`numpy.unique`): found once (a dense sweep sorts 4·10⁶ rows for them)."""
         return np.unique(self.omega, return_inverse=True, return_counts=True)
 
+    @property
+    def repeats_frequencies(self) -> bool:
+        """Whether a frequency has :data:`MERGE_ROWS_PER_FREQUENCY` rows or more on average (a
+        dense amplitude sweep): the work is then done once per frequency, not per row."""
+        return self.omega.size >= MERGE_ROWS_PER_FREQUENCY * self.frequencies[0].size
+
     @cached_property
     def merged(self) -> ChannelData:
         """The rows of each frequency merged into one (:func:`ident.fit.group.problem.per_frequency`,
-        where the merge is explained), or the channel itself where a frequency has fewer than
-        :data:`MERGE_ROWS_PER_FREQUENCY` rows on average."""
-        omega, inverse, counts = self.frequencies
-        if self.omega.size < MERGE_ROWS_PER_FREQUENCY * omega.size:
+        where the merge is explained), or the channel itself where its rows do not repeat their
+        frequencies (:attr:`repeats_frequencies`)."""
+        if not self.repeats_frequencies:
             return self
+        omega, inverse, counts = self.frequencies
         squared = self.weights**2
         total = np.bincount(inverse, squared)
         mean = (

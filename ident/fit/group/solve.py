@@ -25,7 +25,6 @@ from ident.errors import ModelSpecError
 from ident.fit.credible import Mode
 from ident.fit.delay import default_max_delay, delay_grid
 from ident.fit.group.model import (
-    MERGE_ROWS_PER_FREQUENCY,
     ChannelData,
     ChannelPart,
     GroupFit,
@@ -277,6 +276,5 @@ def weighted_rel_error(channel: ChannelData, model: TransferFunction) -> float:
     scale = np.linalg.norm(channel.weights * channel.response) or 1.0
     omega, row, _ = channel.frequencies
     # Ĝ once per frequency where a frequency has many rows (a dense sweep: 6 for 4·10⁶)
-    dense = channel.omega.size >= MERGE_ROWS_PER_FREQUENCY * omega.size
-    predicted = model.freqresp(omega)[row] if dense else model.freqresp(channel.omega)
+    predicted = model.freqresp(omega)[row] if channel.repeats_frequencies else model.freqresp(channel.omega)
     return float(np.linalg.norm(channel.weights * (predicted - channel.response)) / scale)

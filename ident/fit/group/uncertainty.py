@@ -36,7 +36,7 @@ from ident.fit.band import (
     parameter_covariance,
     phase_error_columns,
 )
-from ident.fit.group.model import MERGE_ROWS_PER_FREQUENCY, ChannelData, GroupFit
+from ident.fit.group.model import ChannelData, GroupFit
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ def joint_covariance(fit: GroupFit, channels: Sequence[ChannelData]) -> NDArray 
 
 def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
     """cov(θ) of the module docstring, at the fitted θ."""
-    if all(c.omega.size >= MERGE_ROWS_PER_FREQUENCY * c.frequencies[0].size for c in channels):
+    if all(c.repeats_frequencies for c in channels):
         return _dense_joint_covariance(parameters, channels)
     return _row_joint_covariance(parameters, channels)
 
@@ -152,8 +152,8 @@ def _row_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelDat
 
 
 def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
-    r""":func:`_joint_covariance` for rows that repeat their frequencies (as many as
-    :func:`ident.fit.group.problem.per_frequency` merges), from sums over the rows of each
+    r""":func:`_joint_covariance` for rows that repeat their frequencies
+    (:attr:`ident.fit.group.model.ChannelData.repeats_frequencies`), from sums over the rows of each
     frequency (:func:`ident.fit.band.covariance_from_moments`): the rows of frequency f share
     their derivative row :math:`D_f`, so JᵀJ is that of the rows :math:`\sqrt{\sum_i s_i^2}\,D_f`.
     A column of the phase grid (rows i of one frequency and printed point, y = s G) has
