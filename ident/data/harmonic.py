@@ -218,7 +218,10 @@ def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArra
     codes = dict(name_codes or {})
     for field in KEY:
         if field not in codes:
-            codes[field] = pd.factorize(data[field])[0]
+            values = data[field].to_numpy()
+            # valid amplitudes and frequencies are finite and > 0: equal values, equal bits, and
+            # integers hash faster than floats (4·10⁶ amplitudes: 0.5 s → 0.35 s)
+            codes[field] = pd.factorize(values.view(np.int64) if values.dtype == np.float64 else values)[0]
 
     pair = joined_codes(codes["tank"], codes["channel"])
     key = joined_codes(joined_codes(pair, codes["input_amplitude_deg"]), codes["omega_rad_s"])
@@ -231,11 +234,13 @@ def _checked_table(data: pd.DataFrame, source: str, name_codes: dict[str, NDArra
     for rows in rows_by_code(pair):  # channels in file order
         tank, channel = data["tank"].iat[rows[0]], data["channel"].iat[rows[0]]
         for field in ("output_unit", "motion"):
-            values = data[field].to_numpy()[rows]
+            # on the reader's codes where it has them: comparing 4·10⁶ names takes 0.2 s a column
+            values = (codes[field] if field in codes else data[field].to_numpy())[rows]
             differ = values != values[0]
             if differ.any():
                 line = int(rows[np.argmax(differ)]) + 2
-                raise DataError(f"{source}, line {line}, field {field}: {tank}/{channel} mixes {sorted(set(values))}")
+                mixed = sorted(set(data[field].to_numpy()[rows]))
+                raise DataError(f"{source}, line {line}, field {field}: {tank}/{channel} mixes {mixed}")
         if not data["output_amplitude"].to_numpy()[rows].any():
             raise DataError(
                 f"{source}, line {int(rows[0]) + 2}, field output_amplitude: every row of {tank}/{channel} "

@@ -38,11 +38,16 @@ def phase_step_deg(phases_deg: ArrayLike) -> float | None:
     phases = np.asarray(phases_deg, dtype=float)
     if phases.size == 0:
         return None
-    for step in PHASE_STEPS_DEG:
+
+    def on_grid(step: float) -> bool:
         off = np.abs(phases / step - np.round(phases / step)) * step
-        if np.mean(off <= PRINTED) >= SHARE:
-            return step
-    return None
+        return bool(np.mean(off <= PRINTED) >= SHARE)
+
+    # a point of a coarser grid is one of the finest's too: phases that miss the finest grid
+    # miss every grid, and are known in one pass (4·10⁶ unrounded phases: 0.1 s, not 0.7 s)
+    if not on_grid(PHASE_STEPS_DEG[-1]):
+        return None
+    return next(step for step in PHASE_STEPS_DEG if on_grid(step))
 
 
 def phase_sigma_rad(step_deg: float | None) -> float | None:
