@@ -118,9 +118,9 @@ def test_the_groupings_on_integer_codes_are_those_on_names(shipped_source) -> No
 
 
 def test_a_sources_rows_and_groups_found_on_codes_are_those_found_on_names(shipped_source) -> None:
-    """Issue #24: DataSource finds a channel's rows, a group's channels and the phase-unit
-    warnings on integer codes and sorts; they are what the names and pandas give, in any file
-    order (shuffled rows, ties in input amplitude)."""
+    """Issue #24: DataSource finds a channel's rows and a group's channels on integer codes and
+    sorts; they are what the names and pandas give, in any file order (shuffled rows, ties in
+    input amplitude). The warnings on codes: the test above."""
     from ident.source import DataSource
 
     table = shipped_source.table.sample(frac=1.0, random_state=3).reset_index(drop=True)

@@ -231,7 +231,7 @@ def test_a_vehicle_mass_that_is_not_a_plausible_number_is_refused(tmp_path: Path
 
 def test_brackets_in_a_note_or_a_comment_are_text_not_nesting(tmp_path: Path) -> None:
     """A quoted note of 100 `[` was refused as "nested 101 levels deep"; so was a comment. Real
-    nesting past the limit is still refused, in a vehicle file and in a model."""
+    nesting past the limit is still refused; a model's string of brackets is read, too."""
     text = (ROOT / "cfd_data" / "example_vehicle.yaml").read_text()
     note = 'note: "x from the Fsz inertia term (1186 / 500 kg); y and z offsets assumed 0"'
     assert note in text
