@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ident._files import sha256_of_file
 from ident.data.harmonic import (
+    channel_frame,
     joined_codes,
     load_harmonic_table,
     name_codes,
@@ -64,16 +65,21 @@ class DataSource:
             self._found["codes"] = self.name_codes if self.name_codes is not None else name_codes(self.table)
         return self._found["codes"]
 
-    def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
-        if "triples" not in self._found:  # found once, on integer codes (the table does not change)
+    def _triples(self) -> list[tuple[str, str, str]]:
+        """The (tank, motion, channel) triples in file order, found once on integer codes (the
+        table does not change)."""
+        if "triples" not in self._found:
             codes = self.codes()
             triple = joined_codes(joined_codes(codes["tank"], codes["motion"]), codes["channel"])
             first = np.flatnonzero(~pd.Series(triple).duplicated().to_numpy())
             names = self.table[["tank", "motion", "channel"]].take(first)
             self._found["triples"] = [(str(t), str(m), str(c)) for t, m, c in names.itertuples(index=False)]
+        return self._found["triples"]
+
+    def _pairs(self, column: str) -> tuple[tuple[str, str], ...]:
         # a pair's first row is its first triple's: the same order as the pairs' own first rows
         index = 1 if column == "motion" else 2
-        return tuple(dict.fromkeys((t[0], t[index]) for t in self._found["triples"]))
+        return tuple(dict.fromkeys((t[0], t[index]) for t in self._triples()))
 
     def resolve(self, kind: Literal["tank", "channel"], given: str, tank: str | None = None) -> str:
         """The ``kind`` name of the file that ``given`` means: itself, else the one name that
@@ -108,8 +114,7 @@ class DataSource:
         ModelSpecError
             where the file has no rows of that tank under that motion, naming the tank's motions.
         """
-        self._pairs("motion")  # the (tank, motion, channel) triples, found once on integer codes
-        found = [c for t, m, c in self._found["triples"] if t == tank and m == motion]  # in file order
+        found = [c for t, m, c in self._triples() if t == tank and m == motion]  # in file order
         if not found:
             table = self.table
             motions = sorted(set(table.loc[table["tank"] == tank, "motion"]))
@@ -138,11 +143,7 @@ class DataSource:
             if index is None:  # select_channel words the miss
                 self._found[key] = select_channel(self.table, tank, channel, self.path)
             else:
-                table = self.table
-                amplitude = table["input_amplitude_deg"].to_numpy(float)[index]
-                omega = table["omega_rad_s"].to_numpy(float)[index]
-                order = index[np.lexsort((omega, amplitude))]  # stable: ties in file order
-                self._found[key] = table.take(order).reset_index(drop=True)
+                self._found[key] = channel_frame(self.table, index)
         return self._found[key].copy(deep=not _COPY_ON_WRITE)
 
     def _channel_rows(self) -> dict[tuple[str, str], NDArray[np.intp]]:

@@ -128,6 +128,9 @@ def test_a_sources_rows_and_groups_found_on_codes_are_those_found_on_names(shipp
     for tank, channel in source.channels():
         rows = source.rows(tank, channel)
         pd.testing.assert_frame_equal(rows, select_channel(table, tank, channel), check_exact=True)
+        chosen = table[(table["tank"] == tank) & (table["channel"] == channel)]
+        by_pandas = chosen.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
+        pd.testing.assert_frame_equal(rows, by_pandas, check_exact=True)
         rows["output_amplitude"] = 0.0  # a caller's change does not reach the next caller
         assert source.rows(tank, channel)["output_amplitude"].to_numpy().all()
     for tank, motion in source.groups():

@@ -281,13 +281,21 @@ def load_harmonic_table(path: str | os.PathLike[str]) -> tuple[pd.DataFrame, dic
 
 def select_channel(data: pd.DataFrame, tank: str, channel: str, source: str = "<data>") -> pd.DataFrame:
     """The rows of one tank and channel, sorted by input amplitude then ω."""
-    rows = data[(data["tank"] == tank) & (data["channel"] == channel)]
-    if rows.empty:
+    index = np.flatnonzero(((data["tank"] == tank) & (data["channel"] == channel)).to_numpy(bool))
+    if index.size == 0:
         pairs = [(str(t), str(c)) for t, c in data[["tank", "channel"]].drop_duplicates().itertuples(index=False)]
         available = ", ".join(f"{t}/{c}" for t, c in pairs)
         # names are exact here; DataSource.resolve reads another case and suggests near misses
         raise DataError(f"{source}: no rows for tank {tank!r}, channel {channel!r}; the file holds {available}")
-    return rows.sort_values(["input_amplitude_deg", "omega_rad_s"], kind="stable").reset_index(drop=True)
+    return channel_frame(data, index)
+
+
+def channel_frame(data: pd.DataFrame, index: NDArray[np.intp]) -> pd.DataFrame:
+    """The rows ``index`` (in file order) of one channel, sorted by input amplitude then ω; ties
+    keep their file order (:func:`numpy.lexsort` is stable)."""
+    amplitude = data["input_amplitude_deg"].to_numpy(float)[index]
+    omega = data["omega_rad_s"].to_numpy(float)[index]
+    return data.take(index[np.lexsort((omega, amplitude))]).reset_index(drop=True)
 
 
 def unit_phasor(phase_deg: ArrayLike) -> NDArray[np.complex128]:
@@ -347,13 +355,12 @@ def frequency_means(rows: pd.DataFrame, kind: Literal["complex", "polar"] = "com
         raise ValueError(f"kind must be 'complex' or 'polar', got {kind!r}")
     omega = rows["omega_rad_s"].to_numpy(float)
     g = complex_response(rows)
-    distinct = np.unique(omega)
     groups = FrequencyGroups(omega)
     if kind == "complex":
         mean = groups.mean(g)
     else:
         mean = groups.mean(np.abs(g)) * np.exp(1j * np.angle(groups.mean(np.exp(1j * np.angle(g)))))
-    return pd.DataFrame({"omega_rad_s": distinct, "G": mean.astype(complex), "n": groups.counts.astype(int)})
+    return pd.DataFrame({"omega_rad_s": groups.omega, "G": mean.astype(complex), "n": groups.counts.astype(int)})
 
 
 def _cell(value: object) -> str:

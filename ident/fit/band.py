@@ -41,6 +41,7 @@ __all__ = [
     "covariance_from_moments",
     "parameter_covariance",
     "phase_error_columns",
+    "printed_points",
 ]
 
 #: Singular values of J below this fraction of the largest are directions the data do not
@@ -70,21 +71,39 @@ def parameter_covariance(jacobian: NDArray, residual: NDArray, measurement: NDAr
     dof = residual.size - jacobian.shape[1]
     if dof <= 0:
         return None
+    squares = float(residual @ residual)
     if measurement is None or not measurement.size:
         # no left singular vectors needed: R of J = QR has J's singular values and right vectors,
         # without an N × P matrix (a dense sweep of 8·10⁶ residuals: 1.7 s → 0.7 s)
-        u, (_, singular, vt) = None, np.linalg.svd(np.linalg.qr(jacobian, mode="r"))
-    else:
-        u, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+        return covariance_from_moments(np.linalg.qr(jacobian, mode="r"), squares, dof)
+    u, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    keep, inverse = _pseudo_inverse(singular)
+    projected = u[:, keep].T @ measurement
+    return _with_rounding(squares, dof, keep, inverse, vt, projected, float(np.sum(measurement**2)))
+
+
+def _pseudo_inverse(singular: NDArray) -> tuple[NDArray[np.bool_], NDArray]:
+    """The singular values kept (above :data:`RCOND` of the largest), and 1/s for them, 0 else."""
     keep = singular > RCOND * singular[0]
     inverse = np.zeros_like(singular)
     inverse[keep] = 1.0 / singular[keep]
-    squares = float(residual @ residual)
+    return keep, inverse
+
+
+def _with_rounding(
+    squares: float,
+    dof: int,
+    keep: NDArray,
+    inverse: NDArray,
+    vt: NDArray,
+    projected: NDArray | None,
+    rounding_sq: float,
+) -> NDArray:
+    """s²(JᵀJ)⁺ from ‖r‖², plus J⁺M(J⁺M)ᵀ where ``projected`` = UᵀM over the kept directions;
+    the share of ‖r‖² that the rounding explains on average, tr((I − H) M Mᵀ), is not scatter."""
     moved = None
-    if u is not None:
-        projected = u[:, keep].T @ measurement
-        # the part of ‖r‖² that the rounding explains on average, tr((I − H) M Mᵀ), is not scatter
-        squares = max(squares - (float(np.sum(measurement**2)) - float(np.sum(projected**2))), 0.0)
+    if projected is not None:
+        squares = max(squares - (rounding_sq - float(np.sum(projected**2))), 0.0)
         moved = (vt[keep].T * inverse[keep]) @ projected  # J⁺ M
     covariance = squares / dof * (vt.T * inverse**2) @ vt
     return covariance if moved is None else covariance + moved @ moved.T
@@ -109,16 +128,11 @@ def covariance_from_moments(
     if dof <= 0:
         return None
     _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
-    keep = singular > RCOND * singular[0]
-    inverse = np.zeros_like(singular)
-    inverse[keep] = 1.0 / singular[keep]
-    moved = None
+    keep, inverse = _pseudo_inverse(singular)
+    projected = None
     if moved_by_rounding is not None and moved_by_rounding.size:
         projected = inverse[keep][:, None] * (vt[keep] @ moved_by_rounding)  # Uᵀ M
-        squares = max(squares - (rounding_sq - float(np.sum(projected**2))), 0.0)
-        moved = (vt[keep].T * inverse[keep]) @ projected  # J⁺ M
-    covariance = squares / dof * (vt.T * inverse**2) @ vt
-    return covariance if moved is None else covariance + moved @ moved.T
+    return _with_rounding(squares, dof, keep, inverse, vt, projected, rounding_sq)
 
 
 def phase_error_columns(channels: Sequence[tuple[NDArray, NDArray]], sigma_rad: float | None) -> NDArray | None:
@@ -133,10 +147,9 @@ def phase_error_columns(channels: Sequence[tuple[NDArray, NDArray]], sigma_rad: 
     if not sigma_rad:
         return None
     total = sum(2 * omega.size for omega, _ in channels)
-    step = sigma_rad * np.sqrt(12.0)
     columns, start = [], 0
     for omega, y in channels:
-        printed = np.round(np.angle(y) / step) % round(2 * np.pi / step)  # the grid point each row printed
+        printed, _ = printed_points(y, sigma_rad)
         for w, point in sorted(set(zip(omega.tolist(), printed.tolist(), strict=True))):
             rows = np.flatnonzero((omega == w) & (printed == point))
             column = np.zeros(total)
@@ -145,6 +158,14 @@ def phase_error_columns(channels: Sequence[tuple[NDArray, NDArray]], sigma_rad: 
             columns.append(column)
         start += 2 * omega.size
     return np.column_stack(columns)
+
+
+def printed_points(y: NDArray, sigma_rad: float) -> tuple[NDArray[np.float64], int]:
+    """The point of the phase grid (σ = step/√12) that each response in ``y`` printed, counted
+    0 … points − 1 from 0°, and the grid's number of points."""
+    step = sigma_rad * np.sqrt(12.0)
+    points = round(2 * np.pi / step)
+    return np.round(np.angle(y) / step) % points, points
 
 
 def band_grid(omega: ArrayLike, points: int = 80) -> NDArray[np.float64]:

@@ -37,12 +37,13 @@ from ident.errors import DataError, ModelSpecError
 from ident.fit.settings import WEIGHTINGS, Weighting
 
 
-def spread_by_frequency(omega: NDArray, response: NDArray) -> NDArray:
-    """Per-row :math:`\\sigma_j`, the sample spread of the complex response at its frequency."""
-    groups = FrequencyGroups(omega)
+def spread_by_frequency(omega: NDArray, response: NDArray, groups: FrequencyGroups | None = None) -> NDArray:
+    """Per-row :math:`\\sigma_j`, the sample spread of the complex response at its frequency;
+    ``groups``: the rows of ``omega`` by frequency, where the caller has them."""
+    groups = groups or FrequencyGroups(omega)
     single = np.flatnonzero(groups.counts < 2)
     if single.size:
-        w = np.unique(omega)[single[0]]
+        w = groups.omega[single[0]]
         raise ModelSpecError(f"inverse-variance weighting needs two or more amplitudes at every ω; ω={w} has one")
     mean = groups.mean(response)
     spread = np.sqrt(groups.sum(np.abs(response - mean[groups.index]) ** 2) / (groups.counts - 1))
@@ -93,9 +94,9 @@ def row_weights(
             raise ModelSpecError("relative weighting needs every |G| > 0")
         return 1.0 / magnitude
     if scheme == "inverse-variance":
-        sigma = spread_by_frequency(w, g)
+        groups = FrequencyGroups(w)
+        sigma = spread_by_frequency(w, g, groups)
         if phase_sigma_rad:  # the rounding's variance |G|²σ_φ², averaged over the frequency's rows
-            groups = FrequencyGroups(w)
             sigma = np.sqrt(sigma**2 + phase_sigma_rad**2 * groups.mean(np.abs(g) ** 2)[groups.index])
         return 1.0 / np.maximum(sigma, 0.1 * np.median(sigma))
     if scheme == "user":

@@ -35,6 +35,7 @@ from ident.fit.band import (
     covariance_from_moments,
     parameter_covariance,
     phase_error_columns,
+    printed_points,
 )
 from ident.fit.group.model import ChannelData, GroupFit
 
@@ -174,8 +175,7 @@ def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelD
         rows += c.omega.size
         if sigma:
             y = scale * c.response
-            points = round(2 * np.pi / (sigma * np.sqrt(12.0)))
-            printed = np.round(np.angle(y) / (sigma * np.sqrt(12.0))) % points  # as phase_error_columns
+            printed, points = printed_points(y, sigma)  # the cells of phase_error_columns
             cells, cell = np.unique(row * points + printed.astype(np.int64), return_inverse=True)
             total = np.bincount(cell, scale * y.real) + 1j * np.bincount(cell, scale * y.imag)
             d = derivatives[cells // points]
