@@ -55,6 +55,7 @@ __all__ = [
     "Validation",
     "amplitude_floor",
     "check_held_out_targets",
+    "fold_sets",
     "folds",
     "validate",
     "with_held_out",
@@ -133,12 +134,36 @@ def _reduced(source: DataSource, fold: Fold) -> DataSource:
 Outcome = dict[str, list[tuple[complex, complex]] | str]
 
 
-def _fold_task(task: tuple[DataSource, ModelKind, Fold, int]) -> Outcome:
+def fold_sets(
+    source: DataSource, kinds: Sequence[ModelKind], schemes: Sequence[str]
+) -> list[tuple[ModelKind, list[Fold]]]:
+    """The folds as they are run: one task per model kind, scheme and group, its folds in series.
+
+    A group's folds refit much the same data: the ``loo`` fold without ω_a fits, in its own
+    structure choice, the data without ω_a and ω_b, as the fold without ω_b does. Run in one
+    process, the second is the first's fit remembered (:mod:`ident.fit.memo`), the same bytes.
+    """
+    sets: list[tuple[ModelKind, list[Fold]]] = []
+    for kind in kinds:
+        for scheme in schemes:
+            by_group: dict[tuple[str, str], list[Fold]] = {}
+            for fold in folds(source, scheme):
+                by_group.setdefault((fold.tank, fold.motion), []).append(fold)
+            sets += [(kind, group_folds) for group_folds in by_group.values()]
+    return sets
+
+
+def _fold_set_task(task: tuple[DataSource, ModelKind, list[Fold], int]) -> list[Outcome]:
+    """:func:`_fold_task` of each fold of a set (:func:`fold_sets`), in order, in this process."""
+    source, kind, fold_set, effort = task
+    return [_fold_task(source, kind, fold, effort) for fold in fold_set]
+
+
+def _fold_task(source: DataSource, kind: ModelKind, fold: Fold, effort: int) -> Outcome:
     """One fold: the group's units refitted without its rows (at the search effort given), and
     the predictions of those rows."""
     from ident.fit.engine import engine  # here: the report reads the floor without loading the fitters
 
-    source, kind, fold, effort = task
     reduced = _reduced(source, fold)
     settings = FitSettings(kind=kind, options=FitOptions(search_effort=effort))
     chosen = engine(kind)
@@ -213,15 +238,18 @@ def validate(
 ) -> Validation:
     """Run every fold of ``schemes`` for each model kind of ``kinds`` (see the module docstring).
 
-    ``execute`` runs the folds, which are independent (default: here, in series; a local pool
-    or a Dask cluster, :mod:`ident._parallel`); ``on_done`` is called once per finished fold;
-    ``effort`` is every fold's search effort (``ident fit --search-effort``).
+    ``execute`` runs the sets of folds (:func:`fold_sets`), which are independent (default:
+    here, in series; a local pool or a Dask cluster, :mod:`ident._parallel`); ``on_done`` is
+    called once per finished set; ``effort`` is every fold's search effort (``ident fit
+    --search-effort``).
     """
     kinds = [ModelKind(k) for k in kinds]
-    plan = [(kind, fold) for kind in kinds for scheme in schemes for fold in folds(source, scheme)]
-    outcomes = (execute or local_executor(1))(
-        _fold_task, [(source, k, f, effort) for k, f in plan], on_done or (lambda: None)
+    sets = fold_sets(source, kinds, schemes)
+    done = (execute or local_executor(1))(
+        _fold_set_task, [(source, k, f, effort) for k, f in sets], on_done or (lambda: None)
     )
+    plan = [(kind, fold) for kind, fold_set in sets for fold in fold_set]
+    outcomes = [outcome for set_outcomes in done for outcome in set_outcomes]
     points: dict[tuple[str, str, str], list[tuple[complex, complex]]] = {}
     notes: dict[str, dict[str, dict[str, str]]] = {k.value: {s: {} for s in schemes} for k in kinds}
     failed: set[tuple[str, str, str]] = set()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from ident.fit.search import GTOL, least_squares_in_box
+from ident.fit.search import GTOL, TALL_ROWS, _rotated_svd, least_squares_in_box
 
 
 def _rosenbrock(x: np.ndarray) -> np.ndarray:
@@ -72,3 +72,24 @@ def test_the_same_problem_gives_the_same_bits() -> None:
     first = least_squares_in_box(_exponential, _exponential_jacobian, [1.0, 0.1])
     second = least_squares_in_box(_exponential, _exponential_jacobian, [1.0, 0.1])
     assert first.x.tobytes() == second.x.tobytes() and first.nfev == second.nfev
+
+
+@pytest.mark.parametrize("dependent", [False, True])
+def test_a_tall_jacobian_reduced_by_qr_gives_the_svd_step_of_the_tall_matrix(dependent: bool) -> None:
+    """Past TALL_ROWS rows the step comes from the SVD of QR's triangle: the singular values and
+    the Levenberg–Marquardt step of every λ are those of the SVD of the tall matrix itself, also
+    where a column is zero and two are dependent (the singular values that vanish)."""
+    rng = np.random.default_rng(5)
+    scaled = rng.standard_normal((TALL_ROWS + 10, 4))
+    if dependent:
+        scaled[:, 2], scaled[:, 3] = 0.0, 2 * scaled[:, 0]
+    r = rng.standard_normal(scaled.shape[0])
+    left, singular, right = np.linalg.svd(scaled, full_matrices=False)
+    reduced_singular, reduced_right, rotated = _rotated_svd(scaled, r)
+    np.testing.assert_allclose(reduced_singular, singular, rtol=1e-12, atol=1e-12 * singular[0])
+    for damping in (1e-12, 1e-3, 1.0, 1e3):
+        step = right.T @ (singular * (left.T @ r) / (singular**2 + damping))
+        reduced = reduced_right.T @ (reduced_singular * rotated / (reduced_singular**2 + damping))
+        np.testing.assert_allclose(reduced, step, rtol=1e-9, atol=1e-12 * np.abs(step).max())
+    small = scaled[: TALL_ROWS - 1]  # below the threshold: the SVD of the matrix itself
+    assert np.array_equal(_rotated_svd(small, r[: TALL_ROWS - 1])[0], np.linalg.svd(small, full_matrices=False)[1])

@@ -78,7 +78,7 @@ def validate(
     from ident.cli.progress import progress_bar
     from ident.documents import model_filename
     from ident.fit.settings import ModelKind
-    from ident.holdout import SCHEMES, check_held_out_targets, folds, with_held_out
+    from ident.holdout import SCHEMES, check_held_out_targets, fold_sets, with_held_out
     from ident.holdout import validate as run_validation
     from ident.models.document import load_models, save_model
     from ident.source import load_source
@@ -95,7 +95,8 @@ def validate(
         if stored is not None:  # checked before the work, as with_held_out checks after it
             check_held_out_targets(list(stored.values()), kinds[0], source.sha256, source.path)
         execute = dask_executor(scheduler) if scheduler else local_executor(jobs or available_cores())
-        with progress_bar("folds", len(kinds) * sum(len(folds(source, s)) for s in chosen)) as bar:
+        sets = fold_sets(source, [ModelKind(k) for k in kinds], chosen)
+        with progress_bar("fold sets (a group's folds of a scheme)", len(sets)) as bar:
             result = run_validation(source, kinds, chosen, execute, bar.advance, search_effort)
         record = json.dumps(result.as_json(), indent=2, ensure_ascii=False) + "\n"
         typer.echo(record if as_json else validation_table(result), nl=not as_json)

@@ -44,6 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 
 __all__ = ["SearchResult", "least_squares_in_box", "optimality"]
 
@@ -80,6 +81,8 @@ NEWTON_DAMPING_MAX = 1e8
 #: round-off; beyond, no step can lower the cost any more.
 LAMBDA_MIN = 1e-16
 LAMBDA_MAX = 1e16
+#: A Jacobian with this many rows or more is reduced by QR before its SVD (:func:`_rotated_svd`).
+TALL_ROWS = 4096
 
 
 class SearchResult(NamedTuple):
@@ -113,12 +116,24 @@ class _Bounds(NamedTuple):
 
 def optimality(jacobian: NDArray, residual: NDArray, free: NDArray) -> float:
     """The largest cosine between r and a free column of J: 0 at a stationary point."""
-    r_norm = float(np.linalg.norm(residual))
-    if not free.any() or r_norm == 0.0:
+    if not free.any():
         return 0.0
     columns = jacobian[:, free]
+    return _cosine(columns, _column_norms(columns), residual)
+
+
+def _column_norms(columns: NDArray) -> NDArray:
+    """Each column's norm, 1 for a zero column (the scale that leaves it as it is)."""
     norms = np.linalg.norm(columns, axis=0)
     norms[norms == 0] = 1.0
+    return norms
+
+
+def _cosine(columns: NDArray, norms: NDArray, residual: NDArray) -> float:
+    """:func:`optimality` from the free columns and their :func:`_column_norms`."""
+    r_norm = float(np.linalg.norm(residual))
+    if r_norm == 0.0:
+        return 0.0
     return float(np.max(np.abs(columns.T @ residual) / norms) / r_norm)
 
 
@@ -213,7 +228,9 @@ def _levenberg_marquardt(
         free = bounds.free(x, j.T @ r)
         if not free.any() or cost == 0.0:
             return SearchResult(x, cost, nfev, True)
-        measure = optimality(j, r, free)
+        columns = j[:, free]
+        norms = _column_norms(columns)  # the optimality's scale and the step's D alike
+        measure = _cosine(columns, norms, r)
         if measure <= gtol:
             return SearchResult(x, cost, nfev, True)
         # near the optimum and converging linearly (a residual that stays large): Newton's turn
@@ -221,10 +238,7 @@ def _levenberg_marquardt(
         if stalled or slow:
             return SearchResult(x, cost, nfev, False)
         previous = measure
-        norms = np.linalg.norm(j[:, free], axis=0)
-        norms[norms == 0] = 1.0
-        left, singular, right = np.linalg.svd(j[:, free] / norms, full_matrices=False)
-        rotated = left.T @ r
+        singular, right, rotated = _rotated_svd(columns / norms, r)
         damping = max(damping, LAMBDA_MIN)
         while True:
             if nfev >= budget or damping > LAMBDA_MAX:
@@ -250,6 +264,25 @@ def _levenberg_marquardt(
         stalled = cost - cost_trial <= FTOL * cost and bool(np.all(np.abs(moved) <= XTOL * bounds.scales(x)))
         x, r, cost = trial, r_trial, cost_trial
         j = jacobian(x)
+
+
+def _rotated_svd(scaled: NDArray, r: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    r"""S, :math:`V^T` and :math:`U^T r` of the thin SVD :math:`J D^{-1} = U S V^T` (``scaled``).
+
+    A Jacobian of :data:`TALL_ROWS` rows or more (a dense sweep: 8·10⁴ rows of a handful of
+    columns) is reduced first: :math:`J D^{-1} = QR`, then :math:`R = U_R S V^T`, so that
+    :math:`U = QU_R` and :math:`U^T r = U_R^T (Q^T r)`, with :math:`Q^T r` applied from LAPACK's
+    Householder reflectors (``dgeqrf``, ``dormqr``) and Q never formed: a sixth of the cost of the
+    SVD of the tall matrix. Sparse data keep the SVD that they were validated with.
+    """
+    rows, columns = scaled.shape
+    if rows < TALL_ROWS or not 0 < columns <= rows:
+        left, singular, right = np.linalg.svd(scaled, full_matrices=False)
+        return singular, right, left.T @ r
+    factors, tau, _, _ = lapack.dgeqrf(scaled)
+    rotated = lapack.dormqr("L", "T", factors, tau, r[:, None], lwork=max(64, columns))[0][:columns, 0]
+    left, singular, right = np.linalg.svd(np.triu(factors[:columns]))
+    return singular, right, left.T @ rotated
 
 
 def _newton(

@@ -154,6 +154,7 @@ def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float
 
 def _channel_cv(
     channel: ChannelData,
+    reduced: Sequence[ChannelData],
     part: ChannelPart,
     folds: NDArray,
     fold_poles: Sequence[PoleFit],
@@ -161,13 +162,12 @@ def _channel_cv(
     max_delay_s: float,
 ) -> tuple[float, float]:
     """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
-    standard error (:func:`ident.fit.validation.held_out_error_stderr`)."""
+    standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``reduced`` is the
+    channel without each fold's frequency."""
     predicted = np.array(
         [
-            fit_to_poles(
-                without_frequency([channel], omega)[0], part, poles.modes, poles.real_poles, scale, max_delay_s
-            ).freqresp(np.array([omega]))[0]
-            for omega, poles in zip(folds, fold_poles, strict=True)
+            fit_to_poles(rows, part, poles.modes, poles.real_poles, scale, max_delay_s).freqresp(np.array([omega]))[0]
+            for rows, omega, poles in zip(reduced, folds, fold_poles, strict=True)
         ]
     )
     means = _fold_means(channel, folds)
@@ -239,7 +239,8 @@ def _best_parts(
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
     parts, errors, stderrs = [], [], []
     for channel, allowed in zip(channels, options, strict=True):
-        scored = [_channel_cv(channel, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
+        reduced = [without_frequency([channel], omega)[0] for omega in folds]  # once for every part
+        scored = [_channel_cv(channel, reduced, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
         least = min(cv for cv, _ in scored)
         tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
         cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]

@@ -35,6 +35,7 @@ from ident.fit.group.model import (
 )
 from ident.fit.group.problem import GroupProblem, per_frequency, scatter_norms
 from ident.fit.least_squares import ScaledSolver
+from ident.fit.memo import remembered
 from ident.fit.search import SearchResult, least_squares_in_box
 from ident.fit.validation import parameter_budget
 from ident.models.transfer_function import ParallelForm, TransferFunction
@@ -75,6 +76,7 @@ def channel_model(
     return TransferFunction(num, den, delay_s)
 
 
+@remembered  # validation refits the same reduced data many times over (ident.fit.memo)
 def fit_to_poles(
     channel: ChannelData,
     part: ChannelPart,
@@ -148,6 +150,7 @@ def coarse_frequencies(data_omega: NDArray) -> NDArray:
     return data_omega[np.round(np.linspace(0, data_omega.size - 1, COARSE_FREQUENCIES)).astype(int)]
 
 
+@remembered
 def fit_poles(
     channels: Sequence[ChannelData],
     pairs: int,

@@ -1,0 +1,141 @@
+"""Fits remembered by the content of their inputs, within one process.
+
+Validation refits the same reduced data many times over: ``ident validate``'s ``loo`` fold
+without ω_a fits, in its own structure choice, the data without ω_a and ω_b, and the fold
+without ω_b fits the very same data again. The fits are deterministic functions of their inputs (:mod:`ident.fit.
+search` starts from a fixed grid), so a fit of inputs equal to the last bit is the fit already
+made, and :func:`remembered` returns it instead of running it again: the numbers are the same
+bytes, only sooner.
+
+The key is the SHA-256 of every input's content: an array's dtype, shape and bytes; a float's
+exact value (its 8 bytes); a dataclass's fields; a sequence's items, in order. The results
+kept are immutable (frozen dataclasses of tuples, :class:`ident.models.transfer_function.
+TransferFunction`'s read-only arrays), so one result may be handed to several callers. At most
+:data:`REMEMBERED` results are kept, the least recently used going first: the fits of one
+group's validation, not a campaign's. The key holds the inputs, not the module constants
+(:data:`ident.fit.group.solve.LOCAL_SEARCHES` and the like): code that changes one at run
+time, as a test does, calls :func:`forget_all` first. Inputs of more than
+:data:`LARGEST_INPUT_BYTES` (a dense sweep) are fitted without a key: hashing them costs more
+than a repeat, which validation does not make of them, would save.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import struct
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
+
+import numpy as np
+
+__all__ = ["REMEMBERED", "content_key", "forget_all", "remembered"]
+
+#: The most fit results kept per process.
+REMEMBERED = 4096
+#: Inputs with more array bytes than this are not remembered (a sweep of 10⁵ rows has 4 MB).
+LARGEST_INPUT_BYTES = 1 << 22
+
+Parameters = ParamSpec("Parameters")
+Result = TypeVar("Result")
+
+_STORES: list[OrderedDict] = []  # every remembered function's results, for forget_all
+
+
+@functools.cache
+def _field_names(kind: type) -> tuple[str, ...]:
+    return tuple(item.name for item in dataclasses.fields(kind))
+
+
+class _TooLarge(Exception):
+    """The inputs hold more than :data:`LARGEST_INPUT_BYTES` of arrays."""
+
+
+class _Digest:
+    """SHA-256 that counts the array bytes fed to it."""
+
+    def __init__(self) -> None:
+        self.hash = hashlib.sha256()
+        self.update = self.hash.update
+        self.array_bytes = 0
+
+
+def _feed(digest: _Digest, value: object) -> None:
+    """Add ``value``'s content to ``digest``, tagged by kind so that no two kinds collide."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.hasobject:  # its bytes are addresses, not content
+            raise TypeError("no content key for an array of objects")
+        digest.array_bytes += value.nbytes
+        if digest.array_bytes > LARGEST_INPUT_BYTES:
+            raise _TooLarge
+        digest.update(f"a{value.dtype.str}{value.shape}".encode())
+        digest.update(np.ascontiguousarray(value).data)
+    elif isinstance(value, float):
+        digest.update(b"f" + struct.pack("<d", value))
+    elif isinstance(value, bool | int | str | type(None)):
+        digest.update(f"{type(value).__name__}:{value!r};".encode())
+    elif isinstance(value, list | tuple):
+        digest.update(b"s%d[" % len(value))
+        for item in value:
+            _feed(digest, item)
+        digest.update(b"]")
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        digest.update(f"d{type(value).__qualname__}(".encode())
+        for name in _field_names(type(value)):
+            _feed(digest, getattr(value, name))
+        digest.update(b")")
+    elif isinstance(value, np.floating | np.integer | np.bool_):
+        _feed(digest, value.item())
+    else:
+        raise TypeError(f"no content key for a {type(value).__name__}")
+
+
+def content_key(*values: object) -> bytes | None:
+    """The SHA-256 of ``values``' content (see the module docstring); None for inputs of more
+    than :data:`LARGEST_INPUT_BYTES`, which are not remembered.
+
+    Examples
+    --------
+    >>> content_key(np.array([1.0, 2.0]), 0.5) == content_key(np.array([1.0, 2.0]), 0.5)
+    True
+    >>> content_key(np.array([1.0, 2.0])) == content_key(np.array([1.0, 2.0 + 2**-51]))
+    False
+    """
+    digest = _Digest()
+    try:
+        for value in values:
+            _feed(digest, value)
+    except _TooLarge:
+        return None
+    return digest.hash.digest()
+
+
+def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result]:
+    """``fit``, returning the result it gave before for inputs of the same content (a keyword
+    argument is keyed by its name: the same inputs passed by position are another key, a miss)."""
+    kept: OrderedDict[bytes, Result] = OrderedDict()
+    _STORES.append(kept)
+
+    @functools.wraps(fit)
+    def remembering(*args: Parameters.args, **kwargs: Parameters.kwargs) -> Result:
+        key = content_key(args, sorted(kwargs.items()))
+        if key is None:
+            return fit(*args, **kwargs)
+        if key in kept:
+            kept.move_to_end(key)
+            return kept[key]
+        result = fit(*args, **kwargs)
+        kept[key] = result
+        while len(kept) > REMEMBERED:
+            kept.popitem(last=False)
+        return result
+
+    return remembering
+
+
+def forget_all() -> None:
+    """Drop every remembered result (a test that compares two fits must fit both)."""
+    for kept in _STORES:
+        kept.clear()

@@ -1,0 +1,113 @@
+"""Fits remembered by the content of their inputs (ident.fit.memo): a hit is the same bytes as a fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ident.fit import memo
+from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
+from ident.fit.group.solve import fit_group, fit_poles
+from ident.holdout import SCHEMES, fold_sets, folds, validate
+from ident.source import load_source
+from tests.conftest import SHIPPED_DATA
+
+
+def test_equal_content_is_one_key_and_any_other_bit_shape_dtype_or_kind_is_another() -> None:
+    omega = np.linspace(1.0, 3.0, 5)
+    channel = ChannelData(omega, omega * (1 + 1j), np.ones(5))
+    same = ChannelData(omega.copy(), (omega * (1 + 1j)).copy(), np.ones(5))
+    assert memo.content_key(channel, 0.5, (1, 2)) == memo.content_key(same, 0.5, (1, 2))
+    nudged = omega.copy()
+    nudged[3] = np.nextafter(nudged[3], 9.0)
+    others = [
+        (ChannelData(nudged, omega * (1 + 1j), np.ones(5)), 0.5, (1, 2)),  # one bit of one frequency
+        (channel, -0.5, (1, 2)),
+        (channel, 0.5, (1, 2, 3)),
+        (channel, 0.5, ((1, 2),)),
+        (ChannelData(omega, omega * (1 + 1j), np.ones(5), phase_sigma_rad=0.05), 0.5, (1, 2)),
+    ]
+    assert all(memo.content_key(*other) != memo.content_key(channel, 0.5, (1, 2)) for other in others)
+    assert memo.content_key(0.0) != memo.content_key(-0.0)
+    assert memo.content_key(1) != memo.content_key(1.0) != memo.content_key(True)
+    assert memo.content_key(np.zeros(4)) != memo.content_key(np.zeros((2, 2)))
+    assert memo.content_key(np.zeros(4)) != memo.content_key(np.zeros(4, dtype=np.int64))
+    with pytest.raises(TypeError):
+        memo.content_key({"a": 1})
+    with pytest.raises(TypeError):
+        memo.content_key(np.array([object()]))
+
+
+def test_a_function_is_run_once_for_inputs_of_equal_content_and_again_for_others(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    calls = []
+
+    @memo.remembered
+    def doubled(values: np.ndarray) -> float:
+        calls.append(values)
+        return float(2 * values.sum())
+
+    assert doubled(np.array([1.0, 2.0])) == doubled(np.array([1.0, 2.0])) == 6.0
+    assert len(calls) == 1
+    assert doubled(np.array([1.0, 2.5])) == 7.0 and len(calls) == 2
+    monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 8)  # a dense sweep: not remembered
+    doubled(np.array([1.0, 2.0]))
+    assert len(calls) == 3
+    monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 1 << 22)
+    memo.forget_all()
+    doubled(np.array([3.0]))
+    assert len(calls) == 4
+    monkeypatch.setattr(memo, "REMEMBERED", 1)  # the least recently used goes first
+    doubled(np.array([1.0, 2.0]))
+    doubled(np.array([1.0, 2.0]))
+    assert len(calls) == 5
+    doubled(np.array([3.0]))
+    assert len(calls) == 6
+
+
+def test_a_remembered_group_fit_is_the_fit_made_afresh_to_the_last_bit() -> None:
+    """A fold's data rebuilt from other objects (as another fold builds them) hit the fit already
+    made, and that fit is what fitting them afresh gives."""
+    omega = np.linspace(0.8, 5.0, 9)
+    s = 1j * omega
+    responses = [(2 * s + 5) / (s * s + 0.4 * s + 4) + 0.3, (-s + 3) / (s * s + 0.4 * s + 4) - 1.0]
+    part = ChannelPart(True, 0)
+    structure = GroupStructure(1, 0, (part, part), (part, part))
+
+    def channels() -> list[ChannelData]:
+        return [ChannelData(omega.copy(), g.copy(), np.ones(omega.size)) for g in responses]
+
+    first = fit_group(channels(), structure)
+    assert fit_group(channels(), structure) == first
+    memo.forget_all()
+    afresh = fit_group(channels(), structure)
+    assert afresh.poles == first.poles
+    assert [m.num.tobytes() + m.den.tobytes() for m in afresh.models] == [
+        m.num.tobytes() + m.den.tobytes() for m in first.models
+    ]
+    assert fit_poles(channels(), 1, 0, (part, part), 1.0) is fit_poles(channels(), 1, 0, (part, part), 1.0)
+
+
+def test_fold_sets_hold_every_fold_once_in_order_each_set_one_group_and_scheme() -> None:
+    source = load_source(SHIPPED_DATA)
+    kinds = ("shared", "independent")
+    expected = [(kind, fold) for kind in kinds for scheme in SCHEMES for fold in folds(source, scheme)]
+    sets = fold_sets(source, kinds, SCHEMES)
+    assert [(kind, fold) for kind, members in sets for fold in members] == expected
+    assert all(len({(f.scheme, f.tank, f.motion) for f in members}) == 1 for _, members in sets)
+    assert len(sets) == 2 * len(SCHEMES) * len(source.groups())
+
+
+def test_validation_with_remembered_fits_is_validation_that_fits_every_fold(monkeypatch: pytest.MonkeyPatch) -> None:
+    """LOX roll, loo and pairs: the folds' errors with the fits remembered are those with none kept."""
+    source = load_source(SHIPPED_DATA)
+    table = source.table
+    lox_roll = table[(table["tank"] == "lox") & (table["motion"] == "roll")].reset_index(drop=True)
+    source = type(source)(source.path, source.sha256, lox_roll)
+    remembering = validate(source, ["shared"], ("loo", "pairs"))
+    memo.forget_all()
+    monkeypatch.setattr(memo, "REMEMBERED", 0)  # every result dropped as soon as it is kept
+    fitting = validate(source, ["shared"], ("loo", "pairs"))
+    assert remembering.errors == fitting.errors
+    assert remembering.notes == fitting.notes
