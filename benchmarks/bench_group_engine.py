@@ -1,7 +1,8 @@
 """Benchmark: the shared-mode group engine against scikit-rf's VectorFitting, dense data, same run.
 
 Run ``pip install '.[bench]' && python benchmarks/bench_group_engine.py`` from the repository
-root (``--quick`` stops at 10⁴ frequencies). It prints one table with the machine it ran on.
+root (``--quick`` stops at 10⁴ frequencies, ``--engine-only`` leaves out the default fit). It
+prints one table with the machine it ran on.
 
 The data: four channels that share two modes (ωn 2.0 and 3.3 rad/s, ζ 0.08 and 0.15), each its
 own residues and a constant, at N frequencies spaced logarithmically over 0.5–8 rad/s, with 1 %
@@ -73,6 +74,7 @@ def noisy(omega: np.ndarray, seed: int = 3) -> np.ndarray:
 
 def ident_group(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
     fit_group = import_module("ident.fit.group.solve").fit_group
+    import_module("ident.fit.memo").forget_all()  # each repeat fits: none is a remembered fit
     part = ChannelPart(True, 0)
     channels = [ChannelData(omega, g, np.ones(omega.size)) for g in data]
     fit = fit_group(channels, GroupStructure(2, 0, (part,) * len(channels), (part,) * len(channels)))
@@ -123,6 +125,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="stop at 10⁴ frequencies")
+    parser.add_argument("--engine-only", action="store_true", help="leave out the default fit (its last row)")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print("| case | N | ident s | scikit-rf s | ident / scikit-rf | ident error | scikit-rf error |")
@@ -140,6 +143,8 @@ def main() -> None:
             f"| group engine, fixed structure | {n} | {ours:.3f} | {theirs:.3f} | {ours / theirs:.2f} | "
             f"{relative_error(fitted, exact):.4f} | {relative_error(skrf_fitted, exact):.4f} |"
         )
+    if args.engine_only:
+        return
     omega = np.geomspace(0.5, 8.0, 10_000)
     data = noisy(omega)
     wall, cpu = default_fit_cpu(omega, data)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from ident.fit import memo
@@ -32,10 +33,8 @@ def test_equal_content_is_one_key_and_any_other_bit_shape_dtype_or_kind_is_anoth
     assert memo.content_key(1) != memo.content_key(1.0) != memo.content_key(True)
     assert memo.content_key(np.zeros(4)) != memo.content_key(np.zeros((2, 2)))
     assert memo.content_key(np.zeros(4)) != memo.content_key(np.zeros(4, dtype=np.int64))
-    with pytest.raises(TypeError):
-        memo.content_key({"a": 1})
-    with pytest.raises(TypeError):
-        memo.content_key(np.array([object()]))
+    assert memo.content_key({"a": 1}) is None  # a kind of no known content: not remembered
+    assert memo.content_key(np.array([object()])) is None
 
 
 def test_a_function_is_run_once_for_inputs_of_equal_content_and_again_for_others(
@@ -54,16 +53,33 @@ def test_a_function_is_run_once_for_inputs_of_equal_content_and_again_for_others
     monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 8)  # a dense sweep: not remembered
     doubled(np.array([1.0, 2.0]))
     assert len(calls) == 3
+    assert doubled(pd.Series([1.0, 2.0])) == doubled(pd.Series([1.0, 2.0])) == 6.0  # no key: fitted each time
+    assert len(calls) == 5
     monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 1 << 22)
     memo.forget_all()
     doubled(np.array([3.0]))
-    assert len(calls) == 4
+    assert len(calls) == 6
     monkeypatch.setattr(memo, "REMEMBERED", 1)  # the least recently used goes first
     doubled(np.array([1.0, 2.0]))
     doubled(np.array([1.0, 2.0]))
-    assert len(calls) == 5
+    assert len(calls) == 7
     doubled(np.array([3.0]))
-    assert len(calls) == 6
+    assert len(calls) == 8
+
+
+def test_a_remembered_result_cannot_be_written_into() -> None:
+    """One result goes to every caller with the same inputs: its arrays are read-only."""
+
+    @memo.remembered
+    def spread(values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        return values * 2, [values + 1]
+
+    doubled, [shifted] = spread(np.array([1.0, 2.0]))
+    with pytest.raises(ValueError, match="read-only"):
+        doubled[0] = 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        shifted[0] = 0.0
+    assert spread(np.array([1.0, 2.0]))[0].tolist() == [2.0, 4.0]
 
 
 def test_a_remembered_group_fit_is_the_fit_made_afresh_to_the_last_bit() -> None:

@@ -9,14 +9,16 @@ bytes, only sooner.
 
 The key is the SHA-256 of every input's content: an array's dtype, shape and bytes; a float's
 exact value (its 8 bytes); a dataclass's fields; a sequence's items, in order. The results
-kept are immutable (frozen dataclasses of tuples, :class:`ident.models.transfer_function.
-TransferFunction`'s read-only arrays), so one result may be handed to several callers. At most
+kept are frozen dataclasses and tuples, and every array in them is made read-only
+(:func:`_read_only`), so one result may be handed to several callers: a caller that wrote into
+it would fail at once, not change what the next one is given. At most
 :data:`REMEMBERED` results are kept, the least recently used going first: the fits of one
 group's validation, not a campaign's. The key holds the inputs, not the module constants
 (:data:`ident.fit.group.solve.LOCAL_SEARCHES` and the like): code that changes one at run
 time, as a test does, calls :func:`forget_all` first. Inputs of more than
 :data:`LARGEST_INPUT_BYTES` (a dense sweep) are fitted without a key: hashing them costs more
-than a repeat, which validation does not make of them, would save.
+than a repeat, which validation does not make of them, would save. So are inputs of a kind the
+key does not know (a pandas Series passed to :func:`ident.fit.channel.optimize.fit_rational`).
 """
 
 from __future__ import annotations
@@ -49,8 +51,9 @@ def _field_names(kind: type) -> tuple[str, ...]:
     return tuple(item.name for item in dataclasses.fields(kind))
 
 
-class _TooLarge(Exception):
-    """The inputs hold more than :data:`LARGEST_INPUT_BYTES` of arrays."""
+class _NoKey(Exception):
+    """The inputs hold a value of no known content (a pandas Series, an array of objects), or
+    more than :data:`LARGEST_INPUT_BYTES` of arrays: they are fitted without a key."""
 
 
 class _Digest:
@@ -66,10 +69,10 @@ def _feed(digest: _Digest, value: object) -> None:
     """Add ``value``'s content to ``digest``, tagged by kind so that no two kinds collide."""
     if isinstance(value, np.ndarray):
         if value.dtype.hasobject:  # its bytes are addresses, not content
-            raise TypeError("no content key for an array of objects")
+            raise _NoKey
         digest.array_bytes += value.nbytes
         if digest.array_bytes > LARGEST_INPUT_BYTES:
-            raise _TooLarge
+            raise _NoKey
         digest.update(f"a{value.dtype.str}{value.shape}".encode())
         digest.update(np.ascontiguousarray(value).data)
     elif isinstance(value, float):
@@ -89,12 +92,13 @@ def _feed(digest: _Digest, value: object) -> None:
     elif isinstance(value, np.floating | np.integer | np.bool_):
         _feed(digest, value.item())
     else:
-        raise TypeError(f"no content key for a {type(value).__name__}")
+        raise _NoKey
 
 
 def content_key(*values: object) -> bytes | None:
-    """The SHA-256 of ``values``' content (see the module docstring); None for inputs of more
-    than :data:`LARGEST_INPUT_BYTES`, which are not remembered.
+    """The SHA-256 of ``values``' content (see the module docstring); None for inputs that are
+    not remembered: more than :data:`LARGEST_INPUT_BYTES` of arrays, or a value of another kind
+    than arrays, numbers, strings, None, sequences and dataclasses of them (a pandas Series).
 
     Examples
     --------
@@ -107,9 +111,21 @@ def content_key(*values: object) -> bytes | None:
     try:
         for value in values:
             _feed(digest, value)
-    except _TooLarge:
+    except _NoKey:
         return None
     return digest.hash.digest()
+
+
+def _read_only(value: object) -> None:
+    """Make every array in ``value`` (a result: dataclasses, tuples, lists) read-only."""
+    if isinstance(value, np.ndarray):
+        value.setflags(write=False)
+    elif isinstance(value, list | tuple):
+        for item in value:
+            _read_only(item)
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for name in _field_names(type(value)):
+            _read_only(getattr(value, name))
 
 
 def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result]:
@@ -127,6 +143,7 @@ def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result
             kept.move_to_end(key)
             return kept[key]
         result = fit(*args, **kwargs)
+        _read_only(result)
         kept[key] = result
         while len(kept) > REMEMBERED:
             kept.popitem(last=False)

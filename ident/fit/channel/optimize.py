@@ -60,6 +60,7 @@ from ident.fit.channel.uncertainty import FittedParameter, delay_warnings, respo
 from ident.fit.channel.vector_fitting import vector_fitting
 from ident.fit.credible import pole_warnings
 from ident.fit.delay import default_max_delay, delay_grid
+from ident.fit.memo import remembered
 from ident.fit.search import LM_BUDGET, least_squares_in_box
 from ident.fit.settings import FitOptions
 from ident.fit.validation import parameter_budget
@@ -249,6 +250,7 @@ def _lmfit_polish(problem: FitProblem, x: NDArray) -> tuple[NDArray, int, str]:
     return polished, int(result.nfev), "polished by lmfit (least_squares)"
 
 
+@remembered  # validation refits the same reduced data many times over (ident.fit.memo)
 def fit_rational(
     omega: ArrayLike,
     response: ArrayLike,
