@@ -74,7 +74,6 @@ def noisy(omega: np.ndarray, seed: int = 3) -> np.ndarray:
 
 def ident_group(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
     fit_group = import_module("ident.fit.group.solve").fit_group
-    import_module("ident.fit.memo").forget_all()  # each repeat fits: none is a remembered fit
     part = ChannelPart(True, 0)
     channels = [ChannelData(omega, g, np.ones(omega.size)) for g in data]
     fit = fit_group(channels, GroupStructure(2, 0, (part,) * len(channels), (part,) * len(channels)))

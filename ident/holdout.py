@@ -155,8 +155,11 @@ def fold_sets(
 
 def _fold_set_task(task: tuple[DataSource, ModelKind, list[Fold], int]) -> list[Outcome]:
     """:func:`_fold_task` of each fold of a set (:func:`fold_sets`), in order, in this process."""
+    from ident.fit.memo import remembering_fits
+
     source, kind, fold_set, effort = task
-    return [_fold_task(source, kind, fold, effort) for fold in fold_set]
+    with remembering_fits():
+        return [_fold_task(source, kind, fold, effort) for fold in fold_set]
 
 
 def _fold_task(source: DataSource, kind: ModelKind, fold: Fold, effort: int) -> Outcome:

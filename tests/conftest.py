@@ -39,15 +39,6 @@ def shipped_source() -> DataSource:
     return load_source(SHIPPED_DATA, name="cfd_data/appendix_b.csv")
 
 
-@pytest.fixture(autouse=True)
-def fresh_fit_memory() -> None:
-    """Each test fits from nothing: a remembered fit (ident.fit.memo) is keyed by its inputs, not
-    by the module constants that a test may patch."""
-    from ident.fit.memo import forget_all
-
-    forget_all()
-
-
 @pytest.fixture(scope="session", autouse=True)
 def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The tests' own figure and fit cache (see ident._cache), not the user's; subprocesses inherit it."""

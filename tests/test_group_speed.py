@@ -17,7 +17,6 @@ from ident.fit.delay import delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
 from ident.fit.group.problem import GroupProblem
 from ident.fit.least_squares import ScaledSolver, solve_scaled
-from ident.fit.memo import forget_all
 
 solve = import_module("ident.fit.group.solve")
 problem_module = import_module("ident.fit.group.problem")
@@ -96,7 +95,6 @@ def test_dense_data_find_the_modes_that_every_start_scored_on_every_row_finds(mo
     assert picked.size == solve.COARSE_FREQUENCIES and picked[0] == omega[0] and picked[-1] == omega[-1]
     coarse = solve.fit_group(channels, structure)
     monkeypatch.setattr(solve, "COARSE_FREQUENCIES", 10**9)
-    forget_all()  # a remembered fit is keyed by its inputs, not by the constant patched
     full = solve.fit_group(channels, structure)
     for a, b in zip(coarse.modes, full.modes, strict=True):
         assert a.omega_n == pytest.approx(b.omega_n, rel=1e-8) and a.zeta == pytest.approx(b.zeta, rel=1e-6)
@@ -117,7 +115,6 @@ def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monke
     shared = solve.fit_group(channels, structure)
     monkeypatch.setattr(problem_module, "SHARED_FACTOR_ROWS", 10**9)
     assert [k for k, _ in GroupProblem(channels, 2, 0, [part] * 4, 1.0, False, omega).solver_of] == [0, 1, 2, 3]
-    forget_all()
     alone = solve.fit_group(channels, structure)
     for a, b in zip(shared.modes, alone.modes, strict=True):
         assert a.omega_n == pytest.approx(b.omega_n, rel=1e-9) and a.zeta == pytest.approx(b.zeta, rel=1e-7)

@@ -37,7 +37,7 @@ def test_equal_content_is_one_key_and_any_other_bit_shape_dtype_or_kind_is_anoth
     assert memo.content_key(np.array([object()])) is None
 
 
-def test_a_function_is_run_once_for_inputs_of_equal_content_and_again_for_others(
+def test_a_function_is_run_once_for_inputs_of_equal_content_inside_the_block_and_every_time_outside(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     calls = []
@@ -48,23 +48,29 @@ def test_a_function_is_run_once_for_inputs_of_equal_content_and_again_for_others
         return float(2 * values.sum())
 
     assert doubled(np.array([1.0, 2.0])) == doubled(np.array([1.0, 2.0])) == 6.0
-    assert len(calls) == 1
-    assert doubled(np.array([1.0, 2.5])) == 7.0 and len(calls) == 2
-    monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 8)  # a dense sweep: not remembered
-    doubled(np.array([1.0, 2.0]))
-    assert len(calls) == 3
-    assert doubled(pd.Series([1.0, 2.0])) == doubled(pd.Series([1.0, 2.0])) == 6.0  # no key: fitted each time
-    assert len(calls) == 5
-    monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 1 << 22)
-    memo.forget_all()
-    doubled(np.array([3.0]))
-    assert len(calls) == 6
-    monkeypatch.setattr(memo, "REMEMBERED", 1)  # the least recently used goes first
-    doubled(np.array([1.0, 2.0]))
-    doubled(np.array([1.0, 2.0]))
-    assert len(calls) == 7
-    doubled(np.array([3.0]))
-    assert len(calls) == 8
+    assert len(calls) == 2  # outside remembering_fits: a plain fit pays no key
+    with memo.remembering_fits():
+        assert doubled(np.array([1.0, 2.0])) == doubled(np.array([1.0, 2.0])) == 6.0
+        assert len(calls) == 3
+        with memo.remembering_fits():  # an inner block keeps what the outer one remembers
+            doubled(np.array([1.0, 2.0]))
+        assert doubled(np.array([1.0, 2.5])) == 7.0 and len(calls) == 4
+        monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 8)  # a dense sweep: not remembered
+        doubled(np.array([1.0, 2.0, 3.0]))
+        doubled(np.array([1.0, 2.0, 3.0]))
+        assert len(calls) == 6
+        assert doubled(pd.Series([1.0, 2.0])) == doubled(pd.Series([1.0, 2.0])) == 6.0  # no key: each time
+        assert len(calls) == 8
+        monkeypatch.setattr(memo, "LARGEST_INPUT_BYTES", 1 << 22)
+        monkeypatch.setattr(memo, "REMEMBERED", 1)  # the least recently used goes first
+        doubled(np.array([3.0]))
+        doubled(np.array([3.0]))
+        assert len(calls) == 9
+        doubled(np.array([1.0, 2.0]))
+        assert len(calls) == 10
+    with memo.remembering_fits():  # forgotten when the block ended
+        doubled(np.array([1.0, 2.0]))
+    assert len(calls) == 11
 
 
 def test_a_remembered_result_cannot_be_written_into() -> None:
@@ -74,12 +80,13 @@ def test_a_remembered_result_cannot_be_written_into() -> None:
     def spread(values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         return values * 2, [values + 1]
 
-    doubled, [shifted] = spread(np.array([1.0, 2.0]))
-    with pytest.raises(ValueError, match="read-only"):
-        doubled[0] = 0.0
-    with pytest.raises(ValueError, match="read-only"):
-        shifted[0] = 0.0
-    assert spread(np.array([1.0, 2.0]))[0].tolist() == [2.0, 4.0]
+    with memo.remembering_fits():
+        doubled, [shifted] = spread(np.array([1.0, 2.0]))
+        with pytest.raises(ValueError, match="read-only"):
+            doubled[0] = 0.0
+        with pytest.raises(ValueError, match="read-only"):
+            shifted[0] = 0.0
+        assert spread(np.array([1.0, 2.0]))[0].tolist() == [2.0, 4.0]
 
 
 def test_a_remembered_group_fit_is_the_fit_made_afresh_to_the_last_bit() -> None:
@@ -94,15 +101,15 @@ def test_a_remembered_group_fit_is_the_fit_made_afresh_to_the_last_bit() -> None
     def channels() -> list[ChannelData]:
         return [ChannelData(omega.copy(), g.copy(), np.ones(omega.size)) for g in responses]
 
-    first = fit_group(channels(), structure)
-    assert fit_group(channels(), structure) == first
-    memo.forget_all()
     afresh = fit_group(channels(), structure)
+    with memo.remembering_fits():
+        first = fit_group(channels(), structure)
+        assert fit_poles(channels(), 1, 0, (part, part), 1.0) is fit_poles(channels(), 1, 0, (part, part), 1.0)
+        assert fit_group(channels(), structure) == first
     assert afresh.poles == first.poles
     assert [m.num.tobytes() + m.den.tobytes() for m in afresh.models] == [
         m.num.tobytes() + m.den.tobytes() for m in first.models
     ]
-    assert fit_poles(channels(), 1, 0, (part, part), 1.0) is fit_poles(channels(), 1, 0, (part, part), 1.0)
 
 
 def test_fold_sets_hold_every_fold_once_in_order_each_set_one_group_and_scheme() -> None:
@@ -122,7 +129,6 @@ def test_validation_with_remembered_fits_is_validation_that_fits_every_fold(monk
     lox_roll = table[(table["tank"] == "lox") & (table["motion"] == "roll")].reset_index(drop=True)
     source = type(source)(source.path, source.sha256, lox_roll)
     remembering = validate(source, ["shared"], ("loo", "pairs"))
-    memo.forget_all()
     monkeypatch.setattr(memo, "REMEMBERED", 0)  # every result dropped as soon as it is kept
     fitting = validate(source, ["shared"], ("loo", "pairs"))
     assert remembering.errors == fitting.errors

@@ -5,7 +5,9 @@ without ω_a fits, in its own structure choice, the data without ω_a and ω_b, 
 without ω_b fits the very same data again. The fits are deterministic functions of their inputs (:mod:`ident.fit.
 search` starts from a fixed grid), so a fit of inputs equal to the last bit is the fit already
 made, and :func:`remembered` returns it instead of running it again: the numbers are the same
-bytes, only sooner.
+bytes, only sooner. Fits are remembered only inside :func:`remembering_fits` (a set of
+validation folds, :func:`ident.holdout.fold_sets`), and forgotten when it ends: a plain ``ident
+fit`` never repeats a fit, and pays no key.
 
 The key is the SHA-256 of every input's content: an array's dtype, shape and bytes; a float's
 exact value (its 8 bytes); a dataclass's fields; a sequence's items, in order. The results
@@ -14,8 +16,8 @@ kept are frozen dataclasses and tuples, and every array in them is made read-onl
 it would fail at once, not change what the next one is given. At most
 :data:`REMEMBERED` results are kept, the least recently used going first: the fits of one
 group's validation, not a campaign's. The key holds the inputs, not the module constants
-(:data:`ident.fit.group.solve.LOCAL_SEARCHES` and the like): code that changes one at run
-time, as a test does, calls :func:`forget_all` first. Inputs of more than
+(:data:`ident.fit.group.solve.LOCAL_SEARCHES` and the like), which nothing changes inside a
+set of folds. Inputs of more than
 :data:`LARGEST_INPUT_BYTES` (a dense sweep) are fitted without a key: hashing them costs more
 than a repeat, which validation does not make of them, would save. So are inputs of a kind the
 key does not know (a pandas Series passed to :func:`ident.fit.channel.optimize.fit_rational`).
@@ -28,12 +30,13 @@ import functools
 import hashlib
 import struct
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import ParamSpec, TypeVar
 
 import numpy as np
 
-__all__ = ["REMEMBERED", "content_key", "forget_all", "remembered"]
+__all__ = ["REMEMBERED", "content_key", "remembered", "remembering_fits"]
 
 #: The most fit results kept per process.
 REMEMBERED = 4096
@@ -43,7 +46,8 @@ LARGEST_INPUT_BYTES = 1 << 22
 Parameters = ParamSpec("Parameters")
 Result = TypeVar("Result")
 
-_STORES: list[OrderedDict] = []  # every remembered function's results, for forget_all
+_STORES: list[OrderedDict] = []  # every remembered function's results, forgotten together
+_remembering = False  # inside remembering_fits
 
 
 @functools.cache
@@ -136,6 +140,8 @@ def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result
 
     @functools.wraps(fit)
     def remembering(*args: Parameters.args, **kwargs: Parameters.kwargs) -> Result:
+        if not _remembering:
+            return fit(*args, **kwargs)
         key = content_key(args, sorted(kwargs.items()))
         if key is None:
             return fit(*args, **kwargs)
@@ -152,7 +158,16 @@ def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result
     return remembering
 
 
-def forget_all() -> None:
-    """Drop every remembered result (a test that compares two fits must fit both)."""
-    for kept in _STORES:
-        kept.clear()
+@contextmanager
+def remembering_fits() -> Iterator[None]:
+    """Remember the fits made inside this block; forget them all when the outermost block ends."""
+    global _remembering
+    outermost = not _remembering
+    _remembering = True
+    try:
+        yield
+    finally:
+        if outermost:
+            _remembering = False
+            for kept in _STORES:
+                kept.clear()
