@@ -187,6 +187,22 @@ def test_the_shared_jacobian_is_the_jacobian_of_each_channel_alone(monkeypatch: 
     assert np.max(np.abs(shared.jacobian(z) - expected)) <= 1e-10 * np.max(np.abs(expected))
 
 
+def test_the_gradient_without_the_projection_is_the_jacobians_gradient(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The Newton stage's Hessian of a dense group takes gradients from the unprojected derivative
+    columns: :math:`J^T r` of the projected Jacobian, two modes, a real pole and a delay on every
+    channel; sparse data (no shared factorisation) take J^T r itself."""
+    omega = np.geomspace(0.5, 8.0, 300)
+    channels = _group(omega, channels=3, seed=7)
+    parts = [ChannelPart(True, 1, delay=True)] * 3
+    z = np.array([-0.3, 0.05, 0.2, 0.1, 0.4, 0.2, 0.1, 0.3])
+    dense = GroupProblem(channels, 2, 1, parts, 1.0, False, omega)
+    expected = dense.jacobian(z).T @ dense.residual(z)
+    assert dense.has_gradient
+    assert np.max(np.abs(dense.gradient(z) - expected)) <= 1e-10 * np.max(np.abs(expected))
+    monkeypatch.setattr(problem_module, "SHARED_FACTOR_ROWS", 10**9)
+    assert not GroupProblem(channels, 2, 1, parts, 1.0, False, omega).has_gradient
+
+
 @pytest.mark.parametrize("step_deg", [None, 11.25])
 def test_the_covariance_from_per_frequency_sums_is_the_covariance_of_the_rows(step_deg: float | None) -> None:
     """A dense amplitude sweep's covariance (and its phase grid's term) from sums per frequency,

@@ -55,6 +55,24 @@ def test_a_large_residual_problem_reaches_the_optimum_that_scipy_finds() -> None
     assert np.max(np.abs(gradient) / columns) / np.linalg.norm(_exponential(fit.x)) <= GTOL
 
 
+def test_a_search_that_creeps_hands_over_to_newton_and_converges_in_a_few_evaluations() -> None:
+    """r = (a cos x − 1, a sin x): ½‖r‖² = (a² + 1)/2 − a cos x, least at x = 0. Gauss–Newton's
+    curvature is a², the cost's a cos x, so its steps, sin x / a, are right but a thousandth of
+    Newton's: Levenberg–Marquardt alone would creep through its whole budget of 200 evaluations."""
+    a = 1e3
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return np.array([a * np.cos(x[0]) - 1.0, a * np.sin(x[0])])
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        return np.array([[-a * np.sin(x[0])], [a * np.cos(x[0])]])
+
+    fit = least_squares_in_box(residual, jacobian, [1.0], lower=[-1.5], upper=[1.5])
+    assert fit.converged and abs(fit.x[0]) < 1e-9
+    assert fit.nfev <= 40
+    assert fit.cost == pytest.approx(0.5 * (a - 1.0) ** 2, rel=1e-12)
+
+
 def test_a_screening_search_stops_at_its_budget_and_says_so() -> None:
     fit = least_squares_in_box(_rosenbrock, _rosenbrock_jacobian, [-1.2, 1.0], max_nfev=3)
     assert not fit.converged and fit.nfev <= 3

@@ -24,7 +24,15 @@ A converging search has two stages. Gauss–Newton drops :math:`\\sum_i r_i\\nab
 the Hessian, so where the residual stays large at the optimum (loads that change with amplitude
 leave one) Levenberg–Marquardt converges linearly, and slowly along a valley. Once it is near the
 optimum and slow, damped Newton steps take over, with the whole Hessian from central differences
-of the gradient (:func:`_newton`); they converge quadratically. The Jacobian may drop
+of the gradient (:func:`_newton`); they converge quadratically. They take over too where
+Levenberg–Marquardt creeps: its steps are those its model predicts, but each gains next to
+nothing, because the residual's own curvature (a delay on a large residual) dwarfs
+Gauss–Newton's: 16 such searches of ``ident fit --all`` ran their whole budget of 100 (P + 1)
+evaluations. Handing over after :data:`CREEP_STEPS` of those steps, the converging searches of
+``ident fit --all`` took 9 244 evaluations of r where they took 16 601, and ended at the same
+optima (every shipped model the same bytes). Where Newton does not converge from where
+Levenberg–Marquardt crept, Levenberg–Marquardt goes on with what is left of its budget, as it
+would have without handing over, and Newton ends the search again. The Jacobian may drop
 second-order terms (Kaufman's variable projection does) as long as :math:`J^T r` is the exact
 gradient, which the stationarity test and the Newton stage rest on.
 
@@ -71,6 +79,13 @@ LM_BUDGET = 100
 NEWTON_SWITCH = 1e-4
 SLOW_RATE = 0.1
 ROUND_OFF = 1e-14
+#: It also hands over after CREEP_STEPS steps in a row that its model predicted well (the gain
+#: ratio above CREEP_RATIO) and that each lowered the cost by less than CREEP (relative): far
+#: from the optimum too, where the residual's own curvature dwarfs Gauss–Newton's (a delay on a
+#: large residual), its steps are right but tiny, and it would creep through its whole budget.
+CREEP = 1e-4
+CREEP_RATIO = 0.75
+CREEP_STEPS = 3
 #: The Newton stage: at most this many steps, its Hessian by central differences of the gradient
 #: with steps of NEWTON_STEP times each parameter's scale, and the range of its damping μ.
 NEWTON_STEPS = 30
@@ -145,6 +160,7 @@ def least_squares_in_box(
     upper: ArrayLike | None = None,
     max_nfev: int | None = None,
     gtol: float | None = None,
+    gradient: Callable[[NDArray], NDArray] | None = None,
 ) -> SearchResult:
     """Minimise :math:`\\tfrac12\\lVert r(x)\\rVert^2` subject to ``lower ≤ x ≤ upper``.
 
@@ -165,6 +181,9 @@ def least_squares_in_box(
     gtol
         The optimality cosine at which the search has converged (default :data:`GTOL`, or
         :data:`SCREENING_GTOL` for a screening search).
+    gradient
+        :math:`g = J^T r` at x, where it costs less than r and J (the Newton stage's Hessian takes
+        2P of them); default ``jacobian(x).T @ residual(x)``.
 
     Returns
     -------
@@ -191,13 +210,20 @@ def least_squares_in_box(
     budget = max_nfev or LM_BUDGET * (size + 1)
     gtol = gtol if gtol is not None else (GTOL if max_nfev is None else SCREENING_GTOL)
     screening = max_nfev is not None
-    x, cost, nfev, converged = _levenberg_marquardt(
-        residual, jacobian, bounds.project(x), bounds, budget, gtol, hand_over=not screening
-    )
-    if converged or screening:
-        return SearchResult(x, cost, nfev, converged)
-    x, cost, used, converged = _newton(residual, jacobian, x, bounds, gtol)
-    return SearchResult(x, cost, nfev + used, converged)
+    start, crept = _levenberg_marquardt(residual, jacobian, bounds.project(x), bounds, budget, gtol, not screening)
+    if start.converged or screening:
+        return start
+    newton = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
+    nfev = start.nfev + newton.nfev
+    if newton.converged or not crept or nfev >= budget:
+        return newton._replace(nfev=nfev)
+    # Newton did not converge from where Levenberg–Marquardt crept: it creeps on, with what is left
+    # of its budget, as it would have without handing over, and Newton ends it
+    start, _ = _levenberg_marquardt(residual, jacobian, newton.x, bounds, budget - nfev, gtol, True, creep=False)
+    if start.converged:
+        return start._replace(nfev=nfev + start.nfev)
+    newton_again = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
+    return newton_again._replace(nfev=nfev + start.nfev + newton_again.nfev)
 
 
 def _levenberg_marquardt(
@@ -208,10 +234,12 @@ def _levenberg_marquardt(
     budget: int,
     gtol: float,
     hand_over: bool,
-) -> SearchResult:
-    """The projected Levenberg–Marquardt stage (see the module docstring); ``converged`` is
-    False where it ran out of budget or stalled, or, with ``hand_over``, where it converges
-    too slowly near the optimum (:data:`NEWTON_SWITCH`).
+    creep: bool = True,
+) -> tuple[SearchResult, bool]:
+    """The projected Levenberg–Marquardt stage (see the module docstring), and whether it handed
+    over because it crept; ``converged`` is False where it ran out of budget or stalled, or,
+    with ``hand_over``, where it converges too slowly near the optimum (:data:`NEWTON_SWITCH`)
+    or, with ``creep`` too, where it creeps (:data:`CREEP`).
 
     The free columns of J are scaled to unit norm (D = diag ‖J_i‖), so one singular value
     decomposition :math:`J D^{-1} = U S V^T` per iterate gives the step for every λ tried there:
@@ -221,28 +249,29 @@ def _levenberg_marquardt(
     nfev = 1
     cost = 0.5 * float(r @ r)
     if x.size == 0 or cost == 0.0:
-        return SearchResult(x, cost, nfev, True)
+        return SearchResult(x, cost, nfev, True), False
     j = jacobian(x)
-    damping, growth, stalled, previous = 1e-3, 2.0, False, np.inf
+    damping, growth, stalled, previous, creeping = 1e-3, 2.0, False, np.inf, 0
     while True:
         free = bounds.free(x, j.T @ r)
         if not free.any() or cost == 0.0:
-            return SearchResult(x, cost, nfev, True)
+            return SearchResult(x, cost, nfev, True), False
         columns = j[:, free]
         norms = _column_norms(columns)  # the optimality's scale and the step's D alike
         measure = _cosine(columns, norms, r)
         if measure <= gtol:
-            return SearchResult(x, cost, nfev, True)
+            return SearchResult(x, cost, nfev, True), False
         # near the optimum and converging linearly (a residual that stays large): Newton's turn
         slow = hand_over and measure <= NEWTON_SWITCH and measure > SLOW_RATE * previous
-        if stalled or slow:
-            return SearchResult(x, cost, nfev, False)
+        crept = hand_over and creep and creeping >= CREEP_STEPS
+        if stalled or slow or crept:
+            return SearchResult(x, cost, nfev, False), crept
         previous = measure
         singular, right, rotated = _rotated_svd(columns / norms, r)
         damping = max(damping, LAMBDA_MIN)
         while True:
             if nfev >= budget or damping > LAMBDA_MAX:
-                return SearchResult(x, cost, nfev, False)
+                return SearchResult(x, cost, nfev, False), False
             step = np.zeros(x.size)
             step[free] = -(right.T @ (singular * rotated / (singular**2 + damping))) / norms
             trial = bounds.project(x + step)
@@ -254,11 +283,13 @@ def _levenberg_marquardt(
             cost_trial = 0.5 * float(r_trial @ r_trial)
             if cost_trial < cost and predicted > 0:
                 ratio = (cost - cost_trial) / predicted
+                # a trusted step that gains next to nothing: Gauss–Newton's curvature, not the damping, holds it back
+                creeping = creeping + 1 if ratio > CREEP_RATIO and cost - cost_trial < CREEP * cost else 0
                 damping *= max(1 / 3, 1 - (2 * ratio - 1) ** 3)  # Nielsen's update
                 growth = 2.0
                 break
             if predicted <= ROUND_OFF * cost:
-                return SearchResult(x, cost, nfev, False)  # the cost cannot tell a better point
+                return SearchResult(x, cost, nfev, False), False  # the cost cannot tell a better point
             damping *= growth
             growth *= 2.0
         stalled = cost - cost_trial <= FTOL * cost and bool(np.all(np.abs(moved) <= XTOL * bounds.scales(x)))
@@ -291,6 +322,7 @@ def _newton(
     x: NDArray,
     bounds: _Bounds,
     gtol: float,
+    gradient: Callable[[NDArray], NDArray] | None = None,
 ) -> SearchResult:
     """Damped Newton steps, from where Levenberg–Marquardt handed over.
 
@@ -313,6 +345,13 @@ def _newton(
         j = jacobian(point)
         return r, j, j.T @ r
 
+    def slope(point: NDArray) -> NDArray:  # the gradient alone, for the Hessian's differences
+        nonlocal nfev
+        if gradient is None:
+            return evaluate(point)[2]
+        nfev += 1
+        return gradient(point)
+
     r, j, g = evaluate(x)
     cost = 0.5 * float(r @ r)
     mu = 0.0
@@ -328,7 +367,7 @@ def _newton(
             up, down = x.copy(), x.copy()
             up[i] = min(x[i] + steps[i], bounds.upper[i])
             down[i] = max(x[i] - steps[i], bounds.lower[i])
-            hessian[:, column] = (evaluate(up)[2][index] - evaluate(down)[2][index]) / (up[i] - down[i])
+            hessian[:, column] = (slope(up)[index] - slope(down)[index]) / (up[i] - down[i])
         hessian = 0.5 * (hessian + hessian.T)
         diagonal = np.diag(np.maximum(np.sum(j[:, index] ** 2, axis=0), np.finfo(float).tiny))
         while True:

@@ -234,8 +234,7 @@ class GroupProblem:
         for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
             s, w = self.s[c][:, None], self.pole_weights[c][:, None]
             if part.dynamic and self.basis_of[c] not in factors:
-                q = s * s + 2 * zeta * wn * s + wn * wn
-                factors[self.basis_of[c]] = (q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2)
+                factors[self.basis_of[c]] = self._mode_factors(c, wn, zeta, slope, p)
             lead, alpha = self.solver_of[c]
             # a shared factorisation projects its derivative columns once for all its channels;
             # a channel of its own keeps the arithmetic that sparse data were validated with
@@ -264,6 +263,46 @@ class GroupProblem:
             turns[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
         return np.concatenate([*blocks, turns])
 
+    def _mode_factors(
+        self, c: int, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray
+    ) -> tuple[NDArray, NDArray, NDArray]:
+        r"""Per mode at channel c's frequencies, :math:`q = \tilde s^2 + 2\zeta\tilde\omega\tilde s +
+        \tilde\omega^2` and the factor of its derivative in log ω̃ (the damping floor's ``slope``
+        included), and :math:`(\tilde s + \tilde p)^2` per real pole."""
+        s = self.s[c][:, None]
+        q = s * s + 2 * zeta * wn * s + wn * wn
+        return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2
+
+    @property
+    def has_gradient(self) -> bool:
+        """Whether :meth:`gradient` applies: every channel shares a factorisation (dense, unweighted data)."""
+        return all(self.solver_of[c][0] in self.shared_leads for c in range(len(self.parts)))
+
+    def gradient(self, z: NDArray) -> NDArray:
+        r"""The exact gradient :math:`g = J^T r` of the cost, without the projection.
+
+        r is orthogonal to the span of every channel's basis (:math:`P^\perp r = r`), so
+        :math:`J^T r = x^T(\partial A/\partial z)^T r` for a pole parameter and
+        :math:`-(\partial b/\partial\tau)^T r` for a delay: the derivative columns of each shared
+        factorisation (:meth:`_derivative_columns`), unprojected, against each channel's residual.
+        The Newton stage's Hessian takes 2P gradients; on a dense sweep this skips the projection of
+        80 000-row columns and the Jacobian's assembly in each. Only where :attr:`has_gradient`.
+        """
+        (omega_n, zeta, reals), solved = self._solved(z)
+        slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
+        wn, p = omega_n / self.omega_scale, reals / self.omega_scale
+        columns: dict[int, NDArray] = {}
+        g = np.zeros(z.size)
+        for c, (_, y, x, r) in enumerate(solved):
+            lead, alpha = self.solver_of[c]
+            if lead not in columns:
+                columns[lead] = self._derivative_columns(lead, self._mode_factors(lead, wn, zeta, slope, p), wn, p)
+            g += self._combination(alpha * x, columns[lead].shape[1], z.size).T @ (columns[lead].T @ r)
+            if c in self.delayed:
+                d = -1j * self.channels[c].omega * y
+                g[self.n_pole_params + self.delayed.index(c)] += np.concatenate([d.real, d.imag]) @ r
+        return g
+
     def _derivative_columns(
         self, lead: int, factors: tuple[NDArray, NDArray, NDArray], wn: NDArray, p: NDArray
     ) -> NDArray:
@@ -288,19 +327,23 @@ class GroupProblem:
         """Channel c's projected Jacobian block from its factorisation's projected columns
         (:meth:`_derivative_columns`) and its coefficients scaled by α (``x``): one projection
         serves every channel of a dense, unweighted group."""
-        pairs, reals = self.pairs, self.reals
-        # block = projected @ combine: each pole column a combination of the projected columns
-        combine = np.zeros((projected.shape[1], size))
-        for m in range(pairs):
-            combine[[m, pairs + m], 2 * m] = -x[2 * m : 2 * m + 2]
-            combine[[2 * pairs + m, 3 * pairs + m], 2 * m + 1] = -x[2 * m : 2 * m + 2]
-        for j in range(reals):
-            combine[4 * pairs + j, 2 * pairs + j] = -x[2 * pairs + j]
-        block = projected @ combine
+        block = projected @ self._combination(x, projected.shape[1], size)
         if c in self.delayed:
             d = -1j * self.channels[c].omega * y
             block[:, self.n_pole_params + self.delayed.index(c)] = solver.project_out(np.concatenate([d.real, d.imag]))
         return block
+
+    def _combination(self, x: NDArray, n_columns: int, size: int) -> NDArray:
+        """The matrix that makes each pole derivative a combination of :meth:`_derivative_columns`
+        (``n_columns`` of them), for a channel with coefficients ``x`` (scaled by α); ``size`` parameters."""
+        pairs = self.pairs
+        combine = np.zeros((n_columns, size))
+        for m in range(pairs):
+            combine[[m, pairs + m], 2 * m] = -x[2 * m : 2 * m + 2]
+            combine[[2 * pairs + m, 3 * pairs + m], 2 * m + 1] = -x[2 * m : 2 * m + 2]
+        for j in range(self.reals):
+            combine[4 * pairs + j, 2 * pairs + j] = -x[2 * pairs + j]
+        return combine
 
     def start_points(self, effort: int = 1) -> list[NDArray]:
         """The global search's deterministic starting grid over the modes and real poles
@@ -348,7 +391,7 @@ class GroupProblem:
         floor = (
             np.full_like(omega_n, OUT_OF_BAND_ZETA_FLOOR)
             if self.allow_out_of_band
-            else np.array([minimum_damping(w, self.data_omega) for w in omega_n]).reshape(omega_n.shape)
+            else minimum_damping(omega_n.ravel(), self.data_omega).reshape(omega_n.shape)  # each mode on its own
         )
         zeta = floor + z[:, 1 : 2 * pairs : 2]
         reals = self.omega_scale * np.exp(z[:, 2 * pairs : self.n_pole_params])

@@ -131,7 +131,10 @@ def fit_to_poles(
 def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
     """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``z0``: a short
     screening search with ``max_nfev``, else converged."""
-    return least_squares_in_box(problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev)
+    gradient = problem.gradient if problem.has_gradient else None
+    return least_squares_in_box(
+        problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev, gradient=gradient
+    )
 
 
 def group_scale(channels: Sequence[ChannelData]) -> float:
