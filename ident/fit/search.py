@@ -210,20 +210,19 @@ def least_squares_in_box(
     budget = max_nfev or LM_BUDGET * (size + 1)
     gtol = gtol if gtol is not None else (GTOL if max_nfev is None else SCREENING_GTOL)
     screening = max_nfev is not None
-    start, crept = _levenberg_marquardt(residual, jacobian, bounds.project(x), bounds, budget, gtol, not screening)
-    if start.converged or screening:
-        return start
-    newton = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
-    nfev = start.nfev + newton.nfev
-    if newton.converged or not crept or nfev >= budget:
-        return newton._replace(nfev=nfev)
-    # Newton did not converge from where Levenberg–Marquardt crept: it creeps on, with what is left
-    # of its budget, as it would have without handing over, and Newton ends it
-    start, _ = _levenberg_marquardt(residual, jacobian, newton.x, bounds, budget - nfev, gtol, True, creep=False)
-    if start.converged:
-        return start._replace(nfev=nfev + start.nfev)
-    newton_again = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
-    return newton_again._replace(nfev=nfev + start.nfev + newton_again.nfev)
+    x, nfev, creep = bounds.project(x), 0, True
+    while True:
+        start, crept = _levenberg_marquardt(residual, jacobian, x, bounds, budget - nfev, gtol, not screening, creep)
+        nfev += start.nfev
+        if start.converged or screening:
+            return start._replace(nfev=nfev)
+        newton = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
+        nfev += newton.nfev
+        if newton.converged or not crept or nfev >= budget:
+            return newton._replace(nfev=nfev)
+        # Newton did not converge from where Levenberg–Marquardt crept: it creeps on, with what is
+        # left of its budget, as it would have without handing over, and Newton ends it
+        x, creep = newton.x, False
 
 
 def _levenberg_marquardt(

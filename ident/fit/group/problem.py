@@ -299,8 +299,7 @@ class GroupProblem:
                 columns[lead] = self._derivative_columns(lead, self._mode_factors(lead, wn, zeta, slope, p), wn, p)
             g += self._combination(alpha * x, columns[lead].shape[1], z.size).T @ (columns[lead].T @ r)
             if c in self.delayed:
-                d = -1j * self.channels[c].omega * y
-                g[self.n_pole_params + self.delayed.index(c)] += np.concatenate([d.real, d.imag]) @ r
+                g[self.n_pole_params + self.delayed.index(c)] += self._delay_derivative(c, y) @ r
         return g
 
     def _derivative_columns(
@@ -329,9 +328,14 @@ class GroupProblem:
         serves every channel of a dense, unweighted group."""
         block = projected @ self._combination(x, projected.shape[1], size)
         if c in self.delayed:
-            d = -1j * self.channels[c].omega * y
-            block[:, self.n_pole_params + self.delayed.index(c)] = solver.project_out(np.concatenate([d.real, d.imag]))
+            block[:, self.n_pole_params + self.delayed.index(c)] = solver.project_out(self._delay_derivative(c, y))
         return block
+
+    def _delay_derivative(self, c: int, y: NDArray) -> NDArray:
+        r""":math:`-\partial b/\partial\tau` of delayed channel c, whose weighted data at its delay
+        are y (complex), real and imaginary parts stacked."""
+        d = -1j * self.channels[c].omega * y
+        return np.concatenate([d.real, d.imag])
 
     def _combination(self, x: NDArray, n_columns: int, size: int) -> NDArray:
         """The matrix that makes each pole derivative a combination of :meth:`_derivative_columns`
