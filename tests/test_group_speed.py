@@ -103,6 +103,44 @@ def test_dense_data_find_the_modes_that_every_start_scored_on_every_row_finds(mo
     assert coarse.poles.converged
 
 
+def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_to_every_row(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """600 frequencies: the choice is the one made on the 256 coarse frequencies alone, folds and
+    scores alike, so that no fold refit sees more of them (the choice costs what 256 cost, at any
+    N); it finds the true two modes, and the chosen structure is fitted to every row."""
+    selection = import_module("ident.fit.group.selection")
+    omega = np.geomspace(0.5, 8.0, 600)
+    channels = _group(omega, seed=6)
+    picked = solve.coarse_frequencies(omega)
+    subset = [c.select(np.isin(c.omega, picked)) for c in channels]
+    alone = selection.select_group(subset)
+    seen: dict[str, list[int]] = {"folds": [], "fits": []}
+
+    def recording(name: str, fit_poles):
+        def fit(channels, *args, **kwargs):
+            seen[name].append(channels[0].frequencies[0].size)
+            return fit_poles(channels, *args, **kwargs)
+
+        return fit
+
+    monkeypatch.setattr(selection, "fit_poles", recording("folds", selection.fit_poles))
+    monkeypatch.setattr(solve, "fit_poles", recording("fits", solve.fit_poles))
+    dense = selection.select_group(channels)
+    assert dense.chosen_on == solve.COARSE_FREQUENCIES and alone.chosen_on is None
+    assert set(dense.folds_omega) <= set(picked) and dense.folds_omega == alone.folds_omega
+    assert seen["folds"] and max(seen["folds"]) == solve.COARSE_FREQUENCIES - 1
+    assert seen["fits"] and set(seen["fits"]) == {omega.size}  # only the chosen structure sees every row
+    assert [(c.structure, c.cv_rel_errors, c.rejected) for c in dense.candidates] == [
+        (c.structure, c.cv_rel_errors, c.rejected) for c in alone.candidates
+    ]
+    assert (dense.fit.structure.pairs, dense.fit.structure.reals) == (2, 0)
+    full = solve.fit_group(channels, dense.fit.structure)
+    assert [m.omega_n for m in dense.fit.modes] == [m.omega_n for m in full.modes]
+    for mode, (wn, zeta) in zip(dense.fit.modes, MODES, strict=True):
+        assert mode.omega_n == pytest.approx(wn, rel=3e-3) and mode.zeta == pytest.approx(zeta, rel=5e-2)
+
+
 def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     """Dense, unweighted channels have proportional weighted bases: one QR serves them all, and the
     fit is the one with a QR per channel."""

@@ -146,8 +146,14 @@ def fit_group_documents(
         effort = settings.options.search_effort
         selection = select_group(channels, allow_delay, settings.allow_out_of_band, max_delay, zeros, effort)
         fit, cv_errors, covariance = selection.fit, selection.chosen.cv_rel_errors, selection.covariance
+        rule = RULE
+        if selection.chosen_on is not None:
+            rule += (
+                f"; dense data ({data_omega.size} frequencies): chosen on {selection.chosen_on} of them, evenly "
+                "spaced by rank, each fold leaving out one of those; the chosen structure fitted to every row"
+            )
         selection_block = GroupSelectionBlock(
-            rule=RULE,
+            rule=rule,
             folds_omega_rad_s=list(selection.folds_omega),
             candidates=[_group_candidate(c, names) for c in selection.candidates],
             chosen=selection.candidates.index(selection.chosen),

@@ -49,6 +49,10 @@ The search:
    folds or more, :func:`ident.fit.validation.held_out_error_stderr`). Elsewhere the data win,
    and the document says why (``group.selection.dc_decision``). On Appendix B: LOX pitch is
    grounded; kerosene pitch resolves a DC gain (−265 ± 84 N/rad); roll rejects the zero.
+
+Dense data (more than :data:`ident.fit.group.solve.COARSE_FREQUENCIES` frequencies) are scored
+on that many of them (:func:`choice_frequencies`): steps 1–4 run on the subset, folds and all,
+and the chosen structure is fitted to every row.
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
 from ident.fit.group.problem import per_frequency
-from ident.fit.group.solve import fit_group, fit_poles, fit_to_poles, group_scale
+from ident.fit.group.solve import coarse_frequencies, fit_group, fit_poles, fit_to_poles, group_scale
 from ident.fit.group.uncertainty import dc_gains, joint_covariance
 from ident.fit.validation import held_out_error, held_out_error_stderr, held_out_frequencies, parameter_budget
 
@@ -131,11 +135,27 @@ class GroupSelection:
     #: cov(θ) at ``fit`` (:func:`ident.fit.group.uncertainty.joint_covariance`), where the choice
     #: worked it out: the documents' standard errors then need not work it out again
     covariance: NDArray | None = None
+    #: dense data: how many of their frequencies the choice was made on (:func:`choice_frequencies`);
+    #: None where it saw every one
+    chosen_on: int | None = None
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
     """The group's frequencies that the folds leave out (:func:`ident.fit.validation.held_out_frequencies`)."""
     return held_out_frequencies(np.concatenate([c.omega for c in channels]))
+
+
+def choice_frequencies(data_omega: NDArray) -> NDArray:
+    """The frequencies on which a group's structure is chosen: all of sparse data; of dense data,
+    the :func:`ident.fit.group.solve.coarse_frequencies` on which every fit already picks its basin.
+
+    The choice refits every candidate in every fold, so its cost grows with the frequencies it
+    sees: on all 10⁴ of a sweep it took 70 s. What it must tell apart, a mode that the data hold
+    from one that they do not, shows at a few hundred frequencies as at 10⁵, as the basin does.
+    The folds then leave out frequencies of that subset and refit on the rest of it, from
+    scratch; the chosen structure is fitted to every row.
+    """
+    return coarse_frequencies(data_omega)
 
 
 def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:
@@ -302,7 +322,7 @@ def _grounded_twin(
     gain_text = ", ".join(f"{gains[k][0]:.4g} ± {gains[k][1] or float('nan'):.3g}" for k in grounded)
     if resolved:
         return None, None, f"not grounded: the data resolve a DC gain ({gain_text}), and the data win over the physics"
-    folds = interior_frequencies(channels).size
+    folds = interior_frequencies(merged).size
     if folds < MIN_FOLDS_FOR_STDERR:
         return None, None, f"not grounded: {folds} folds cannot tell a grounded structure from the free one"
     base = next(p for p in structure.pole_parts if p.dynamic)
@@ -371,15 +391,19 @@ def select_group(
     ModelSpecError
         if the group has fewer than 3 frequencies, so that no fold can be left out.
     """
-    folds = interior_frequencies(channels)
+    data_omega = data_frequencies(channels)
+    scored_on = choice_frequencies(data_omega)
+    dense = scored_on.size < data_omega.size
+    scoring = [c.select(np.isin(c.omega, scored_on)) for c in channels] if dense else list(channels)
+    folds = interior_frequencies(scoring)
     if folds.size == 0:
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
-    max_delay_s = default_max_delay(data_frequencies(channels)) if max_delay_s is None else max_delay_s
-    n_frequencies = min(c.frequencies[0].size for c in channels)
+    max_delay_s = default_max_delay(data_omega) if max_delay_s is None else max_delay_s
+    n_frequencies = min(c.frequencies[0].size for c in scoring)
     zeros = tuple(dc_zeros) if dc_zeros is not None else (0,) * len(channels)
     no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
     # the folds' many refits take each frequency's rows merged once: the same fits (per_frequency)
-    merged = [per_frequency(c) for c in channels]
+    merged = [per_frequency(c) for c in scoring]
     static_options = channel_options(n_frequencies, 0, 0, False)
     static, static_cv, static_se = _best_parts(merged, [static_options] * len(channels), no_poles, max_delay_s)
     candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv, cv_stderrs=static_se)]
@@ -412,7 +436,7 @@ def select_group(
                 structure = GroupStructure(pairs, reals, parts, pole_parts)
                 candidates.append(GroupScore(structure, errors, rejected, not unconverged, stderrs))
             # else no channel took the poles: the quasi-static candidate, already scored
-    data_omega = data_frequencies(channels)
+    chosen_on = scored_on.size if dense else None
     while True:
         standing = [c for c in candidates if c.rejected is None]
         least = min(c.score for c in standing)
@@ -429,11 +453,11 @@ def select_group(
                 channels, merged, chosen, fit, covariance, zeros, options, max_delay_s, allow_out_of_band, effort
             )
             if twin is None:
-                return GroupSelection(fit, chosen, tuple(candidates), fold_omega, covariance=covariance)
+                return GroupSelection(fit, chosen, tuple(candidates), fold_omega, None, covariance, chosen_on)
             score, twin_fit, note = twin
             if score is not None:
                 candidates.append(score)
             if twin_fit is not None and score is not None:
-                return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note)
-            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note, covariance)
+                return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note, chosen_on=chosen_on)
+            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note, covariance, chosen_on)
         candidates[candidates.index(chosen)] = replace(chosen, rejected=reason)
