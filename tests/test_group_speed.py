@@ -106,15 +106,14 @@ def test_dense_data_find_the_modes_that_every_start_scored_on_every_row_finds(mo
 def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_to_every_row(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """600 frequencies: the choice is the one made on the 256 coarse frequencies alone, folds and
-    scores alike, so that no fold refit sees more of them (the choice costs what 256 cost, at any
-    N); it finds the true two modes, and the chosen structure is fitted to every row."""
+    """600 frequencies: the choice runs on the 256 coarse frequencies in 4 interleaved folds, so
+    that no fold refit sees more than 3/4 of them (the choice costs the same at any N) and every
+    interior one of them is predicted once; it finds the true two modes, and the chosen structure
+    is fitted to every row."""
     selection = import_module("ident.fit.group.selection")
     omega = np.geomspace(0.5, 8.0, 600)
     channels = _group(omega, seed=6)
     picked = solve.coarse_frequencies(omega)
-    subset = [c.select(np.isin(c.omega, picked)) for c in channels]
-    alone = selection.select_group(subset)
     seen: dict[str, list[int]] = {"folds": [], "fits": []}
 
     def recording(name: str, fit_poles):
@@ -127,18 +126,20 @@ def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_
     monkeypatch.setattr(selection, "fit_poles", recording("folds", selection.fit_poles))
     monkeypatch.setattr(solve, "fit_poles", recording("fits", solve.fit_poles))
     dense = selection.select_group(channels)
-    assert dense.chosen_on == solve.COARSE_FREQUENCIES and alone.chosen_on is None
-    assert set(dense.folds_omega) <= set(picked) and dense.folds_omega == alone.folds_omega
-    assert seen["folds"] and max(seen["folds"]) == solve.COARSE_FREQUENCIES - 1
+    assert dense.chosen_on == solve.COARSE_FREQUENCIES
+    assert dense.folds_omega == tuple(picked[1:-1])  # each interior coarse frequency, in one fold
+    left_out = [picked[1:-1][k :: selection.DENSE_FOLDS].size for k in range(selection.DENSE_FOLDS)]
+    assert set(seen["folds"]) == {picked.size - n for n in left_out}
+    assert len(seen["folds"]) % selection.DENSE_FOLDS == 0
     assert seen["fits"] and set(seen["fits"]) == {omega.size}  # only the chosen structure sees every row
-    assert [(c.structure, c.cv_rel_errors, c.rejected) for c in dense.candidates] == [
-        (c.structure, c.cv_rel_errors, c.rejected) for c in alone.candidates
-    ]
     assert (dense.fit.structure.pairs, dense.fit.structure.reals) == (2, 0)
+    assert all(c.converged for c in dense.candidates if c.structure.pairs == 2)
     full = solve.fit_group(channels, dense.fit.structure)
     assert [m.omega_n for m in dense.fit.modes] == [m.omega_n for m in full.modes]
     for mode, (wn, zeta) in zip(dense.fit.modes, MODES, strict=True):
         assert mode.omega_n == pytest.approx(wn, rel=3e-3) and mode.zeta == pytest.approx(zeta, rel=5e-2)
+    # the held-out error of the truth's structure is the noise's: 1 % complex noise on each channel
+    assert max(dense.chosen.cv_rel_errors) < 0.02
 
 
 def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monkeypatch: pytest.MonkeyPatch) -> None:

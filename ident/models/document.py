@@ -331,7 +331,9 @@ class GroupSelectionBlock(_Strict):
     """Why the group's structure was chosen."""
 
     rule: str
-    folds_omega_rad_s: list[float] = Field(description="the frequencies left out, one per fold")
+    folds_omega_rad_s: list[float] = Field(
+        description="the frequencies left out, one per fold (dense data: several per fold, as the rule says)"
+    )
     candidates: list[GroupCandidate]
     chosen: int = Field(ge=0, description="index into candidates")
     dc_decision: str | None = Field(

@@ -51,8 +51,9 @@ The search:
    grounded; kerosene pitch resolves a DC gain (−265 ± 84 N/rad); roll rejects the zero.
 
 Dense data (more than :data:`ident.fit.group.solve.COARSE_FREQUENCIES` frequencies) are scored
-on that many of them (:func:`choice_frequencies`): steps 1–4 run on the subset, folds and all,
-and the chosen structure is fitted to every row.
+on that many of them (:func:`choice_frequencies`), in :data:`DENSE_FOLDS` folds that each leave
+out every DENSE_FOLDS-th interior frequency of the subset (:func:`choice_folds`): steps 1–4 run
+on the subset, and the chosen structure is fitted to every row.
 """
 
 from __future__ import annotations
@@ -85,6 +86,9 @@ DC_RESOLVED = 2.0
 #: The fewest folds whose scatter gives a standard error (with two, the one-standard-error rule
 #: would follow the noise of one fold).
 MIN_FOLDS_FOR_STDERR = 3
+#: Dense data's choice (:func:`choice_frequencies`) has this many folds: fold k leaves out every
+#: DENSE_FOLDS-th interior frequency of the subset from the k-th on (:func:`choice_folds`).
+DENSE_FOLDS = 4
 #: Scores within this fraction of the least count as ties, which the fewest parameters break.
 TIE = 0.02
 #: A channel's parts also tie within this absolute CV error (1 % of its load): below what CFD
@@ -158,13 +162,36 @@ def choice_frequencies(data_omega: NDArray) -> NDArray:
     return coarse_frequencies(data_omega)
 
 
+def choice_folds(channels: Sequence[ChannelData], dense: bool) -> tuple[NDArray[np.float64], ...]:
+    """The folds of a structure choice, each the frequencies it leaves out.
+
+    Sparse data: each of :func:`interior_frequencies` alone. Dense data (scored on
+    :func:`choice_frequencies`): :data:`DENSE_FOLDS` folds, fold k every DENSE_FOLDS-th interior
+    frequency from the k-th on. Then every interior frequency is predicted once, by a fit that
+    did not see it, at a third of the refits of twelve one-frequency folds; a fit without a
+    quarter of 254 frequencies still sees every feature that the subset holds, as one without
+    one of them does.
+    """
+    if not dense:
+        return tuple(np.array([w]) for w in interior_frequencies(channels))
+    interior = np.unique(np.concatenate([c.omega for c in channels]))[1:-1]
+    return tuple(interior[k::DENSE_FOLDS] for k in range(DENSE_FOLDS))
+
+
 def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[ChannelData]:
     """The channels with every row at ``omega`` removed."""
     return [c.select(c.omega != omega) for c in channels]
 
 
-def _fold_means(channel: ChannelData, folds: NDArray) -> list[complex]:
-    return [channel.mean_at(w) for w in folds]
+def without_fold(channels: Sequence[ChannelData], fold: NDArray) -> list[ChannelData]:
+    """The channels with every row at the frequencies of ``fold`` removed."""
+    if fold.size == 1:
+        return without_frequency(channels, float(fold[0]))
+    return [c.select(~np.isin(c.omega, fold)) for c in channels]
+
+
+def _fold_means(channel: ChannelData, folds: Sequence[NDArray]) -> list[complex]:
+    return [channel.mean_at(w) for fold in folds for w in fold]
 
 
 def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
@@ -176,18 +203,18 @@ def _channel_cv(
     channel: ChannelData,
     reduced: Sequence[ChannelData],
     part: ChannelPart,
-    folds: NDArray,
+    folds: Sequence[NDArray],
     fold_poles: Sequence[PoleFit],
     scale: float,
     max_delay_s: float,
 ) -> tuple[float, float]:
     """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
     standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``reduced`` is the
-    channel without each fold's frequency."""
-    predicted = np.array(
+    channel without each fold's frequencies."""
+    predicted = np.concatenate(
         [
-            fit_to_poles(rows, part, poles.modes, poles.real_poles, scale, max_delay_s).freqresp(np.array([omega]))[0]
-            for rows, omega, poles in zip(reduced, folds, fold_poles, strict=True)
+            fit_to_poles(rows, part, poles.modes, poles.real_poles, scale, max_delay_s).freqresp(fold)
+            for rows, fold, poles in zip(reduced, folds, fold_poles, strict=True)
         ]
     )
     means = _fold_means(channel, folds)
@@ -197,13 +224,14 @@ def _channel_cv(
 def _fold_poles(
     channels: Sequence[ChannelData],
     structure: GroupStructure,
+    folds: Sequence[NDArray],
     max_delay_s: float,
     allow_out_of_band: bool,
     effort: int = 1,
 ) -> list[PoleFit]:
     return [
         fit_poles(
-            without_frequency(channels, omega),
+            without_fold(channels, fold),
             structure.pairs,
             structure.reals,
             structure.pole_parts,
@@ -211,7 +239,7 @@ def _fold_poles(
             allow_out_of_band,
             effort,
         )
-        for omega in interior_frequencies(channels)
+        for fold in folds
     ]
 
 
@@ -249,17 +277,18 @@ def channel_options(n_frequencies: int, pairs: int, reals: int, allow_delay: boo
 def _best_parts(
     channels: Sequence[ChannelData],
     options: Sequence[Sequence[ChannelPart]],
+    folds: Sequence[NDArray],
     fold_poles: Sequence[PoleFit],
     max_delay_s: float,
 ) -> tuple[tuple[ChannelPart, ...], tuple[float, ...], tuple[float, ...]]:
-    """Each channel's part, of its ``options``, with the folds' poles: of the parts whose CV is
-    within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of the least, the one with the fewest
-    parameters; its CV and the CV's standard error."""
-    folds, scale = interior_frequencies(channels), group_scale(channels)
+    """Each channel's part, of its ``options``, with the poles of each of ``folds``: of the parts
+    whose CV is within :data:`TIE` (or :data:`TIE_ABSOLUTE`) of the least, the one with the
+    fewest parameters; its CV and the CV's standard error."""
+    scale = group_scale(channels)
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
     parts, errors, stderrs = [], [], []
     for channel, allowed in zip(channels, options, strict=True):
-        reduced = [without_frequency([channel], omega)[0] for omega in folds]  # once for every part
+        reduced = [without_fold([channel], fold)[0] for fold in folds]  # once for every part
         scored = [_channel_cv(channel, reduced, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
         least = min(cv for cv, _ in scored)
         tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
@@ -269,6 +298,11 @@ def _best_parts(
         errors.append(scored[best][0])
         stderrs.append(scored[best][1])
     return tuple(parts), tuple(errors), tuple(stderrs)
+
+
+def _fold_name(fold: NDArray) -> str:
+    """A fold's left-out frequencies for a message: the one, or the first of every DENSE_FOLDS-th."""
+    return f"{fold[0]:g}" if fold.size == 1 else f"{fold[0]:g}, every {DENSE_FOLDS}th interior frequency on"
 
 
 def _not_placed(fit: GroupFit, data_omega: NDArray, allow_out_of_band: bool) -> str | None:
@@ -293,6 +327,7 @@ def _grounded(options: Sequence[ChannelPart], dc_zeros: int) -> list[ChannelPart
 def _grounded_twin(
     channels: Sequence[ChannelData],
     merged: Sequence[ChannelData],
+    folds: Sequence[NDArray],
     chosen: GroupScore,
     fit: GroupFit,
     covariance: NDArray | None,
@@ -322,9 +357,8 @@ def _grounded_twin(
     gain_text = ", ".join(f"{gains[k][0]:.4g} ± {gains[k][1] or float('nan'):.3g}" for k in grounded)
     if resolved:
         return None, None, f"not grounded: the data resolve a DC gain ({gain_text}), and the data win over the physics"
-    folds = interior_frequencies(merged).size
-    if folds < MIN_FOLDS_FOR_STDERR:
-        return None, None, f"not grounded: {folds} folds cannot tell a grounded structure from the free one"
+    if len(folds) < MIN_FOLDS_FOR_STDERR:
+        return None, None, f"not grounded: {len(folds)} folds cannot tell a grounded structure from the free one"
     base = next(p for p in structure.pole_parts if p.dynamic)
     pole_parts = tuple(
         (part.grounded(n) or ChannelPart(True, -1, part.delay, n)) if n and part.dynamic else part
@@ -332,7 +366,7 @@ def _grounded_twin(
     )
     twin_structure = GroupStructure(structure.pairs, structure.reals, pole_parts, pole_parts)
     try:
-        fold_poles = _fold_poles(merged, twin_structure, max_delay_s, allow_out_of_band, effort)
+        fold_poles = _fold_poles(merged, twin_structure, folds, max_delay_s, allow_out_of_band, effort)
     except ModelSpecError:
         return None
     kept = [o for o in options if not o.dynamic or o.delay == base.delay]
@@ -340,7 +374,7 @@ def _grounded_twin(
         _grounded(kept, n) if k in grounded else [part]
         for k, (n, part) in enumerate(zip(zeros, structure.parts, strict=True))
     ]
-    parts, errors, stderrs = _best_parts(merged, own, fold_poles, max_delay_s)
+    parts, errors, stderrs = _best_parts(merged, own, folds, fold_poles, max_delay_s)
     twin = GroupScore(
         GroupStructure(structure.pairs, structure.reals, parts, pole_parts),
         errors,
@@ -395,17 +429,17 @@ def select_group(
     scored_on = choice_frequencies(data_omega)
     dense = scored_on.size < data_omega.size
     scoring = [c.select(np.isin(c.omega, scored_on)) for c in channels] if dense else list(channels)
-    folds = interior_frequencies(scoring)
-    if folds.size == 0:
+    folds = choice_folds(scoring, dense)
+    if not folds:
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
     max_delay_s = default_max_delay(data_omega) if max_delay_s is None else max_delay_s
     n_frequencies = min(c.frequencies[0].size for c in scoring)
     zeros = tuple(dc_zeros) if dc_zeros is not None else (0,) * len(channels)
-    no_poles = [PoleFit((), (), 0.0, 0, 0)] * folds.size
+    no_poles = [PoleFit((), (), 0.0, 0, 0)] * len(folds)
     # the folds' many refits take each frequency's rows merged once: the same fits (per_frequency)
     merged = [per_frequency(c) for c in scoring]
     static_options = channel_options(n_frequencies, 0, 0, False)
-    static, static_cv, static_se = _best_parts(merged, [static_options] * len(channels), no_poles, max_delay_s)
+    static, static_cv, static_se = _best_parts(merged, [static_options] * len(channels), folds, no_poles, max_delay_s)
     candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv, cv_stderrs=static_se)]
     carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
     for pairs, reals in DENOMINATORS if any(carriers) else ():
@@ -416,7 +450,7 @@ def select_group(
             pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
             structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
             try:
-                fold_poles = _fold_poles(merged, structure, max_delay_s, allow_out_of_band, effort)
+                fold_poles = _fold_poles(merged, structure, folds, max_delay_s, allow_out_of_band, effort)
             except ModelSpecError:
                 continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
@@ -424,12 +458,12 @@ def select_group(
             # and a quasi-static channel stays a polynomial: it takes no part in placing the poles
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             own = [kept if carrier else static_options for carrier in carriers]
-            parts, errors, stderrs = _best_parts(merged, own, fold_poles, max_delay_s)
-            unconverged = [float(w) for w, p in zip(folds, fold_poles, strict=True) if not p.converged]
+            parts, errors, stderrs = _best_parts(merged, own, folds, fold_poles, max_delay_s)
+            unconverged = [_fold_name(f) for f, p in zip(folds, fold_poles, strict=True) if not p.converged]
             rejected = None
             if unconverged:
                 rejected = (
-                    f"its search did not converge without ω = {', '.join(f'{w:g}' for w in unconverged)} rad/s: "
+                    f"its search did not converge without ω = {', '.join(unconverged)} rad/s: "
                     "the data do not place its poles there (its held-out errors are not written)"
                 )
             if any(p.dynamic for p in parts):
@@ -446,11 +480,11 @@ def select_group(
         fit = fit_group(channels, chosen.structure, max_delay_s, allow_out_of_band, effort)
         reason = _not_placed(fit, data_omega, allow_out_of_band)
         if reason is None:
-            fold_omega = tuple(float(w) for w in folds)
+            fold_omega = tuple(float(w) for w in np.sort(np.concatenate(folds)))
             options = channel_options(n_frequencies, chosen.structure.pairs, chosen.structure.reals, allow_delay)
             covariance = joint_covariance(fit, channels)
             twin = _grounded_twin(
-                channels, merged, chosen, fit, covariance, zeros, options, max_delay_s, allow_out_of_band, effort
+                channels, merged, folds, chosen, fit, covariance, zeros, options, max_delay_s, allow_out_of_band, effort
             )
             if twin is None:
                 return GroupSelection(fit, chosen, tuple(candidates), fold_omega, None, covariance, chosen_on)
