@@ -340,6 +340,23 @@ def test_dense_data_are_cross_validated_on_a_bounded_number_of_folds() -> None:
     assert folds[0] > dense[0] and folds[-1] < dense[-1] and set(folds) <= set(dense)
 
 
+def test_a_choice_leaves_out_one_frequency_a_fold_until_four_interleaved_folds_leave_out_twelve_each() -> None:
+    from ident.fit.group.selection import DENSE_FOLDS, choice_folds
+    from ident.fit.validation import MAX_FOLDS
+
+    def folds(n: int) -> list[list[float]]:
+        omega = np.geomspace(0.5, 8.0, n)
+        return [f.tolist() for f in choice_folds([ChannelData(omega, np.ones(n, complex), np.ones(n))])]
+
+    assert folds(6) == [[w] for w in np.geomspace(0.5, 8.0, 6)[1:-1].tolist()]
+    assert len(folds(DENSE_FOLDS * MAX_FOLDS + 2)) == MAX_FOLDS  # 48 interior: twelve of them, one each
+    interior = np.geomspace(0.5, 8.0, 51)[1:-1].tolist()
+    dense = folds(51)
+    assert len(dense) == DENSE_FOLDS and min(len(f) for f in dense) >= MAX_FOLDS
+    assert sorted(w for f in dense for w in f) == interior  # each interior frequency in exactly one fold
+    assert dense[1] == interior[1::DENSE_FOLDS]
+
+
 def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() -> None:
     """Kaufman's Jacobian drops a term that vanishes when the residual does: exact there."""
     from scipy.optimize._numdiff import approx_derivative

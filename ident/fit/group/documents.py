@@ -15,7 +15,7 @@ from ident.fit.band import confidence_band_block
 from ident.fit.credible import forbidden_pole_warnings, poles_on_bounds
 from ident.fit.delay import NONE, default_max_delay, delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, data_frequencies
-from ident.fit.group.selection import DENSE_FOLDS, RULE, GroupScore, cross_validate, select_group
+from ident.fit.group.selection import RULE, GroupScore, cross_validate, select_group
 from ident.fit.group.solve import fit_group
 from ident.fit.group.uncertainty import GroupUncertainty, group_uncertainty
 from ident.fit.settings import FitSettings, ModelKind
@@ -150,8 +150,12 @@ def fit_group_documents(
         if selection.chosen_on is not None:
             rule += (
                 f"; dense data ({data_omega.size} frequencies): chosen on {selection.chosen_on} of them, evenly "
-                f"spaced by rank, in {DENSE_FOLDS} folds, fold k leaving out every {DENSE_FOLDS}th of their interior "
-                "frequencies from the k-th on; the chosen structure fitted to every row"
+                "spaced by rank, and the chosen structure fitted to every row"
+            )
+        if selection.n_folds < len(selection.folds_omega):
+            rule += (
+                f"; {selection.n_folds} folds, fold k leaving out every {selection.n_folds}th interior frequency "
+                "from the k-th on"
             )
         selection_block = GroupSelectionBlock(
             rule=rule,

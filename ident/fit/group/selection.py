@@ -50,10 +50,10 @@ The search:
    and the document says why (``group.selection.dc_decision``). On Appendix B: LOX pitch is
    grounded; kerosene pitch resolves a DC gain (−265 ± 84 N/rad); roll rejects the zero.
 
-Dense data (more than :data:`ident.fit.group.solve.COARSE_FREQUENCIES` frequencies) are scored
-on that many of them (:func:`choice_frequencies`), in :data:`DENSE_FOLDS` folds that each leave
-out every DENSE_FOLDS-th interior frequency of the subset (:func:`choice_folds`): steps 1–4 run
-on the subset, and the chosen structure is fitted to every row.
+Dense data. With more than :data:`DENSE_FOLDS` × 12 interior frequencies, the choice has
+DENSE_FOLDS folds, each leaving out every DENSE_FOLDS-th of them (:func:`choice_folds`). With
+more than :data:`ident.fit.group.solve.COARSE_FREQUENCIES` frequencies, steps 1–4 run on that
+many of them (:func:`choice_frequencies`), and the chosen structure is fitted to every row.
 """
 
 from __future__ import annotations
@@ -71,7 +71,13 @@ from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStruc
 from ident.fit.group.problem import per_frequency
 from ident.fit.group.solve import coarse_frequencies, fit_group, fit_poles, fit_to_poles, group_scale
 from ident.fit.group.uncertainty import dc_gains, joint_covariance
-from ident.fit.validation import held_out_error, held_out_error_stderr, held_out_frequencies, parameter_budget
+from ident.fit.validation import (
+    MAX_FOLDS,
+    held_out_error,
+    held_out_error_stderr,
+    held_out_frequencies,
+    parameter_budget,
+)
 
 #: Shared denominators tried: (modes, real poles).
 DENOMINATORS = ((1, 0), (1, 1), (2, 0))
@@ -86,8 +92,9 @@ DC_RESOLVED = 2.0
 #: The fewest folds whose scatter gives a standard error (with two, the one-standard-error rule
 #: would follow the noise of one fold).
 MIN_FOLDS_FOR_STDERR = 3
-#: Dense data's choice (:func:`choice_frequencies`) has this many folds: fold k leaves out every
-#: DENSE_FOLDS-th interior frequency of the subset from the k-th on (:func:`choice_folds`).
+#: Dense data's choice has this many folds: fold k leaves out every DENSE_FOLDS-th interior
+#: frequency from the k-th on (:func:`choice_folds`), where there are more than DENSE_FOLDS ×
+#: :data:`ident.fit.validation.MAX_FOLDS` of them.
 DENSE_FOLDS = 4
 #: Scores within this fraction of the least count as ties, which the fewest parameters break.
 TIE = 0.02
@@ -142,6 +149,8 @@ class GroupSelection:
     #: dense data: how many of their frequencies the choice was made on (:func:`choice_frequencies`);
     #: None where it saw every one
     chosen_on: int | None = None
+    #: how many folds the choice had: one per frequency of ``folds_omega``, or :data:`DENSE_FOLDS`
+    n_folds: int = 0
 
 
 def interior_frequencies(channels: Sequence[ChannelData]) -> NDArray[np.float64]:
@@ -162,19 +171,20 @@ def choice_frequencies(data_omega: NDArray) -> NDArray:
     return coarse_frequencies(data_omega)
 
 
-def choice_folds(channels: Sequence[ChannelData], dense: bool) -> tuple[NDArray[np.float64], ...]:
+def choice_folds(channels: Sequence[ChannelData]) -> tuple[NDArray[np.float64], ...]:
     """The folds of a structure choice, each the frequencies it leaves out.
 
-    Sparse data: each of :func:`interior_frequencies` alone. Dense data (scored on
-    :func:`choice_frequencies`): :data:`DENSE_FOLDS` folds, fold k every DENSE_FOLDS-th interior
-    frequency from the k-th on. Then every interior frequency is predicted once, by a fit that
-    did not see it, at a third of the refits of twelve one-frequency folds; a fit without a
-    quarter of 254 frequencies still sees every feature that the subset holds, as one without
-    one of them does.
+    Each of :func:`interior_frequencies` alone, but where there are more than
+    :data:`DENSE_FOLDS` × :data:`ident.fit.validation.MAX_FOLDS` interior frequencies: then
+    DENSE_FOLDS folds, fold k every DENSE_FOLDS-th interior frequency from the k-th on. Every
+    interior frequency is then predicted once, by a fit that did not see it, at a third of the
+    refits of twelve one-frequency folds; each fold still leaves out at least twelve, and a fit
+    without a quarter of the frequencies sees every feature the data hold at three quarters of
+    their density.
     """
-    if not dense:
-        return tuple(np.array([w]) for w in interior_frequencies(channels))
     interior = np.unique(np.concatenate([c.omega for c in channels]))[1:-1]
+    if interior.size <= DENSE_FOLDS * MAX_FOLDS:
+        return tuple(np.array([w]) for w in interior_frequencies(channels))
     return tuple(interior[k::DENSE_FOLDS] for k in range(DENSE_FOLDS))
 
 
@@ -429,7 +439,7 @@ def select_group(
     scored_on = choice_frequencies(data_omega)
     dense = scored_on.size < data_omega.size
     scoring = [c.select(np.isin(c.omega, scored_on)) for c in channels] if dense else list(channels)
-    folds = choice_folds(scoring, dense)
+    folds = choice_folds(scoring)
     if not folds:
         raise ModelSpecError("choosing the structure needs at least 3 frequencies in the group")
     max_delay_s = default_max_delay(data_omega) if max_delay_s is None else max_delay_s
@@ -470,7 +480,7 @@ def select_group(
                 structure = GroupStructure(pairs, reals, parts, pole_parts)
                 candidates.append(GroupScore(structure, errors, rejected, not unconverged, stderrs))
             # else no channel took the poles: the quasi-static candidate, already scored
-    chosen_on = scored_on.size if dense else None
+    chosen_on, n_folds = (scored_on.size if dense else None), len(folds)
     while True:
         standing = [c for c in candidates if c.rejected is None]
         least = min(c.score for c in standing)
@@ -487,11 +497,11 @@ def select_group(
                 channels, merged, folds, chosen, fit, covariance, zeros, options, max_delay_s, allow_out_of_band, effort
             )
             if twin is None:
-                return GroupSelection(fit, chosen, tuple(candidates), fold_omega, None, covariance, chosen_on)
+                return GroupSelection(fit, chosen, tuple(candidates), fold_omega, None, covariance, chosen_on, n_folds)
             score, twin_fit, note = twin
             if score is not None:
                 candidates.append(score)
             if twin_fit is not None and score is not None:
-                return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note, chosen_on=chosen_on)
-            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note, covariance, chosen_on)
+                return GroupSelection(twin_fit, score, tuple(candidates), fold_omega, note, None, chosen_on, n_folds)
+            return GroupSelection(fit, chosen, tuple(candidates), fold_omega, note, covariance, chosen_on, n_folds)
         candidates[candidates.index(chosen)] = replace(chosen, rejected=reason)
