@@ -17,8 +17,9 @@ delay), each timed as the median of ``--repeats`` runs in this process:
 Accuracy is ‖Ĝ − G‖/‖G‖ over all channels against the noise-free truth; 1 % noise puts both
 near 0.006 when they find the modes.
 
-Then the default ``ident fit --all`` (the structure chosen by cross-validation: 10 candidates,
-12 folds each refitted from scratch) on the first three channels, as a harmonic CSV at 10⁴
+Then the default ``ident fit --all`` (the structure chosen by cross-validation: 13 candidates
+on 256 of the frequencies, 4 interleaved folds each refitted from scratch, then the chosen
+structure fitted to every row) on the first three channels, as a harmonic CSV at 10⁴
 frequencies, run as a user runs it (a fresh process, CPU seconds of the process and its
 workers), against scikit-rf's fit of those three responses (a symmetric 2-port, s₁₂ = s₂₁,
 which gives scikit-rf a quarter more rows than the three channels hold).

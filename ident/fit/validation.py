@@ -6,7 +6,8 @@ which the credible poles may lie. CFD campaigns have five to ten frequencies, an
 interior one is a fold. Dense data (a measured or simulated response at hundreds or thousands of
 frequencies) would need as many refits, each from scratch; there the folds are :data:`MAX_FOLDS`
 interior frequencies evenly spaced by rank, which keeps each fold a frequency deleted and
-refitted.
+refitted (what ``ident validate`` and a fixed structure's ``cv_rel_err`` do). A group's
+structure choice on dense data folds them otherwise (:func:`ident.fit.group.selection.choice_folds`).
 
 **The held-out error** of a channel is
 

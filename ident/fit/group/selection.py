@@ -204,9 +204,9 @@ def _fold_means(channel: ChannelData, folds: Sequence[NDArray]) -> list[complex]
     return [channel.mean_at(w) for fold in folds for w in fold]
 
 
-def _cv_error(channel: ChannelData, folds: NDArray, predicted: NDArray) -> float:
-    """A channel's CV error from its predictions at the left-out frequencies ``folds``."""
-    return held_out_error(predicted, _fold_means(channel, folds))
+def _cv_error(channel: ChannelData, left_out: NDArray, predicted: NDArray) -> float:
+    """A channel's CV error from its predictions at the ``left_out`` frequencies, one per fold."""
+    return held_out_error(predicted, [channel.mean_at(w) for w in left_out])
 
 
 def _channel_cv(
