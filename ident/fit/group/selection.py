@@ -210,7 +210,7 @@ def _cv_error(channel: ChannelData, left_out: NDArray, predicted: NDArray) -> fl
 
 
 def _channel_cv(
-    channel: ChannelData,
+    means: Sequence[complex],
     reduced: Sequence[ChannelData],
     part: ChannelPart,
     folds: Sequence[NDArray],
@@ -220,14 +220,13 @@ def _channel_cv(
 ) -> tuple[float, float]:
     """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
     standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``reduced`` is the
-    channel without each fold's frequencies."""
+    channel without each fold's frequencies, ``means`` its means at them (:func:`_fold_means`)."""
     predicted = np.concatenate(
         [
             fit_to_poles(rows, part, poles.modes, poles.real_poles, scale, max_delay_s).freqresp(fold)
             for rows, fold, poles in zip(reduced, folds, fold_poles, strict=True)
         ]
     )
-    means = _fold_means(channel, folds)
     return held_out_error(predicted, means), held_out_error_stderr(predicted, means)
 
 
@@ -298,8 +297,9 @@ def _best_parts(
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
     parts, errors, stderrs = [], [], []
     for channel, allowed in zip(channels, options, strict=True):
-        reduced = [without_fold([channel], fold)[0] for fold in folds]  # once for every part
-        scored = [_channel_cv(channel, reduced, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
+        # once for every part: a dense choice's 254 means took a quarter of its time per part
+        reduced, means = [without_fold([channel], fold)[0] for fold in folds], _fold_means(channel, folds)
+        scored = [_channel_cv(means, reduced, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
         least = min(cv for cv, _ in scored)
         tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
         cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]
