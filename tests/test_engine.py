@@ -185,6 +185,39 @@ def test_a_start_that_fits_to_round_off_skips_the_global_search() -> None:
     assert searched.starts == 1 + FitOptions().random_starts
 
 
+def test_a_higher_effort_converges_screened_starts_until_the_least_cost_is_found_twice(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Effort 1 converges the best screened start alone; effort 2 goes on converging the others,
+    best first, until two reach the least cost (REPEAT_RTOL) or none is left."""
+    from importlib import import_module
+
+    optimize = import_module("ident.fit.channel.optimize")
+    true = TransferFunction([300.0, 2000.0], [1.0, 0.3, 9.0])
+    omega = np.geomspace(0.6, 6.0, 10)
+    rng = np.random.default_rng(3)
+    noisy = true.freqresp(omega) * (1 + 0.05 * rng.standard_normal(omega.size))
+    converged: list[float] = []
+    search = optimize._local_search
+
+    def recording(problem, x0, max_nfev=None, stall=False):
+        result = search(problem, x0, max_nfev, stall)
+        if max_nfev is None:
+            converged.append(result[1])
+        return result
+
+    monkeypatch.setattr(optimize, "_local_search", recording)
+    first = fit_rational(omega, noisy, Structure(1, 2, "none"))
+    assert len(converged) == 1
+    converged.clear()
+    fit = fit_rational(omega, noisy, Structure(1, 2, "none"), FitOptions(search_effort=2))
+    least = min(converged)
+    at_least = [cost - least <= optimize.REPEAT_RTOL * least for cost in converged]
+    assert len(converged) >= 2 and at_least[-1]
+    assert sum(at_least) == 2 or len(converged) == 2 * FitOptions().local_searches
+    assert fit.cost <= first.cost * (1 + 1e-9)  # never worse than the best screened start's optimum
+
+
 @pytest.mark.parametrize(("order", "n_points"), [(6, 10), (6, 100), (10, 100), (18, 100), (10, 1000)])
 def test_the_refined_fit_is_more_accurate_than_vector_fitting_alone(order: int, n_points: int) -> None:
     """Noise-free data: vector fitting alone ends at a few 1e-15, the default fit (which refines

@@ -142,6 +142,35 @@ def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_
     assert max(dense.chosen.cv_rel_errors) < 0.02
 
 
+def test_a_higher_effort_converges_the_screened_starts_until_the_least_cost_is_found_twice(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Effort 1 converges the best screened start alone; effort 2 converges them, best first, until
+    two reach the least cost (to REPEAT_RTOL) or none is left, and the fit is at that least cost."""
+    omega = np.geomspace(0.5, 8.0, 40)
+    channels = _group(omega, noise=0.05, seed=7)
+    parts = [ChannelPart(True, 0)] * 3
+    converged: list[float] = []
+    search = solve._local_search
+
+    def recording(problem: GroupProblem, z0: np.ndarray, max_nfev: int | None = None):
+        result = search(problem, z0, max_nfev)
+        if max_nfev is None:
+            converged.append(result.cost)
+        return result
+
+    monkeypatch.setattr(solve, "_local_search", recording)
+    solve.fit_poles(channels, 2, 0, parts, 1.0)
+    assert len(converged) == 1
+    converged.clear()
+    fit = solve.fit_poles(channels, 2, 0, parts, 1.0, effort=2)
+    least = min(converged)
+    at_least = [cost - least <= solve.REPEAT_RTOL * least for cost in converged]
+    assert len(converged) >= 2 and at_least[-1]  # it stopped where the least cost was found again ...
+    assert sum(at_least) == 2 or len(converged) == 2 * solve.LOCAL_SEARCHES  # ... or ran out of starts
+    assert fit.cost == pytest.approx(least, rel=1e-12)
+
+
 def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     """Dense, unweighted channels have proportional weighted bases: one QR serves them all, and the
     fit is the one with a QR per channel."""

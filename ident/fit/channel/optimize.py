@@ -71,6 +71,9 @@ from ident.models.transfer_function import TransferFunction
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
+#: At a search effort above 1, screened starts are converged, best first, until two of them reach
+#: the least cost to within this (relative), or none is left (as the group engine's fit_poles).
+REPEAT_RTOL = 1e-9
 #: Vector-fitting iterations: alone (or at high order), and as one start among the random ones of
 #: the global search. On sparse, noisy channels the poles wander without settling, and the global
 #: search does not need them settled; noise-free data converge in a few. Without random starts
@@ -176,6 +179,30 @@ def _starts(problem: FitProblem, options: FitOptions, delays: NDArray) -> list[t
                 scored.append((cost, problem.pack(num, den_params, tau)))
     scored.sort(key=lambda item: item[0])
     return scored
+
+
+def _repeat_until_least_found_twice(
+    problem: FitProblem,
+    screened: list[tuple[float, NDArray]],
+    first: tuple[NDArray, float, bool],
+    options: FitOptions,
+) -> tuple[NDArray, float, int, bool]:
+    """The converged search of a higher effort: after ``first`` (the best screened start's), the
+    other ``screened`` points, best first, converged until two searches reach the least cost to
+    within :data:`REPEAT_RTOL` (relative) or none is left; the first search at that least cost,
+    and the evaluations the others took."""
+    ranked = sorted(range(len(screened)), key=lambda k: screened[k][0])  # stable: [0] is the first's start
+    found, used = [first], 0
+    for k in ranked[1:]:
+        least = min(cost for _, cost, _ in found)
+        if sum(cost - least <= REPEAT_RTOL * least for _, cost, _ in found) >= 2:
+            break
+        x, cost, nfev, success = _local_search(problem, screened[k][1], stall=options.stop_stalled)
+        found.append((x, cost, success))
+        used += nfev
+    least = min(cost for _, cost, _ in found)
+    x, cost, success = next(item for item in found if item[1] - least <= REPEAT_RTOL * least)
+    return x, cost, used, success
 
 
 def _local_search(
@@ -318,14 +345,20 @@ def fit_rational(
     covariance, success, message = None, True, "best linear start, not refined"
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
-        # (a single start has no basin to pick)
+        # (a single start has no basin to pick); a higher effort converges them, best first,
+        # until the least cost is found twice (REPEAT_RTOL)
+        screened = []
         for _, x0 in starts[: options.local_searches * options.search_effort] if len(starts) > 1 else []:
             candidate, candidate_cost, used, _ = _local_search(problem, x0, SCREENING_NFEV)
             nfev += used
             if candidate_cost < cost:
                 x, cost = candidate, candidate_cost
+            screened.append((candidate_cost, candidate))
         x, cost, used, success = _local_search(problem, x, stall=options.stop_stalled)
         nfev += used
+        if options.search_effort > 1 and len(screened) > 1:
+            x, cost, used, success = _repeat_until_least_found_twice(problem, screened, (x, cost, success), options)
+            nfev += used
         message = "converged local search" if success else "the local search stopped before it converged"
         if options.polish:
             x, used, polish_message = _lmfit_polish(problem, x)

@@ -44,6 +44,9 @@ from ident.models.transfer_function import ParallelForm, TransferFunction
 #: best of them is then converged (:mod:`ident.fit.search`).
 LOCAL_SEARCHES = 3
 SCREENING_NFEV = 20
+#: At a search effort above 1, the screened starts are converged, best first, until two of them
+#: reach the least cost to within this (relative), or none is left (:func:`fit_poles`).
+REPEAT_RTOL = 1e-9
 #: Dense data score their starts and run the screening searches on this many of their
 #: frequencies (:func:`coarse_frequencies`); the converged search runs on all of them.
 COARSE_FREQUENCIES = 256
@@ -170,7 +173,10 @@ def fit_poles(
     searches from the :data:`LOCAL_SEARCHES` best and converges the best of those. Dense data
     score and screen on :func:`coarse_frequencies`, then converge on every row. The grid
     depends only on the data band, so the fit is deterministic. ``effort`` K multiplies the
-    grid's frequencies and the short searches (``ident fit --search-effort K``).
+    grid's frequencies and the short searches (``ident fit --search-effort K``); above 1, the
+    short searches are converged, best first, until two reach the least cost to within
+    :data:`REPEAT_RTOL` (at most all K × :data:`LOCAL_SEARCHES` of them), and the first of those
+    is the fit: a check that the optimum is the least the starts find, not the first.
     """
     carriers = [k for k, part in enumerate(parts) if part.dynamic]
     if not pairs + reals or not carriers:
@@ -194,20 +200,30 @@ def fit_poles(
         coarse = GroupProblem(subset, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
     scored = coarse.score_starts(coarse.start_points(effort))
     scored.sort(key=lambda item: item[0])
-    best_cost, best = scored[0]
     nfev = len(scored)
-    # short searches from the best starts pick the basin; the best one is then converged
-    for _, z0 in scored[: LOCAL_SEARCHES * effort]:
-        screened = _local_search(coarse, z0, SCREENING_NFEV)
-        nfev += screened.nfev
-        if screened.cost < best_cost:
-            best_cost, best = screened.cost, screened.x
-    if coarse is not problem:  # converged on the subset first: the search on every row then starts at its end
-        converged_coarse = _local_search(coarse, best)
-        nfev += converged_coarse.nfev
-        best = converged_coarse.x
-    final = _local_search(problem, best)
-    best, used = final.x, final.nfev
+    # short searches from the best starts pick the basins; effort 1 converges the best of them,
+    # a higher effort converges them, best first, until the least cost is found twice
+    screened = [_local_search(coarse, z0, SCREENING_NFEV) for _, z0 in scored[: LOCAL_SEARCHES * effort]]
+    nfev += sum(r.nfev for r in screened)
+    ranked = sorted(screened, key=lambda r: r.cost)  # stable: of equal costs, the better start first
+    converged: list[SearchResult] = []
+    for start in ranked[: 1 if effort == 1 else None]:
+        converged.append(_local_search(coarse, start.x))
+        nfev += converged[-1].nfev
+        least = min(r.cost for r in converged)
+        if sum(abs(r.cost - least) <= REPEAT_RTOL * least for r in converged) >= 2:
+            break
+    # of the searches that reach the least cost, the first: where the best screened start's
+    # optimum is found again, the fit is the one that converging that start alone gave
+    least = min(r.cost for r in converged)
+    chosen = next(r for r in converged if r.cost - least <= REPEAT_RTOL * least)
+    best = chosen.x
+    if coarse is problem:
+        final, used = chosen, 0
+    else:  # converged on the subset first: the search on every row then starts at its end
+        final = _local_search(problem, best)
+        used = final.nfev
+    best = final.x
     omega_n, zeta, real_poles = problem.modes(best)
     order = np.argsort(omega_n)
     return PoleFit(
