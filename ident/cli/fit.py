@@ -306,7 +306,10 @@ SearchEffortOption = Annotated[
     typer.Option(
         min=1,
         max=4,
-        help="K multiplies the search's starts and local searches. A check: at 2 the fit should not change.",
+        help=(
+            "K multiplies the search's starts and local searches; above 1, the screened starts are converged "
+            "until the least cost is found twice. A check: at 2 the fit should not change."
+        ),
     ),
 ]
 JobsOption = Annotated[
