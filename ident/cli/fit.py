@@ -69,7 +69,8 @@ def summary(document: ModelDocument) -> str:
     if document.metrics.cv_rel_err is not None:
         lines.append(
             f"  fixed-structure held-out error (cv_rel_err) = {document.metrics.cv_rel_err:.4f} (each interior "
-            "frequency left out and refitted, the structure held at this one: biased low; see ident validate)"
+            "frequency, or on dense data each fold of them, left out and refitted, the structure held at this one: "
+            "biased low; see ident validate)"
         )
     if document.metrics.held_out:
         scores = ", ".join(f"{s} {'—' if e is None else f'{e:.3f}'}" for s, e in document.metrics.held_out.items())
