@@ -142,6 +142,29 @@ def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_
     assert max(dense.chosen.cv_rel_errors) < 0.02
 
 
+def test_a_dense_choice_on_the_coarse_frequencies_finds_a_mode_as_light_as_the_damping_floor_allows() -> None:
+    """Three decades at 2 000 frequencies: the 256 coarse ones are 2.7 % apart, wider than the
+    1.4 % half-power band of a mode with ζ = 0.007 (the credibility rule keeps ζ > 0.006 at a
+    data frequency). The choice on them still finds that mode and the other, from the folds' CV."""
+    selection = import_module("ident.fit.group.selection")
+    omega = np.geomspace(0.1, 100.0, 2000)
+    rng = np.random.default_rng(11)
+    s = 1j * omega
+    truth = ((2.0, 0.007), (3.3, 0.05))
+    channels = []
+    for _ in range(3):
+        g = np.full(omega.size, rng.normal(), dtype=complex)
+        for wn, zeta in truth:
+            g += (rng.normal() * s + 3 * rng.normal()) / (s * s + 2 * zeta * wn * s + wn * wn)
+        g *= 1 + 0.01 * (rng.standard_normal(omega.size) + 1j * rng.standard_normal(omega.size))
+        channels.append(ChannelData(omega, g, np.ones(omega.size)))
+    chosen = selection.select_group(channels)
+    assert chosen.chosen_on == solve.COARSE_FREQUENCIES
+    assert (chosen.fit.structure.pairs, chosen.fit.structure.reals) == (2, 0)
+    for mode, (wn, zeta) in zip(chosen.fit.modes, truth, strict=True):
+        assert mode.omega_n == pytest.approx(wn, rel=1e-3) and mode.zeta == pytest.approx(zeta, rel=0.05)
+
+
 def test_a_higher_effort_converges_the_screened_starts_until_the_least_cost_is_found_twice(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
