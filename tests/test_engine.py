@@ -19,6 +19,7 @@ from ident.fit.channel.problem import FitProblem
 from ident.fit.channel.selection import candidate_structures, select_structure
 from ident.fit.channel.structure import table2_preset
 from ident.fit.channel.uncertainty import reported_parameters
+from ident.fit.search import REPEAT_RTOL
 from ident.fit.weighting import row_weights
 from ident.models import load_model
 from ident.models.transfer_function import ParallelForm, TransferFunction
@@ -212,7 +213,7 @@ def test_a_higher_effort_converges_screened_starts_until_the_least_cost_is_found
     converged.clear()
     fit = fit_rational(omega, noisy, Structure(1, 2, "none"), FitOptions(search_effort=2))
     least = min(converged)
-    at_least = [cost - least <= optimize.REPEAT_RTOL * least for cost in converged]
+    at_least = [cost - least <= REPEAT_RTOL * least for cost in converged]
     assert len(converged) >= 2 and at_least[-1]
     assert sum(at_least) == 2 or len(converged) == 2 * FitOptions().local_searches
     assert fit.cost <= first.cost * (1 + 1e-9)  # never worse than the best screened start's optimum

@@ -17,6 +17,7 @@ from ident.fit.delay import delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
 from ident.fit.group.problem import GroupProblem
 from ident.fit.least_squares import ScaledSolver, solve_scaled
+from ident.fit.search import REPEAT_RTOL
 
 solve = import_module("ident.fit.group.solve")
 problem_module = import_module("ident.fit.group.problem")
@@ -188,7 +189,7 @@ def test_a_higher_effort_converges_the_screened_starts_until_the_least_cost_is_f
     converged.clear()
     fit = solve.fit_poles(channels, 2, 0, parts, 1.0, effort=2)
     least = min(converged)
-    at_least = [cost - least <= solve.REPEAT_RTOL * least for cost in converged]
+    at_least = [cost - least <= REPEAT_RTOL * least for cost in converged]
     assert len(converged) >= 2 and at_least[-1]  # it stopped where the least cost was found again ...
     assert sum(at_least) == 2 or len(converged) == 2 * solve.LOCAL_SEARCHES  # ... or ran out of starts
     assert fit.cost == pytest.approx(least, rel=1e-12)

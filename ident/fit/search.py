@@ -47,14 +47,14 @@ bounded parameter's is its range; an unbounded one's, max(|x|, 1).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
-__all__ = ["SearchResult", "least_squares_in_box", "optimality"]
+__all__ = ["REPEAT_RTOL", "SearchResult", "first_least", "found_twice", "least_squares_in_box", "optimality"]
 
 #: A converging search ends when the optimality cosine is at most this; a screening search,
 #: which only picks a basin, at most SCREENING_GTOL. Where no step improves on a point whose
@@ -96,6 +96,9 @@ NEWTON_DAMPING_MAX = 1e8
 #: round-off; beyond, no step can lower the cost any more.
 LAMBDA_MIN = 1e-16
 LAMBDA_MAX = 1e16
+#: A multi-start fit's converged searches reach the same optimum where their costs agree to this
+#: (relative): a search effort above 1 converges its screened starts until two do (:func:`found_twice`).
+REPEAT_RTOL = 1e-9
 #: A Jacobian with this many rows or more is reduced by QR before its SVD (:func:`_rotated_svd`).
 TALL_ROWS = 4096
 
@@ -127,6 +130,31 @@ class _Bounds(NamedTuple):
         """A bounded parameter's range; an unbounded one's max(|x|, 1)."""
         span = self.upper - self.lower
         return np.where(np.isfinite(span), span, np.maximum(np.abs(x), 1.0))
+
+
+def found_twice(costs: Sequence[float]) -> bool:
+    """Whether two of the converged searches' ``costs`` reach the least to within :data:`REPEAT_RTOL`.
+
+    Examples
+    --------
+    >>> found_twice([2.0, 1.0, 1.0 + 1e-12]), found_twice([2.0, 1.0])
+    (True, False)
+    """
+    least = min(costs)
+    return sum(cost - least <= REPEAT_RTOL * least for cost in costs) >= 2
+
+
+def first_least(costs: Sequence[float]) -> int:
+    """The first of the converged searches' ``costs`` within :data:`REPEAT_RTOL` of the least: where
+    the first search's optimum is found again, the fit is the one that search alone gave.
+
+    Examples
+    --------
+    >>> first_least([1.0 + 1e-12, 2.0, 1.0])
+    0
+    """
+    least = min(costs)
+    return next(k for k, cost in enumerate(costs) if cost - least <= REPEAT_RTOL * least)
 
 
 def optimality(jacobian: NDArray, residual: NDArray, free: NDArray) -> float:

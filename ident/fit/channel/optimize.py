@@ -61,7 +61,7 @@ from ident.fit.channel.vector_fitting import vector_fitting
 from ident.fit.credible import pole_warnings
 from ident.fit.delay import default_max_delay, delay_grid
 from ident.fit.memo import remembered
-from ident.fit.search import LM_BUDGET, least_squares_in_box
+from ident.fit.search import LM_BUDGET, first_least, found_twice, least_squares_in_box
 from ident.fit.settings import FitOptions
 from ident.fit.validation import parameter_budget
 from ident.models.transfer_function import TransferFunction
@@ -71,9 +71,6 @@ from ident.models.transfer_function import TransferFunction
 RANDOM_START_MAX_ORDER = 6
 SPARSE_MAX_FREQUENCIES = 50
 SCREENING_NFEV = 40
-#: At a search effort above 1, screened starts are converged, best first, until two of them reach
-#: the least cost to within this (relative), or none is left (as the group engine's fit_poles).
-REPEAT_RTOL = 1e-9
 #: Vector-fitting iterations: alone (or at high order), and as one start among the random ones of
 #: the global search. On sparse, noisy channels the poles wander without settling, and the global
 #: search does not need them settled; noise-free data converge in a few. Without random starts
@@ -188,20 +185,18 @@ def _repeat_until_least_found_twice(
     options: FitOptions,
 ) -> tuple[NDArray, float, int, bool]:
     """The converged search of a higher effort: after ``first`` (the best screened start's), the
-    other ``screened`` points, best first, converged until two searches reach the least cost to
-    within :data:`REPEAT_RTOL` (relative) or none is left; the first search at that least cost,
+    other ``screened`` points, best first, converged until two searches reach the least cost
+    (:func:`ident.fit.search.found_twice`) or none is left; the first search at that least cost,
     and the evaluations the others took."""
     ranked = sorted(range(len(screened)), key=lambda k: screened[k][0])  # stable: [0] is the first's start
     found, used = [first], 0
     for k in ranked[1:]:
-        least = min(cost for _, cost, _ in found)
-        if sum(cost - least <= REPEAT_RTOL * least for _, cost, _ in found) >= 2:
+        if found_twice([cost for _, cost, _ in found]):
             break
         x, cost, nfev, success = _local_search(problem, screened[k][1], stall=options.stop_stalled)
         found.append((x, cost, success))
         used += nfev
-    least = min(cost for _, cost, _ in found)
-    x, cost, success = next(item for item in found if item[1] - least <= REPEAT_RTOL * least)
+    x, cost, success = found[first_least([cost for _, cost, _ in found])]
     return x, cost, used, success
 
 
@@ -346,7 +341,7 @@ def fit_rational(
     if options.refine:
         # short searches from the best starts pick the basin; the best one is then converged
         # (a single start has no basin to pick); a higher effort converges them, best first,
-        # until the least cost is found twice (REPEAT_RTOL)
+        # until the least cost is found twice
         screened = []
         for _, x0 in starts[: options.local_searches * options.search_effort] if len(starts) > 1 else []:
             candidate, candidate_cost, used, _ = _local_search(problem, x0, SCREENING_NFEV)

@@ -195,8 +195,6 @@ def without_frequency(channels: Sequence[ChannelData], omega: float) -> list[Cha
 
 def without_fold(channels: Sequence[ChannelData], fold: NDArray) -> list[ChannelData]:
     """The channels with every row at the frequencies of ``fold`` removed."""
-    if fold.size == 1:
-        return without_frequency(channels, float(fold[0]))
     return [c.select(~np.isin(c.omega, fold)) for c in channels]
 
 

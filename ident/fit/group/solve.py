@@ -36,7 +36,7 @@ from ident.fit.group.model import (
 from ident.fit.group.problem import GroupProblem, per_frequency, scatter_norms
 from ident.fit.least_squares import ScaledSolver
 from ident.fit.memo import remembered
-from ident.fit.search import SearchResult, least_squares_in_box
+from ident.fit.search import SearchResult, first_least, found_twice, least_squares_in_box
 from ident.fit.validation import parameter_budget
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
@@ -44,9 +44,6 @@ from ident.models.transfer_function import ParallelForm, TransferFunction
 #: best of them is then converged (:mod:`ident.fit.search`).
 LOCAL_SEARCHES = 3
 SCREENING_NFEV = 20
-#: At a search effort above 1, the screened starts are converged, best first, until two of them
-#: reach the least cost to within this (relative), or none is left (:func:`fit_poles`).
-REPEAT_RTOL = 1e-9
 #: Dense data score their starts and run the screening searches on this many of their
 #: frequencies (:func:`coarse_frequencies`); the converged search runs on all of them.
 COARSE_FREQUENCIES = 256
@@ -175,8 +172,8 @@ def fit_poles(
     depends only on the data band, so the fit is deterministic. ``effort`` K multiplies the
     grid's frequencies and the short searches (``ident fit --search-effort K``); above 1, the
     short searches are converged, best first, until two reach the least cost to within
-    :data:`REPEAT_RTOL` (at most all K × :data:`LOCAL_SEARCHES` of them), and the first of those
-    is the fit: a check that the optimum is the least the starts find, not the first.
+    :data:`ident.fit.search.REPEAT_RTOL` (at most all K × :data:`LOCAL_SEARCHES` of them), and the
+    first of those is the fit: a check that the optimum is the least the starts find, not the first.
     """
     carriers = [k for k, part in enumerate(parts) if part.dynamic]
     if not pairs + reals or not carriers:
@@ -210,19 +207,12 @@ def fit_poles(
     for start in ranked[: 1 if effort == 1 else None]:
         converged.append(_local_search(coarse, start.x))
         nfev += converged[-1].nfev
-        least = min(r.cost for r in converged)
-        if sum(abs(r.cost - least) <= REPEAT_RTOL * least for r in converged) >= 2:
+        if found_twice([r.cost for r in converged]):
             break
-    # of the searches that reach the least cost, the first: where the best screened start's
-    # optimum is found again, the fit is the one that converging that start alone gave
-    least = min(r.cost for r in converged)
-    chosen = next(r for r in converged if r.cost - least <= REPEAT_RTOL * least)
-    best = chosen.x
-    if coarse is problem:
-        final, used = chosen, 0
-    else:  # converged on the subset first: the search on every row then starts at its end
-        final = _local_search(problem, best)
-        used = final.nfev
+    final = converged[first_least([r.cost for r in converged])]
+    if coarse is not problem:  # converged on the subset first: the search on every row then starts at its end
+        final = _local_search(problem, final.x)
+        nfev += final.nfev
     best = final.x
     omega_n, zeta, real_poles = problem.modes(best)
     order = np.argsort(omega_n)
@@ -230,7 +220,7 @@ def fit_poles(
         modes=tuple(Mode(float(omega_n[k]), float(zeta[k])) for k in order),
         real_poles=tuple(float(p) for p in np.sort(real_poles)),
         cost=problem.cost(best),
-        nfev=nfev + used,
+        nfev=nfev,
         starts=len(scored),
         converged=final.converged,
     )
