@@ -233,19 +233,17 @@ class GroupProblem:
         projected: dict[int, NDArray] = {}  # per shared factorisation: P⊥ of its derivative columns
         for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
             s, w = self.s[c][:, None], self.pole_weights[c][:, None]
-            if part.dynamic and self.basis_of[c] not in factors:
-                factors[self.basis_of[c]] = self._mode_factors(c, wn, zeta, slope, p)
             lead, alpha = self.solver_of[c]
             # a shared factorisation projects its derivative columns once for all its channels;
             # a channel of its own keeps the arithmetic that sparse data were validated with
             # (SHARED_FACTOR_ROWS says why its round-off must not move)
             if part.dynamic and lead in self.shared_leads:
                 if lead not in projected:
-                    projected[lead] = solver.project_out(
-                        self._derivative_columns(lead, factors[self.basis_of[c]], wn, p)
-                    )
+                    projected[lead] = solver.project_out(self._derivative_columns(lead, wn, zeta, slope, p))
                 blocks.append(self._combined_derivatives(c, projected[lead], alpha * x, z.size, y, solver))
                 continue
+            if part.dynamic and self.basis_of[c] not in factors:
+                factors[self.basis_of[c]] = self._mode_factors(c, wn, zeta, slope, p)
             derivatives = np.zeros((s.size, z.size), dtype=complex)
             if part.dynamic:
                 q, stretch, real_square = factors[self.basis_of[c]]
@@ -296,29 +294,34 @@ class GroupProblem:
         for c, (_, y, x, r) in enumerate(solved):
             lead, alpha = self.solver_of[c]
             if lead not in columns:
-                columns[lead] = self._derivative_columns(lead, self._mode_factors(lead, wn, zeta, slope, p), wn, p)
+                columns[lead] = self._derivative_columns(lead, wn, zeta, slope, p)
             g += self._combination(alpha * x, columns[lead].shape[1], z.size).T @ (columns[lead].T @ r)
             if c in self.delayed:
                 g[self.n_pole_params + self.delayed.index(c)] += self._delay_derivative(c, y) @ r
         return g
 
-    def _derivative_columns(
-        self, lead: int, factors: tuple[NDArray, NDArray, NDArray], wn: NDArray, p: NDArray
-    ) -> NDArray:
-        """The columns whose real combinations are the pole derivatives of every channel that
+    def _derivative_columns(self, lead: int, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray) -> NDArray:
+        r"""The columns whose real combinations are the pole derivatives of every channel that
         shares ``lead``'s factorisation, stacked: per mode, the weighted basis columns
-        :math:`u = w\tilde s/q` and :math:`v = w/q` times the factor of ∂/∂(log ω̃), then the same
-        times that of ∂/∂Δζ, then :math:`w\tilde p/(\tilde s + \tilde p)^2` per real pole; for the
-        channel c = α·lead with coefficients x the derivative is −α Σ x times them
-        (:meth:`_combined_derivatives`)."""
-        s, w = self.s[lead][:, None], self.pole_weights[lead][:, None]
-        q, stretch, real_square = factors
-        up, down = w * s / q, w / q
-        turn = 2 * wn * s / q
-        columns = np.concatenate(
-            [up * (stretch / q), down * (stretch / q), up * turn, down * turn, w * p / real_square], axis=1
-        )
-        return np.concatenate([columns.real, columns.imag])
+        :math:`u = w\tilde s/q` and :math:`v = w/q` times the factor of ∂/∂(log ω̃) (the damping
+        floor's ``slope`` included, :meth:`_mode_factors`), then the same times that of ∂/∂Δζ,
+        :math:`2\tilde\omega\tilde s/q`, then :math:`w\tilde p/(\tilde s + \tilde p)^2` per real pole;
+        for the channel c = α·lead with coefficients x the derivative is −α Σ x times them
+        (:meth:`_combined_derivatives`).
+
+        Only dense data share a factorisation (:data:`SHARED_FACTOR_ROWS`), so the arithmetic is
+        laid out for them: a row per column, 1/q found once. Broadcast as (rows, modes), the
+        innermost loop of each product runs over one or two modes, which made these columns a
+        third of a dense search's evaluation of the gradient."""
+        s, w = self.s[lead], self.pole_weights[lead]
+        wn, zeta, slope, p = wn[:, None], zeta[:, None], slope[:, None], p[:, None]
+        inverse = 1.0 / (s * s + 2 * zeta * wn * s + wn * wn)
+        down = w * inverse
+        up = down * s
+        stretch = (2 * s * wn * (slope + zeta) + 2 * wn * wn) * inverse
+        turn = 2 * wn * s * inverse
+        columns = np.concatenate([up * stretch, down * stretch, up * turn, down * turn, w * p / (s + p) ** 2])
+        return np.concatenate([columns.real, columns.imag], axis=1).T
 
     def _combined_derivatives(
         self, c: int, projected: NDArray, x: NDArray, size: int, y: NDArray | None, solver: ScaledSolver
