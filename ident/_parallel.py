@@ -42,6 +42,14 @@ def _ignore_interrupts(parent: int | None = None) -> None:
         _end_with_parent(parent)
 
 
+def _start_worker(parent: int) -> None:
+    """A pool worker's start: it ignores interrupts (:func:`_ignore_interrupts`), and its tasks
+    fan out to no workers of their own (:func:`fan_out`): the pool already shares the cores out."""
+    global _spare
+    _spare = 1
+    _ignore_interrupts(parent)
+
+
 def _end_with_parent(parent: int) -> None:
     """Have the kernel send this worker SIGTERM when its parent dies, by any signal, SIGKILL
     included (Linux's PR_SET_PDEATHSIG); without it a killed ``ident`` leaves its workers
@@ -56,6 +64,10 @@ def _end_with_parent(parent: int) -> None:
     if os.getppid() != parent:
         os._exit(1)
 
+
+#: The processes that the task running in this process may fan its own independent work out to
+#: (:func:`fan_out`): those a map left idle where it ran its one task here (:func:`spare_workers`).
+_spare = 1
 
 _STOPS = {signal.SIGINT, signal.SIGTERM}
 _starting_workers = False
@@ -120,13 +132,12 @@ def map_in_processes(
     done = on_done or (lambda: None)
     if workers <= 1 or len(items) <= 1:
         results = []
-        for item in items:
-            results.append(_on_one_blas_thread(task, item))
-            done()
+        with spare_workers(workers if len(items) == 1 else 1):  # one task: the idle workers are its own
+            for item in items:
+                results.append(_on_one_blas_thread(task, item))
+                done()
         return results
-    pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(items)), initializer=_ignore_interrupts, initargs=(os.getpid(),)
-    )
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_start_worker, initargs=(os.getpid(),))
     try:
         with _forking_workers():  # the workers are forked on the first submit
             futures = [pool.submit(_on_one_blas_thread, task, item) for item in items]
@@ -147,6 +158,37 @@ def map_in_processes(
         raise
     pool.shutdown()
     return results
+
+
+@contextmanager
+def spare_workers(workers: int) -> Iterator[None]:
+    """Let the work run inside fan its independent parts out to ``workers`` processes (:func:`fan_out`).
+
+    :func:`map_in_processes` lends its workers to a lone task this way; a command that fits one
+    unit itself (``ident fit --tank lox --channel Fsz``) lends it the ``--jobs`` it was given.
+    """
+    global _spare
+    previous, _spare = _spare, workers
+    try:
+        yield
+    finally:
+        _spare = previous
+
+
+def fan_out(task: Callable[[Item], Result], items: Sequence[Item]) -> list[Result]:
+    """``[task(item) for item in items]``, on the workers lent by :func:`spare_workers` (none:
+    here, in series, as in a pool's worker).
+
+    For the independent parts of one unit of work (the candidates of one group's structure
+    choice): where the units are fewer than the cores, the cores they leave idle share its
+    parts. The results are the same bytes wherever a part runs: each task runs with one BLAS
+    thread, as every task of :func:`map_in_processes` does.
+    """
+    workers = _spare
+    if workers <= 1 or len(items) <= 1:
+        return [task(item) for item in items]  # already on one BLAS thread, inside the map's task
+    with spare_workers(1):  # the fan-out's own tasks fan out no further
+        return map_in_processes(task, items, workers)
 
 
 #: How a batch of independent tasks is run: ``execute(task, items, on_done)`` returns the results

@@ -319,3 +319,40 @@ def test_the_covariance_from_per_frequency_sums_is_the_covariance_of_the_rows(st
     assert uncertainty._joint_covariance(parameters, channels) is not None
     assert np.allclose(np.sqrt(np.diag(dense)), np.sqrt(np.diag(rows)), rtol=1e-9, atol=0)
     assert np.allclose(dense, rows, rtol=1e-8, atol=1e-12 * np.abs(rows).max())
+
+
+def _spare(_: int) -> int:
+    from ident import _parallel
+
+    return _parallel._spare
+
+
+def test_a_lone_task_is_lent_the_idle_workers_and_a_pool_s_tasks_fan_out_no_further() -> None:
+    """:func:`ident._parallel.fan_out`: a map of one task on two workers runs it here with both
+    to fan out to; the tasks of a pool, and the parts a fan-out runs, have none of their own."""
+    from ident._parallel import fan_out, map_in_processes, spare_workers
+
+    assert map_in_processes(_spare, [0], 2) == [2]
+    assert map_in_processes(_spare, [0, 1], 2) == [1, 1]
+    assert map_in_processes(_spare, [0], 1) == [1]
+    with spare_workers(3):
+        assert map_in_processes(_spare, [0, 1], 2) == [1, 1]  # lent workers are not a pool worker's
+        assert fan_out(_spare, [0, 1, 2]) == [1, 1, 1]
+    assert fan_out(_spare, [0, 1]) == [1, 1]
+
+
+def test_a_choice_whose_candidates_run_on_two_workers_is_the_choice_made_in_series() -> None:
+    """The candidates of one group's structure choice, fanned out to two worker processes, give
+    the same scores and the same fit, to the last bit, as in series."""
+    from ident._parallel import spare_workers
+    from ident.fit.group.selection import select_group
+
+    channels = _group(np.geomspace(0.5, 8.0, 9), channels=2, seed=5)
+    in_series = select_group(channels)
+    with spare_workers(2):
+        fanned = select_group(channels)
+    assert len(in_series.candidates) > 2
+    assert [c.cv_rel_errors for c in fanned.candidates] == [c.cv_rel_errors for c in in_series.candidates]
+    assert [c.structure for c in fanned.candidates] == [c.structure for c in in_series.candidates]
+    for ours, theirs in zip(fanned.fit.models, in_series.fit.models, strict=True):
+        assert np.array_equal(ours.num, theirs.num) and np.array_equal(ours.den, theirs.den)

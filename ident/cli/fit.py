@@ -211,7 +211,7 @@ def _fit(
     jobs: int | None,
 ) -> list[ModelDocument]:
     """The documents of what was asked: every channel (tank None), a group (motion), or one channel."""
-    from ident._parallel import available_cores
+    from ident._parallel import available_cores, spare_workers
     from ident._progress import reporting
     from ident.cli.progress import progress_bar
     from ident.fit import fit, fit_all
@@ -220,11 +220,12 @@ def _fit(
     from ident.models.document import load_model
 
     tank, channel, motion = what
+    workers = jobs or available_cores()
     if tank is None:
         typer.echo(f"fitting {len(source.channels())} channels ({settings.kind} models) …", err=True)
         units = len(engine(settings.kind).units(source))
         with progress_bar("fitting", units) as bar:
-            return fit_all(source, settings, jobs or available_cores(), bar.advance)
+            return fit_all(source, settings, workers, bar.advance)
     if motion is not None:
         if settings.kind is ModelKind.INDEPENDENT:  # a group is the unit of the shared and EMM engines
             raise ModelSpecError(
@@ -237,13 +238,14 @@ def _fit(
             with progress_bar(f"fitting {tank}/{motion}"):
                 return engine(settings.kind).fit_unit(source, tank, motion, settings)
         structure = None if structure_of is None else group_structure(load_model(structure_of))
-        with progress_bar(f"fitting {tank}/{motion}"):
+        # one group: its structure's candidates share the cores (ident._parallel.fan_out)
+        with progress_bar(f"fitting {tank}/{motion}"), spare_workers(workers):
             return fit_group_documents(source, tank, motion, settings, structure)
     typer.echo(f"fitting {tank}/{channel} …", err=True)
     if settings.bootstrap:  # the long step: one bar step per replicate
         with progress_bar(f"bootstrap {tank}/{channel}", settings.bootstrap) as bar, reporting(bar.advance):
             return [fit(source, tank, channel, settings)]
-    with progress_bar(f"fitting {tank}/{channel}"):
+    with progress_bar(f"fitting {tank}/{channel}"), spare_workers(workers):
         return [fit(source, tank, channel, settings)]
 
 
@@ -314,7 +316,12 @@ SearchEffortOption = Annotated[
     ),
 ]
 JobsOption = Annotated[
-    int | None, typer.Option(min=1, help="Worker processes for --all (default: the available cores).")
+    int | None,
+    typer.Option(
+        min=1,
+        help="Worker processes (default: the available cores): --all fits its groups on them; a lone group, "
+        "its structure's candidates.",
+    ),
 ]
 
 

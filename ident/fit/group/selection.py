@@ -64,6 +64,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ident._parallel import fan_out
 from ident.errors import ModelSpecError
 from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
@@ -413,6 +414,45 @@ def _grounded_twin(
     return replace(twin, rejected=reason), None, f"not grounded: {reason}"
 
 
+@dataclass(frozen=True)
+class _Trial:
+    """One modal candidate of a choice: the group's merged rows, its structure while the poles
+    are estimated, each channel's parts to choose from, and the folds."""
+
+    merged: Sequence[ChannelData]
+    structure: GroupStructure
+    options: Sequence[Sequence[ChannelPart]]
+    folds: Sequence[NDArray]
+    max_delay_s: float
+    allow_out_of_band: bool
+    effort: int
+
+
+def _scored(trial: _Trial) -> GroupScore | None:
+    """The candidate's poles refitted in every fold and each channel's best part on them
+    (:func:`_best_parts`); None where a fold's data do not determine its parameters, or where no
+    channel takes the poles (the quasi-static candidate, scored already)."""
+    merged, folds, pole_parts = trial.merged, trial.folds, trial.structure.pole_parts
+    try:
+        fold_poles = _fold_poles(
+            merged, trial.structure, folds, trial.max_delay_s, trial.allow_out_of_band, trial.effort
+        )
+    except ModelSpecError:
+        return None  # more parameters than a fold's data determine
+    parts, errors, stderrs = _best_parts(merged, trial.options, folds, fold_poles, trial.max_delay_s)
+    if not any(p.dynamic for p in parts):
+        return None
+    unconverged = [_fold_name(f) for f, p in zip(folds, fold_poles, strict=True) if not p.converged]
+    rejected = None
+    if unconverged:
+        rejected = (
+            f"its search did not converge without ω = {', '.join(unconverged)} rad/s: "
+            "the data do not place its poles there (its held-out errors are not written)"
+        )
+    structure = GroupStructure(trial.structure.pairs, trial.structure.reals, parts, pole_parts)
+    return GroupScore(structure, errors, rejected, not unconverged, stderrs)
+
+
 def select_group(
     channels: Sequence[ChannelData],
     allow_delay: bool = True,
@@ -450,34 +490,22 @@ def select_group(
     static, static_cv, static_se = _best_parts(merged, [static_options] * len(channels), folds, no_poles, max_delay_s)
     candidates = [GroupScore(GroupStructure(0, 0, static, static), static_cv, cv_stderrs=static_se)]
     carriers = [cv > QUASI_STATIC_CV for cv in static_cv]
+    trials = []
     for pairs, reals in DENOMINATORS if any(carriers) else ():
         options = channel_options(n_frequencies, pairs, reals, allow_delay)
         for base in POLE_PARTS:
             if base not in options:
                 continue
             pole_parts = tuple(base if carrier else part for carrier, part in zip(carriers, static, strict=True))
-            structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
-            try:
-                fold_poles = _fold_poles(merged, structure, folds, max_delay_s, allow_out_of_band, effort)
-            except ModelSpecError:
-                continue  # more parameters than a fold's data determine
             # a channel with modes keeps the delay choice its poles were placed with: a delay added
             # to poles placed without one trades with their phase, and then predicts worse
             # and a quasi-static channel stays a polynomial: it takes no part in placing the poles
             kept = [o for o in options if not o.dynamic or o.delay == base.delay]
             own = [kept if carrier else static_options for carrier in carriers]
-            parts, errors, stderrs = _best_parts(merged, own, folds, fold_poles, max_delay_s)
-            unconverged = [_fold_name(f) for f, p in zip(folds, fold_poles, strict=True) if not p.converged]
-            rejected = None
-            if unconverged:
-                rejected = (
-                    f"its search did not converge without ω = {', '.join(unconverged)} rad/s: "
-                    "the data do not place its poles there (its held-out errors are not written)"
-                )
-            if any(p.dynamic for p in parts):
-                structure = GroupStructure(pairs, reals, parts, pole_parts)
-                candidates.append(GroupScore(structure, errors, rejected, not unconverged, stderrs))
-            # else no channel took the poles: the quasi-static candidate, already scored
+            structure = GroupStructure(pairs, reals, pole_parts, pole_parts)
+            trials.append(_Trial(merged, structure, own, folds, max_delay_s, allow_out_of_band, effort))
+    # each candidate's folds are refitted on their own: on the cores that the other groups leave idle
+    candidates += [score for score in fan_out(_scored, trials) if score is not None]
     chosen_on, n_folds = (scored_on.size if dense else None), len(folds)
     while True:
         standing = [c for c in candidates if c.rejected is None]
