@@ -168,7 +168,8 @@ def _fold_task(source: DataSource, kind: ModelKind, fold: Fold, effort: int) -> 
     from ident.fit.engine import engine  # here: the report reads the floor without loading the fitters
 
     reduced = _reduced(source, fold)
-    settings = FitSettings(kind=kind, options=FitOptions(search_effort=effort))
+    # the fold's own held-out error would refit its folds again (the independent engine): unused here
+    settings = FitSettings(kind=kind, options=FitOptions(search_effort=effort), held_out_error=False)
     chosen = engine(kind)
     held = source.table[fold.held_out(source.table)]
     outcome: Outcome = {}

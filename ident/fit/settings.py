@@ -108,6 +108,10 @@ class FitSettings:
     allow_out_of_band: bool = False
     slosh_modes: int = 1
     tanks: TankFile | None = None
+    #: each document's fixed-structure held-out error (``cv_rel_err``), for which the independent
+    #: engine refits every fold of its channel; ``ident validate``'s folds, which score their own
+    #: predictions and discard the documents, leave it out (the models are the same)
+    held_out_error: bool = True
 
     def __post_init__(self) -> None:
         if self.kind is None:  # orders or a fixed delay describe one channel's own structure

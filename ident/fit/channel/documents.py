@@ -133,6 +133,8 @@ def fit_channel_document(source: DataSource, tank: str, channel: str, settings: 
     if settings.bootstrap:
         summary = bootstrap(omega, response, result.structure, settings.bootstrap, settings.options, weights)
         info = info.model_copy(update={"bootstrap": Bootstrap(scheme=SCHEME, **asdict(summary))})
+    if not settings.held_out_error:
+        return source_document(result.model, source, tank, channel, fit=info, cv_rel_err=None)
     cv = independent_cv(omega, response, result.structure, settings.options, weights)
     if cv is None and np.unique(omega).size <= SPARSE_MAX_FREQUENCIES:
         note = (
