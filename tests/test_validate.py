@@ -100,6 +100,31 @@ def test_loo_folds_are_the_interior_frequencies_and_validate_scores_every_channe
     assert all(e is not None and 0.0 < e < 2.0 for e in scored.values()), scored
 
 
+def test_a_fold_fits_its_independent_models_without_their_own_held_out_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``validate`` scores a fold's predictions and discards its documents: it does not refit the
+    fold's folds for their ``cv_rel_err`` (``FitSettings.held_out_error``), and the models are the
+    ones a fit with that error gives."""
+    from ident.fit.channel import documents
+    from ident.fit.settings import FitSettings
+
+    source = load_source(_group_csv(tmp_path, "lox", "roll"))
+    with_error = documents.fit_channel_document(source, "lox", "Fsy", FitSettings(kind="independent"))
+    without = documents.fit_channel_document(
+        source, "lox", "Fsy", FitSettings(kind="independent", held_out_error=False)
+    )
+    assert with_error.metrics.cv_rel_err is not None and without.metrics.cv_rel_err is None
+    assert (without.num, without.den, without.delay_s) == (with_error.num, with_error.den, with_error.delay_s)
+
+    def refused(*_: object, **__: object) -> None:
+        raise AssertionError("a fold refitted its own folds")
+
+    monkeypatch.setattr(documents, "independent_cv", refused)
+    scored = validate(source, kinds=["independent"], schemes=["edges"]).errors["independent"]["edges"]
+    assert all(e is not None for e in scored.values()), scored
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
