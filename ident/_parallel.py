@@ -42,11 +42,12 @@ def _ignore_interrupts(parent: int | None = None) -> None:
         _end_with_parent(parent)
 
 
-def _start_worker(parent: int) -> None:
+def _start_worker(parent: int, lent: int = 1) -> None:
     """A pool worker's start: it ignores interrupts (:func:`_ignore_interrupts`), and its tasks
-    fan out to no workers of their own (:func:`fan_out`): the pool already shares the cores out."""
+    may fan out to ``lent`` workers of their own (:func:`fan_out`): its share of the workers
+    that the pool's tasks, fewer than the workers asked for, leave idle."""
     global _spare
-    _spare = 1
+    _spare = lent
     _ignore_interrupts(parent)
 
 
@@ -127,7 +128,8 @@ def map_in_processes(
 
     With one worker, or one item, the tasks run here, in series. Either way each task runs with
     one BLAS thread (:func:`_on_one_blas_thread`). ``on_done`` is called once per finished task
-    (a progress bar).
+    (a progress bar). Where the items are fewer than the workers, each task is lent its share of
+    the rest (:func:`spare_workers`): one item, all of them; 4 groups on 8 workers, 2 each.
     """
     done = on_done or (lambda: None)
     if workers <= 1 or len(items) <= 1:
@@ -137,7 +139,10 @@ def map_in_processes(
                 results.append(_on_one_blas_thread(task, item))
                 done()
         return results
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_start_worker, initargs=(os.getpid(),))
+    lent = max(1, workers // len(items))
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(items)), initializer=_start_worker, initargs=(os.getpid(), lent)
+    )
     try:
         with _forking_workers():  # the workers are forked on the first submit
             futures = [pool.submit(_on_one_blas_thread, task, item) for item in items]

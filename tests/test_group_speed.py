@@ -327,14 +327,33 @@ def _spare(_: int) -> int:
     return _parallel._spare
 
 
-def test_a_lone_task_is_lent_the_idle_workers_and_a_pool_s_tasks_fan_out_no_further() -> None:
+def _fanned_pids(_: int) -> tuple[int, list[int]]:
+    import os
+
+    from ident._parallel import fan_out
+
+    return os.getpid(), fan_out(_pid, [0, 1])
+
+
+def _pid(_: int) -> int:
+    import os
+
+    return os.getpid()
+
+
+def test_a_task_is_lent_its_share_of_the_idle_workers_and_the_parts_it_fans_out_fan_out_no_further() -> None:
     """:func:`ident._parallel.fan_out`: a map of one task on two workers runs it here with both
-    to fan out to; the tasks of a pool, and the parts a fan-out runs, have none of their own."""
+    to fan out to; two tasks on four workers are lent two each, and fan out to processes of their
+    own; the tasks of a full pool, and the parts a fan-out runs, have none."""
     from ident._parallel import fan_out, map_in_processes, spare_workers
 
     assert map_in_processes(_spare, [0], 2) == [2]
     assert map_in_processes(_spare, [0, 1], 2) == [1, 1]
+    assert map_in_processes(_spare, [0, 1], 4) == [2, 2]
+    assert map_in_processes(_spare, [0, 1, 2], 4) == [1, 1, 1]
     assert map_in_processes(_spare, [0], 1) == [1]
+    for worker, parts in map_in_processes(_fanned_pids, [0, 1], 4):
+        assert worker not in parts
     with spare_workers(3):
         assert map_in_processes(_spare, [0, 1], 2) == [1, 1]  # lent workers are not a pool worker's
         assert fan_out(_spare, [0, 1, 2]) == [1, 1, 1]
