@@ -70,7 +70,14 @@ from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
 from ident.fit.group.problem import per_frequency
-from ident.fit.group.solve import coarse_frequencies, fit_group, fit_poles, fit_to_poles, group_scale
+from ident.fit.group.solve import (
+    coarse_frequencies,
+    fit_group,
+    fit_poles,
+    group_scale,
+    part_response,
+    part_solution,
+)
 from ident.fit.group.uncertainty import dc_gains, joint_covariance
 from ident.fit.validation import (
     MAX_FOLDS,
@@ -220,12 +227,11 @@ def _channel_cv(
     """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
     standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``reduced`` is the
     channel without each fold's frequencies, ``means`` its means at them (:func:`_fold_means`)."""
-    predicted = np.concatenate(
-        [
-            fit_to_poles(rows, part, poles.modes, poles.real_poles, scale, max_delay_s).freqresp(fold)
-            for rows, fold, poles in zip(reduced, folds, fold_poles, strict=True)
-        ]
-    )
+    predicted = []
+    for rows, fold, poles in zip(reduced, folds, fold_poles, strict=True):
+        x, tau = part_solution(rows, part, poles.modes, poles.real_poles, scale, max_delay_s)
+        predicted.append(part_response(x, tau, part, poles.modes, poles.real_poles, scale, fold))
+    predicted = np.concatenate(predicted)
     return held_out_error(predicted, means), held_out_error_stderr(predicted, means)
 
 

@@ -76,7 +76,6 @@ def channel_model(
     return TransferFunction(num, den, delay_s)
 
 
-@remembered  # validation refits the same reduced data many times over (ident.fit.memo)
 def fit_to_poles(
     channel: ChannelData,
     part: ChannelPart,
@@ -85,10 +84,46 @@ def fit_to_poles(
     omega_scale: float,
     max_delay_s: float,
 ) -> TransferFunction:
-    """One channel's part fitted with the poles held: its linear parameters by least squares and,
-    for a delayed part, τ from the best point of :func:`delay_grid`, converged by the search of
-    :mod:`ident.fit.search`. The rows of a frequency are merged first (:func:`per_frequency`):
-    the same least-squares solution; what they took out is kept as one constant residual."""
+    """One channel's part fitted with the poles held (:func:`part_solution`), as its model."""
+    x, tau = part_solution(channel, part, modes, real_poles, omega_scale, max_delay_s)
+    omega_n = np.array([m.omega_n for m in modes])
+    zeta = np.array([m.zeta for m in modes])
+    return channel_model(x, part, omega_n, zeta, np.array(real_poles, dtype=float), omega_scale, tau)
+
+
+def part_response(
+    x: NDArray,
+    tau: float,
+    part: ChannelPart,
+    modes: Sequence[Mode],
+    real_poles: Sequence[float],
+    omega_scale: float,
+    omega: NDArray,
+) -> NDArray:
+    r"""The response at ``omega`` (rad/s) of the part whose linear parameters over
+    :func:`channel_basis` are x, delayed by τ: :math:`e^{-j\omega\tau} B(j\omega) x`, the
+    :func:`channel_model` of x without forming its N(s)/D(s) (a fold's prediction needs one point)."""
+    omega_n = np.array([m.omega_n for m in modes])
+    zeta = np.array([m.zeta for m in modes])
+    reals = np.array(real_poles, dtype=float)
+    basis = channel_basis(1j * omega / omega_scale, part, omega_n, zeta, reals, omega_scale)
+    return (basis @ x) * np.exp(-1j * omega * tau)
+
+
+@remembered  # validation refits the same reduced data many times over (ident.fit.memo)
+def part_solution(
+    channel: ChannelData,
+    part: ChannelPart,
+    modes: Sequence[Mode],
+    real_poles: Sequence[float],
+    omega_scale: float,
+    max_delay_s: float,
+) -> tuple[NDArray, float]:
+    """One channel's part fitted with the poles held: its linear parameters x over
+    :func:`channel_basis` by least squares and, for a delayed part, τ (s) from the best point of
+    :func:`delay_grid`, converged by the search of :mod:`ident.fit.search`. The rows of a
+    frequency are merged first (:func:`per_frequency`): the same least-squares solution; what
+    they took out is kept as one constant residual."""
     channel = per_frequency(channel)
     scatter, scatter_turn = scatter_norms(channel)
     omega_n = np.array([m.omega_n for m in modes])
@@ -125,7 +160,7 @@ def fit_to_poles(
         tau = float(
             least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
         )
-    return channel_model(residual(tau)[0], part, omega_n, zeta, reals, omega_scale, tau)
+    return residual(tau)[0], tau
 
 
 def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
