@@ -76,6 +76,12 @@ def channel_model(
     return TransferFunction(num, den, delay_s)
 
 
+def _pole_arrays(modes: Sequence[Mode], real_poles: Sequence[float]) -> tuple[NDArray, NDArray, NDArray]:
+    """The modes' natural frequencies (rad/s) and damping ratios, and the real poles' |p| (rad/s),
+    as the arrays :func:`channel_basis` and :func:`channel_model` take."""
+    return np.array([m.omega_n for m in modes]), np.array([m.zeta for m in modes]), np.array(real_poles, dtype=float)
+
+
 def fit_to_poles(
     channel: ChannelData,
     part: ChannelPart,
@@ -86,9 +92,7 @@ def fit_to_poles(
 ) -> TransferFunction:
     """One channel's part fitted with the poles held (:func:`part_solution`), as its model."""
     x, tau = part_solution(channel, part, modes, real_poles, omega_scale, max_delay_s)
-    omega_n = np.array([m.omega_n for m in modes])
-    zeta = np.array([m.zeta for m in modes])
-    return channel_model(x, part, omega_n, zeta, np.array(real_poles, dtype=float), omega_scale, tau)
+    return channel_model(x, part, *_pole_arrays(modes, real_poles), omega_scale, tau)
 
 
 def part_response(
@@ -103,10 +107,7 @@ def part_response(
     r"""The response at ``omega`` (rad/s) of the part whose linear parameters over
     :func:`channel_basis` are x, delayed by τ: :math:`e^{-j\omega\tau} B(j\omega) x`, the
     :func:`channel_model` of x without forming its N(s)/D(s) (a fold's prediction needs one point)."""
-    omega_n = np.array([m.omega_n for m in modes])
-    zeta = np.array([m.zeta for m in modes])
-    reals = np.array(real_poles, dtype=float)
-    basis = channel_basis(1j * omega / omega_scale, part, omega_n, zeta, reals, omega_scale)
+    basis = channel_basis(1j * omega / omega_scale, part, *_pole_arrays(modes, real_poles), omega_scale)
     return (basis @ x) * np.exp(-1j * omega * tau)
 
 
@@ -126,10 +127,7 @@ def part_solution(
     they took out is kept as one constant residual."""
     channel = per_frequency(channel)
     scatter, scatter_turn = scatter_norms(channel)
-    omega_n = np.array([m.omega_n for m in modes])
-    zeta = np.array([m.zeta for m in modes])
-    reals = np.array(real_poles, dtype=float)
-    basis = channel_basis(1j * channel.omega / omega_scale, part, omega_n, zeta, reals, omega_scale)
+    basis = channel_basis(1j * channel.omega / omega_scale, part, *_pole_arrays(modes, real_poles), omega_scale)
     basis = basis * channel.weights[:, None]
     a = np.vstack([basis.real, basis.imag])
     solver = ScaledSolver(a)  # the poles are held: one factorisation serves every delay
