@@ -295,6 +295,40 @@ def test_the_gradient_without_the_projection_is_the_jacobians_gradient(monkeypat
     assert not GroupProblem(channels, 2, 1, parts, 1.0, False, omega).has_gradient
 
 
+@pytest.mark.parametrize(
+    ("pairs", "reals", "parts", "dc_zeros"),
+    [
+        (2, 1, (ChannelPart(True, 1, delay=True), ChannelPart(True, 0), ChannelPart(False, 2)), 0),
+        (1, 0, (ChannelPart(True, -1, dc_zeros=2), ChannelPart(True, 2), ChannelPart(True, 2)), 2),
+        (1, 1, (ChannelPart(True, 0, delay=True), ChannelPart(True, 0, delay=True), ChannelPart(False, 0)), 0),
+    ],
+)
+def test_the_hessians_gradients_at_once_are_each_points_gradient_to_the_last_bit(
+    pairs: int, reals: int, parts: tuple[ChannelPart, ...], dc_zeros: int
+) -> None:
+    """Sparse data (3 amplitudes at 6 frequencies, no shared factorisation): the Newton stage's
+    gradients found for all its points at once are ``jacobian(z).T @ residual(z)`` at each point,
+    the same bytes, with delays, real poles, zeros at DC, channels sharing a basis and a
+    quasi-static one; and so are the stacked solvers' factors and solutions."""
+    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    channels = _group(np.repeat(omega, 3), seed=5)
+    problem = GroupProblem(channels, pairs, reals, parts, 2.0, False, omega)
+    assert not problem.shared_leads
+    rng = np.random.default_rng(dc_zeros)
+    middle = 0.5 * (np.maximum(problem.lower, -3.0) + np.minimum(problem.upper, 3.0))
+    points = np.clip(middle + 0.3 * rng.standard_normal((9, middle.size)), problem.lower, problem.upper)
+    points[0] = problem.lower  # on the bounds: the damping floor's excess 0, no delay
+    expected = np.array([problem.jacobian(z).T @ problem.residual(z) for z in points])
+    assert np.array_equal(problem.gradients(points), expected)
+    stack = rng.standard_normal((4, 20, 3)) * np.geomspace(1e-3, 1e6, 3)
+    stack[1, :, 2] = 0.0  # a zero column is scaled by 1, as ScaledSolver scales it
+    b = rng.standard_normal(20)
+    for solver, a in zip(ScaledSolver.stacked(stack), stack, strict=True):
+        alone = ScaledSolver(a)
+        assert np.array_equal(solver.scale, alone.scale) and np.array_equal(solver.q, alone.q)
+        assert solver.full_rank == alone.full_rank and np.array_equal(solver.solve(b), alone.solve(b))
+
+
 @pytest.mark.parametrize("step_deg", [None, 11.25])
 def test_the_covariance_from_per_frequency_sums_is_the_covariance_of_the_rows(step_deg: float | None) -> None:
     """A dense amplitude sweep's covariance (and its phase grid's term) from sums per frequency,

@@ -109,7 +109,7 @@ def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
         neighbours = [data.tolist()] * len(modes)
     floors = []
     for wn, near in zip(modes, neighbours, strict=True):
-        nearest = sorted(_floor_at_distance(abs(w - wn) / wn) for w in near)
+        nearest = sorted([_floor_at_distance(abs(w - wn) / wn) for w in near])
         u = nearest[1] - nearest[0] if len(nearest) > 1 else FLOOR_BLEND
         floors.append(nearest[0] + (0.5 * u * (1 - u / FLOOR_BLEND) ** 2 if u < FLOOR_BLEND else 0.0))
     return np.array(floors)

@@ -16,6 +16,8 @@ from scipy.linalg import lapack
 
 __all__ = ["ScaledSolver", "solve_complex", "solve_scaled"]
 
+_EPS = float(np.finfo(float).eps)
+
 
 def solve_scaled(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """x minimising ‖a x − b‖₂, a of shape (M, P) real, each column scaled to unit norm first.
@@ -60,20 +62,39 @@ class ScaledSolver:
     """
 
     def __init__(self, a: NDArray[np.float64]) -> None:
+        scale = np.sqrt(np.add.reduce(a * a, axis=0))  # np.linalg.norm's arithmetic, without its overhead
+        if not np.logical_and.reduce(scale):
+            scale[scale == 0] = 1.0
+        self._factor(a, scale, a / scale)
+
+    @classmethod
+    def stacked(cls, a: NDArray[np.float64]) -> list[ScaledSolver]:
+        """``ScaledSolver(a[k])`` for each matrix of a stack a (K, M, P), the same to the last bit:
+        the column norms and the scaling of every matrix are found at once, the QR of each on its own."""
+        scales = np.sqrt(np.add.reduce(a * a, axis=1))
+        if not np.logical_and.reduce(scales, axis=None):
+            scales[scales == 0] = 1.0
+        scaled = a / scales[:, None, :]
+        solvers = [cls.__new__(cls) for _ in range(len(a))]
+        for solver, matrix, scale, matrix_scaled in zip(solvers, a, scales, scaled, strict=True):
+            solver._factor(matrix, scale, matrix_scaled)
+        return solvers
+
+    def _factor(self, a: NDArray[np.float64], scale: NDArray[np.float64], scaled: NDArray[np.float64]) -> None:
+        """Factor a, whose column norms (1 for a zero column) are ``scale``, from ``scaled`` = a/scale."""
         self.a = a
         rows, columns = a.shape
-        scale = np.sqrt(np.add.reduce(a * a, axis=0))  # np.linalg.norm's arithmetic, without its overhead
-        scale[scale == 0] = 1.0
         self.scale = scale
         self.full_rank = columns <= rows
         if columns == 0 or not self.full_rank:
             self.q, self.r = np.zeros((rows, 0)), np.zeros((0, 0))
             return
-        factors, tau, _, _ = lapack.dgeqrf(a / scale)
+        factors, tau, _, _ = lapack.dgeqrf(scaled)
         self.r = factors[:columns]  # R above the diagonal; dtrtrs reads no further
         self.q = lapack.dorgqr(factors, tau)[0]
-        diagonal = np.abs(np.diag(self.r))
-        self.full_rank = bool(diagonal.min() > np.finfo(float).eps * rows * diagonal.max())
+        # the ufuncs' reductions, not ndarray.min and .max: the same numbers, without their wrappers
+        diagonal = np.abs(self.r.diagonal())
+        self.full_rank = bool(np.minimum.reduce(diagonal) > _EPS * rows * np.maximum.reduce(diagonal))
 
     def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
         """x minimising ‖a x − b‖₂ (b of shape (M,) or (M, K))."""

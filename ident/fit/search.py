@@ -47,6 +47,7 @@ bounded parameter's is its range; an unbounded one's, max(|x|, 1).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -167,17 +168,18 @@ def optimality(jacobian: NDArray, residual: NDArray, free: NDArray) -> float:
 
 def _column_norms(columns: NDArray) -> NDArray:
     """Each column's norm, 1 for a zero column (the scale that leaves it as it is)."""
-    norms = np.linalg.norm(columns, axis=0)
-    norms[norms == 0] = 1.0
+    norms = np.sqrt(np.add.reduce(columns * columns, axis=0))  # np.linalg.norm's arithmetic, without its overhead
+    if not np.logical_and.reduce(norms):
+        norms[norms == 0] = 1.0
     return norms
 
 
 def _cosine(columns: NDArray, norms: NDArray, residual: NDArray) -> float:
     """:func:`optimality` from the free columns and their :func:`_column_norms`."""
-    r_norm = float(np.linalg.norm(residual))
+    r_norm = math.sqrt(float(residual.dot(residual)))  # as np.linalg.norm finds it
     if r_norm == 0.0:
         return 0.0
-    return float(np.max(np.abs(columns.T @ residual) / norms) / r_norm)
+    return float(np.maximum.reduce(np.abs(columns.T @ residual) / norms) / r_norm)
 
 
 def least_squares_in_box(
@@ -188,7 +190,7 @@ def least_squares_in_box(
     upper: ArrayLike | None = None,
     max_nfev: int | None = None,
     gtol: float | None = None,
-    gradient: Callable[[NDArray], NDArray] | None = None,
+    gradients: Callable[[NDArray], NDArray] | None = None,
 ) -> SearchResult:
     """Minimise :math:`\\tfrac12\\lVert r(x)\\rVert^2` subject to ``lower ≤ x ≤ upper``.
 
@@ -209,9 +211,10 @@ def least_squares_in_box(
     gtol
         The optimality cosine at which the search has converged (default :data:`GTOL`, or
         :data:`SCREENING_GTOL` for a screening search).
-    gradient
-        :math:`g = J^T r` at x, where it costs less than r and J (the Newton stage's Hessian takes
-        2P of them); default ``jacobian(x).T @ residual(x)``.
+    gradients
+        :math:`g = J^T r` at each row of an array of points (K, P), shape (K, P): the Newton
+        stage's Hessian takes 2P of them at once, where together they cost less than a call of r
+        and J each; default ``jacobian(x).T @ residual(x)`` at each point in turn.
 
     Returns
     -------
@@ -244,7 +247,7 @@ def least_squares_in_box(
         nfev += start.nfev
         if start.converged or screening:
             return start._replace(nfev=nfev)
-        newton = _newton(residual, jacobian, start.x, bounds, gtol, gradient)
+        newton = _newton(residual, jacobian, start.x, bounds, gtol, gradients)
         nfev += newton.nfev
         if newton.converged or not crept or nfev >= budget:
             return newton._replace(nfev=nfev)
@@ -349,7 +352,7 @@ def _newton(
     x: NDArray,
     bounds: _Bounds,
     gtol: float,
-    gradient: Callable[[NDArray], NDArray] | None = None,
+    gradients: Callable[[NDArray], NDArray] | None = None,
 ) -> SearchResult:
     """Damped Newton steps, from where Levenberg–Marquardt handed over.
 
@@ -372,12 +375,12 @@ def _newton(
         j = jacobian(point)
         return r, j, j.T @ r
 
-    def slope(point: NDArray) -> NDArray:  # the gradient alone, for the Hessian's differences
+    def slopes(points: NDArray) -> NDArray:  # the gradient alone at each point, for the Hessian's differences
         nonlocal nfev
-        if gradient is None:
-            return evaluate(point)[2]
-        nfev += 1
-        return gradient(point)
+        if gradients is None:
+            return np.array([evaluate(point)[2] for point in points])
+        nfev += len(points)
+        return gradients(points)
 
     r, j, g = evaluate(x)
     cost = 0.5 * float(r @ r)
@@ -389,12 +392,13 @@ def _newton(
             return SearchResult(x, cost, nfev, True)
         index = np.flatnonzero(free)
         steps = NEWTON_STEP * bounds.scales(x)
-        hessian = np.empty((index.size, index.size))
-        for column, i in enumerate(index):
-            up, down = x.copy(), x.copy()
-            up[i] = min(x[i] + steps[i], bounds.upper[i])
-            down[i] = max(x[i] - steps[i], bounds.lower[i])
-            hessian[:, column] = (slope(up)[index] - slope(down)[index]) / (up[i] - down[i])
+        # column k: the difference of the gradients at x moved up and down along parameter index[k]
+        rows = np.arange(index.size)
+        up, down = np.tile(x, (index.size, 1)), np.tile(x, (index.size, 1))
+        up[rows, index] = np.minimum(x[index] + steps[index], bounds.upper[index])
+        down[rows, index] = np.maximum(x[index] - steps[index], bounds.lower[index])
+        g_up, g_down = np.split(slopes(np.concatenate([up, down])), 2)
+        hessian = ((g_up[:, index] - g_down[:, index]) / (up[rows, index] - down[rows, index])[:, None]).T
         hessian = 0.5 * (hessian + hessian.T)
         diagonal = np.diag(np.maximum(np.sum(j[:, index] ** 2, axis=0), np.finfo(float).tiny))
         while True:

@@ -237,20 +237,22 @@ def channel_bases(
 ) -> NDArray:
     """:func:`channel_basis` for K sets of poles at once, shape (K, N, linear parameters):
     ``omega_n``, ``zeta`` of shape (K, modes), ``reals`` (K, real poles)."""
-    count = omega_n.shape[0]
-    n_columns = part.n_linear(omega_n.shape[1], reals.shape[1])
+    count, pairs = omega_n.shape
+    n_columns = part.n_linear(pairs, reals.shape[1])
     basis = np.empty((count, s.size, n_columns), dtype=complex)
     k = 0
     if part.dynamic:
-        for wn, ze in zip((omega_n / omega_scale).T, zeta.T, strict=True):
-            wn, ze = wn[:, None], ze[:, None]
-            inverse = 1.0 / (s * s + 2 * ze * wn * s + wn * wn)
-            basis[:, :, k] = s * inverse
-            basis[:, :, k + 1] = inverse
-            k += 2
-        for p in (reals / omega_scale).T:
-            basis[:, :, k] = 1.0 / (s + p[:, None])
-            k += 1
+        # every mode at once, (K, N, modes): a call per mode cost more in numpy's dispatch than
+        # in arithmetic on a few rows; each element is the same expression, in the same order
+        wn, ze = (omega_n / omega_scale)[:, None, :], zeta[:, None, :]
+        column = s[None, :, None]
+        inverse = 1.0 / (column * column + 2 * ze * wn * column + wn * wn)
+        basis[:, :, 0 : 2 * pairs : 2] = column * inverse
+        basis[:, :, 1 : 2 * pairs : 2] = inverse
+        k = 2 * pairs
+        if reals.shape[1]:
+            basis[:, :, k : k + reals.shape[1]] = 1.0 / (column + (reals / omega_scale)[:, None, :])
+            k += reals.shape[1]
     for i in range(part.poly_order, -1, -1):
         basis[:, :, k] = s**i
         k += 1

@@ -139,14 +139,16 @@ class GroupProblem:
         return 2 * self.pairs + self.reals
 
     def modes(self, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """Natural frequencies (rad/s) and damping ratios of the modes, and the real poles' |p|."""
+        """Natural frequencies (rad/s) and damping ratios of the modes, and the real poles' |p|, of
+        z (P,), or of each row of z (K, P)."""
         pairs = self.pairs
-        omega_n = self.omega_scale * np.exp(z[0 : 2 * pairs : 2])
+        omega_n = self.omega_scale * np.exp(z[..., 0 : 2 * pairs : 2])
         if self.allow_out_of_band:
-            zeta = OUT_OF_BAND_ZETA_FLOOR + z[1 : 2 * pairs : 2]
+            zeta = OUT_OF_BAND_ZETA_FLOOR + z[..., 1 : 2 * pairs : 2]
         else:
-            zeta = minimum_damping(omega_n, self.data_omega) + z[1 : 2 * pairs : 2]
-        reals = self.omega_scale * np.exp(z[2 * pairs : self.n_pole_params])
+            floor = minimum_damping(omega_n.ravel(), self.data_omega).reshape(omega_n.shape)  # each mode on its own
+            zeta = floor + z[..., 1 : 2 * pairs : 2]
+        reals = self.omega_scale * np.exp(z[..., 2 * pairs : self.n_pole_params])
         return omega_n, zeta, reals
 
     def delays(self, z: NDArray) -> list[float]:
@@ -174,9 +176,10 @@ class GroupProblem:
         if self.allow_out_of_band:
             return np.zeros_like(omega_n)
         h = 1e-6
-        up = minimum_damping(omega_n * (1 + h), self.data_omega)
-        down = minimum_damping(omega_n * (1 - h), self.data_omega)
-        return (up - down) / (2 * h)
+        # one call for both sides: each mode's floor is its own, and a call costs more than a mode
+        sides = np.concatenate([omega_n.ravel() * (1 + h), omega_n.ravel() * (1 - h)])
+        up, down = np.split(minimum_damping(sides, self.data_omega), 2)
+        return ((up - down) / (2 * h)).reshape(omega_n.shape)
 
     def _solved(self, z: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]:
         """:meth:`modes` of z and, per channel, the weighted stacked basis A factored
@@ -250,8 +253,9 @@ class GroupProblem:
                 term = w * (x[0 : 2 * pairs : 2] * s + x[1 : 2 * pairs : 2]) / q
                 derivatives[:, 0 : 2 * pairs : 2] = -term * stretch / q
                 derivatives[:, 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
-                real_x = x[2 * pairs : 2 * pairs + self.reals]
-                derivatives[:, 2 * pairs : self.n_pole_params] = -w * real_x * p / real_square
+                if self.reals:
+                    real_x = x[2 * pairs : 2 * pairs + self.reals]
+                    derivatives[:, 2 * pairs : self.n_pole_params] = -w * real_x * p / real_square
             if part.delay:
                 derivatives[:, self.n_pole_params + self.delayed.index(c)] = -1j * self.channels[c].omega * y
             blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
@@ -269,12 +273,92 @@ class GroupProblem:
         included), and :math:`(\tilde s + \tilde p)^2` per real pole."""
         s = self.s[c][:, None]
         q = s * s + 2 * zeta * wn * s + wn * wn
-        return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2
+        return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if p.size else p
 
     @property
     def has_gradient(self) -> bool:
         """Whether :meth:`gradient` applies: every channel shares a factorisation (dense, unweighted data)."""
         return all(self.solver_of[c][0] in self.shared_leads for c in range(len(self.parts)))
+
+    def gradients(self, points: NDArray) -> NDArray:
+        """:math:`g = J^T r` at each row of ``points`` (K, P), the points of the Newton stage's
+        Hessian: :meth:`gradient` at each where it applies (:attr:`has_gradient`); where no channel
+        shares a factorisation (sparse data), :meth:`_stacked_gradients`; else
+        ``jacobian(z).T @ residual(z)`` at each."""
+        if self.has_gradient:
+            return np.array([self.gradient(z) for z in points])
+        if not self.shared_leads:
+            return self._stacked_gradients(points)
+        return np.array([self.jacobian(z).T @ self.residual(z) for z in points])
+
+    def _stacked_gradients(self, points: NDArray) -> NDArray:
+        """``jacobian(z).T @ residual(z)`` at each row of ``points``, the same numbers, where no
+        channel shares a factorisation (:meth:`_proportional`).
+
+        On sparse data a point's residual and Jacobian are some sixty numpy calls on arrays of a
+        few rows, which cost more in dispatch than in arithmetic. Here the calls that work element
+        by element (the modes, the bases, the derivative columns) are made once for all K points,
+        each element the same expression as in :meth:`_solved` and :meth:`jacobian`; what reduces
+        or factors (the QR, the solves, the projections, JᵀR) is done point by point with the calls
+        of those methods, so that every gradient is the same to the last bit."""
+        count, pairs, n_pole = len(points), self.pairs, self.n_pole_params
+        omega_n, zeta, reals = self.modes(points)
+        slope = self._damping_slope(omega_n) if pairs else np.zeros((count, 0))
+        wn, p = (omega_n / self.omega_scale)[:, None, :], (reals / self.omega_scale)[:, None, :]
+        zeta, slope = zeta[:, None, :], slope[:, None, :]
+        bases: dict[int, NDArray] = {}
+        factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
+        blocks, residuals = [], []
+        for c, part in enumerate(self.parts):
+            shared = self.basis_of[c]
+            if shared not in bases:
+                bases[shared] = channel_bases(self.s[c], part, omega_n, zeta[:, 0, :], reals, self.omega_scale)
+            weighted = bases[shared] * self.row_weights[c][None, :, None]  # _weighted_stack, every point at once
+            stacked = np.concatenate([weighted.real, weighted.imag], axis=1)
+            delayed = c in self.delayed
+            if delayed:
+                tau = points[:, n_pole + self.delayed.index(c)]
+                channel = self.channels[c]
+                y = self.row_weights[c] * channel.response * np.exp(1j * channel.omega * tau[:, None])
+                targets = np.concatenate([y.real, y.imag], axis=1)
+            s, w = self.s[c][None, :, None], self.pole_weights[c][None, :, None]
+            derivatives = np.zeros((count, s.shape[1], points.shape[1]), dtype=complex)
+            solvers, xs = ScaledSolver.stacked(stacked), []
+            for k, solver in enumerate(solvers):
+                a = stacked[k]
+                b = targets[k] if delayed else self.fixed_targets[c]
+                x = solver.solve(b)
+                xs.append(x / 1.0)  # as _solved: x/α, α = 1 for a channel of its own
+                residuals.append((c, k, a @ x - b))
+            if part.dynamic:
+                if shared not in factors:
+                    q = s * s + 2 * zeta * wn * s + wn * wn
+                    factors[shared] = (q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if self.reals else p)
+                q, stretch, real_square = factors[shared]
+                x = np.array(xs)[:, None, :]
+                term = w * (x[:, :, 0 : 2 * pairs : 2] * s + x[:, :, 1 : 2 * pairs : 2]) / q
+                derivatives[:, :, 0 : 2 * pairs : 2] = -term * stretch / q
+                derivatives[:, :, 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
+                if self.reals:
+                    real_x = x[:, :, 2 * pairs : 2 * pairs + self.reals]
+                    derivatives[:, :, 2 * pairs : n_pole] = -w * real_x * p / real_square
+            if delayed:
+                derivatives[:, :, n_pole + self.delayed.index(c)] = -1j * self.channels[c].omega * y
+            stacked_derivatives = np.concatenate([derivatives.real, derivatives.imag], axis=1)
+            blocks.append([solvers[k].project_out(stacked_derivatives[k]) for k in range(count)])
+        turns = np.zeros((1 + len(self.delayed), points.shape[1]))
+        for k, c in enumerate(self.delayed):
+            turns[1 + k, n_pole + k] = self.scatter_turns[c]
+        by_point: list[list[NDArray]] = [[] for _ in range(count)]
+        for _, k, r in residuals:
+            by_point[k].append(r)
+        tail = np.zeros(len(self.delayed))
+        gradients = np.empty(points.shape)
+        for k in range(count):
+            jacobian = np.concatenate([*(block[k] for block in blocks), turns])
+            residual = np.concatenate([*by_point[k], [self.scatter], tail])
+            gradients[k] = jacobian.T @ residual
+        return gradients
 
     def gradient(self, z: NDArray) -> NDArray:
         r"""The exact gradient :math:`g = J^T r` of the cost, without the projection.
@@ -393,15 +477,7 @@ class GroupProblem:
 
     def _score_chunk(self, z: NDArray) -> NDArray:
         """Costs of the starts ``z`` (rows, inside the box); sets their delays in place."""
-        pairs = self.pairs
-        omega_n = self.omega_scale * np.exp(z[:, 0 : 2 * pairs : 2])
-        floor = (
-            np.full_like(omega_n, OUT_OF_BAND_ZETA_FLOOR)
-            if self.allow_out_of_band
-            else minimum_damping(omega_n.ravel(), self.data_omega).reshape(omega_n.shape)  # each mode on its own
-        )
-        zeta = floor + z[:, 1 : 2 * pairs : 2]
-        reals = self.omega_scale * np.exp(z[:, 2 * pairs : self.n_pole_params])
+        omega_n, zeta, reals = self.modes(z)
         squares = np.full(len(z), self.scatter**2)
         grid = delay_grid(self.max_delay_s, self.data_omega.max()) if self.delayed else np.zeros(1)
         orthonormal: dict[int, NDArray] = {}  # Q of each factorisation (:meth:`_proportional`)

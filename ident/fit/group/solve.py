@@ -132,8 +132,13 @@ def part_solution(
     a = np.vstack([basis.real, basis.imag])
     solver = ScaledSolver(a)  # the poles are held: one factorisation serves every delay
 
+    last: dict[float, NDArray] = {}  # the delayed data at the last τ: the search asks for ∂r/∂τ where it just found r
+
     def delayed(tau: float) -> NDArray:
-        return channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+        if tau not in last:
+            last.clear()
+            last[tau] = channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+        return last[tau]
 
     def residual(tau: float) -> tuple[NDArray, NDArray]:
         y = delayed(tau)
@@ -164,9 +169,8 @@ def part_solution(
 def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
     """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``z0``: a short
     screening search with ``max_nfev``, else converged."""
-    gradient = problem.gradient if problem.has_gradient else None
     return least_squares_in_box(
-        problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev, gradient=gradient
+        problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev, gradients=problem.gradients
     )
 
 
