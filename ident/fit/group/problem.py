@@ -308,7 +308,8 @@ class GroupProblem:
         zeta, slope = zeta[:, None, :], slope[:, None, :]
         bases: dict[int, NDArray] = {}
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
-        blocks, residuals = [], []
+        blocks: list[list[NDArray]] = []
+        residuals: list[list[NDArray]] = [[] for _ in range(count)]  # per point, each channel's Ax − b
         for c, part in enumerate(self.parts):
             shared = self.basis_of[c]
             if shared not in bases:
@@ -327,9 +328,9 @@ class GroupProblem:
             for k, solver in enumerate(solvers):
                 a = stacked[k]
                 b = targets[k] if delayed else self.fixed_targets[c]
-                x = solver.solve(b)
-                xs.append(x / 1.0)  # as _solved: x/α, α = 1 for a channel of its own
-                residuals.append((c, k, a @ x - b))
+                x = solver.solve(b)  # _solved's x/α, with α = 1 for a channel of its own
+                xs.append(x)
+                residuals[k].append(a @ x - b)
             if part.dynamic:
                 if shared not in factors:
                     q = s * s + 2 * zeta * wn * s + wn * wn
@@ -349,14 +350,11 @@ class GroupProblem:
         turns = np.zeros((1 + len(self.delayed), points.shape[1]))
         for k, c in enumerate(self.delayed):
             turns[1 + k, n_pole + k] = self.scatter_turns[c]
-        by_point: list[list[NDArray]] = [[] for _ in range(count)]
-        for _, k, r in residuals:
-            by_point[k].append(r)
         tail = np.zeros(len(self.delayed))
         gradients = np.empty(points.shape)
         for k in range(count):
             jacobian = np.concatenate([*(block[k] for block in blocks), turns])
-            residual = np.concatenate([*by_point[k], [self.scatter], tail])
+            residual = np.concatenate([*residuals[k], [self.scatter], tail])
             gradients[k] = jacobian.T @ residual
         return gradients
 
