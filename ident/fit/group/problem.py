@@ -103,6 +103,10 @@ class GroupProblem:
         upper = [log(mode_band[1] / s0), ZETA_EXCESS_MAX] * pairs + [log(real_band[1] / s0)] * reals
         self.lower = np.array(lower + [0.0] * len(self.delayed))
         self.upper = np.array(upper + [max_delay_s] * len(self.delayed))
+        # the Jacobian's last rows: the scatter does not depend on z; each delay turns its channel's scatter
+        self.turn_rows = np.zeros((1 + len(self.delayed), self.lower.size))
+        for k, c in enumerate(self.delayed):
+            self.turn_rows[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
         # channels at the same frequencies with the same part share one basis at every z
         self.basis_of = [
             next(k for k in range(c + 1) if self.parts[k] == self.parts[c] and np.array_equal(self.s[k], self.s[c]))
@@ -229,13 +233,12 @@ class GroupProblem:
         (omega_n, zeta, reals), solved = self._solved(z)
         slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
         wn, p = omega_n / self.omega_scale, reals / self.omega_scale
-        pairs, blocks = self.pairs, []
+        blocks = []
         # per basis, shared by its channels: each mode's q = s̃² + 2ζω̃s̃ + ω̃², the factor of its
         # derivative in log ω̃ (the damping floor's slope included), and (s̃ + p̃)² of each real pole
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
         projected: dict[int, NDArray] = {}  # per shared factorisation: P⊥ of its derivative columns
         for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
-            s, w = self.s[c][:, None], self.pole_weights[c][:, None]
             lead, alpha = self.solver_of[c]
             # a shared factorisation projects its derivative columns once for all its channels;
             # a channel of its own keeps the arithmetic that sparse data were validated with
@@ -247,33 +250,49 @@ class GroupProblem:
                 continue
             if part.dynamic and self.basis_of[c] not in factors:
                 factors[self.basis_of[c]] = self._mode_factors(c, wn, zeta, slope, p)
-            derivatives = np.zeros((s.size, z.size), dtype=complex)
-            if part.dynamic:
-                q, stretch, real_square = factors[self.basis_of[c]]
-                term = w * (x[0 : 2 * pairs : 2] * s + x[1 : 2 * pairs : 2]) / q
-                derivatives[:, 0 : 2 * pairs : 2] = -term * stretch / q
-                derivatives[:, 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
-                if self.reals:
-                    real_x = x[2 * pairs : 2 * pairs + self.reals]
-                    derivatives[:, 2 * pairs : self.n_pole_params] = -w * real_x * p / real_square
-            if part.delay:
-                derivatives[:, self.n_pole_params + self.delayed.index(c)] = -1j * self.channels[c].omega * y
+            derivatives = self._own_derivatives(c, x, y, factors, wn, p, z.size)
             blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
-        # the scatter does not depend on z; each delay turns its channel's scatter
-        turns = np.zeros((1 + len(self.delayed), z.size))
-        for k, c in enumerate(self.delayed):
-            turns[1 + k, self.n_pole_params + k] = self.scatter_turns[c]
-        return np.concatenate([*blocks, turns])
+        return np.concatenate([*blocks, self.turn_rows])
 
     def _mode_factors(
         self, c: int, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray
     ) -> tuple[NDArray, NDArray, NDArray]:
         r"""Per mode at channel c's frequencies, :math:`q = \tilde s^2 + 2\zeta\tilde\omega\tilde s +
         \tilde\omega^2` and the factor of its derivative in log ω̃ (the damping floor's ``slope``
-        included), and :math:`(\tilde s + \tilde p)^2` per real pole."""
+        included), and :math:`(\tilde s + \tilde p)^2` per real pole; rows × modes, or, for
+        ω̃, ζ, the slope and p̃ of shape (K, 1, ·), K × rows × modes."""
         s = self.s[c][:, None]
         q = s * s + 2 * zeta * wn * s + wn * wn
         return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if p.size else p
+
+    def _own_derivatives(
+        self,
+        c: int,
+        x: NDArray,
+        y: NDArray | None,
+        factors: dict[int, tuple[NDArray, NDArray, NDArray]],
+        wn: NDArray,
+        p: NDArray,
+        size: int,
+    ) -> NDArray:
+        """Channel c's derivatives of its weighted model B x in the ``size`` parameters, complex,
+        before the projection (:meth:`jacobian`), from its basis's :meth:`_mode_factors`: at one
+        point (x of shape (P,), rows × parameters), or at each of K (x (K, 1, P), y (K, rows),
+        ω̃ and p̃ (K, 1, ·): K × rows × parameters, each element the same expression)."""
+        part, pairs, n_pole = self.parts[c], self.pairs, self.n_pole_params
+        s, w = self.s[c][:, None], self.pole_weights[c][:, None]
+        derivatives = np.zeros((*x.shape[:-2], s.shape[0], size), dtype=complex)
+        if part.dynamic:
+            q, stretch, real_square = factors[self.basis_of[c]]
+            term = w * (x[..., 0 : 2 * pairs : 2] * s + x[..., 1 : 2 * pairs : 2]) / q
+            derivatives[..., 0 : 2 * pairs : 2] = -term * stretch / q
+            derivatives[..., 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
+            if self.reals:
+                real_x = x[..., 2 * pairs : 2 * pairs + self.reals]
+                derivatives[..., 2 * pairs : n_pole] = -w * real_x * p / real_square
+        if part.delay:
+            derivatives[..., n_pole + self.delayed.index(c)] = -1j * self.channels[c].omega * y
+        return derivatives
 
     @property
     def has_gradient(self) -> bool:
@@ -301,7 +320,7 @@ class GroupProblem:
         each element the same expression as in :meth:`_solved` and :meth:`jacobian`; what reduces
         or factors (the QR, the solves, the projections, JᵀR) is done point by point with the calls
         of those methods, so that every gradient is the same to the last bit."""
-        count, pairs, n_pole = len(points), self.pairs, self.n_pole_params
+        (count, size), pairs, n_pole = points.shape, self.pairs, self.n_pole_params
         omega_n, zeta, reals = self.modes(points)
         slope = self._damping_slope(omega_n) if pairs else np.zeros((count, 0))
         wn, p = (omega_n / self.omega_scale)[:, None, :], (reals / self.omega_scale)[:, None, :]
@@ -316,14 +335,10 @@ class GroupProblem:
                 bases[shared] = channel_bases(self.s[c], part, omega_n, zeta[:, 0, :], reals, self.omega_scale)
             weighted = bases[shared] * self.row_weights[c][None, :, None]  # _weighted_stack, every point at once
             stacked = np.concatenate([weighted.real, weighted.imag], axis=1)
-            delayed = c in self.delayed
+            delayed, y = c in self.delayed, None
             if delayed:
-                tau = points[:, n_pole + self.delayed.index(c)]
-                channel = self.channels[c]
-                y = self.row_weights[c] * channel.response * np.exp(1j * channel.omega * tau[:, None])
+                y = self._weighted_data(c, points[:, n_pole + self.delayed.index(c), None])
                 targets = np.concatenate([y.real, y.imag], axis=1)
-            s, w = self.s[c][None, :, None], self.pole_weights[c][None, :, None]
-            derivatives = np.zeros((count, s.shape[1], points.shape[1]), dtype=complex)
             solvers, xs = ScaledSolver.stacked(stacked), []
             for k, solver in enumerate(solvers):
                 a = stacked[k]
@@ -331,29 +346,15 @@ class GroupProblem:
                 x = solver.solve(b)  # _solved's x/α, with α = 1 for a channel of its own
                 xs.append(x)
                 residuals[k].append(a @ x - b)
-            if part.dynamic:
-                if shared not in factors:
-                    q = s * s + 2 * zeta * wn * s + wn * wn
-                    factors[shared] = (q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if self.reals else p)
-                q, stretch, real_square = factors[shared]
-                x = np.array(xs)[:, None, :]
-                term = w * (x[:, :, 0 : 2 * pairs : 2] * s + x[:, :, 1 : 2 * pairs : 2]) / q
-                derivatives[:, :, 0 : 2 * pairs : 2] = -term * stretch / q
-                derivatives[:, :, 1 : 2 * pairs : 2] = -term * 2 * wn * s / q
-                if self.reals:
-                    real_x = x[:, :, 2 * pairs : 2 * pairs + self.reals]
-                    derivatives[:, :, 2 * pairs : n_pole] = -w * real_x * p / real_square
-            if delayed:
-                derivatives[:, :, n_pole + self.delayed.index(c)] = -1j * self.channels[c].omega * y
+            if part.dynamic and shared not in factors:
+                factors[shared] = self._mode_factors(c, wn, zeta, slope, p)
+            derivatives = self._own_derivatives(c, np.array(xs)[:, None, :], y, factors, wn, p, size)
             stacked_derivatives = np.concatenate([derivatives.real, derivatives.imag], axis=1)
             blocks.append([solvers[k].project_out(stacked_derivatives[k]) for k in range(count)])
-        turns = np.zeros((1 + len(self.delayed), points.shape[1]))
-        for k, c in enumerate(self.delayed):
-            turns[1 + k, n_pole + k] = self.scatter_turns[c]
         tail = np.zeros(len(self.delayed))
-        gradients = np.empty(points.shape)
+        gradients = np.empty((count, size))
         for k in range(count):
-            jacobian = np.concatenate([*(block[k] for block in blocks), turns])
+            jacobian = np.concatenate([*(block[k] for block in blocks), self.turn_rows])
             residual = np.concatenate([*residuals[k], [self.scatter], tail])
             gradients[k] = jacobian.T @ residual
         return gradients
