@@ -12,12 +12,14 @@ from importlib import import_module
 import numpy as np
 import pytest
 
+from ident.fit import memo
 from ident.fit.credible import minimum_damping
 from ident.fit.delay import delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
-from ident.fit.group.problem import GroupProblem
+from ident.fit.group.problem import GroupProblem, ProblemStack
+from ident.fit.group.selection import without_fold
 from ident.fit.least_squares import ScaledSolver, solve_scaled
-from ident.fit.search import REPEAT_RTOL
+from ident.fit.search import REPEAT_RTOL, least_squares_in_box
 
 solve = import_module("ident.fit.group.solve")
 problem_module = import_module("ident.fit.group.problem")
@@ -122,9 +124,16 @@ def test_dense_data_choose_their_structure_on_the_coarse_frequencies_and_fit_it_
             seen[name].append(channels[0].frequencies[0].size)
             return fit_poles(channels, *args, **kwargs)
 
+        fit.each = fit_poles.each  # the folds' fits, in lockstep, recorded below
         return fit
 
-    monkeypatch.setattr(selection, "fit_poles", recording("folds", selection.fit_poles))
+    fit_poles_each = selection.fit_poles_each
+
+    def folds(channel_sets, *args, **kwargs):
+        seen["folds"].extend(channels[0].frequencies[0].size for channels in channel_sets)
+        return fit_poles_each(channel_sets, *args, **kwargs)
+
+    monkeypatch.setattr(selection, "fit_poles_each", folds)
     monkeypatch.setattr(solve, "fit_poles", recording("fits", solve.fit_poles))
     dense = selection.select_group(channels)
     assert dense.chosen_on == solve.COARSE_FREQUENCIES
@@ -175,15 +184,15 @@ def test_a_higher_effort_converges_the_screened_starts_until_the_least_cost_is_f
     channels = _group(omega, noise=0.05, seed=7)
     parts = [ChannelPart(True, 0)] * 3
     converged: list[float] = []
-    search = solve._local_search
+    search = solve._in_lockstep
 
-    def recording(problem: GroupProblem, z0: np.ndarray, max_nfev: int | None = None):
-        result = search(problem, z0, max_nfev)
+    def recording(problems: list[GroupProblem], starts: list[np.ndarray], max_nfev: int | None = None):
+        results = search(problems, starts, max_nfev)
         if max_nfev is None:
-            converged.append(result.cost)
-        return result
+            converged.extend(result.cost for result in results)
+        return results
 
-    monkeypatch.setattr(solve, "_local_search", recording)
+    monkeypatch.setattr(solve, "_in_lockstep", recording)
     solve.fit_poles(channels, 2, 0, parts, 1.0)
     assert len(converged) == 1
     converged.clear()
@@ -409,3 +418,95 @@ def test_a_choice_whose_candidates_run_on_two_workers_is_the_choice_made_in_seri
     assert [c.structure for c in fanned.candidates] == [c.structure for c in in_series.candidates]
     for ours, theirs in zip(fanned.fit.models, in_series.fit.models, strict=True):
         assert np.array_equal(ours.num, theirs.num) and np.array_equal(ours.den, theirs.den)
+
+
+_SPARSE = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+_STRUCTURES = [
+    (2, 1, (ChannelPart(True, 1, delay=True), ChannelPart(True, 0), ChannelPart(False, 2))),
+    (1, 0, (ChannelPart(True, -1, dc_zeros=2), ChannelPart(True, 2), ChannelPart(True, 2))),
+    (1, 1, (ChannelPart(True, 0, delay=True), ChannelPart(True, 0, delay=True), ChannelPart(False, 0))),
+]
+
+
+def _sparse_folds(
+    left_out: tuple[float, ...] = (1.26, 2.09, 3.14),
+) -> tuple[list[ChannelData], list[list[ChannelData]]]:
+    """A sparse group (3 amplitudes at 6 frequencies) and its folds without each of ``left_out``
+    (3.14, the highest, moves the band and ω₀)."""
+    channels = _group(np.repeat(_SPARSE, 3), seed=5)
+    return channels, [without_fold(channels, np.array([w])) for w in left_out]
+
+
+@pytest.mark.parametrize(("pairs", "reals", "parts"), _STRUCTURES)
+def test_the_folds_points_evaluated_as_one_stack_are_each_folds_own_to_the_last_bit(
+    pairs: int, reals: int, parts: tuple[ChannelPart, ...]
+) -> None:
+    """The points of several folds' searches evaluated as one :class:`ProblemStack`: each point's
+    residual, Jacobian and gradient are those of its own fold's problem alone, the same bytes, with
+    delays, real poles, zeros at DC, channels sharing a basis and a quasi-static one; problems of
+    another layout (more rows) are evaluated one by one, the same numbers again."""
+    channels, folds = _sparse_folds()
+    problems = [GroupProblem(fold, pairs, reals, parts, 2.0, False, np.unique(fold[0].omega)) for fold in folds]
+    whole = GroupProblem(channels, pairs, reals, parts, 2.0, False, _SPARSE)
+    rng = np.random.default_rng(pairs + 2 * reals)
+    for members, stacked in ((problems, True), ([*problems[:2], whole], False)):
+        owners = [0, 1, 2, 1, 0, 2, 2]
+        points = []
+        for o in owners:
+            low, high = members[o].lower, members[o].upper
+            middle = 0.5 * (np.maximum(low, -3.0) + np.minimum(high, 3.0))
+            points.append(np.clip(middle + 0.3 * rng.standard_normal(middle.size), low, high))
+        points[0] = members[0].lower  # on the bounds: the damping floor's excess 0, no delay
+        points = np.array(points)
+        stack = ProblemStack([members[o] for o in owners])
+        assert stack.stacked == stacked
+        searches = list(range(len(owners)))
+        evaluated = stack.residuals(points, searches)
+        jacobians = stack.jacobians(points, [state for _, state in evaluated], searches)
+        gradients = stack.gradients(points, searches)
+        for k, o in enumerate(owners):
+            r, j = members[o].residual(points[k]), members[o].jacobian(points[k])
+            assert evaluated[k][0].tobytes() == r.tobytes() and jacobians[k].tobytes() == j.tobytes()
+            assert gradients[k].tobytes() == (j.T @ r).tobytes()
+
+
+@pytest.mark.parametrize("effort", [1, 2])
+def test_folds_fitted_in_lockstep_are_each_fold_fitted_alone_to_the_last_bit(effort: int) -> None:
+    """:func:`fit_poles_each` (the folds' searches in lockstep) gives each fold the pole fit that
+    :func:`fit_poles` gives it alone, equal to the last bit, and :func:`part_solution_each` each
+    channel part's solution; remembered, a fold fitted alone is the fold fitted beside others."""
+    _, folds = _sparse_folds()
+    pairs, reals, parts = _STRUCTURES[2]
+    alone = [solve.fit_poles(fold, pairs, reals, parts, 2.0, effort=effort) for fold in folds]
+    together = solve.fit_poles_each(folds, pairs, reals, parts, 2.0, effort=effort)
+    assert together == alone and all(fit.converged for fit in together)
+    with memo.remembering_fits():
+        first = solve.fit_poles(folds[1], pairs, reals, parts, 2.0, False, effort)
+        assert solve.fit_poles_each(folds, pairs, reals, parts, 2.0, False, effort)[1] is first
+    scale = solve.group_scale(folds[0])
+    calls = [
+        (fold[c], part, poles.modes, poles.real_poles, scale, 2.0)
+        for fold, poles in zip(folds, alone, strict=True)
+        for c, part in enumerate([*parts, ChannelPart(True, 2, delay=True)][1:])
+    ]
+    for (x, tau), call in zip(solve.part_solution_each(calls), calls, strict=True):
+        x_alone, tau_alone = _part_solution_alone(*call)
+        assert x.tobytes() == x_alone.tobytes() and tau == tau_alone
+    assert any(tau > 0 for _, tau in solve.part_solution_each(calls))  # a delay was searched for
+
+
+def _part_solution_alone(*call: object) -> tuple[np.ndarray, float]:
+    """A part's solution with its delay found by a search of its own (least_squares_in_box on the
+    part's residual and Jacobian, one point at a time), as before the searches ran in lockstep."""
+    fit = solve._PartFit(*call)
+    tau = 0.0
+    if fit.part.delay:
+
+        def residual(t: np.ndarray) -> np.ndarray:
+            return fit.solve(fit.delayed(float(t[0])))[1]
+
+        def jacobian(t: np.ndarray) -> np.ndarray:
+            return fit.jacobian(fit.delayed(float(t[0])))
+
+        tau = float(least_squares_in_box(residual, jacobian, [fit.grid_start()], [0.0], [fit.max_delay_s]).x[0])
+    return fit.solve(fit.delayed(tau))[0], tau

@@ -89,6 +89,31 @@ def test_a_remembered_result_cannot_be_written_into() -> None:
         assert spread(np.array([1.0, 2.0]))[0].tolist() == [2.0, 4.0]
 
 
+def test_calls_made_together_are_remembered_as_each_alone_and_only_the_new_ones_are_fitted() -> None:
+    """``each``: the results of ``[fit(*a) for a in calls]``, in order; outside the block every call
+    is fitted, inside it only those not remembered, once each (a repeat among them takes the first's
+    result), and what they give is remembered for a call alone."""
+    fitted: list[list[tuple]] = []
+
+    @memo.remembered
+    def doubled(values: np.ndarray) -> float:
+        return float(2 * values.sum())
+
+    def together(calls: list[tuple]) -> list[float]:
+        fitted.append(calls)
+        return [doubled.__wrapped__(*call) for call in calls]
+
+    calls = [(np.array([1.0]),), (np.array([2.0]),), (np.array([1.0]),)]
+    assert doubled.each(calls, together) == [2.0, 4.0, 2.0] and len(fitted[-1]) == 3
+    with memo.remembering_fits():
+        assert doubled(np.array([2.0])) == 4.0
+        assert doubled.each([*calls, (np.array([5.0]),)], together) == [2.0, 4.0, 2.0, 10.0]
+        assert [call[0].tolist() for call in fitted[-1]] == [[1.0], [5.0]]  # [2.0] remembered, [1.0] once
+        assert doubled.each(calls, together) == [2.0, 4.0, 2.0] and len(fitted) == 2  # all remembered
+        assert doubled.each([(pd.Series([1.0]),)] * 2, together) == [2.0, 2.0]  # no key: each fitted
+        assert len(fitted[-1]) == 2
+
+
 def test_a_remembered_group_fit_is_the_fit_made_afresh_to_the_last_bit() -> None:
     """A fold's data rebuilt from other objects (as another fold builds them) hit the fit already
     made, and that fit is what fitting them afresh gives."""

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from ident.fit.search import GTOL, TALL_ROWS, _rotated_svd, least_squares_in_box
+from ident.fit.search import GTOL, TALL_ROWS, _rotated_svd, _thin_svd, least_squares_in_box, searches_in_lockstep
 
 
 def _rosenbrock(x: np.ndarray) -> np.ndarray:
@@ -111,3 +111,66 @@ def test_a_tall_jacobian_reduced_by_qr_gives_the_svd_step_of_the_tall_matrix(dep
         np.testing.assert_allclose(reduced, step, rtol=1e-9, atol=1e-12 * np.abs(step).max())
     small = scaled[: TALL_ROWS - 1]  # below the threshold: the SVD of the matrix itself
     assert np.array_equal(_rotated_svd(small, r[: TALL_ROWS - 1])[0], np.linalg.svd(small, full_matrices=False)[1])
+
+
+class _Creeping:
+    """Searches of r_k = (a_k cos x − 1, a_k sin x, ·) for several a_k (the creeping problem of
+    :func:`test_a_search_that_creeps_hands_over_to_newton_and_converges_in_a_few_evaluations`,
+    which reaches the Newton stage) and of the exponential fit, with the calls they make counted."""
+
+    def __init__(self, problems: list[tuple]) -> None:
+        self.problems, self.calls = problems, []
+
+    def residuals(self, points: np.ndarray, searches: list[int]) -> list[tuple[np.ndarray, None]]:
+        self.calls.append(("residuals", len(searches)))
+        return [(self.problems[k][0](x), None) for k, x in zip(searches, points, strict=True)]
+
+    def jacobians(self, points: np.ndarray, states: list[None], searches: list[int]) -> list[np.ndarray]:
+        self.calls.append(("jacobians", len(searches)))
+        return [self.problems[k][1](x) for k, x in zip(searches, points, strict=True)]
+
+    def gradients(self, points: np.ndarray, searches: list[int]) -> np.ndarray:
+        self.calls.append(("gradients", len(searches)))
+        return np.array(
+            [self.problems[k][1](x).T @ self.problems[k][0](x) for k, x in zip(searches, points, strict=True)]
+        )
+
+
+def _creeping(a: float) -> tuple:
+    return (
+        lambda x: np.array([a * np.cos(x[0]) - 1.0, a * np.sin(x[0])]),
+        lambda x: np.array([[-a * np.sin(x[0])], [a * np.cos(x[0])]]),
+    )
+
+
+@pytest.mark.parametrize("max_nfev", [None, 6])
+def test_searches_in_lockstep_take_each_searchs_own_steps_to_the_last_bit(max_nfev: int | None) -> None:
+    """Searches run beside each other, their residuals, Jacobians and Newton gradients asked for in
+    one call per round, end where each ends alone, the same bytes and evaluations: converging
+    (Levenberg–Marquardt, then Newton) and screening, one held on a bound, with starts, boxes and
+    problems of their own."""
+    problems = [_creeping(1e3), _creeping(30.0), (_exponential, _exponential_jacobian), _creeping(1e3)]
+    starts = [np.array([1.0]), np.array([-0.7]), np.array([1.0, 0.1]), np.array([1.2])]
+    lower = [np.array([-1.5]), np.array([-1.5]), np.array([-np.inf, -np.inf]), np.array([0.5])]
+    upper = [np.array([1.5]), np.array([1.5]), np.array([np.inf, np.inf]), np.array([1.5])]
+    evaluator = _Creeping(problems)
+    together = searches_in_lockstep(evaluator, starts, lower, upper, max_nfev)
+    for (residual, jacobian), x0, low, high, result in zip(problems, starts, lower, upper, together, strict=True):
+        alone = least_squares_in_box(residual, jacobian, x0, low, high, max_nfev)
+        assert result.x.tobytes() == alone.x.tobytes() and result.cost == alone.cost
+        assert (result.nfev, result.converged) == (alone.nfev, alone.converged)
+    if max_nfev is None:
+        assert together[3].x[0] == 0.5  # its optimum, x = 0, lies below its box
+    # one call for the three searches of one parameter, one for the two-parameter search
+    assert max(n for kind, n in evaluator.calls if kind == "residuals") == 3
+    assert any(kind == "gradients" for kind, _ in evaluator.calls) == (max_nfev is None)
+
+
+def test_the_thin_svd_is_numpys_and_raises_as_numpy_does() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((30, 4))
+    for ours, numpys in zip(_thin_svd(a), np.linalg.svd(a, full_matrices=False), strict=True):
+        assert ours.tobytes() == numpys.tobytes()
+    a[2, 1] = np.nan
+    with pytest.raises(np.linalg.LinAlgError):
+        _thin_svd(a)

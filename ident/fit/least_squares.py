@@ -77,11 +77,24 @@ class ScaledSolver:
         scaled = a / scales[:, None, :]
         solvers = [cls.__new__(cls) for _ in range(len(a))]
         for solver, matrix, scale, matrix_scaled in zip(solvers, a, scales, scaled, strict=True):
-            solver._factor(matrix, scale, matrix_scaled)
+            solver._factor(matrix, scale, matrix_scaled, rank_checked=False)
+        count, rows, columns = a.shape
+        if count and 0 < columns <= rows:  # the rank test of _factor, of every matrix at once
+            diagonals = np.abs(np.array([solver.r.diagonal() for solver in solvers]))
+            full_rank = np.minimum.reduce(diagonals, axis=1) > _EPS * rows * np.maximum.reduce(diagonals, axis=1)
+            for solver, full in zip(solvers, full_rank.tolist(), strict=True):
+                solver.full_rank = full
         return solvers
 
-    def _factor(self, a: NDArray[np.float64], scale: NDArray[np.float64], scaled: NDArray[np.float64]) -> None:
-        """Factor a, whose column norms (1 for a zero column) are ``scale``, from ``scaled`` = a/scale."""
+    def _factor(
+        self,
+        a: NDArray[np.float64],
+        scale: NDArray[np.float64],
+        scaled: NDArray[np.float64],
+        rank_checked: bool = True,
+    ) -> None:
+        """Factor a, whose column norms (1 for a zero column) are ``scale``, from ``scaled`` = a/scale;
+        ``rank_checked`` False leaves the test of R's diagonal to the caller (:meth:`stacked`)."""
         self.a = a
         rows, columns = a.shape
         self.scale = scale
@@ -92,9 +105,10 @@ class ScaledSolver:
         factors, tau, _, _ = lapack.dgeqrf(scaled)
         self.r = factors[:columns]  # R above the diagonal; dtrtrs reads no further
         self.q = lapack.dorgqr(factors, tau)[0]
-        # the ufuncs' reductions, not ndarray.min and .max: the same numbers, without their wrappers
-        diagonal = np.abs(self.r.diagonal())
-        self.full_rank = bool(np.minimum.reduce(diagonal) > _EPS * rows * np.maximum.reduce(diagonal))
+        if rank_checked:
+            # the ufuncs' reductions, not ndarray.min and .max: the same numbers, without their wrappers
+            diagonal = np.abs(self.r.diagonal())
+            self.full_rank = bool(np.minimum.reduce(diagonal) > _EPS * rows * np.maximum.reduce(diagonal))
 
     def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
         """x minimising ‖a x − b‖₂ (b of shape (M,) or (M, K))."""

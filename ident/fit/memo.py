@@ -30,7 +30,7 @@ import functools
 import hashlib
 import struct
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import ParamSpec, TypeVar
 
@@ -48,6 +48,7 @@ Result = TypeVar("Result")
 
 _STORES: list[OrderedDict] = []  # every remembered function's results, forgotten together
 _remembering = False  # inside remembering_fits
+_MISSING = object()  # a result not found yet
 
 
 @functools.cache
@@ -149,12 +150,38 @@ def remembered(fit: Callable[Parameters, Result]) -> Callable[Parameters, Result
             kept.move_to_end(key)
             return kept[key]
         result = fit(*args, **kwargs)
+        _keep(key, result)
+        return result
+
+    def _keep(key: bytes, result: Result) -> None:
         _read_only(result)
         kept[key] = result
         while len(kept) > REMEMBERED:
             kept.popitem(last=False)
-        return result
 
+    def each(calls: Sequence[tuple], fit_many: Callable[[list[tuple]], list[Result]]) -> list[Result]:
+        """``[fit(*arguments) for arguments in calls]``, remembered alike, where the calls that are
+        not remembered are made together by one call of ``fit_many`` (the same results, found at
+        once: :func:`ident.fit.group.solve.fit_poles_each`)."""
+        if not _remembering:
+            return fit_many(list(calls))
+        keys = [content_key(arguments, []) for arguments in calls]
+        results: list = [_MISSING] * len(calls)
+        new = []  # each call not remembered, once: a repeat within the calls takes the first's result
+        for k, key in enumerate(keys):
+            if key is not None and key in kept:
+                kept.move_to_end(key)
+                results[k] = kept[key]
+            elif key is None or key not in keys[:k]:
+                new.append(k)
+        for k, result in zip(new, fit_many([calls[k] for k in new]) if new else [], strict=True):
+            results[k] = result
+            if keys[k] is not None:
+                _keep(keys[k], result)
+        first = [keys.index(key) for key in keys]
+        return [results[first[k]] if result is _MISSING else result for k, result in enumerate(results)]
+
+    remembering.each = each  # type: ignore[attr-defined]
     return remembering
 
 

@@ -48,14 +48,22 @@ bounded parameter's is its range; an unbounded one's, max(|x|, 1).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Generator, Sequence
+from typing import NamedTuple, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
-__all__ = ["REPEAT_RTOL", "SearchResult", "first_least", "found_twice", "least_squares_in_box", "optimality"]
+__all__ = [
+    "REPEAT_RTOL",
+    "SearchResult",
+    "first_least",
+    "found_twice",
+    "least_squares_in_box",
+    "optimality",
+    "searches_in_lockstep",
+]
 
 #: A converging search ends when the optimality cosine is at most this; a screening search,
 #: which only picks a basin, at most SCREENING_GTOL. Where no step improves on a point whose
@@ -112,6 +120,20 @@ class SearchResult(NamedTuple):
     cost: float
     nfev: int
     converged: bool
+
+
+try:  # numpy's own thin SVD, under its public wrapper (_thin_svd)
+    from numpy.linalg._umath_linalg import svd_s as _SVD_UFUNC
+except ImportError:  # pragma: no cover - another numpy's layout: its public function serves
+    _SVD_UFUNC = None
+
+#: A search's requests (:func:`_search`): r at a point, J at the point of the last r, or the
+#: gradients at several points (the Newton stage's Hessian), each with its point or points.
+_RESIDUAL, _JACOBIAN, _GRADIENTS = "residual", "jacobian", "gradients"
+Request = tuple[str, NDArray]
+#: What a model keeps of a point where r was found, for J at the same point (:class:`Evaluator`).
+State = TypeVar("State")
+Result = TypeVar("Result")
 
 
 class _Bounds(NamedTuple):
@@ -232,6 +254,93 @@ def least_squares_in_box(
     >>> fit.converged, round(float(fit.x[1]), 12)
     (True, 0.8)
     """
+    x, bounds, budget, gtol = _search_setup(x0, lower, upper, max_nfev, gtol)
+    return _answered(_search(x, bounds, budget, gtol, max_nfev is not None), residual, jacobian, gradients)
+
+
+class Evaluator(Protocol[State]):
+    """What :func:`searches_in_lockstep` asks of a model: r, J and g = Jᵀr at the next points of
+    several searches at once, each row of ``points`` that of the search ``searches[k]``."""
+
+    def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, State]]:
+        """r at each point, with what :meth:`jacobians` needs at the same point."""
+        ...
+
+    def jacobians(self, points: NDArray, states: Sequence[State], searches: Sequence[int]) -> list[NDArray]:
+        """J at each point, where :meth:`residuals` gave ``states``."""
+        ...
+
+    def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
+        """g = Jᵀr at each point, shape (K, P)."""
+        ...
+
+
+def searches_in_lockstep(
+    evaluator: Evaluator[State],
+    starts: Sequence[NDArray],
+    lower: Sequence[NDArray],
+    upper: Sequence[NDArray],
+    max_nfev: int | None = None,
+) -> list[SearchResult]:
+    """``least_squares_in_box(residual_k, jacobian_k, starts[k], lower[k], upper[k], max_nfev,
+    gradients=gradients_k)`` for each k, with r, J and g of search k those of ``evaluator``: the
+    same searches, the same numbers, run in lockstep.
+
+    Where r is cheap, a call costs more in dispatch than in arithmetic, and a model can evaluate
+    K points at once for less than K calls: the folds of a cross-validation, refitting one
+    structure to nearly the same data, evaluate alike. So each round asks for r at every search's
+    next point in one call, then for J at the points of the searches that took their step, then
+    for the gradients of the Newton stages' Hessians, each in one call. A search's steps depend
+    only on what it is answered, so running beside others changes none of them.
+    """
+    searches = [
+        _search(*_search_setup(x0, low, high, max_nfev, None), max_nfev is not None)
+        for x0, low, high in zip(starts, lower, upper, strict=True)
+    ]
+    results: list[SearchResult | None] = [None] * len(searches)
+    wanted = {k: next(search) for k, search in enumerate(searches)}  # each asks for r first
+    states: dict[int, State] = {}
+    while wanted:
+        for kind in (_RESIDUAL, _JACOBIAN, _GRADIENTS):
+            # one call per kind and number of parameters: points of one size stack
+            batches: dict[int, list[int]] = {}
+            for k, (asked, x) in wanted.items():
+                if asked == kind:
+                    batches.setdefault(x.shape[-1], []).append(k)
+            for batch in batches.values():
+                answers = _answers(evaluator, kind, batch, [wanted[k][1] for k in batch], states)
+                for k, answer in zip(batch, answers, strict=True):
+                    try:
+                        wanted[k] = searches[k].send(answer)
+                    except StopIteration as stop:
+                        results[k] = stop.value
+                        del wanted[k]
+    return [result for result in results if result is not None]
+
+
+def _answers(
+    evaluator: Evaluator[State], kind: str, batch: list[int], asked: list[NDArray], states: dict[int, State]
+) -> list[NDArray]:
+    """The evaluator's answers to the requests of ``kind`` of the searches ``batch``, at their
+    points ``asked``, in one call; a residual's state is kept in ``states`` for the Jacobian."""
+    if kind == _RESIDUAL:
+        evaluated = evaluator.residuals(np.array(asked), batch)
+        states.update((k, state) for k, (_, state) in zip(batch, evaluated, strict=True))
+        return [r for r, _ in evaluated]
+    if kind == _JACOBIAN:  # J is asked for only where r was just found
+        return evaluator.jacobians(np.array(asked), [states[k] for k in batch], batch)
+    # each search asks for several points' gradients: one call for all of them
+    owners = [k for k, points in zip(batch, asked, strict=True) for _ in points]
+    gradients = evaluator.gradients(np.concatenate(asked), owners)
+    ends = np.cumsum([len(points) for points in asked]).tolist()
+    return [gradients[end - len(points) : end] for end, points in zip(ends, asked, strict=True)]
+
+
+def _search_setup(
+    x0: ArrayLike, lower: ArrayLike | None, upper: ArrayLike | None, max_nfev: int | None, gtol: float | None
+) -> tuple[NDArray, _Bounds, int, float]:
+    """The start projected onto the box, the box, the budget of evaluations and the optimality
+    cosine of :func:`least_squares_in_box`."""
     x = np.asarray(x0, dtype=float).copy()
     size = x.size
     bounds = _Bounds(
@@ -240,14 +349,54 @@ def least_squares_in_box(
     )
     budget = max_nfev or LM_BUDGET * (size + 1)
     gtol = gtol if gtol is not None else (GTOL if max_nfev is None else SCREENING_GTOL)
-    screening = max_nfev is not None
-    x, nfev, creep = bounds.project(x), 0, True
+    return bounds.project(x), bounds, budget, gtol
+
+
+def _answered(
+    steps: Generator[Request, NDArray, Result],
+    residual: Callable[[NDArray], NDArray],
+    jacobian: Callable[[NDArray], NDArray],
+    gradients: Callable[[NDArray], NDArray] | None = None,
+) -> Result:
+    """What a search's ``steps`` return, each of their requests answered by a call: r, J, or
+    the gradients at several points (``gradients``; default ``jacobian(x).T @ residual(x)`` at each)."""
+
+    def answer(kind: str, x: NDArray) -> NDArray:
+        if kind == _RESIDUAL:
+            return residual(x)
+        if kind == _JACOBIAN:
+            return jacobian(x)
+        if gradients is not None:
+            return gradients(x)
+        return np.array([_gradient(residual, jacobian, point) for point in x])
+
+    try:
+        request = next(steps)
+        while True:
+            request = steps.send(answer(*request))
+    except StopIteration as stop:
+        return stop.value
+
+
+def _gradient(residual: Callable[[NDArray], NDArray], jacobian: Callable[[NDArray], NDArray], x: NDArray) -> NDArray:
+    """g = Jᵀr at x, r found first (J is asked for only where r was just found)."""
+    r = residual(x)
+    return jacobian(x).T @ r
+
+
+def _search(
+    x: NDArray, bounds: _Bounds, budget: int, gtol: float, screening: bool
+) -> Generator[Request, NDArray, SearchResult]:
+    """The search of :func:`least_squares_in_box` from x (in the box), as the generator of its
+    requests (:func:`_levenberg_marquardt`): Levenberg–Marquardt, then, unless ``screening``,
+    the Newton stage where it stalls."""
+    nfev, creep = 0, True
     while True:
-        start, crept = _levenberg_marquardt(residual, jacobian, x, bounds, budget - nfev, gtol, not screening, creep)
+        start, crept = yield from _levenberg_marquardt(x, bounds, budget - nfev, gtol, not screening, creep)
         nfev += start.nfev
         if start.converged or screening:
             return start._replace(nfev=nfev)
-        newton = _newton(residual, jacobian, start.x, bounds, gtol, gradients)
+        newton = yield from _newton(start.x, bounds, gtol)
         nfev += newton.nfev
         if newton.converged or not crept or nfev >= budget:
             return newton._replace(nfev=nfev)
@@ -257,15 +406,13 @@ def least_squares_in_box(
 
 
 def _levenberg_marquardt(
-    residual: Callable[[NDArray], NDArray],
-    jacobian: Callable[[NDArray], NDArray],
     x: NDArray,
     bounds: _Bounds,
     budget: int,
     gtol: float,
     hand_over: bool,
     creep: bool = True,
-) -> tuple[SearchResult, bool]:
+) -> Generator[Request, NDArray, tuple[SearchResult, bool]]:
     """The projected Levenberg–Marquardt stage (see the module docstring), and whether it handed
     over because it crept; ``converged`` is False where it ran out of budget or stalled, or,
     with ``hand_over``, where it converges too slowly near the optimum (:data:`NEWTON_SWITCH`)
@@ -274,13 +421,17 @@ def _levenberg_marquardt(
     The free columns of J are scaled to unit norm (D = diag ‖J_i‖), so one singular value
     decomposition :math:`J D^{-1} = U S V^T` per iterate gives the step for every λ tried there:
     :math:`D\\delta = -V\\,\\mathrm{diag}(s_i/(s_i^2 + \\lambda))\\,U^T r`.
+
+    A generator: it yields each request, ``(_RESIDUAL, x)`` or ``(_JACOBIAN, x)`` (J only at the
+    point of the last r), and is sent the answer, so that one search (:func:`_answered`) and
+    several in lockstep (:func:`searches_in_lockstep`) take the same steps.
     """
-    r = residual(x)
+    r = yield _RESIDUAL, x
     nfev = 1
     cost = 0.5 * float(r @ r)
     if x.size == 0 or cost == 0.0:
         return SearchResult(x, cost, nfev, True), False
-    j = jacobian(x)
+    j = yield _JACOBIAN, x
     damping, growth, stalled, previous, creeping = 1e-3, 2.0, False, np.inf, 0
     while True:
         free = bounds.free(x, j.T @ r)
@@ -308,7 +459,7 @@ def _levenberg_marquardt(
             moved = trial - x
             linear = r + j @ moved
             predicted = cost - 0.5 * float(linear @ linear)
-            r_trial = residual(trial)
+            r_trial = yield _RESIDUAL, trial
             nfev += 1
             cost_trial = 0.5 * float(r_trial @ r_trial)
             if cost_trial < cost and predicted > 0:
@@ -324,7 +475,7 @@ def _levenberg_marquardt(
             growth *= 2.0
         stalled = cost - cost_trial <= FTOL * cost and bool(np.all(np.abs(moved) <= XTOL * bounds.scales(x)))
         x, r, cost = trial, r_trial, cost_trial
-        j = jacobian(x)
+        j = yield _JACOBIAN, x
 
 
 def _rotated_svd(scaled: NDArray, r: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -338,7 +489,7 @@ def _rotated_svd(scaled: NDArray, r: NDArray) -> tuple[NDArray, NDArray, NDArray
     """
     rows, columns = scaled.shape
     if rows < TALL_ROWS or not 0 < columns <= rows:
-        left, singular, right = np.linalg.svd(scaled, full_matrices=False)
+        left, singular, right = _thin_svd(scaled)
         return singular, right, left.T @ r
     factors, tau, _, _ = lapack.dgeqrf(scaled)
     rotated = lapack.dormqr("L", "T", factors, tau, r[:, None], lwork=max(64, columns))[0][:columns, 0]
@@ -346,14 +497,20 @@ def _rotated_svd(scaled: NDArray, r: NDArray) -> tuple[NDArray, NDArray, NDArray
     return singular, right, left.T @ rotated
 
 
-def _newton(
-    residual: Callable[[NDArray], NDArray],
-    jacobian: Callable[[NDArray], NDArray],
-    x: NDArray,
-    bounds: _Bounds,
-    gtol: float,
-    gradients: Callable[[NDArray], NDArray] | None = None,
-) -> SearchResult:
+def _thin_svd(a: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """``np.linalg.svd(a, full_matrices=False)``: the same numbers, from the generalised ufunc that
+    it calls, without its checks and casts, which cost as much as the SVD of a search's Jacobian
+    (tens of rows, a few columns). Where that is not finite (the SVD did not converge, or a is
+    not finite) and where numpy does not have the ufunc, the SVD is numpy's own, which raises."""
+    if _SVD_UFUNC is not None and a.dtype == np.float64:
+        with np.errstate(invalid="ignore"):  # a failure is numpy's to report, below
+            left, singular, right = _SVD_UFUNC(a, signature="d->ddd")
+        if np.isfinite(np.add.reduce(singular)):
+            return left, singular, right
+    return tuple(np.linalg.svd(a, full_matrices=False))
+
+
+def _newton(x: NDArray, bounds: _Bounds, gtol: float) -> Generator[Request, NDArray, SearchResult]:
     """Damped Newton steps, from where Levenberg–Marquardt handed over.
 
     Gauss–Newton drops :math:`\\sum_i r_i \\nabla^2 r_i` from the Hessian, so where the residual
@@ -365,24 +522,13 @@ def _newton(
     :data:`ROUND_OFF`), when it lowers the optimality cosine; μ then shrinks tenfold (to 0, pure
     Newton), else it grows tenfold, up to :data:`NEWTON_DAMPING_MAX`. Converges quadratically
     near the optimum.
+
+    A generator of requests, as :func:`_levenberg_marquardt` is; the Hessian's gradients are one
+    request, ``(_GRADIENTS, points)``, each point counted as an evaluation.
     """
-    nfev = 0
-
-    def evaluate(point: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        nonlocal nfev
-        nfev += 1
-        r = residual(point)
-        j = jacobian(point)
-        return r, j, j.T @ r
-
-    def slopes(points: NDArray) -> NDArray:  # the gradient alone at each point, for the Hessian's differences
-        nonlocal nfev
-        if gradients is None:
-            return np.array([evaluate(point)[2] for point in points])
-        nfev += len(points)
-        return gradients(points)
-
-    r, j, g = evaluate(x)
+    r = yield _RESIDUAL, x
+    j = yield _JACOBIAN, x
+    g, nfev = j.T @ r, 1
     cost = 0.5 * float(r @ r)
     mu = 0.0
     for _ in range(NEWTON_STEPS):
@@ -397,7 +543,9 @@ def _newton(
         up, down = np.tile(x, (index.size, 1)), np.tile(x, (index.size, 1))
         up[rows, index] = np.minimum(x[index] + steps[index], bounds.upper[index])
         down[rows, index] = np.maximum(x[index] - steps[index], bounds.lower[index])
-        g_up, g_down = np.split(slopes(np.concatenate([up, down])), 2)
+        slopes = yield _GRADIENTS, np.concatenate([up, down])
+        g_up, g_down = slopes[: index.size], slopes[index.size :]
+        nfev += 2 * index.size
         hessian = ((g_up[:, index] - g_down[:, index]) / (up[rows, index] - down[rows, index])[:, None]).T
         hessian = 0.5 * (hessian + hessian.T)
         diagonal = np.diag(np.maximum(np.sum(j[:, index] ** 2, axis=0), np.finfo(float).tiny))
@@ -409,7 +557,9 @@ def _newton(
             if factor is not None:
                 step = _newton_step(hessian + mu * diagonal, g, x, index, bounds)
                 trial = bounds.project(x + step)
-                r_trial, j_trial, g_trial = evaluate(trial)
+                r_trial = yield _RESIDUAL, trial
+                j_trial = yield _JACOBIAN, trial
+                g_trial, nfev = j_trial.T @ r_trial, nfev + 1
                 cost_trial = 0.5 * float(r_trial @ r_trial)
                 lower = cost_trial < cost * (1 - ROUND_OFF)
                 level = cost_trial <= cost * (1 + ROUND_OFF)

@@ -233,19 +233,20 @@ def channel_basis(
 
 
 def channel_bases(
-    s: NDArray, part: ChannelPart, omega_n: NDArray, zeta: NDArray, reals: NDArray, omega_scale: float
+    s: NDArray, part: ChannelPart, omega_n: NDArray, zeta: NDArray, reals: NDArray, omega_scale: float | NDArray
 ) -> NDArray:
     """:func:`channel_basis` for K sets of poles at once, shape (K, N, linear parameters):
-    ``omega_n``, ``zeta`` of shape (K, modes), ``reals`` (K, real poles)."""
+    ``omega_n``, ``zeta`` of shape (K, modes), ``reals`` (K, real poles); s̃ of shape (N,), or
+    (K, N) with ``omega_scale`` of shape (K, 1) where each set has frequencies of its own."""
     count, pairs = omega_n.shape
     n_columns = part.n_linear(pairs, reals.shape[1])
-    basis = np.empty((count, s.size, n_columns), dtype=complex)
+    basis = np.empty((count, s.shape[-1], n_columns), dtype=complex)
     k = 0
     if part.dynamic:
         # every mode at once, (K, N, modes): a call per mode cost more in numpy's dispatch than
         # in arithmetic on a few rows; each element is the same expression, in the same order
         wn, ze = (omega_n / omega_scale)[:, None, :], zeta[:, None, :]
-        column = s[None, :, None]
+        column = np.atleast_2d(s)[:, :, None]
         inverse = 1.0 / (column * column + 2 * ze * wn * column + wn * wn)
         basis[:, :, 0 : 2 * pairs : 2] = column * inverse
         basis[:, :, 1 : 2 * pairs : 2] = inverse
@@ -256,4 +257,4 @@ def channel_bases(
     for i in range(part.poly_order, -1, -1):
         basis[:, :, k] = s**i
         k += 1
-    return basis * (s**part.dc_zeros)[None, :, None] if part.dc_zeros else basis
+    return basis * np.atleast_2d(s**part.dc_zeros)[:, :, None] if part.dc_zeros else basis

@@ -4,6 +4,7 @@ its Jacobian (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,22 @@ SCORING_CHUNK = 2_000_000
 #: One channel's solve at a z: its weighted stacked basis factored, its weighted data (complex;
 #: None where it has no delay, which alone needs it), the linear parameters x and the residual Ax − b.
 Solved = tuple[ScaledSolver, NDArray | None, NDArray, NDArray]
+#: What :meth:`ProblemStack.jacobians` needs of a point that :meth:`ProblemStack.residuals` evaluated:
+#: its modes (ωn, ζ, real poles) and its channels' solves.
+Evaluated = tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]
+
+
+class _Rows(NamedTuple):
+    """One channel's rows: s̃ = jω/ω₀, the row weights (over the channel's norm), the weights of
+    the pole columns (times s̃ⁿ for n zeros at DC), ω (rad/s) and the response; each of shape (N,)
+    in a problem, (K, N) in a stack of K problems' (:class:`ProblemStack`)."""
+
+    s: NDArray
+    weights: NDArray
+    pole_weights: NDArray
+    omega: NDArray
+    response: NDArray
+
 
 #: Channels of at least this many rows share one factorisation where their weighted bases are
 #: proportional (:meth:`GroupProblem._proportional`). Sparse data keep one per channel, as they
@@ -218,8 +235,30 @@ class GroupProblem:
         """The projected residual: each channel's weighted Ax − b, stacked, then the scatter
         between amplitudes that the merge of a frequency's rows took out (a constant) and a zero
         for each delay's turn of it (:func:`per_frequency`)."""
+        return self._residual_of(self._solved(z)[1])
+
+    def _residual_of(self, solved: list[Solved]) -> NDArray:
+        """:meth:`residual` from the channels' solves at a z."""
         turns = np.zeros(len(self.delayed))
-        return np.concatenate([*(r for *_, r in self._solved(z)[1]), [self.scatter], turns])
+        return np.concatenate([*(r for *_, r in solved), [self.scatter], turns])
+
+    def _rows(self, c: int) -> _Rows:
+        """Channel c's rows (:class:`_Rows`)."""
+        channel = self.channels[c]
+        return _Rows(self.s[c], self.row_weights[c], self.pole_weights[c], channel.omega, channel.response)
+
+    @property
+    def layout(self) -> tuple:
+        """What problems must share for their points to be evaluated as one stack (:class:`ProblemStack`):
+        the structure, and the number of rows of each channel."""
+        return (
+            self.pairs,
+            self.reals,
+            self.parts,
+            tuple(self.delayed),
+            tuple(self.basis_of),
+            tuple(s.size for s in self.s),
+        )
 
     def jacobian(self, z: NDArray) -> NDArray:
         """The projected residual's Jacobian, in Kaufman's approximation.
@@ -230,7 +269,11 @@ class GroupProblem:
         :math:`-P^\\perp\\,\\partial b/\\partial\\tau` for the channel's delay (Kaufman 1975,
         doi:10.1007/BF01931232). The dropped term vanishes at a zero-residual fit.
         """
-        (omega_n, zeta, reals), solved = self._solved(z)
+        return self._jacobian(z, *self._solved(z))
+
+    def _jacobian(self, z: NDArray, modes: tuple[NDArray, NDArray, NDArray], solved: list[Solved]) -> NDArray:
+        """:meth:`jacobian` at z from its :meth:`modes` and the channels' solves there."""
+        omega_n, zeta, reals = modes
         slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
         wn, p = omega_n / self.omega_scale, reals / self.omega_scale
         blocks = []
@@ -248,26 +291,17 @@ class GroupProblem:
                     projected[lead] = solver.project_out(self._derivative_columns(lead, wn, zeta, slope, p))
                 blocks.append(self._combined_derivatives(c, projected[lead], alpha * x, z.size, y, solver))
                 continue
+            rows = self._rows(c)
             if part.dynamic and self.basis_of[c] not in factors:
-                factors[self.basis_of[c]] = self._mode_factors(c, wn, zeta, slope, p)
-            derivatives = self._own_derivatives(c, x, y, factors, wn, p, z.size)
+                factors[self.basis_of[c]] = _mode_factors(rows.s[..., None], wn, zeta, slope, p)
+            derivatives = self._own_derivatives(c, rows, x, y, factors, wn, p, z.size)
             blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
         return np.concatenate([*blocks, self.turn_rows])
-
-    def _mode_factors(
-        self, c: int, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray
-    ) -> tuple[NDArray, NDArray, NDArray]:
-        r"""Per mode at channel c's frequencies, :math:`q = \tilde s^2 + 2\zeta\tilde\omega\tilde s +
-        \tilde\omega^2` and the factor of its derivative in log ω̃ (the damping floor's ``slope``
-        included), and :math:`(\tilde s + \tilde p)^2` per real pole; rows × modes, or, for
-        ω̃, ζ, the slope and p̃ of shape (K, 1, ·), K × rows × modes."""
-        s = self.s[c][:, None]
-        q = s * s + 2 * zeta * wn * s + wn * wn
-        return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if p.size else p
 
     def _own_derivatives(
         self,
         c: int,
+        rows: _Rows,
         x: NDArray,
         y: NDArray | None,
         factors: dict[int, tuple[NDArray, NDArray, NDArray]],
@@ -276,12 +310,13 @@ class GroupProblem:
         size: int,
     ) -> NDArray:
         """Channel c's derivatives of its weighted model B x in the ``size`` parameters, complex,
-        before the projection (:meth:`jacobian`), from its basis's :meth:`_mode_factors`: at one
-        point (x of shape (P,), rows × parameters), or at each of K (x (K, 1, P), y (K, rows),
-        ω̃ and p̃ (K, 1, ·): K × rows × parameters, each element the same expression)."""
+        before the projection (:meth:`jacobian`), from its basis's :func:`_mode_factors`: at one
+        point (its ``rows``, x of shape (P,): rows × parameters), or at each of K (rows of shape
+        (K, N), x (K, 1, P), y (K, N), ω̃ and p̃ (K, 1, ·): K × N × parameters, each element the
+        same expression)."""
         part, pairs, n_pole = self.parts[c], self.pairs, self.n_pole_params
-        s, w = self.s[c][:, None], self.pole_weights[c][:, None]
-        derivatives = np.zeros((*x.shape[:-2], s.shape[0], size), dtype=complex)
+        s, w = rows.s[..., None], rows.pole_weights[..., None]
+        derivatives = np.zeros((*x.shape[:-2], rows.s.shape[-1], size), dtype=complex)
         if part.dynamic:
             q, stretch, real_square = factors[self.basis_of[c]]
             term = w * (x[..., 0 : 2 * pairs : 2] * s + x[..., 1 : 2 * pairs : 2]) / q
@@ -291,7 +326,7 @@ class GroupProblem:
                 real_x = x[..., 2 * pairs : 2 * pairs + self.reals]
                 derivatives[..., 2 * pairs : n_pole] = -w * real_x * p / real_square
         if part.delay:
-            derivatives[..., n_pole + self.delayed.index(c)] = -1j * self.channels[c].omega * y
+            derivatives[..., n_pole + self.delayed.index(c)] = -1j * rows.omega * y
         return derivatives
 
     @property
@@ -302,62 +337,13 @@ class GroupProblem:
     def gradients(self, points: NDArray) -> NDArray:
         """:math:`g = J^T r` at each row of ``points`` (K, P), the points of the Newton stage's
         Hessian: :meth:`gradient` at each where it applies (:attr:`has_gradient`); where no channel
-        shares a factorisation (sparse data), :meth:`_stacked_gradients`; else
+        shares a factorisation (sparse data), all at once (:meth:`ProblemStack.gradients`); else
         ``jacobian(z).T @ residual(z)`` at each."""
         if self.has_gradient:
             return np.array([self.gradient(z) for z in points])
         if not self.shared_leads:
-            return self._stacked_gradients(points)
+            return ProblemStack([self]).gradients(points, [0] * len(points))
         return np.array([self.jacobian(z).T @ self.residual(z) for z in points])
-
-    def _stacked_gradients(self, points: NDArray) -> NDArray:
-        """``jacobian(z).T @ residual(z)`` at each row of ``points``, the same numbers, where no
-        channel shares a factorisation (:meth:`_proportional`).
-
-        On sparse data a point's residual and Jacobian are some sixty numpy calls on arrays of a
-        few rows, which cost more in dispatch than in arithmetic. Here the calls that work element
-        by element (the modes, the bases, the derivative columns) are made once for all K points,
-        each element the same expression as in :meth:`_solved` and :meth:`jacobian`; what reduces
-        or factors (the QR, the solves, the projections, JᵀR) is done point by point with the calls
-        of those methods, so that every gradient is the same to the last bit."""
-        (count, size), pairs, n_pole = points.shape, self.pairs, self.n_pole_params
-        omega_n, zeta, reals = self.modes(points)
-        slope = self._damping_slope(omega_n) if pairs else np.zeros((count, 0))
-        wn, p = (omega_n / self.omega_scale)[:, None, :], (reals / self.omega_scale)[:, None, :]
-        zeta, slope = zeta[:, None, :], slope[:, None, :]
-        bases: dict[int, NDArray] = {}
-        factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
-        blocks: list[list[NDArray]] = []
-        residuals: list[list[NDArray]] = [[] for _ in range(count)]  # per point, each channel's Ax − b
-        for c, part in enumerate(self.parts):
-            shared = self.basis_of[c]
-            if shared not in bases:
-                bases[shared] = channel_bases(self.s[c], part, omega_n, zeta[:, 0, :], reals, self.omega_scale)
-            weighted = bases[shared] * self.row_weights[c][None, :, None]  # _weighted_stack, every point at once
-            stacked = np.concatenate([weighted.real, weighted.imag], axis=1)
-            delayed, y = c in self.delayed, None
-            if delayed:
-                y = self._weighted_data(c, points[:, n_pole + self.delayed.index(c), None])
-                targets = np.concatenate([y.real, y.imag], axis=1)
-            solvers, xs = ScaledSolver.stacked(stacked), []
-            for k, solver in enumerate(solvers):
-                a = stacked[k]
-                b = targets[k] if delayed else self.fixed_targets[c]
-                x = solver.solve(b)  # _solved's x/α, with α = 1 for a channel of its own
-                xs.append(x)
-                residuals[k].append(a @ x - b)
-            if part.dynamic and shared not in factors:
-                factors[shared] = self._mode_factors(c, wn, zeta, slope, p)
-            derivatives = self._own_derivatives(c, np.array(xs)[:, None, :], y, factors, wn, p, size)
-            stacked_derivatives = np.concatenate([derivatives.real, derivatives.imag], axis=1)
-            blocks.append([solvers[k].project_out(stacked_derivatives[k]) for k in range(count)])
-        tail = np.zeros(len(self.delayed))
-        gradients = np.empty((count, size))
-        for k in range(count):
-            jacobian = np.concatenate([*(block[k] for block in blocks), self.turn_rows])
-            residual = np.concatenate([*residuals[k], [self.scatter], tail])
-            gradients[k] = jacobian.T @ residual
-        return gradients
 
     def gradient(self, z: NDArray) -> NDArray:
         r"""The exact gradient :math:`g = J^T r` of the cost, without the projection.
@@ -505,3 +491,175 @@ class GroupProblem:
 
     def cost(self, z: NDArray) -> float:
         return 0.5 * float(np.sum(self.residual(z) ** 2))
+
+
+def _mode_factors(
+    s: NDArray, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    r"""Per mode at a channel's frequencies (s̃ a column, N × 1), :math:`q = \tilde s^2 +
+    2\zeta\tilde\omega\tilde s + \tilde\omega^2` and the factor of its derivative in log ω̃ (the
+    damping floor's ``slope`` included), and :math:`(\tilde s + \tilde p)^2` per real pole: rows ×
+    modes, or, for ω̃, ζ, the slope and p̃ of shape (K, 1, ·) (and s̃ of (K, N, 1) or (1, N, 1)),
+    K × rows × modes."""
+    q = s * s + 2 * zeta * wn * s + wn * wn
+    return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if p.size else p
+
+
+class ProblemStack:
+    """The points of several :class:`GroupProblem` searches evaluated at once: the
+    :class:`ident.fit.search.Evaluator` of :func:`ident.fit.search.searches_in_lockstep`.
+
+    ``problems[k]`` is the problem of search k; the folds of a cross-validation are the same
+    structure fitted to nearly the same data. On sparse data a point's residual and Jacobian are
+    some sixty numpy calls on arrays of a few rows, which cost more in dispatch than in
+    arithmetic. Where the problems share a :attr:`GroupProblem.layout` and no channel shares a
+    factorisation (:meth:`GroupProblem._proportional`), the calls that work element by element
+    (the modes, the bases, the weighting, the delayed data, the derivative columns) are made once
+    for all the points, each element the same expression as in :meth:`GroupProblem._solved` and
+    :meth:`GroupProblem.jacobian`; what reduces or factors (the QR, the solves, the projections) is
+    done point by point with the calls of those methods, so that every number is the same to the
+    last bit. Other problems are evaluated point by point.
+    """
+
+    def __init__(self, problems: Sequence[GroupProblem]) -> None:
+        distinct: dict[int, GroupProblem] = {}
+        for problem in problems:
+            distinct.setdefault(id(problem), problem)
+        self.distinct = list(distinct.values())
+        self.owner = np.array([list(distinct).index(id(problem)) for problem in problems], dtype=int)
+        first = self.distinct[0]
+        self.stacked = all(not p.shared_leads and p.layout == first.layout for p in self.distinct)
+        if self.stacked:
+            # each channel's rows of every problem, (problems, N), for the points to pick theirs
+            self.rows = [
+                _Rows(*(np.stack(arrays) for arrays in zip(*(p._rows(c) for p in self.distinct), strict=True)))
+                for c in range(len(first.parts))
+            ]
+            self.scales = np.array([p.omega_scale for p in self.distinct])
+        self._picked: dict[bytes, tuple[list[_Rows], NDArray]] = {}
+
+    def _rows_of(self, owners: NDArray) -> tuple[list[_Rows], NDArray]:
+        """Each channel's rows of the points' problems (K, N), and their ω₀ (K, 1): picked once per
+        set of owners, which repeats from round to round while the same searches run."""
+        key = owners.tobytes()
+        if key not in self._picked:
+            rows = [_Rows(*(array[owners] for array in channel)) for channel in self.rows]
+            self._picked[key] = rows, self.scales[owners][:, None]
+        return self._picked[key]
+
+    def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, Evaluated]]:
+        """:meth:`GroupProblem.residual` at each row of ``points``, that of search ``searches[k]``,
+        with what :meth:`jacobians` needs at the same point."""
+        owners = self.owner[np.asarray(searches, dtype=int)]
+        if not self.stacked:
+            evaluated = [self.distinct[o]._solved(z) for o, z in zip(owners, points, strict=True)]
+        else:
+            (omega_n, zeta, reals), solved = self._stacked_solved(points, owners)
+            evaluated = [((omega_n[k], zeta[k], reals[k]), point) for k, point in enumerate(solved)]
+        return [
+            (self.distinct[o]._residual_of(solved), (modes, solved))
+            for o, (modes, solved) in zip(owners, evaluated, strict=True)
+        ]
+
+    def jacobians(self, points: NDArray, states: Sequence[Evaluated], searches: Sequence[int]) -> list[NDArray]:
+        """:meth:`GroupProblem.jacobian` at each row of ``points``, where :meth:`residuals` gave ``states``."""
+        owners = self.owner[np.asarray(searches, dtype=int)]
+        if not self.stacked:
+            return [self.distinct[o]._jacobian(z, *state) for o, z, state in zip(owners, points, states, strict=True)]
+        modes = tuple(np.array([state[0][i] for state in states]) for i in range(3))
+        return self._stacked_jacobians(points, owners, modes, [solved for _, solved in states])
+
+    def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
+        """:meth:`GroupProblem.gradients` at each row of ``points``: ``jacobian(z).T @ residual(z)``."""
+        owners = self.owner[np.asarray(searches, dtype=int)]
+        if not self.stacked:
+            gradients = np.empty(points.shape)
+            for o, problem in enumerate(self.distinct):
+                if np.any(owners == o):
+                    gradients[owners == o] = problem.gradients(points[owners == o])
+            return gradients
+        modes, solved = self._stacked_solved(points, owners)
+        jacobians = self._stacked_jacobians(points, owners, modes, solved)
+        return np.array(
+            [j.T @ self.distinct[o]._residual_of(s) for j, o, s in zip(jacobians, owners, solved, strict=True)]
+        )
+
+    def _modes(self, points: NDArray, owners: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`GroupProblem.modes` of each point, by its own problem (its band, its damping floor)."""
+        if len(self.distinct) == 1:
+            return self.distinct[0].modes(points)
+        first = self.distinct[0]
+        modes = tuple(np.empty((len(points), n)) for n in (first.pairs, first.pairs, first.reals))
+        for o in np.unique(owners):
+            mine = owners == o
+            for stacked, own in zip(modes, self.distinct[o].modes(points[mine]), strict=True):
+                stacked[mine] = own
+        return modes
+
+    def _slopes(self, omega_n: NDArray, owners: NDArray) -> NDArray:
+        """:meth:`GroupProblem._damping_slope` of each point's modes, by its own problem."""
+        if len(self.distinct) == 1:
+            return self.distinct[0]._damping_slope(omega_n)
+        slope = np.empty(omega_n.shape)
+        for o in np.unique(owners):
+            slope[owners == o] = self.distinct[o]._damping_slope(omega_n[owners == o])
+        return slope
+
+    def _stacked_solved(
+        self, points: NDArray, owners: NDArray
+    ) -> tuple[tuple[NDArray, NDArray, NDArray], list[list[Solved]]]:
+        """The :meth:`modes` of every point (each (K, ·)), and per point its channels' solves of
+        :meth:`GroupProblem._solved`, the same numbers."""
+        first = self.distinct[0]
+        n_pole = first.n_pole_params
+        modes = omega_n, zeta, reals = self._modes(points, owners)
+        picked, scale = self._rows_of(owners)
+        bases: dict[int, NDArray] = {}
+        solved: list[list[Solved]] = [[] for _ in range(len(points))]
+        for c, (part, rows) in enumerate(zip(first.parts, picked, strict=True)):
+            shared = first.basis_of[c]
+            if shared not in bases:
+                bases[shared] = channel_bases(rows.s, part, omega_n, zeta, reals, scale)
+            weighted = bases[shared] * rows.weights[:, :, None]  # _weighted_stack, every point at once
+            stacked = np.concatenate([weighted.real, weighted.imag], axis=1)
+            y = None
+            if c in first.delayed:
+                tau = points[:, n_pole + first.delayed.index(c), None]
+                y = rows.weights * rows.response * np.exp(1j * rows.omega * tau)  # _weighted_data
+                targets = np.concatenate([y.real, y.imag], axis=1)
+            for k, solver in enumerate(ScaledSolver.stacked(stacked)):
+                b = self.distinct[owners[k]].fixed_targets[c] if y is None else targets[k]
+                x = solver.solve(b)  # _solved's x/α, with α = 1 for a channel of its own
+                solved[k].append((solver, None if y is None else y[k], x, stacked[k] @ x - b))
+        return modes, solved
+
+    def _stacked_jacobians(
+        self,
+        points: NDArray,
+        owners: NDArray,
+        modes: tuple[NDArray, NDArray, NDArray],
+        solved: Sequence[list[Solved]],
+    ) -> list[NDArray]:
+        """:meth:`GroupProblem.jacobian` at each point from its :meth:`_stacked_solved`, the same
+        numbers: the mode factors and the derivative columns of all the points at once
+        (:func:`_mode_factors`, :meth:`GroupProblem._own_derivatives`), the projections point by point."""
+        first = self.distinct[0]
+        count, size = points.shape
+        omega_n, zeta, reals = modes
+        slope = self._slopes(omega_n, owners) if first.pairs else np.zeros((count, 0))
+        picked, scale = self._rows_of(owners)
+        wn, p = (omega_n / scale)[:, None, :], (reals / scale)[:, None, :]
+        zeta, slope = zeta[:, None, :], slope[:, None, :]
+        factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
+        blocks: list[list[NDArray]] = []
+        for c, (part, rows) in enumerate(zip(first.parts, picked, strict=True)):
+            if part.dynamic and first.basis_of[c] not in factors:
+                factors[first.basis_of[c]] = _mode_factors(rows.s[..., None], wn, zeta, slope, p)
+            x = np.array([point[c][2] for point in solved])[:, None, :]
+            y = np.array([point[c][1] for point in solved]) if c in first.delayed else None
+            derivatives = first._own_derivatives(c, rows, x, y, factors, wn, p, size)
+            stacked = np.concatenate([derivatives.real, derivatives.imag], axis=1)
+            blocks.append([point[c][0].project_out(stacked[k]) for k, point in enumerate(solved)])
+        return [
+            np.concatenate([*(block[k] for block in blocks), self.distinct[o].turn_rows]) for k, o in enumerate(owners)
+        ]

@@ -73,10 +73,10 @@ from ident.fit.group.problem import per_frequency
 from ident.fit.group.solve import (
     coarse_frequencies,
     fit_group,
-    fit_poles,
+    fit_poles_each,
     group_scale,
     part_response,
-    part_solution,
+    part_solution_each,
 )
 from ident.fit.group.uncertainty import dc_gains, joint_covariance
 from ident.fit.validation import (
@@ -217,19 +217,18 @@ def _cv_error(channel: ChannelData, left_out: NDArray, predicted: NDArray) -> fl
 
 def _channel_cv(
     means: Sequence[complex],
-    reduced: Sequence[ChannelData],
     part: ChannelPart,
     folds: Sequence[NDArray],
     fold_poles: Sequence[PoleFit],
     scale: float,
-    max_delay_s: float,
+    solutions: Sequence[tuple[NDArray, float]],
 ) -> tuple[float, float]:
     """CV of one channel's part with each fold's poles (stage 2 of the fold refits), and its
-    standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``reduced`` is the
-    channel without each fold's frequencies, ``means`` its means at them (:func:`_fold_means`)."""
+    standard error (:func:`ident.fit.validation.held_out_error_stderr`); ``solutions`` are the
+    part's :func:`ident.fit.group.solve.part_solution` on the channel without each fold's
+    frequencies, ``means`` its means at them (:func:`_fold_means`)."""
     predicted = []
-    for rows, fold, poles in zip(reduced, folds, fold_poles, strict=True):
-        x, tau = part_solution(rows, part, poles.modes, poles.real_poles, scale, max_delay_s)
+    for (x, tau), fold, poles in zip(solutions, folds, fold_poles, strict=True):
         predicted.append(part_response(x, tau, part, poles.modes, poles.real_poles, scale, fold))
     predicted = np.concatenate(predicted)
     return held_out_error(predicted, means), held_out_error_stderr(predicted, means)
@@ -243,18 +242,16 @@ def _fold_poles(
     allow_out_of_band: bool,
     effort: int = 1,
 ) -> list[PoleFit]:
-    return [
-        fit_poles(
-            without_fold(channels, fold),
-            structure.pairs,
-            structure.reals,
-            structure.pole_parts,
-            max_delay_s,
-            allow_out_of_band,
-            effort,
-        )
-        for fold in folds
-    ]
+    # the folds' searches in lockstep: the same structure on nearly the same data evaluates alike
+    return fit_poles_each(
+        [without_fold(channels, fold) for fold in folds],
+        structure.pairs,
+        structure.reals,
+        structure.pole_parts,
+        max_delay_s,
+        allow_out_of_band,
+        effort,
+    )
 
 
 def cross_validate(
@@ -304,7 +301,18 @@ def _best_parts(
     for channel, allowed in zip(channels, options, strict=True):
         # once for every part: a dense choice's 254 means took a quarter of its time per part
         reduced, means = [without_fold([channel], fold)[0] for fold in folds], _fold_means(channel, folds)
-        scored = [_channel_cv(means, reduced, o, folds, fold_poles, scale, max_delay_s) for o in allowed]
+        # every part in every fold at once: their delay searches run in lockstep
+        calls = [
+            (rows, o, poles.modes, poles.real_poles, scale, max_delay_s)
+            for o in allowed
+            for rows, poles in zip(reduced, fold_poles, strict=True)
+        ]
+        solutions = part_solution_each(calls)
+        n = len(folds)
+        scored = [
+            _channel_cv(means, o, folds, fold_poles, scale, solutions[k * n : (k + 1) * n])
+            for k, o in enumerate(allowed)
+        ]
         least = min(cv for cv, _ in scored)
         tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
         cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]

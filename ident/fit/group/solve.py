@@ -33,10 +33,10 @@ from ident.fit.group.model import (
     channel_basis,
     data_frequencies,
 )
-from ident.fit.group.problem import GroupProblem, per_frequency, scatter_norms
+from ident.fit.group.problem import GroupProblem, ProblemStack, per_frequency, scatter_norms
 from ident.fit.least_squares import ScaledSolver
 from ident.fit.memo import remembered
-from ident.fit.search import SearchResult, first_least, found_twice, least_squares_in_box
+from ident.fit.search import SearchResult, first_least, found_twice, searches_in_lockstep
 from ident.fit.validation import parameter_budget
 from ident.models.transfer_function import ParallelForm, TransferFunction
 
@@ -125,53 +125,116 @@ def part_solution(
     :func:`delay_grid`, converged by the search of :mod:`ident.fit.search`. The rows of a
     frequency are merged first (:func:`per_frequency`): the same least-squares solution; what
     they took out is kept as one constant residual."""
-    channel = per_frequency(channel)
-    scatter, scatter_turn = scatter_norms(channel)
-    basis = channel_basis(1j * channel.omega / omega_scale, part, *_pole_arrays(modes, real_poles), omega_scale)
-    basis = basis * channel.weights[:, None]
-    a = np.vstack([basis.real, basis.imag])
-    solver = ScaledSolver(a)  # the poles are held: one factorisation serves every delay
+    return _part_solutions_in_lockstep([(channel, part, modes, real_poles, omega_scale, max_delay_s)])[0]
 
-    last: dict[float, NDArray] = {}  # the delayed data at the last τ: the search asks for ∂r/∂τ where it just found r
 
-    def delayed(tau: float) -> NDArray:
-        if tau not in last:
-            last.clear()
-            last[tau] = channel.weights * channel.response * np.exp(1j * channel.omega * tau)
-        return last[tau]
+def part_solution_each(calls: Sequence[tuple]) -> list[tuple[NDArray, float]]:
+    """``[part_solution(*arguments) for arguments in calls]``, the same solutions, remembered alike
+    (:mod:`ident.fit.memo`), with the delay searches of all of them run in lockstep
+    (:func:`ident.fit.search.searches_in_lockstep`): a structure's every part of a channel, in every fold."""
+    return part_solution.each(calls, _part_solutions_in_lockstep)
 
-    def residual(tau: float) -> tuple[NDArray, NDArray]:
-        y = delayed(tau)
+
+def _part_solutions_in_lockstep(calls: Sequence[tuple]) -> list[tuple[NDArray, float]]:
+    """:func:`part_solution` of each of ``calls``, the delay searches beside each other."""
+    fits = [_PartFit(*arguments) for arguments in calls]
+    delayed = [fit for fit in fits if fit.part.delay]
+    starts = [[fit.grid_start()] for fit in delayed]
+    lower, upper = [[0.0]] * len(delayed), [[fit.max_delay_s] for fit in delayed]
+    results = searches_in_lockstep(_DelaySearches(delayed), starts, lower, upper) if delayed else []
+    taus = {id(fit): float(result.x[0]) for fit, result in zip(delayed, results, strict=True)}
+    return [(fit.solve(fit.delayed(taus.get(id(fit), 0.0)))[0], taus.get(id(fit), 0.0)) for fit in fits]
+
+
+class _PartFit:
+    """One channel's part fitted to held poles (:func:`part_solution`): its weighted basis A,
+    factored once (the poles are held: one factorisation serves every delay), and the residual
+    and Jacobian of its delay search."""
+
+    def __init__(
+        self,
+        channel: ChannelData,
+        part: ChannelPart,
+        modes: Sequence[Mode],
+        real_poles: Sequence[float],
+        omega_scale: float,
+        max_delay_s: float,
+    ) -> None:
+        self.channel = channel = per_frequency(channel)
+        self.part, self.max_delay_s = part, max_delay_s
+        self.scatter, self.scatter_turn = scatter_norms(channel)
+        basis = channel_basis(1j * channel.omega / omega_scale, part, *_pole_arrays(modes, real_poles), omega_scale)
+        basis = basis * channel.weights[:, None]
+        self.a = np.vstack([basis.real, basis.imag])
+        self.solver = ScaledSolver(self.a)
+        self._last: dict[float, NDArray] = {}  # the delayed data at the last τ
+
+    def delayed(self, tau: float) -> NDArray:
+        r"""The weighted data with the delay moved onto them, :math:`w y e^{j\omega\tau}`."""
+        if tau not in self._last:
+            self._last.clear()
+            channel = self.channel
+            self._last[tau] = channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+        return self._last[tau]
+
+    def solve(self, y: NDArray) -> tuple[NDArray, NDArray]:
+        """x = A⁺b for the delayed data y, and the residual Ax − b with the scatter the merge took
+        out (and a zero for its turn by τ, :func:`per_frequency`)."""
         b = np.concatenate([y.real, y.imag])
-        x = solver.solve(b)
-        return x, np.concatenate([a @ x - b, [scatter, 0.0]])
+        x = self.solver.solve(b)
+        return x, np.concatenate([self.a @ x - b, [self.scatter, 0.0]])
 
-    tau = 0.0
-    if part.delay:
-        grid = delay_grid(max_delay_s, channel.omega.max())
-        delayed_grid = np.stack([delayed(t) for t in grid], axis=1)
+    def jacobian(self, y: NDArray) -> NDArray:
+        """∂r/∂τ where the delayed data are y: Kaufman's −P⊥ ∂b/∂τ, then the scatter's turn."""
+        d = 1j * self.channel.omega * y
+        return self._jacobian_of(-np.concatenate([d.real, d.imag]))
+
+    def _jacobian_of(self, derivative: NDArray) -> NDArray:
+        # the scatter: a constant residual, turned by τ (per_frequency)
+        return np.vstack([self.solver.project_out(derivative[:, None]), [[0.0]], [[self.scatter_turn]]])
+
+    def grid_start(self) -> float:
+        """The best τ of :func:`delay_grid` (the scatter adds alike to every one)."""
+        grid = delay_grid(self.max_delay_s, self.channel.omega.max())
+        delayed_grid = np.stack([self.delayed(t) for t in grid], axis=1)
         targets = np.concatenate([delayed_grid.real, delayed_grid.imag])
-        best = int(np.argmin(np.sum((a @ solver.solve(targets) - targets) ** 2, axis=0)))  # the scatter adds alike
-
-        def jacobian(t: NDArray) -> NDArray:
-            # Kaufman: ∂r/∂τ = −P⊥ ∂b/∂τ, with b the delayed data
-            d = 1j * channel.omega * delayed(float(t[0]))
-            d = -np.concatenate([d.real, d.imag])[:, None]
-            # the scatter: a constant residual, turned by τ (per_frequency)
-            return np.vstack([solver.project_out(d), [[0.0]], [[scatter_turn]]])
-
-        tau = float(
-            least_squares_in_box(lambda t: residual(float(t[0]))[1], jacobian, [grid[best]], [0.0], [max_delay_s]).x[0]
-        )
-    return residual(tau)[0], tau
+        return grid[int(np.argmin(np.sum((self.a @ self.solver.solve(targets) - targets) ** 2, axis=0)))]
 
 
-def _local_search(problem: GroupProblem, z0: NDArray, max_nfev: int | None = None) -> SearchResult:
-    """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) from ``z0``: a short
-    screening search with ``max_nfev``, else converged."""
-    return least_squares_in_box(
-        problem.residual, problem.jacobian, z0, problem.lower, problem.upper, max_nfev, gradients=problem.gradients
-    )
+class _DelaySearches:
+    """The delay searches of several :class:`_PartFit` at once (an :class:`ident.fit.search.
+    Evaluator`): the delayed data of every point in one call where their channels have as many
+    rows, each element the same expression as :meth:`_PartFit.delayed`; the solves point by point."""
+
+    def __init__(self, fits: Sequence[_PartFit]) -> None:
+        self.fits = list(fits)
+        self.stacked = len({fit.channel.omega.size for fit in fits}) == 1
+        if self.stacked:
+            self.weighted = np.stack([fit.channel.weights * fit.channel.response for fit in fits])
+            self.omega = np.stack([fit.channel.omega for fit in fits])
+
+    def _delayed(self, points: NDArray, searches: Sequence[int]) -> list[NDArray]:
+        if not self.stacked:
+            return [self.fits[k].delayed(float(t[0])) for k, t in zip(searches, points, strict=True)]
+        index = np.asarray(searches, dtype=int)
+        return list(self.weighted[index] * np.exp(1j * self.omega[index] * points[:, :1]))
+
+    def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, NDArray]]:
+        delayed = self._delayed(points, searches)
+        return [(self.fits[k].solve(y)[1], y) for k, y in zip(searches, delayed, strict=True)]
+
+    def jacobians(self, points: NDArray, states: Sequence[NDArray], searches: Sequence[int]) -> list[NDArray]:
+        if not self.stacked:
+            return [self.fits[k].jacobian(y) for k, y in zip(searches, states, strict=True)]
+        index = np.asarray(searches, dtype=int)
+        turned = 1j * self.omega[index] * np.array(states)  # _PartFit.jacobian, every point at once
+        derivatives = -np.concatenate([turned.real, turned.imag], axis=1)
+        return [self.fits[k]._jacobian_of(d) for k, d in zip(searches, derivatives, strict=True)]
+
+    def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
+        evaluated = self.residuals(points, searches)
+        jacobians = self.jacobians(points, [y for _, y in evaluated], searches)
+        return np.array([j.T @ r for j, (r, _) in zip(jacobians, evaluated, strict=True)])
 
 
 def group_scale(channels: Sequence[ChannelData]) -> float:
@@ -212,9 +275,108 @@ def fit_poles(
     :data:`ident.fit.search.REPEAT_RTOL` (at most all K × :data:`LOCAL_SEARCHES` of them), and the
     first of those is the fit: a check that the optimum is the least the starts find, not the first.
     """
+    return fit_poles_each([channels], pairs, reals, parts, max_delay_s, allow_out_of_band, effort)[0]
+
+
+def fit_poles_each(
+    channel_sets: Sequence[Sequence[ChannelData]],
+    pairs: int,
+    reals: int,
+    parts: Sequence[ChannelPart],
+    max_delay_s: float,
+    allow_out_of_band: bool = False,
+    effort: int = 1,
+) -> list[PoleFit]:
+    """:func:`fit_poles` of each of ``channel_sets`` (the folds of a cross-validation), the same
+    fits, remembered alike (:mod:`ident.fit.memo`), with the searches of all the sets run in
+    lockstep (:func:`ident.fit.search.searches_in_lockstep`): the screening searches of every set
+    at once, then the converging ones. Each fold is fitted from its own starts, as on its own."""
+    calls = [(channels, pairs, reals, parts, max_delay_s, allow_out_of_band, effort) for channels in channel_sets]
+    return fit_poles.each(calls, lambda missing: _fit_poles_in_lockstep([call[0] for call in missing], *calls[0][1:]))
+
+
+def _fit_poles_in_lockstep(
+    channel_sets: Sequence[Sequence[ChannelData]],
+    pairs: int,
+    reals: int,
+    parts: Sequence[ChannelPart],
+    max_delay_s: float,
+    allow_out_of_band: bool,
+    effort: int,
+) -> list[PoleFit]:
+    """:func:`fit_poles` of each channel set, its searches beside the others' (:func:`fit_poles_each`)."""
     carriers = [k for k, part in enumerate(parts) if part.dynamic]
     if not pairs + reals or not carriers:
-        return PoleFit((), (), 0.0, 0, 0)
+        return [PoleFit((), (), 0.0, 0, 0) for _ in channel_sets]
+    problems = [
+        _pole_problems(channels, pairs, reals, parts, carriers, max_delay_s, allow_out_of_band)
+        for channels in channel_sets
+    ]
+    scored = [
+        sorted(coarse.score_starts(coarse.start_points(effort)), key=lambda item: item[0]) for _, coarse in problems
+    ]
+    nfev = [len(starts) for starts in scored]
+    # short searches from the best starts pick the basins; effort 1 converges the best of them,
+    # a higher effort converges them, best first, until the least cost is found twice
+    owners = [f for f, starts in enumerate(scored) for _ in starts[: LOCAL_SEARCHES * effort]]
+    starts = [z0 for starts in scored for _, z0 in starts[: LOCAL_SEARCHES * effort]]
+    screened = _in_lockstep([problems[f][1] for f in owners], starts, SCREENING_NFEV)
+    ranked: list[list[SearchResult]] = [[] for _ in channel_sets]
+    for f, result in zip(owners, screened, strict=True):
+        ranked[f].append(result)
+        nfev[f] += result.nfev
+    ranked = [
+        sorted(results, key=lambda r: r.cost) for results in ranked
+    ]  # stable: of equal costs, the better start first
+    converged: list[list[SearchResult]] = [[] for _ in channel_sets]
+    going = list(range(len(channel_sets)))
+    while going:
+        results = _in_lockstep([problems[f][1] for f in going], [ranked[f][len(converged[f])].x for f in going])
+        for f, result in zip(going, results, strict=True):
+            converged[f].append(result)
+            nfev[f] += result.nfev
+        going = [
+            f
+            for f in going
+            if effort > 1 and not found_twice([r.cost for r in converged[f]]) and len(converged[f]) < len(ranked[f])
+        ]
+    finals = [results[first_least([r.cost for r in results])] for results in converged]
+    # converged on the subset first: the search on every row then starts at its end
+    dense = [f for f, (problem, coarse) in enumerate(problems) if coarse is not problem]
+    for f, result in zip(
+        dense, _in_lockstep([problems[f][0] for f in dense], [finals[f].x for f in dense]), strict=True
+    ):
+        finals[f] = result
+        nfev[f] += result.nfev
+    fits = []
+    for (problem, _), final, evaluations, starts in zip(problems, finals, nfev, scored, strict=True):
+        omega_n, zeta, real_poles = problem.modes(final.x)
+        order = np.argsort(omega_n)
+        fits.append(
+            PoleFit(
+                modes=tuple(Mode(float(omega_n[k]), float(zeta[k])) for k in order),
+                real_poles=tuple(float(p) for p in np.sort(real_poles)),
+                cost=problem.cost(final.x),
+                nfev=evaluations,
+                starts=len(starts),
+                converged=final.converged,
+            )
+        )
+    return fits
+
+
+def _pole_problems(
+    channels: Sequence[ChannelData],
+    pairs: int,
+    reals: int,
+    parts: Sequence[ChannelPart],
+    carriers: Sequence[int],
+    max_delay_s: float,
+    allow_out_of_band: bool,
+) -> tuple[GroupProblem, GroupProblem]:
+    """The pole problem of the channels that carry the poles, and the one on
+    :func:`coarse_frequencies` that scores and screens (the same where the data are sparse);
+    :class:`ModelSpecError` where their frequencies do not determine its parameters."""
     unknowns = 2 * pairs + reals + sum(parts[k].n_linear(pairs, reals) + int(parts[k].delay) for k in carriers)
     known = sum(parameter_budget(channels[k].frequencies[0].size, spare=1) for k in carriers)
     if unknowns > known:
@@ -228,39 +390,19 @@ def fit_poles(
     problem = GroupProblem(carrying, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
     # dense data pick their basin on a subset of their frequencies (the box stays the data's)
     picked = coarse_frequencies(data_omega)
-    coarse = problem
-    if picked.size < data_omega.size:
-        subset = [c.select(np.isin(c.omega, picked)) for c in carrying]
-        coarse = GroupProblem(subset, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
-    scored = coarse.score_starts(coarse.start_points(effort))
-    scored.sort(key=lambda item: item[0])
-    nfev = len(scored)
-    # short searches from the best starts pick the basins; effort 1 converges the best of them,
-    # a higher effort converges them, best first, until the least cost is found twice
-    screened = [_local_search(coarse, z0, SCREENING_NFEV) for _, z0 in scored[: LOCAL_SEARCHES * effort]]
-    nfev += sum(r.nfev for r in screened)
-    ranked = sorted(screened, key=lambda r: r.cost)  # stable: of equal costs, the better start first
-    converged: list[SearchResult] = []
-    for start in ranked[: 1 if effort == 1 else None]:
-        converged.append(_local_search(coarse, start.x))
-        nfev += converged[-1].nfev
-        if found_twice([r.cost for r in converged]):
-            break
-    final = converged[first_least([r.cost for r in converged])]
-    if coarse is not problem:  # converged on the subset first: the search on every row then starts at its end
-        final = _local_search(problem, final.x)
-        nfev += final.nfev
-    best = final.x
-    omega_n, zeta, real_poles = problem.modes(best)
-    order = np.argsort(omega_n)
-    return PoleFit(
-        modes=tuple(Mode(float(omega_n[k]), float(zeta[k])) for k in order),
-        real_poles=tuple(float(p) for p in np.sort(real_poles)),
-        cost=problem.cost(best),
-        nfev=nfev,
-        starts=len(scored),
-        converged=final.converged,
-    )
+    if picked.size == data_omega.size:
+        return problem, problem
+    subset = [c.select(np.isin(c.omega, picked)) for c in carrying]
+    return problem, GroupProblem(subset, pairs, reals, carrier_parts, max_delay_s, allow_out_of_band, data_omega)
+
+
+def _in_lockstep(
+    problems: Sequence[GroupProblem], starts: Sequence[NDArray], max_nfev: int | None = None
+) -> list[SearchResult]:
+    """The bounded Levenberg–Marquardt search (:mod:`ident.fit.search`) of ``problems[k]`` from
+    ``starts[k]``, for each k, in lockstep: a short screening search with ``max_nfev``, else converged."""
+    lower, upper = [p.lower for p in problems], [p.upper for p in problems]
+    return searches_in_lockstep(ProblemStack(problems), starts, lower, upper, max_nfev) if problems else []
 
 
 def check_determined(channels: Sequence[ChannelData], structure: GroupStructure) -> None:
