@@ -7,11 +7,13 @@ this folder is on ``sys.path`` and they import it as ``_timing``.
 
 from __future__ import annotations
 
+import compileall
 import resource
 import statistics
 import subprocess
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -28,6 +30,13 @@ def timed_process(argv: list[str], **run: Any) -> tuple[subprocess.CompletedProc
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return result, wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def compile_package(tree: Path) -> None:
+    """Compile the ``ident`` package of checkout ``tree`` to bytecode, as ``pip install`` does, so
+    that a timed run pays the imports a user pays, not the compiling that a machine with
+    ``PYTHONDONTWRITEBYTECODE`` set (as this development machine has it) repeats on every run."""
+    compileall.compile_dir(tree / "ident", quiet=1)
 
 
 def median_time(function: Callable[[], Result], repeats: int) -> tuple[float, Result]:

@@ -6,8 +6,9 @@ Run from the repository root::
     python benchmarks/bench_fit_all.py --tree ../old-checkout  # another checkout, same way
 
 Each case runs ``ident fit --all`` in a fresh interpreter (start-up included, as a user pays
-it; no cache) ``--repeats`` times, alternating the cases so that a slow spell of the machine
-hits each alike, and prints the median and the range of its wall time and of its CPU time (the
+it, the package compiled to bytecode first as ``pip install`` compiles it; no cache)
+``--repeats`` times, alternating the cases so that a slow spell of the machine hits each alike,
+and prints the median and the range of its wall time and of its CPU time (the
 command and its worker processes: issue #25's target is CPU). Cases: the default (shared modes),
 ``--model independent`` (each channel alone, as before shared modes were the default; it now
 also refits every fold from scratch for its held-out error), and ``--model emm`` (the
@@ -27,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from _timing import timed_process
+from _timing import compile_package, timed_process
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
@@ -59,6 +60,8 @@ def main() -> None:
     if args.auto:
         cases += [(f"{name}, automatic structure", tree, AUTO) for name, tree in [("this checkout", ROOT)]
                   + [(str(tree), tree.resolve()) for tree in args.tree]]  # fmt: skip
+    for tree in dict.fromkeys(tree for _, tree, _ in cases):
+        compile_package(tree)
     times: dict[str, list[tuple[float, float]]] = {name: [] for name, _, _ in cases}
     for _ in range(args.repeats):
         for name, tree, options in cases:

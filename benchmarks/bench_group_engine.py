@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _timing import median_time, relative_error, timed_process
+from _timing import compile_package, median_time, relative_error, timed_process
 
 from ident.data.harmonic import harmonic_csv_text
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
@@ -147,6 +147,7 @@ def main() -> None:
         return
     omega = np.geomspace(0.5, 8.0, 10_000)
     data = noisy(omega)
+    compile_package(ROOT)  # as pip install compiles it: the run pays a user's imports
     wall, cpu = default_fit_cpu(omega, data)
     theirs, _ = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)
     print(f"| default `ident fit --all`, 3 channels | 10000 | {wall:.2f} wall, {cpu:.2f} CPU | {theirs:.3f} | "

@@ -222,19 +222,28 @@ def test_proportional_channels_sharing_one_factorisation_fit_as_each_alone(monke
     assert np.allclose(shared.rel_errors, alone.rel_errors, rtol=1e-8)
 
 
-def test_the_damping_floor_from_a_modes_neighbours_is_the_floor_from_every_frequency(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """Above DENSE_DATA frequencies only a mode's two neighbours on either side are looked at:
-    the same floors as over every frequency, in any order of the data, repeated ones included."""
+def test_the_damping_floor_from_a_modes_neighbours_is_the_floor_from_every_frequency() -> None:
+    """Above DENSE_DATA frequencies only a mode's two neighbours on either side are looked at, and
+    at most DENSE_DATA only the two nearest: the same floors, to the last bit, as the rule applied
+    to every frequency one mode at a time, in any order of the data, repeated ones and modes on or
+    halfway between data frequencies included."""
     credible = import_module("ident.fit.credible")
+
+    def every_frequency(wn: float, data: np.ndarray) -> float:
+        nearest = sorted(credible._floor_at_distance(abs(w - wn) / wn) for w in data.tolist())
+        u = nearest[1] - nearest[0] if len(nearest) > 1 else credible.FLOOR_BLEND
+        return nearest[0] + (0.5 * u * (1 - u / credible.FLOOR_BLEND) ** 2 if u < credible.FLOOR_BLEND else 0.0)
+
     rng = np.random.default_rng(6)
     data = np.sort(np.concatenate([rng.uniform(0.5, 10.0, 300), np.repeat(rng.uniform(0.5, 10.0, 20), 3)]))
     modes = np.concatenate([rng.uniform(0.3, 12.0, 200), data[::25], (data[1:] + data[:-1])[::25] / 2])
     assert data.size > credible.DENSE_DATA
     near = minimum_damping(modes, rng.permutation(data))
-    monkeypatch.setattr(credible, "DENSE_DATA", 10**9)
-    assert np.array_equal(near, minimum_damping(modes, data))
+    assert near.tolist() == [every_frequency(wn, data) for wn in modes.tolist()]
+    sparse = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14, 3.14])
+    modes = np.concatenate([rng.uniform(0.5, 5.0, 300), sparse, (sparse[1:] + sparse[:-1]) / 2])
+    assert minimum_damping(modes, sparse).tolist() == [every_frequency(wn, sparse) for wn in modes.tolist()]
+    assert minimum_damping([2.0], [1.5]).tolist() == [every_frequency(2.0, np.array([1.5]))]  # one frequency
 
 
 def _blas_threads(_: int) -> list[int]:
@@ -474,8 +483,9 @@ def test_the_folds_points_evaluated_as_one_stack_are_each_folds_own_to_the_last_
 def test_folds_fitted_in_lockstep_are_each_fold_fitted_alone_to_the_last_bit(effort: int) -> None:
     """:func:`fit_poles_each` (the folds' searches in lockstep) gives each fold the pole fit that
     :func:`fit_poles` gives it alone, equal to the last bit, and :func:`part_solution_each` each
-    channel part's solution; remembered, a fold fitted alone is the fold fitted beside others."""
-    _, folds = _sparse_folds()
+    channel part's solution (channels of other numbers of rows among them); remembered, a fold
+    fitted alone is the fold fitted beside others."""
+    channels, folds = _sparse_folds()
     pairs, reals, parts = _STRUCTURES[2]
     alone = [solve.fit_poles(fold, pairs, reals, parts, 2.0, effort=effort) for fold in folds]
     together = solve.fit_poles_each(folds, pairs, reals, parts, 2.0, effort=effort)
@@ -489,6 +499,7 @@ def test_folds_fitted_in_lockstep_are_each_fold_fitted_alone_to_the_last_bit(eff
         for fold, poles in zip(folds, alone, strict=True)
         for c, part in enumerate([*parts, ChannelPart(True, 2, delay=True)][1:])
     ]
+    calls.append((channels[0], ChannelPart(True, 2, delay=True), alone[0].modes, alone[0].real_poles, scale, 2.0))
     for (x, tau), call in zip(solve.part_solution_each(calls), calls, strict=True):
         x_alone, tau_alone = _part_solution_alone(*call)
         assert x.tobytes() == x_alone.tobytes() and tau == tau_alone

@@ -98,18 +98,24 @@ def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
     [0.005, 0.118]
     """
     data = np.asarray(data_omega, dtype=float)
-    modes = np.atleast_1d(np.asarray(omega_n, dtype=float)).tolist()  # a mode or two: plain floats are faster
+    omega = np.atleast_1d(np.asarray(omega_n, dtype=float))
+    # the floor grows with the distance, so the two least floors are those of the two nearest frequencies
     if data.size > DENSE_DATA:
-        # the floor grows with the distance, so the two least floors are those of the two nearest
-        # frequencies, which lie among the two on either side: dense data cost no more than sparse
+        # which lie among the two on either side: dense data cost no more than sparse
         data = data if np.all(data[1:] >= data[:-1]) else np.sort(data)  # the searches pass them sorted
+        modes = omega.tolist()  # a mode or two: plain floats are faster
         sides = np.searchsorted(data, modes).tolist()
-        neighbours = [data[max(side - 2, 0) : side + 2].tolist() for side in sides]
+        distances = [
+            [abs(w - wn) / wn for w in data[max(side - 2, 0) : side + 2].tolist()]
+            for wn, side in zip(modes, sides, strict=True)
+        ]
     else:
-        neighbours = [data.tolist()] * len(modes)
+        # every mode's distance to every frequency at once (the same IEEE operations as one at a
+        # time: a search's stacked points ask for tens of modes), then the two least of each
+        distances = np.sort(np.abs(data[None, :] - omega[:, None]) / omega[:, None], axis=1)[:, :2].tolist()
     floors = []
-    for wn, near in zip(modes, neighbours, strict=True):
-        nearest = sorted([_floor_at_distance(abs(w - wn) / wn) for w in near])
+    for near in distances:
+        nearest = sorted([_floor_at_distance(d) for d in near])
         u = nearest[1] - nearest[0] if len(nearest) > 1 else FLOOR_BLEND
         floors.append(nearest[0] + (0.5 * u * (1 - u / FLOOR_BLEND) ** 2 if u < FLOOR_BLEND else 0.0))
     return np.array(floors)

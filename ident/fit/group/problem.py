@@ -41,6 +41,15 @@ class _Rows(NamedTuple):
     response: NDArray
 
 
+class _Picked(NamedTuple):
+    """What the points of a stack's batch take from their problems (:meth:`ProblemStack._picked_for`):
+    each channel's rows (K, N), ω₀ (K, 1), and each problem with the indices of its points."""
+
+    rows: list[_Rows]
+    scale: NDArray
+    groups: list[tuple[GroupProblem, NDArray]]
+
+
 #: Channels of at least this many rows share one factorisation where their weighted bases are
 #: proportional (:meth:`GroupProblem._proportional`). Sparse data keep one per channel, as they
 #: were validated: the same span, but not the same round-off, and a fold of the shipped lox-roll
@@ -199,7 +208,8 @@ class GroupProblem:
         h = 1e-6
         # one call for both sides: each mode's floor is its own, and a call costs more than a mode
         sides = np.concatenate([omega_n.ravel() * (1 + h), omega_n.ravel() * (1 - h)])
-        up, down = np.split(minimum_damping(sides, self.data_omega), 2)
+        floors = minimum_damping(sides, self.data_omega)
+        up, down = floors[: omega_n.size], floors[omega_n.size :]
         return ((up - down) / (2 * h)).reshape(omega_n.shape)
 
     def _solved(self, z: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]:
@@ -536,15 +546,16 @@ class ProblemStack:
                 for c in range(len(first.parts))
             ]
             self.scales = np.array([p.omega_scale for p in self.distinct])
-        self._picked: dict[bytes, tuple[list[_Rows], NDArray]] = {}
+        self._picked: dict[bytes, _Picked] = {}
 
-    def _rows_of(self, owners: NDArray) -> tuple[list[_Rows], NDArray]:
-        """Each channel's rows of the points' problems (K, N), and their ω₀ (K, 1): picked once per
-        set of owners, which repeats from round to round while the same searches run."""
+    def _picked_for(self, owners: NDArray) -> _Picked:
+        """What the points of ``owners`` take from their problems: picked once per set of owners,
+        which repeats from round to round while the same searches run."""
         key = owners.tobytes()
         if key not in self._picked:
             rows = [_Rows(*(array[owners] for array in channel)) for channel in self.rows]
-            self._picked[key] = rows, self.scales[owners][:, None]
+            groups = [(self.distinct[o], np.flatnonzero(owners == o)) for o in dict.fromkeys(owners.tolist())]
+            self._picked[key] = _Picked(rows, self.scales[owners][:, None], groups)
         return self._picked[key]
 
     def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, Evaluated]]:
@@ -584,25 +595,26 @@ class ProblemStack:
             [j.T @ self.distinct[o]._residual_of(s) for j, o, s in zip(jacobians, owners, solved, strict=True)]
         )
 
-    def _modes(self, points: NDArray, owners: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    @staticmethod
+    def _modes(points: NDArray, picked: _Picked) -> tuple[NDArray, NDArray, NDArray]:
         """:meth:`GroupProblem.modes` of each point, by its own problem (its band, its damping floor)."""
-        if len(self.distinct) == 1:
-            return self.distinct[0].modes(points)
-        first = self.distinct[0]
+        if len(picked.groups) == 1:
+            return picked.groups[0][0].modes(points)
+        first = picked.groups[0][0]
         modes = tuple(np.empty((len(points), n)) for n in (first.pairs, first.pairs, first.reals))
-        for o in np.unique(owners):
-            mine = owners == o
-            for stacked, own in zip(modes, self.distinct[o].modes(points[mine]), strict=True):
-                stacked[mine] = own
+        for problem, index in picked.groups:
+            for stacked, own in zip(modes, problem.modes(points[index]), strict=True):
+                stacked[index] = own
         return modes
 
-    def _slopes(self, omega_n: NDArray, owners: NDArray) -> NDArray:
+    @staticmethod
+    def _slopes(omega_n: NDArray, picked: _Picked) -> NDArray:
         """:meth:`GroupProblem._damping_slope` of each point's modes, by its own problem."""
-        if len(self.distinct) == 1:
-            return self.distinct[0]._damping_slope(omega_n)
+        if len(picked.groups) == 1:
+            return picked.groups[0][0]._damping_slope(omega_n)
         slope = np.empty(omega_n.shape)
-        for o in np.unique(owners):
-            slope[owners == o] = self.distinct[o]._damping_slope(omega_n[owners == o])
+        for problem, index in picked.groups:
+            slope[index] = problem._damping_slope(omega_n[index])
         return slope
 
     def _stacked_solved(
@@ -612,11 +624,12 @@ class ProblemStack:
         :meth:`GroupProblem._solved`, the same numbers."""
         first = self.distinct[0]
         n_pole = first.n_pole_params
-        modes = omega_n, zeta, reals = self._modes(points, owners)
-        picked, scale = self._rows_of(owners)
+        picked = self._picked_for(owners)
+        modes = omega_n, zeta, reals = self._modes(points, picked)
+        scale = picked.scale
         bases: dict[int, NDArray] = {}
         solved: list[list[Solved]] = [[] for _ in range(len(points))]
-        for c, (part, rows) in enumerate(zip(first.parts, picked, strict=True)):
+        for c, (part, rows) in enumerate(zip(first.parts, picked.rows, strict=True)):
             shared = first.basis_of[c]
             if shared not in bases:
                 bases[shared] = channel_bases(rows.s, part, omega_n, zeta, reals, scale)
@@ -646,13 +659,13 @@ class ProblemStack:
         first = self.distinct[0]
         count, size = points.shape
         omega_n, zeta, reals = modes
-        slope = self._slopes(omega_n, owners) if first.pairs else np.zeros((count, 0))
-        picked, scale = self._rows_of(owners)
-        wn, p = (omega_n / scale)[:, None, :], (reals / scale)[:, None, :]
+        picked = self._picked_for(owners)
+        slope = self._slopes(omega_n, picked) if first.pairs else np.zeros((count, 0))
+        wn, p = (omega_n / picked.scale)[:, None, :], (reals / picked.scale)[:, None, :]
         zeta, slope = zeta[:, None, :], slope[:, None, :]
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
         blocks: list[list[NDArray]] = []
-        for c, (part, rows) in enumerate(zip(first.parts, picked, strict=True)):
+        for c, (part, rows) in enumerate(zip(first.parts, picked.rows, strict=True)):
             if part.dynamic and first.basis_of[c] not in factors:
                 factors[first.basis_of[c]] = _mode_factors(rows.s[..., None], wn, zeta, slope, p)
             x = np.array([point[c][2] for point in solved])[:, None, :]

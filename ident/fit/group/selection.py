@@ -297,22 +297,20 @@ def _best_parts(
     fewest parameters; its CV and the CV's standard error."""
     scale = group_scale(channels)
     pairs, reals = len(fold_poles[0].modes), len(fold_poles[0].real_poles)
+    # once for every part: a dense choice's 254 means took a quarter of its time per part
+    reduced = [[without_fold([channel], fold)[0] for fold in folds] for channel in channels]
+    # every part of every channel in every fold at once: their delay searches run in lockstep
+    calls = [
+        (rows, o, poles.modes, poles.real_poles, scale, max_delay_s)
+        for channel_rows, allowed in zip(reduced, options, strict=True)
+        for o in allowed
+        for rows, poles in zip(channel_rows, fold_poles, strict=True)
+    ]
+    solutions = iter(part_solution_each(calls))
     parts, errors, stderrs = [], [], []
     for channel, allowed in zip(channels, options, strict=True):
-        # once for every part: a dense choice's 254 means took a quarter of its time per part
-        reduced, means = [without_fold([channel], fold)[0] for fold in folds], _fold_means(channel, folds)
-        # every part in every fold at once: their delay searches run in lockstep
-        calls = [
-            (rows, o, poles.modes, poles.real_poles, scale, max_delay_s)
-            for o in allowed
-            for rows, poles in zip(reduced, fold_poles, strict=True)
-        ]
-        solutions = part_solution_each(calls)
-        n = len(folds)
-        scored = [
-            _channel_cv(means, o, folds, fold_poles, scale, solutions[k * n : (k + 1) * n])
-            for k, o in enumerate(allowed)
-        ]
+        means = _fold_means(channel, folds)
+        scored = [_channel_cv(means, o, folds, fold_poles, scale, [next(solutions) for _ in folds]) for o in allowed]
         least = min(cv for cv, _ in scored)
         tied = [k for k, (cv, _) in enumerate(scored) if cv <= max(least * (1 + TIE), least + TIE_ABSOLUTE)]
         cost = [o.n_linear(pairs, reals) + int(o.delay) for o in allowed]

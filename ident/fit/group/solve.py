@@ -203,33 +203,51 @@ class _PartFit:
 
 class _DelaySearches:
     """The delay searches of several :class:`_PartFit` at once (an :class:`ident.fit.search.
-    Evaluator`): the delayed data of every point in one call where their channels have as many
-    rows, each element the same expression as :meth:`_PartFit.delayed`; the solves point by point."""
+    Evaluator`): the delayed data of the points of channels with as many rows in one call, each
+    element the same expression as :meth:`_PartFit.delayed`; the solves point by point."""
 
     def __init__(self, fits: Sequence[_PartFit]) -> None:
         self.fits = list(fits)
-        self.stacked = len({fit.channel.omega.size for fit in fits}) == 1
-        if self.stacked:
-            self.weighted = np.stack([fit.channel.weights * fit.channel.response for fit in fits])
-            self.omega = np.stack([fit.channel.omega for fit in fits])
+        sizes = [fit.channel.omega.size for fit in fits]
+        self.size_of = np.array(sizes)
+        # per number of rows: the weighted data and the frequencies of its fits, and each fit's row there
+        self.row_of = np.array([sizes[:k].count(size) for k, size in enumerate(sizes)])
+        self.classes = {}
+        for size in dict.fromkeys(sizes):
+            members = [fit.channel for fit in fits if fit.channel.omega.size == size]
+            weighted = np.stack([c.weights * c.response for c in members])
+            self.classes[size] = weighted, np.stack([c.omega for c in members])
+        self._picked: dict[bytes, list[tuple[NDArray, NDArray, NDArray]]] = {}
 
-    def _delayed(self, points: NDArray, searches: Sequence[int]) -> list[NDArray]:
-        if not self.stacked:
-            return [self.fits[k].delayed(float(t[0])) for k, t in zip(searches, points, strict=True)]
+    def _classes_of(self, searches: Sequence[int]) -> list[tuple[NDArray, NDArray, NDArray]]:
+        """Per number of rows among the searches of a batch: their places in it, their weighted
+        data and their frequencies; picked once per batch of searches, which repeats from round to round."""
         index = np.asarray(searches, dtype=int)
-        return list(self.weighted[index] * np.exp(1j * self.omega[index] * points[:, :1]))
+        key = index.tobytes()
+        if key not in self._picked:
+            sizes, self._picked[key] = self.size_of[index], []
+            for size, (weighted, omega) in self.classes.items():
+                mine = np.flatnonzero(sizes == size)
+                if mine.size:
+                    rows = self.row_of[index[mine]]
+                    self._picked[key].append((mine, weighted[rows], omega[rows]))
+        return self._picked[key]
 
     def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, NDArray]]:
-        delayed = self._delayed(points, searches)
+        delayed: list[NDArray] = [np.empty(0)] * len(searches)
+        for mine, weighted, omega in self._classes_of(searches):
+            for k, y in zip(mine.tolist(), weighted * np.exp(1j * omega * points[mine, :1]), strict=True):
+                delayed[k] = y
         return [(self.fits[k].solve(y)[1], y) for k, y in zip(searches, delayed, strict=True)]
 
     def jacobians(self, points: NDArray, states: Sequence[NDArray], searches: Sequence[int]) -> list[NDArray]:
-        if not self.stacked:
-            return [self.fits[k].jacobian(y) for k, y in zip(searches, states, strict=True)]
-        index = np.asarray(searches, dtype=int)
-        turned = 1j * self.omega[index] * np.array(states)  # _PartFit.jacobian, every point at once
-        derivatives = -np.concatenate([turned.real, turned.imag], axis=1)
-        return [self.fits[k]._jacobian_of(d) for k, d in zip(searches, derivatives, strict=True)]
+        jacobians: list[NDArray] = [np.empty(0)] * len(searches)
+        for mine, _, omega in self._classes_of(searches):
+            turned = 1j * omega * np.array([states[k] for k in mine.tolist()])  # _PartFit.jacobian, all at once
+            derivatives = -np.concatenate([turned.real, turned.imag], axis=1)
+            for k, derivative in zip(mine.tolist(), derivatives, strict=True):
+                jacobians[k] = self.fits[searches[k]]._jacobian_of(derivative)
+        return jacobians
 
     def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
         evaluated = self.residuals(points, searches)
