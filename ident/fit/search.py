@@ -43,6 +43,11 @@ whose cosine is at most :data:`STATIONARY_GTOL`. A search that runs out of steps
 (two modes merging, a pole drifting off along a valley) reports that it did not converge, and
 its callers do not write the numbers that would rest on where it happened to stop. Scales: a
 bounded parameter's is its range; an unbounded one's, max(|x|, 1).
+
+A search is written as a generator of its requests (r at a point, J there, the gradients of the
+Newton stage's Hessian) and is sent each answer. :func:`least_squares_in_box` answers them by
+calls; :func:`searches_in_lockstep` runs several searches side by side and answers each round's
+requests in one call of a model that evaluates many points at once: the same steps, fewer calls.
 """
 
 from __future__ import annotations

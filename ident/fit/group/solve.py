@@ -9,6 +9,11 @@ moves only the poles and the delays, from a fixed grid of starts, by the search 
 :mod:`ident.fit.search`. Stage 2 (:func:`fit_to_poles`) fits each channel's own part to those
 poles: its residues and polynomial by least squares, its delay by the same search.
 
+Cross-validation fits one structure to the folds' nearly equal data: :func:`fit_poles_each`
+and :func:`part_solution_each` run the searches of every fold (and of every channel part) in
+lockstep (:func:`ident.fit.search.searches_in_lockstep`), each round's evaluations in one call,
+with the numbers of each fit made alone.
+
 The poles are credible by construction (:mod:`ident.fit.credible`, unless
 ``allow_out_of_band``): no lightly damped mode sits past the last data point, where a closed
 loop would take it for physics.
@@ -138,12 +143,14 @@ def part_solution_each(calls: Sequence[tuple]) -> list[tuple[NDArray, float]]:
 def _part_solutions_in_lockstep(calls: Sequence[tuple]) -> list[tuple[NDArray, float]]:
     """:func:`part_solution` of each of ``calls``, the delay searches beside each other."""
     fits = [_PartFit(*arguments) for arguments in calls]
-    delayed = [fit for fit in fits if fit.part.delay]
-    starts = [[fit.grid_start()] for fit in delayed]
-    lower, upper = [[0.0]] * len(delayed), [[fit.max_delay_s] for fit in delayed]
-    results = searches_in_lockstep(_DelaySearches(delayed), starts, lower, upper) if delayed else []
-    taus = {id(fit): float(result.x[0]) for fit, result in zip(delayed, results, strict=True)}
-    return [(fit.solve(fit.delayed(taus.get(id(fit), 0.0)))[0], taus.get(id(fit), 0.0)) for fit in fits]
+    delayed = [k for k, fit in enumerate(fits) if fit.part.delay]
+    starts = [[fits[k].grid_start()] for k in delayed]
+    lower, upper = [[0.0]] * len(delayed), [[fits[k].max_delay_s] for k in delayed]
+    searches = _DelaySearches([fits[k] for k in delayed])
+    taus = [0.0] * len(fits)
+    for k, result in zip(delayed, searches_in_lockstep(searches, starts, lower, upper) if delayed else [], strict=True):
+        taus[k] = float(result.x[0])
+    return [(fit.solve(fit.delayed(tau))[0], tau) for fit, tau in zip(fits, taus, strict=True)]
 
 
 class _PartFit:
