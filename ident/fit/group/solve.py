@@ -300,7 +300,7 @@ def fit_poles(
     :data:`ident.fit.search.REPEAT_RTOL` (at most all K × :data:`LOCAL_SEARCHES` of them), and the
     first of those is the fit: a check that the optimum is the least the starts find, not the first.
     """
-    return fit_poles_each([channels], pairs, reals, parts, max_delay_s, allow_out_of_band, effort)[0]
+    return _fit_poles_in_lockstep([channels], pairs, reals, parts, max_delay_s, allow_out_of_band, effort)[0]
 
 
 def fit_poles_each(
@@ -316,8 +316,9 @@ def fit_poles_each(
     fits, remembered alike (:mod:`ident.fit.memo`), with the searches of all the sets run in
     lockstep (:func:`ident.fit.search.searches_in_lockstep`): the screening searches of every set
     at once, then the converging ones. Each fold is fitted from its own starts, as on its own."""
-    calls = [(channels, pairs, reals, parts, max_delay_s, allow_out_of_band, effort) for channels in channel_sets]
-    return fit_poles.each(calls, lambda missing: _fit_poles_in_lockstep([call[0] for call in missing], *calls[0][1:]))
+    shared = (pairs, reals, parts, max_delay_s, allow_out_of_band, effort)
+    calls = [(channels, *shared) for channels in channel_sets]
+    return fit_poles.each(calls, lambda missing: _fit_poles_in_lockstep([call[0] for call in missing], *shared))
 
 
 def _fit_poles_in_lockstep(
