@@ -341,19 +341,19 @@ def _fit_poles_in_lockstep(
     scored = [
         sorted(coarse.score_starts(coarse.start_points(effort)), key=lambda item: item[0]) for _, coarse in problems
     ]
-    nfev = [len(starts) for starts in scored]
+    nfev = [len(fold_starts) for fold_starts in scored]
     # short searches from the best starts pick the basins; effort 1 converges the best of them,
     # a higher effort converges them, best first, until the least cost is found twice
-    owners = [f for f, starts in enumerate(scored) for _ in starts[: LOCAL_SEARCHES * effort]]
-    starts = [z0 for starts in scored for _, z0 in starts[: LOCAL_SEARCHES * effort]]
+    best = [fold_starts[: LOCAL_SEARCHES * effort] for fold_starts in scored]
+    owners = [f for f, fold_starts in enumerate(best) for _ in fold_starts]
+    starts = [z0 for fold_starts in best for _, z0 in fold_starts]
     screened = _in_lockstep([problems[f][1] for f in owners], starts, SCREENING_NFEV)
     ranked: list[list[SearchResult]] = [[] for _ in channel_sets]
     for f, result in zip(owners, screened, strict=True):
         ranked[f].append(result)
         nfev[f] += result.nfev
-    ranked = [
-        sorted(results, key=lambda r: r.cost) for results in ranked
-    ]  # stable: of equal costs, the better start first
+    # stable: of equal costs, the better start first
+    ranked = [sorted(results, key=lambda r: r.cost) for results in ranked]
     converged: list[list[SearchResult]] = [[] for _ in channel_sets]
     going = list(range(len(channel_sets)))
     while going:
@@ -369,13 +369,12 @@ def _fit_poles_in_lockstep(
     finals = [results[first_least([r.cost for r in results])] for results in converged]
     # converged on the subset first: the search on every row then starts at its end
     dense = [f for f, (problem, coarse) in enumerate(problems) if coarse is not problem]
-    for f, result in zip(
-        dense, _in_lockstep([problems[f][0] for f in dense], [finals[f].x for f in dense]), strict=True
-    ):
+    refined = _in_lockstep([problems[f][0] for f in dense], [finals[f].x for f in dense])
+    for f, result in zip(dense, refined, strict=True):
         finals[f] = result
         nfev[f] += result.nfev
     fits = []
-    for (problem, _), final, evaluations, starts in zip(problems, finals, nfev, scored, strict=True):
+    for (problem, _), final, evaluations, fold_starts in zip(problems, finals, nfev, scored, strict=True):
         omega_n, zeta, real_poles = problem.modes(final.x)
         order = np.argsort(omega_n)
         fits.append(
@@ -384,7 +383,7 @@ def _fit_poles_in_lockstep(
                 real_poles=tuple(float(p) for p in np.sort(real_poles)),
                 cost=problem.cost(final.x),
                 nfev=evaluations,
-                starts=len(starts),
+                starts=len(fold_starts),
                 converged=final.converged,
             )
         )
