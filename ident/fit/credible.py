@@ -115,7 +115,11 @@ def minimum_damping(omega_n: ArrayLike, data_omega: ArrayLike) -> NDArray:
         distances = np.sort(np.abs(data[None, :] - omega[:, None]) / omega[:, None], axis=1)[:, :2].tolist()
     floors = []
     for near in distances:
-        nearest = sorted([_floor_at_distance(d) for d in near])
+        if len(near) == 2:  # sparse data's two nearest: their floors in order, without a sort
+            a, b = _floor_at_distance(near[0]), _floor_at_distance(near[1])
+            nearest = (a, b) if a <= b else (b, a)
+        else:
+            nearest = sorted([_floor_at_distance(d) for d in near])
         u = nearest[1] - nearest[0] if len(nearest) > 1 else FLOOR_BLEND
         floors.append(nearest[0] + (0.5 * u * (1 - u / FLOOR_BLEND) ** 2 if u < FLOOR_BLEND else 0.0))
     return np.array(floors)

@@ -203,7 +203,8 @@ class _PartFit:
     def grid_start(self) -> float:
         """The best τ of :func:`delay_grid` (the scatter adds alike to every one)."""
         grid = delay_grid(self.max_delay_s, self.channel.omega.max())
-        delayed_grid = np.stack([self.delayed(t) for t in grid], axis=1)
+        channel = self.channel  # delayed(t) of every t at once, each element the same expression
+        delayed_grid = (channel.weights * channel.response)[:, None] * np.exp(1j * channel.omega[:, None] * grid)
         targets = np.concatenate([delayed_grid.real, delayed_grid.imag])
         return grid[int(np.argmin(np.sum((self.a @ self.solver.solve(targets) - targets) ** 2, axis=0)))]
 
