@@ -17,7 +17,7 @@ from ident.data.synthetic import simulate_harmonic
 from ident.documents import model_filename
 from ident.fit.credible import forbidden_poles, minimum_damping
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure, channel_basis
-from ident.fit.group.problem import GroupProblem
+from ident.fit.group.problem import GroupProblem, _weighted_stack
 from ident.fit.group.selection import cross_validate
 from ident.fit.group.solve import fit_group
 from ident.models import load_model
@@ -370,7 +370,8 @@ def test_the_projected_jacobian_matches_finite_differences_at_a_zero_residual() 
     for c, part in enumerate(parts):  # data the model at z fits exactly
         rng = np.random.default_rng(c)
         x = rng.normal(size=part.n_linear(1, 1))
-        basis = problem._weighted_stack(c, channel_basis(problem.s[c], part, *problem.modes(z), problem.omega_scale))
+        basis = channel_basis(problem.s[c], part, *problem.modes(z), problem.omega_scale)
+        basis = _weighted_stack(basis, problem.row_weights[c])
         response = (basis @ x)[: omega.size] + 1j * (basis @ x)[omega.size :]
         tau = problem.delays(z)[c]
         exact.append(

@@ -42,6 +42,23 @@ def solve_complex(matrix: NDArray[np.complex128], target: NDArray[np.complex128]
     return solve_scaled(np.vstack([matrix.real, matrix.imag]), np.concatenate([target.real, target.imag]))
 
 
+def _column_scales(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each column's norm of a matrix (M, P), or of each matrix of a stack (K, M, P); 1 for a zero
+    column. np.linalg.norm's arithmetic, without its overhead."""
+    scales = np.sqrt(np.add.reduce(a * a, axis=-2))
+    if not np.logical_and.reduce(scales, axis=None):
+        scales[scales == 0] = 1.0
+    return scales
+
+
+def _full_rank(diagonal: NDArray[np.float64], rows: int) -> NDArray[np.bool_]:
+    """Whether R's ``diagonal`` (P,), or each row of diagonals (K, P), is above lstsq's relative
+    cutoff ε·rows of its largest. The ufuncs' reductions, not ndarray.min and .max: the same
+    numbers, without their wrappers."""
+    magnitude = np.abs(diagonal)
+    return np.minimum.reduce(magnitude, axis=-1) > _EPS * rows * np.maximum.reduce(magnitude, axis=-1)
+
+
 class ScaledSolver:
     """:func:`solve_scaled` for one matrix a and many right-hand sides: the columns scaled to
     unit norm, then one QR, :math:`a D^{-1} = QR`, so that :math:`x = D^{-1}R^{-1}Q^Tb` and the
@@ -62,26 +79,21 @@ class ScaledSolver:
     """
 
     def __init__(self, a: NDArray[np.float64]) -> None:
-        scale = np.sqrt(np.add.reduce(a * a, axis=0))  # np.linalg.norm's arithmetic, without its overhead
-        if not np.logical_and.reduce(scale):
-            scale[scale == 0] = 1.0
+        scale = _column_scales(a)
         self._factor(a, scale, a / scale)
 
     @classmethod
     def stacked(cls, a: NDArray[np.float64]) -> list[ScaledSolver]:
         """``ScaledSolver(a[k])`` for each matrix of a stack a (K, M, P), the same to the last bit:
         the column norms and the scaling of every matrix are found at once, the QR of each on its own."""
-        scales = np.sqrt(np.add.reduce(a * a, axis=1))
-        if not np.logical_and.reduce(scales, axis=None):
-            scales[scales == 0] = 1.0
+        scales = _column_scales(a)
         scaled = a / scales[:, None, :]
         solvers = [cls.__new__(cls) for _ in range(len(a))]
         for solver, matrix, scale, matrix_scaled in zip(solvers, a, scales, scaled, strict=True):
             solver._factor(matrix, scale, matrix_scaled, rank_checked=False)
         count, rows, columns = a.shape
         if count and 0 < columns <= rows:  # the rank test of _factor, of every matrix at once
-            diagonals = np.abs(np.array([solver.r.diagonal() for solver in solvers]))
-            full_rank = np.minimum.reduce(diagonals, axis=1) > _EPS * rows * np.maximum.reduce(diagonals, axis=1)
+            full_rank = _full_rank(np.array([solver.r.diagonal() for solver in solvers]), rows)
             for solver, full in zip(solvers, full_rank.tolist(), strict=True):
                 solver.full_rank = full
         return solvers
@@ -106,9 +118,7 @@ class ScaledSolver:
         self.r = factors[:columns]  # R above the diagonal; dtrtrs reads no further
         self.q = lapack.dorgqr(factors, tau)[0]
         if rank_checked:
-            # the ufuncs' reductions, not ndarray.min and .max: the same numbers, without their wrappers
-            diagonal = np.abs(self.r.diagonal())
-            self.full_rank = bool(np.minimum.reduce(diagonal) > _EPS * rows * np.maximum.reduce(diagonal))
+            self.full_rank = bool(_full_rank(self.r.diagonal(), rows))
 
     def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
         """x minimising ‖a x − b‖₂ (b of shape (M,) or (M, K))."""

@@ -3,7 +3,7 @@ its Jacobian (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -143,12 +143,12 @@ class GroupProblem:
         self.solver_of = [self._proportional(c) for c in range(len(channels))]
         leads = [k for k, _ in self.solver_of]
         self.shared_leads = {k for k in leads if leads.count(k) > 1}
-        # an undelayed channel's target does not move with z
-        self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
         # the zeros at DC scale every pole column alike
         self.pole_weights = [
             w * s**part.dc_zeros for w, s, part in zip(self.row_weights, self.s, self.parts, strict=True)
         ]
+        # an undelayed channel's target does not move with z
+        self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
         self._cache: tuple[bytes, tuple[NDArray, NDArray, NDArray], list[Solved]] | None = None
 
     def _proportional(self, c: int) -> tuple[int, float]:
@@ -187,18 +187,8 @@ class GroupProblem:
             taus[index] = float(z[self.n_pole_params + k])
         return taus
 
-    def _weighted_stack(self, channel: int, basis: NDArray) -> NDArray:
-        """The channel's ``basis`` (:func:`channel_basis`), weighted, its real and imaginary parts stacked."""
-        basis = basis * self.row_weights[channel][:, None]
-        return np.concatenate([basis.real, basis.imag])
-
-    def _weighted_data(self, channel: int, tau: float) -> NDArray:
-        c = self.channels[channel]
-        # the delay is moved onto the data: |e^{-jωτ} B x − y| = |B x − e^{jωτ} y|, as |e^{-jωτ}| = 1
-        return self.row_weights[channel] * c.response * np.exp(1j * c.omega * tau)
-
     def _target(self, channel: int, tau: float) -> NDArray:
-        y = self._weighted_data(channel, tau)
+        y = _delayed_data(self._rows(channel), tau)
         return np.concatenate([y.real, y.imag])
 
     def _damping_slope(self, omega_n: NDArray) -> NDArray:
@@ -231,10 +221,10 @@ class GroupProblem:
                 shared = self.basis_of[k]
                 if shared not in bases:
                     bases[shared] = channel_basis(self.s[k], self.parts[k], *modes, self.omega_scale)
-                a = self._weighted_stack(k, bases[shared])
+                a = _weighted_stack(bases[shared], self.row_weights[k])
                 factored[k] = (a, ScaledSolver(a))
             a, solver = factored[k]
-            y = self._weighted_data(c, taus[c]) if c in self.delayed else None
+            y = _delayed_data(self._rows(c), taus[c]) if c in self.delayed else None
             b = self.fixed_targets[c] if c in self.fixed_targets else np.concatenate([y.real, y.imag])
             x = solver.solve(b)  # c's basis is α times a: the same residual, x/α its coefficients
             solved.append((solver, y, x / alpha, a @ x - b))
@@ -480,8 +470,7 @@ class GroupProblem:
             k = self.solver_of[c][0]
             if k not in orthonormal:
                 basis = channel_bases(self.s[k], self.parts[k], omega_n, zeta, reals, self.omega_scale)
-                basis = basis * self.row_weights[k][None, :, None]
-                a = np.concatenate([basis.real, basis.imag], axis=1)
+                a = _weighted_stack(basis, self.row_weights[k])
                 scale = np.linalg.norm(a, axis=1, keepdims=True)
                 scale[scale == 0] = 1.0
                 orthonormal[k] = np.linalg.qr(a / scale)[0] if a.shape[2] else a
@@ -501,6 +490,20 @@ class GroupProblem:
 
     def cost(self, z: NDArray) -> float:
         return 0.5 * float(np.sum(self.residual(z) ** 2))
+
+
+def _weighted_stack(basis: NDArray, weights: NDArray) -> NDArray:
+    """A channel's ``basis`` (:func:`channel_basis`, N × columns, or K × N × columns from
+    :func:`~ident.fit.group.model.channel_bases`) times its row ``weights`` (N, or K × N), the real
+    parts stacked over the imaginary ones."""
+    weighted = basis * weights[..., None]
+    return np.concatenate([weighted.real, weighted.imag], axis=-2)
+
+
+def _delayed_data(rows: _Rows, tau: float | NDArray) -> NDArray:
+    """A channel's weighted data with the delay τ (s) moved onto them: |e^{-jωτ} B x − y| =
+    |B x − e^{jωτ} y|, as |e^{-jωτ}| = 1; of one problem's rows, or of a stack's (τ of shape (K, 1))."""
+    return rows.weights * rows.response * np.exp(1j * rows.omega * tau)
 
 
 def _mode_factors(
@@ -596,26 +599,21 @@ class ProblemStack:
         )
 
     @staticmethod
-    def _modes(points: NDArray, picked: _Picked) -> tuple[NDArray, NDArray, NDArray]:
-        """:meth:`GroupProblem.modes` of each point, by its own problem (its band, its damping floor)."""
+    def _by_problem(
+        picked: _Picked, values: NDArray, of: Callable[[GroupProblem, NDArray], tuple[NDArray, ...]]
+    ) -> tuple[NDArray, ...]:
+        """``of(problem, rows)`` for each point's row of ``values``, by its own problem (its band, its
+        damping floor), the results put back in the points' order."""
         if len(picked.groups) == 1:
-            return picked.groups[0][0].modes(points)
-        first = picked.groups[0][0]
-        modes = tuple(np.empty((len(points), n)) for n in (first.pairs, first.pairs, first.reals))
+            return of(picked.groups[0][0], values)
+        results = None
         for problem, index in picked.groups:
-            for stacked, own in zip(modes, problem.modes(points[index]), strict=True):
-                stacked[index] = own
-        return modes
-
-    @staticmethod
-    def _slopes(omega_n: NDArray, picked: _Picked) -> NDArray:
-        """:meth:`GroupProblem._damping_slope` of each point's modes, by its own problem."""
-        if len(picked.groups) == 1:
-            return picked.groups[0][0]._damping_slope(omega_n)
-        slope = np.empty(omega_n.shape)
-        for problem, index in picked.groups:
-            slope[index] = problem._damping_slope(omega_n[index])
-        return slope
+            own = of(problem, values[index])
+            if results is None:
+                results = tuple(np.empty((len(values), *array.shape[1:])) for array in own)
+            for result, array in zip(results, own, strict=True):
+                result[index] = array
+        return results
 
     def _stacked_solved(
         self, points: NDArray, owners: NDArray
@@ -625,7 +623,7 @@ class ProblemStack:
         first = self.distinct[0]
         n_pole = first.n_pole_params
         picked = self._picked_for(owners)
-        modes = omega_n, zeta, reals = self._modes(points, picked)
+        modes = omega_n, zeta, reals = self._by_problem(picked, points, GroupProblem.modes)
         scale = picked.scale
         bases: dict[int, NDArray] = {}
         solved: list[list[Solved]] = [[] for _ in range(len(points))]
@@ -633,12 +631,11 @@ class ProblemStack:
             shared = first.basis_of[c]
             if shared not in bases:
                 bases[shared] = channel_bases(rows.s, part, omega_n, zeta, reals, scale)
-            weighted = bases[shared] * rows.weights[:, :, None]  # _weighted_stack, every point at once
-            stacked = np.concatenate([weighted.real, weighted.imag], axis=1)
+            stacked = _weighted_stack(bases[shared], rows.weights)
             y = None
             if c in first.delayed:
                 tau = points[:, n_pole + first.delayed.index(c), None]
-                y = rows.weights * rows.response * np.exp(1j * rows.omega * tau)  # _weighted_data
+                y = _delayed_data(rows, tau)
                 targets = np.concatenate([y.real, y.imag], axis=1)
             for k, solver in enumerate(ScaledSolver.stacked(stacked)):
                 b = self.distinct[owners[k]].fixed_targets[c] if y is None else targets[k]
@@ -660,7 +657,10 @@ class ProblemStack:
         count, size = points.shape
         omega_n, zeta, reals = modes
         picked = self._picked_for(owners)
-        slope = self._slopes(omega_n, picked) if first.pairs else np.zeros((count, 0))
+        if first.pairs:
+            (slope,) = self._by_problem(picked, omega_n, lambda problem, omega: (problem._damping_slope(omega),))
+        else:
+            slope = np.zeros((count, 0))
         wn, p = (omega_n / picked.scale)[:, None, :], (reals / picked.scale)[:, None, :]
         zeta, slope = zeta[:, None, :], slope[:, None, :]
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}

@@ -174,14 +174,14 @@ class _PartFit:
         basis = basis * channel.weights[:, None]
         self.a = np.vstack([basis.real, basis.imag])
         self.solver = ScaledSolver(self.a)
+        self.weighted = channel.weights * channel.response  # the data the delay turns
         self._last: dict[float, NDArray] = {}  # the delayed data at the last τ
 
     def delayed(self, tau: float) -> NDArray:
         r"""The weighted data with the delay moved onto them, :math:`w y e^{j\omega\tau}`."""
         if tau not in self._last:
             self._last.clear()
-            channel = self.channel
-            self._last[tau] = channel.weights * channel.response * np.exp(1j * channel.omega * tau)
+            self._last[tau] = self.weighted * np.exp(1j * self.channel.omega * tau)
         return self._last[tau]
 
     def solve(self, y: NDArray) -> tuple[NDArray, NDArray]:
@@ -203,8 +203,8 @@ class _PartFit:
     def grid_start(self) -> float:
         """The best τ of :func:`delay_grid` (the scatter adds alike to every one)."""
         grid = delay_grid(self.max_delay_s, self.channel.omega.max())
-        channel = self.channel  # delayed(t) of every t at once, each element the same expression
-        delayed_grid = (channel.weights * channel.response)[:, None] * np.exp(1j * channel.omega[:, None] * grid)
+        # delayed(t) of every t at once, each element the same expression
+        delayed_grid = self.weighted[:, None] * np.exp(1j * self.channel.omega[:, None] * grid)
         targets = np.concatenate([delayed_grid.real, delayed_grid.imag])
         return grid[int(np.argmin(np.sum((self.a @ self.solver.solve(targets) - targets) ** 2, axis=0)))]
 
@@ -222,9 +222,9 @@ class _DelaySearches:
         self.row_of = np.array([sizes[:k].count(size) for k, size in enumerate(sizes)])
         self.classes = {}
         for size in dict.fromkeys(sizes):
-            members = [fit.channel for fit in fits if fit.channel.omega.size == size]
-            weighted = np.stack([c.weights * c.response for c in members])
-            self.classes[size] = weighted, np.stack([c.omega for c in members])
+            members = [fit for fit in fits if fit.channel.omega.size == size]
+            weighted = np.stack([fit.weighted for fit in members])
+            self.classes[size] = weighted, np.stack([fit.channel.omega for fit in members])
         self._picked: dict[bytes, list[tuple[NDArray, NDArray, NDArray]]] = {}
 
     def _classes_of(self, searches: Sequence[int]) -> list[tuple[NDArray, NDArray, NDArray]]:
