@@ -446,37 +446,70 @@ def _sparse_folds(
     return channels, [without_fold(channels, np.array([w])) for w in left_out]
 
 
+def _assert_stack_evaluates_each_point_as_its_problem(members: list[GroupProblem], layouts: int, seed: int) -> None:
+    """The points of searches of ``members`` evaluated as one :class:`ProblemStack` (in ``layouts``
+    stacks): each point's residual, Jacobian and gradient are those of its own problem alone, the
+    same bytes; the gradient :meth:`GroupProblem.gradient` where the problem has it, else JᵀR."""
+    rng = np.random.default_rng(seed)
+    owners = [0, 1, 2, 1, 0, 2, 2]
+    points = []
+    for o in owners:
+        low, high = members[o].lower, members[o].upper
+        middle = 0.5 * (np.maximum(low, -3.0) + np.minimum(high, 3.0))
+        points.append(np.clip(middle + 0.3 * rng.standard_normal(middle.size), low, high))
+    points[0] = members[0].lower  # on the bounds: the damping floor's excess 0, no delay
+    points = np.array(points)
+    stack = ProblemStack([members[o] for o in owners])
+    assert len(stack.stacks) == layouts
+    searches = list(range(len(owners)))
+    evaluated = stack.residuals(points, searches)
+    jacobians = stack.jacobians(points, [state for _, state in evaluated], searches)
+    gradients = stack.gradients(points, searches)
+    for k, o in enumerate(owners):
+        problem, z = members[o], points[k]
+        r, j = problem.residual(z), problem.jacobian(z)
+        assert evaluated[k][0].tobytes() == r.tobytes() and jacobians[k].tobytes() == j.tobytes()
+        expected = problem.gradient(z) if problem.has_gradient else j.T @ r
+        assert gradients[k].tobytes() == expected.tobytes()
+
+
 @pytest.mark.parametrize(("pairs", "reals", "parts"), _STRUCTURES)
 def test_the_folds_points_evaluated_as_one_stack_are_each_folds_own_to_the_last_bit(
     pairs: int, reals: int, parts: tuple[ChannelPart, ...]
 ) -> None:
-    """The points of several folds' searches evaluated as one :class:`ProblemStack`: each point's
-    residual, Jacobian and gradient are those of its own fold's problem alone, the same bytes, with
-    delays, real poles, zeros at DC, channels sharing a basis and a quasi-static one; problems of
-    another layout (more rows) are evaluated one by one, the same numbers again."""
+    """Sparse folds (no shared factorisation), with delays, real poles, zeros at DC, channels
+    sharing a basis and a quasi-static one; with a problem of another layout (more rows) among
+    them, which is a stack of its own."""
     channels, folds = _sparse_folds()
     problems = [GroupProblem(fold, pairs, reals, parts, 2.0, False, np.unique(fold[0].omega)) for fold in folds]
     whole = GroupProblem(channels, pairs, reals, parts, 2.0, False, _SPARSE)
-    rng = np.random.default_rng(pairs + 2 * reals)
-    for members, stacked in ((problems, True), ([*problems[:2], whole], False)):
-        owners = [0, 1, 2, 1, 0, 2, 2]
-        points = []
-        for o in owners:
-            low, high = members[o].lower, members[o].upper
-            middle = 0.5 * (np.maximum(low, -3.0) + np.minimum(high, 3.0))
-            points.append(np.clip(middle + 0.3 * rng.standard_normal(middle.size), low, high))
-        points[0] = members[0].lower  # on the bounds: the damping floor's excess 0, no delay
-        points = np.array(points)
-        stack = ProblemStack([members[o] for o in owners])
-        assert stack.stacked == stacked
-        searches = list(range(len(owners)))
-        evaluated = stack.residuals(points, searches)
-        jacobians = stack.jacobians(points, [state for _, state in evaluated], searches)
-        gradients = stack.gradients(points, searches)
-        for k, o in enumerate(owners):
-            r, j = members[o].residual(points[k]), members[o].jacobian(points[k])
-            assert evaluated[k][0].tobytes() == r.tobytes() and jacobians[k].tobytes() == j.tobytes()
-            assert gradients[k].tobytes() == (j.T @ r).tobytes()
+    _assert_stack_evaluates_each_point_as_its_problem(problems, 1, pairs + 2 * reals)
+    _assert_stack_evaluates_each_point_as_its_problem([*problems[:2], whole], 2, pairs + 2 * reals)
+
+
+@pytest.mark.parametrize(
+    ("pairs", "reals", "parts", "own_weights"),
+    [
+        (2, 1, (ChannelPart(True, 1, delay=True),) * 3, False),  # every channel shares: the gradient
+        (1, 0, (ChannelPart(True, 0), ChannelPart(True, 0), ChannelPart(True, 2)), False),  # one basis of its own
+        (1, 1, (ChannelPart(True, 0, delay=True),) * 3, True),  # one weighting of its own
+    ],
+)
+def test_dense_folds_points_evaluated_as_one_stack_are_each_folds_own_to_the_last_bit(
+    pairs: int, reals: int, parts: tuple[ChannelPart, ...], own_weights: bool
+) -> None:
+    """Dense folds, whose channels share a factorisation (:data:`SHARED_FACTOR_ROWS`): four folds
+    that each leave out every fourth interior frequency, of two sizes (two stacks)."""
+    omega = np.geomspace(0.5, 8.0, 131)  # 129 interior frequencies: folds of 33 and 32
+    channels = _group(omega, seed=11)
+    if own_weights:
+        channels[2] = ChannelData(omega, channels[2].response, np.linspace(1.0, 2.0, omega.size))
+    interior = omega[1:-1]
+    folds = [without_fold(channels, interior[k::4]) for k in range(4)]
+    problems = [GroupProblem(fold, pairs, reals, parts, 2.0, False, np.unique(fold[0].omega)) for fold in folds]
+    assert all(problem.shared_leads == {0} for problem in problems)
+    assert len({problem.layout for problem in problems}) == 2
+    _assert_stack_evaluates_each_point_as_its_problem(problems[:3], 2, pairs + 2 * reals)
 
 
 @pytest.mark.parametrize("effort", [1, 2])

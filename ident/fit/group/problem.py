@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from ident.fit.credible import OUT_OF_BAND_ZETA_FLOOR, ZETA_EXCESS_MAX, minimum_damping, search_bands
 from ident.fit.delay import delay_grid
@@ -19,6 +20,10 @@ START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
 #: The most numbers of one channel's stacked bases that the scoring of starts holds at once.
 SCORING_CHUNK = 2_000_000
+#: The most rows (over the channels, times the points) that a stack of points evaluates at once
+#: (:class:`ProblemStack`): a dense choice's folds stack every point, a sweep of 10⁵ frequencies
+#: evaluates one at a time, in the memory of one point.
+STACK_ROWS = 1 << 16
 
 
 #: One channel's solve at a z: its weighted stacked basis factored, its weighted data (complex;
@@ -147,6 +152,15 @@ class GroupProblem:
         self.pole_weights = [
             w * s**part.dc_zeros for w, s, part in zip(self.row_weights, self.s, self.parts, strict=True)
         ]
+        # each entry of the pole derivatives' combinations (_combination): its row, its parameter
+        # and the coefficient it takes; per mode, log ω̃ takes (u, v) of its stretched columns and
+        # Δζ those of its turned ones; per real pole, its one column
+        entries = [(m, 2 * m, 2 * m) for m in range(pairs)]
+        entries += [(pairs + m, 2 * m, 2 * m + 1) for m in range(pairs)]
+        entries += [(2 * pairs + m, 2 * m + 1, 2 * m) for m in range(pairs)]
+        entries += [(3 * pairs + m, 2 * m + 1, 2 * m + 1) for m in range(pairs)]
+        entries += [(4 * pairs + j, 2 * pairs + j, 2 * pairs + j) for j in range(reals)]
+        self._combined = tuple(np.array([entry[i] for entry in entries], dtype=int) for i in range(3))
         # an undelayed channel's target does not move with z
         self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
         self._cache: tuple[bytes, tuple[NDArray, NDArray, NDArray], list[Solved]] | None = None
@@ -250,7 +264,7 @@ class GroupProblem:
     @property
     def layout(self) -> tuple:
         """What problems must share for their points to be evaluated as one stack (:class:`ProblemStack`):
-        the structure, and the number of rows of each channel."""
+        the structure, the number of rows of each channel, and which channels share a factorisation."""
         return (
             self.pairs,
             self.reals,
@@ -258,6 +272,7 @@ class GroupProblem:
             tuple(self.delayed),
             tuple(self.basis_of),
             tuple(s.size for s in self.s),
+            tuple(lead for lead, _ in self.solver_of),
         )
 
     def jacobian(self, z: NDArray) -> NDArray:
@@ -269,11 +284,7 @@ class GroupProblem:
         :math:`-P^\\perp\\,\\partial b/\\partial\\tau` for the channel's delay (Kaufman 1975,
         doi:10.1007/BF01931232). The dropped term vanishes at a zero-residual fit.
         """
-        return self._jacobian(z, *self._solved(z))
-
-    def _jacobian(self, z: NDArray, modes: tuple[NDArray, NDArray, NDArray], solved: list[Solved]) -> NDArray:
-        """:meth:`jacobian` at z from its :meth:`modes` and the channels' solves there."""
-        omega_n, zeta, reals = modes
+        (omega_n, zeta, reals), solved = self._solved(z)
         slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
         wn, p = omega_n / self.omega_scale, reals / self.omega_scale
         blocks = []
@@ -288,8 +299,10 @@ class GroupProblem:
             # (SHARED_FACTOR_ROWS says why its round-off must not move)
             if part.dynamic and lead in self.shared_leads:
                 if lead not in projected:
-                    projected[lead] = solver.project_out(self._derivative_columns(lead, wn, zeta, slope, p))
-                blocks.append(self._combined_derivatives(c, projected[lead], alpha * x, z.size, y, solver))
+                    columns = _derivative_columns(self.s[lead], self.pole_weights[lead], wn, zeta, slope, p)
+                    projected[lead] = solver.project_out(columns)
+                combine = self._combination(alpha * x, projected[lead].shape[1], z.size)
+                blocks.append(self._combined_derivatives(c, projected[lead], combine, y, solver))
                 continue
             rows = self._rows(c)
             if part.dynamic and self.basis_of[c] not in factors:
@@ -336,14 +349,9 @@ class GroupProblem:
 
     def gradients(self, points: NDArray) -> NDArray:
         """:math:`g = J^T r` at each row of ``points`` (K, P), the points of the Newton stage's
-        Hessian: :meth:`gradient` at each where it applies (:attr:`has_gradient`); where no channel
-        shares a factorisation (sparse data), all at once (:meth:`ProblemStack.gradients`); else
-        ``jacobian(z).T @ residual(z)`` at each."""
-        if self.has_gradient:
-            return np.array([self.gradient(z) for z in points])
-        if not self.shared_leads:
-            return ProblemStack([self]).gradients(points, [0] * len(points))
-        return np.array([self.jacobian(z).T @ self.residual(z) for z in points])
+        Hessian: :meth:`gradient` at each where it applies (:attr:`has_gradient`), else
+        ``jacobian(z).T @ residual(z)``, the same numbers, all at once (:meth:`ProblemStack.gradients`)."""
+        return ProblemStack([self]).gradients(points, [0] * len(points))
 
     def gradient(self, z: NDArray) -> NDArray:
         r"""The exact gradient :math:`g = J^T r` of the cost, without the projection.
@@ -351,7 +359,7 @@ class GroupProblem:
         r is orthogonal to the span of every channel's basis (:math:`P^\perp r = r`), so
         :math:`J^T r = x^T(\partial A/\partial z)^T r` for a pole parameter and
         :math:`-(\partial b/\partial\tau)^T r` for a delay: the derivative columns of each shared
-        factorisation (:meth:`_derivative_columns`), unprojected, against each channel's residual.
+        factorisation (:func:`_derivative_columns`), unprojected, against each channel's residual.
         The Newton stage's Hessian takes 2P gradients; on a dense sweep this skips the projection of
         80 000-row columns and the Jacobian's assembly in each. Only where :attr:`has_gradient`.
         """
@@ -363,42 +371,19 @@ class GroupProblem:
         for c, (_, y, x, r) in enumerate(solved):
             lead, alpha = self.solver_of[c]
             if lead not in columns:
-                columns[lead] = self._derivative_columns(lead, wn, zeta, slope, p)
+                columns[lead] = _derivative_columns(self.s[lead], self.pole_weights[lead], wn, zeta, slope, p)
             g += self._combination(alpha * x, columns[lead].shape[1], z.size).T @ (columns[lead].T @ r)
             if c in self.delayed:
                 g[self.n_pole_params + self.delayed.index(c)] += self._delay_derivative(c, y) @ r
         return g
 
-    def _derivative_columns(self, lead: int, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray) -> NDArray:
-        r"""The columns whose real combinations are the pole derivatives of every channel that
-        shares ``lead``'s factorisation, stacked: per mode, the weighted basis columns
-        :math:`u = w\tilde s/q` and :math:`v = w/q` times the factor of ∂/∂(log ω̃) (the damping
-        floor's ``slope`` included, :meth:`_mode_factors`), then the same times that of ∂/∂Δζ,
-        :math:`2\tilde\omega\tilde s/q`, then :math:`w\tilde p/(\tilde s + \tilde p)^2` per real pole;
-        for the channel c = α·lead with coefficients x the derivative is −α Σ x times them
-        (:meth:`_combined_derivatives`).
-
-        Only dense data share a factorisation (:data:`SHARED_FACTOR_ROWS`), so the arithmetic is
-        laid out for them: a row per column, 1/q found once. Broadcast as (rows, modes), the
-        innermost loop of each product runs over one or two modes, which made these columns a
-        third of a dense search's evaluation of the gradient."""
-        s, w = self.s[lead], self.pole_weights[lead]
-        wn, zeta, slope, p = wn[:, None], zeta[:, None], slope[:, None], p[:, None]
-        inverse = 1.0 / (s * s + 2 * zeta * wn * s + wn * wn)
-        down = w * inverse
-        up = down * s
-        stretch = (2 * s * wn * (slope + zeta) + 2 * wn * wn) * inverse
-        turn = 2 * wn * s * inverse
-        columns = np.concatenate([up * stretch, down * stretch, up * turn, down * turn, w * p / (s + p) ** 2])
-        return np.concatenate([columns.real, columns.imag], axis=1).T
-
     def _combined_derivatives(
-        self, c: int, projected: NDArray, x: NDArray, size: int, y: NDArray | None, solver: ScaledSolver
+        self, c: int, projected: NDArray, combine: NDArray, y: NDArray | None, solver: ScaledSolver
     ) -> NDArray:
         """Channel c's projected Jacobian block from its factorisation's projected columns
-        (:meth:`_derivative_columns`) and its coefficients scaled by α (``x``): one projection
-        serves every channel of a dense, unweighted group."""
-        block = projected @ self._combination(x, projected.shape[1], size)
+        (:func:`_derivative_columns`) and the :meth:`_combination` of its coefficients scaled by α:
+        one projection serves every channel of a dense, unweighted group."""
+        block = projected @ combine
         if c in self.delayed:
             block[:, self.n_pole_params + self.delayed.index(c)] = solver.project_out(self._delay_derivative(c, y))
         return block
@@ -410,15 +395,14 @@ class GroupProblem:
         return np.concatenate([d.real, d.imag])
 
     def _combination(self, x: NDArray, n_columns: int, size: int) -> NDArray:
-        """The matrix that makes each pole derivative a combination of :meth:`_derivative_columns`
-        (``n_columns`` of them), for a channel with coefficients ``x`` (scaled by α); ``size`` parameters."""
-        pairs = self.pairs
-        combine = np.zeros((n_columns, size))
-        for m in range(pairs):
-            combine[[m, pairs + m], 2 * m] = -x[2 * m : 2 * m + 2]
-            combine[[2 * pairs + m, 3 * pairs + m], 2 * m + 1] = -x[2 * m : 2 * m + 2]
-        for j in range(self.reals):
-            combine[4 * pairs + j, 2 * pairs + j] = -x[2 * pairs + j]
+        """The matrix that makes each pole derivative a combination of :func:`_derivative_columns`
+        (``n_columns`` of them), for a channel with coefficients ``x`` (scaled by α); ``size``
+        parameters: (n_columns, size), or, for x of shape (K, ·), one per row (K, n_columns, size).
+        Mode m's log ω̃ takes −u_m, −v_m of its stretched columns, its Δζ the same of its turned
+        ones, real pole j −x_j of its column."""
+        rows, columns, taken = self._combined
+        combine = np.zeros((*x.shape[:-1], n_columns, size))
+        combine[..., rows, columns] = -x[..., taken]
         return combine
 
     def start_points(self, effort: int = 1) -> list[NDArray]:
@@ -473,7 +457,7 @@ class GroupProblem:
                 a = _weighted_stack(basis, self.row_weights[k])
                 scale = np.linalg.norm(a, axis=1, keepdims=True)
                 scale[scale == 0] = 1.0
-                orthonormal[k] = np.linalg.qr(a / scale)[0] if a.shape[2] else a
+                orthonormal[k] = _orthonormal(a / scale) if a.shape[2] else a
             q = orthonormal[k]
             taus = grid if c in self.delayed else np.zeros(1)
             targets = np.stack([self._target(c, tau) for tau in taus], axis=1)
@@ -490,6 +474,16 @@ class GroupProblem:
 
     def cost(self, z: NDArray) -> float:
         return 0.5 * float(np.sum(self.residual(z) ** 2))
+
+
+def _orthonormal(a: NDArray) -> NDArray:
+    """Q of the thin QR of each matrix of a stack (K, M, P), M ≥ P: LAPACK's ``dgeqrf`` and
+    ``dorgqr`` on each, a quarter of the time :func:`numpy.linalg.qr` takes on the stack."""
+    q = np.empty(a.shape)
+    for k, matrix in enumerate(a):
+        factors, tau, _, _ = lapack.dgeqrf(matrix)
+        q[k] = lapack.dorgqr(factors, tau)[0]
+    return q
 
 
 def _weighted_stack(basis: NDArray, weights: NDArray) -> NDArray:
@@ -518,20 +512,46 @@ def _mode_factors(
     return q, 2 * s * wn * (slope + zeta) + 2 * wn * wn, (s + p) ** 2 if p.size else p
 
 
+def _derivative_columns(s: NDArray, w: NDArray, wn: NDArray, zeta: NDArray, slope: NDArray, p: NDArray) -> NDArray:
+    r"""The columns whose real combinations are the pole derivatives of every channel that
+    shares a factorisation, stacked: per mode, the weighted basis columns
+    :math:`u = w\tilde s/q` and :math:`v = w/q` times the factor of ∂/∂(log ω̃) (the damping
+    floor's ``slope`` included, :func:`_mode_factors`), then the same times that of ∂/∂Δζ,
+    :math:`2\tilde\omega\tilde s/q`, then :math:`w\tilde p/(\tilde s + \tilde p)^2` per real pole;
+    for the channel c = α·lead with coefficients x the derivative is −α Σ x times them
+    (:meth:`GroupProblem._combined_derivatives`). ``s`` and ``w`` are the lead's s̃ and pole
+    weights (N,), ω̃, ζ, the slope (modes,) and p̃ (reals,): rows × columns; or each of K points,
+    (K, N) and (K, ·): K × rows × columns, each element the same expression.
+
+    Only dense data share a factorisation (:data:`SHARED_FACTOR_ROWS`), so the arithmetic is
+    laid out for them: a row per column, 1/q found once. Broadcast as (rows, modes), the
+    innermost loop of each product runs over one or two modes, which made these columns a
+    third of a dense search's evaluation of the gradient."""
+    s, w = s[..., None, :], w[..., None, :]
+    wn, zeta, slope, p = wn[..., None], zeta[..., None], slope[..., None], p[..., None]
+    inverse = 1.0 / (s * s + 2 * zeta * wn * s + wn * wn)
+    down = w * inverse
+    up = down * s
+    stretch = (2 * s * wn * (slope + zeta) + 2 * wn * wn) * inverse
+    turn = 2 * wn * s * inverse
+    columns = np.concatenate([up * stretch, down * stretch, up * turn, down * turn, w * p / (s + p) ** 2], axis=-2)
+    return np.swapaxes(np.concatenate([columns.real, columns.imag], axis=-1), -1, -2)
+
+
 class ProblemStack:
     """The points of several :class:`GroupProblem` searches evaluated at once: the
     :class:`ident.fit.search.Evaluator` of :func:`ident.fit.search.searches_in_lockstep`.
 
     ``problems[k]`` is the problem of search k; the folds of a cross-validation are the same
-    structure fitted to nearly the same data. On sparse data a point's residual and Jacobian are
-    some sixty numpy calls on arrays of a few rows, which cost more in dispatch than in
-    arithmetic. Where the problems share a :attr:`GroupProblem.layout` and no channel shares a
-    factorisation (:meth:`GroupProblem._proportional`), the calls that work element by element
-    (the modes, the bases, the weighting, the delayed data, the derivative columns) are made once
-    for all the points, each element the same expression as in :meth:`GroupProblem._solved` and
-    :meth:`GroupProblem.jacobian`; what reduces or factors (the QR, the solves, the projections) is
-    done point by point with the calls of those methods, so that every number is the same to the
-    last bit. Other problems are evaluated point by point.
+    structure fitted to nearly the same data. A point's residual and Jacobian are some sixty numpy
+    calls, on arrays of a few rows (sparse data) or a few hundred (a dense choice's folds), which
+    cost more in dispatch than in arithmetic. The points of problems that share a
+    :attr:`GroupProblem.layout` are evaluated as one :class:`_Stack`: the calls that work element
+    by element (the modes, the bases, the weighting, the delayed data, the derivative columns)
+    are made once for all of them, each element the same expression as in
+    :meth:`GroupProblem._solved`, :meth:`GroupProblem.jacobian` and :meth:`GroupProblem.gradient`;
+    what reduces or factors (the QR, the solves, the projections) is done point by point with the
+    calls of those methods, so that every number is the same to the last bit.
     """
 
     def __init__(self, problems: Sequence[GroupProblem]) -> None:
@@ -540,15 +560,78 @@ class ProblemStack:
             distinct.setdefault(id(problem), problem)
         self.distinct = list(distinct.values())
         self.owner = np.array([list(distinct).index(id(problem)) for problem in problems], dtype=int)
-        first = self.distinct[0]
-        self.stacked = all(not p.shared_leads and p.layout == first.layout for p in self.distinct)
-        if self.stacked:
-            # each channel's rows of every problem, (problems, N), for the points to pick theirs
-            self.rows = [
-                _Rows(*(np.stack(arrays) for arrays in zip(*(p._rows(c) for p in self.distinct), strict=True)))
-                for c in range(len(first.parts))
-            ]
-            self.scales = np.array([p.omega_scale for p in self.distinct])
+        layouts: dict[tuple, list[int]] = {}
+        for index, problem in enumerate(self.distinct):
+            layouts.setdefault(problem.layout, []).append(index)
+        self.stacks = [_Stack([self.distinct[i] for i in members]) for members in layouts.values()]
+        # each distinct problem's stack, and its index there
+        self._stack_of = np.zeros(len(self.distinct), dtype=int)
+        self._within = np.zeros(len(self.distinct), dtype=int)
+        for s, members in enumerate(layouts.values()):
+            self._stack_of[members] = s
+            self._within[members] = np.arange(len(members))
+        self._split: dict[bytes, list[tuple[_Stack, NDArray, NDArray]]] = {}
+
+    def _by_stack(self, searches: Sequence[int]) -> list[tuple[_Stack, NDArray, NDArray]]:
+        """The points of ``searches`` by stack, at most :data:`STACK_ROWS` rows at once: each stack,
+        the indices of its points, and each point's problem in the stack; found once per set of
+        searches, which repeats from round to round."""
+        owners = self.owner[np.asarray(searches, dtype=int)]
+        key = owners.tobytes()
+        if key not in self._split:
+            stack_of = self._stack_of[owners]
+            self._split[key] = []
+            for s in dict.fromkeys(stack_of.tolist()):
+                index = np.flatnonzero(stack_of == s)
+                chunk = max(1, STACK_ROWS // self.stacks[s].rows_per_point)
+                for start in range(0, index.size, chunk):
+                    part = index[start : start + chunk]
+                    self._split[key].append((self.stacks[s], part, self._within[owners[part]]))
+        return self._split[key]
+
+    def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, Evaluated]]:
+        """:meth:`GroupProblem.residual` at each row of ``points``, that of search ``searches[k]``,
+        with what :meth:`jacobians` needs at the same point."""
+        results: list = [None] * len(points)
+        for stack, index, owners in self._by_stack(searches):
+            (omega_n, zeta, reals), solved = stack.solved(points[index], owners)
+            for k, (i, o) in enumerate(zip(index.tolist(), owners.tolist(), strict=True)):
+                modes = (omega_n[k], zeta[k], reals[k])
+                results[i] = (stack.problems[o]._residual_of(solved[k]), (modes, solved[k]))
+        return results
+
+    def jacobians(self, points: NDArray, states: Sequence[Evaluated], searches: Sequence[int]) -> list[NDArray]:
+        """:meth:`GroupProblem.jacobian` at each row of ``points``, where :meth:`residuals` gave ``states``."""
+        results: list = [None] * len(points)
+        for stack, index, owners in self._by_stack(searches):
+            own = [states[i] for i in index.tolist()]
+            modes = tuple(np.array([state[0][m] for state in own]) for m in range(3))
+            jacobians = stack.jacobians(points[index], owners, modes, [solved for _, solved in own])
+            for i, jacobian in zip(index.tolist(), jacobians, strict=True):
+                results[i] = jacobian
+        return results
+
+    def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
+        """:meth:`GroupProblem.gradients` at each row of ``points``."""
+        gradients = np.empty(points.shape)
+        for stack, index, owners in self._by_stack(searches):
+            gradients[index] = stack.gradients(points[index], owners)
+        return gradients
+
+
+class _Stack:
+    """The points of problems of one :attr:`GroupProblem.layout`, evaluated at once (:class:`ProblemStack`)."""
+
+    def __init__(self, problems: Sequence[GroupProblem]) -> None:
+        self.problems = list(problems)
+        self.first = first = self.problems[0]
+        # each channel's rows of every problem, (problems, N), for the points to pick theirs
+        self.rows = [
+            _Rows(*(np.stack(arrays) for arrays in zip(*(p._rows(c) for p in self.problems), strict=True)))
+            for c in range(len(first.parts))
+        ]
+        self.scales = np.array([p.omega_scale for p in self.problems])
+        self.rows_per_point = sum(s.size for s in first.s)
         self._picked: dict[bytes, _Picked] = {}
 
     def _picked_for(self, owners: NDArray) -> _Picked:
@@ -557,46 +640,9 @@ class ProblemStack:
         key = owners.tobytes()
         if key not in self._picked:
             rows = [_Rows(*(array[owners] for array in channel)) for channel in self.rows]
-            groups = [(self.distinct[o], np.flatnonzero(owners == o)) for o in dict.fromkeys(owners.tolist())]
+            groups = [(self.problems[o], np.flatnonzero(owners == o)) for o in dict.fromkeys(owners.tolist())]
             self._picked[key] = _Picked(rows, self.scales[owners][:, None], groups)
         return self._picked[key]
-
-    def residuals(self, points: NDArray, searches: Sequence[int]) -> list[tuple[NDArray, Evaluated]]:
-        """:meth:`GroupProblem.residual` at each row of ``points``, that of search ``searches[k]``,
-        with what :meth:`jacobians` needs at the same point."""
-        owners = self.owner[np.asarray(searches, dtype=int)]
-        if not self.stacked:
-            evaluated = [self.distinct[o]._solved(z) for o, z in zip(owners, points, strict=True)]
-        else:
-            (omega_n, zeta, reals), solved = self._stacked_solved(points, owners)
-            evaluated = [((omega_n[k], zeta[k], reals[k]), point) for k, point in enumerate(solved)]
-        return [
-            (self.distinct[o]._residual_of(solved), (modes, solved))
-            for o, (modes, solved) in zip(owners, evaluated, strict=True)
-        ]
-
-    def jacobians(self, points: NDArray, states: Sequence[Evaluated], searches: Sequence[int]) -> list[NDArray]:
-        """:meth:`GroupProblem.jacobian` at each row of ``points``, where :meth:`residuals` gave ``states``."""
-        owners = self.owner[np.asarray(searches, dtype=int)]
-        if not self.stacked:
-            return [self.distinct[o]._jacobian(z, *state) for o, z, state in zip(owners, points, states, strict=True)]
-        modes = tuple(np.array([state[0][i] for state in states]) for i in range(3))
-        return self._stacked_jacobians(points, owners, modes, [solved for _, solved in states])
-
-    def gradients(self, points: NDArray, searches: Sequence[int]) -> NDArray:
-        """:meth:`GroupProblem.gradients` at each row of ``points``: ``jacobian(z).T @ residual(z)``."""
-        owners = self.owner[np.asarray(searches, dtype=int)]
-        if not self.stacked:
-            gradients = np.empty(points.shape)
-            for o, problem in enumerate(self.distinct):
-                if np.any(owners == o):
-                    gradients[owners == o] = problem.gradients(points[owners == o])
-            return gradients
-        modes, solved = self._stacked_solved(points, owners)
-        jacobians = self._stacked_jacobians(points, owners, modes, solved)
-        return np.array(
-            [j.T @ self.distinct[o]._residual_of(s) for j, o, s in zip(jacobians, owners, solved, strict=True)]
-        )
 
     @staticmethod
     def _by_problem(
@@ -615,64 +661,129 @@ class ProblemStack:
                 result[index] = array
         return results
 
-    def _stacked_solved(
-        self, points: NDArray, owners: NDArray
-    ) -> tuple[tuple[NDArray, NDArray, NDArray], list[list[Solved]]]:
-        """The :meth:`modes` of every point (each (K, ·)), and per point its channels' solves of
-        :meth:`GroupProblem._solved`, the same numbers."""
-        first = self.distinct[0]
+    def _slopes(self, picked: _Picked, omega_n: NDArray) -> NDArray:
+        """Each point's damping-floor slope (:meth:`GroupProblem._damping_slope`), (K, modes)."""
+        if not self.first.pairs:
+            return np.zeros((len(omega_n), 0))
+        (slope,) = self._by_problem(picked, omega_n, lambda problem, omega: (problem._damping_slope(omega),))
+        return slope
+
+    def solved(self, points: NDArray, owners: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[list[Solved]]]:
+        """The :meth:`GroupProblem.modes` of every point (each (K, ·)), and per point its channels'
+        solves of :meth:`GroupProblem._solved`, the same numbers; ``owners`` are the points' problems."""
+        first = self.first
         n_pole = first.n_pole_params
         picked = self._picked_for(owners)
         modes = omega_n, zeta, reals = self._by_problem(picked, points, GroupProblem.modes)
-        scale = picked.scale
         bases: dict[int, NDArray] = {}
+        factored: dict[int, tuple[NDArray, list[ScaledSolver]]] = {}
         solved: list[list[Solved]] = [[] for _ in range(len(points))]
-        for c, (part, rows) in enumerate(zip(first.parts, picked.rows, strict=True)):
-            shared = first.basis_of[c]
-            if shared not in bases:
-                bases[shared] = channel_bases(rows.s, part, omega_n, zeta, reals, scale)
-            stacked = _weighted_stack(bases[shared], rows.weights)
+        alphas = [self.problems[o].solver_of for o in owners.tolist()]
+        for c, rows in enumerate(picked.rows):
+            lead = first.solver_of[c][0]
+            if lead not in factored:
+                shared = first.basis_of[lead]
+                if shared not in bases:
+                    own = picked.rows[shared]
+                    bases[shared] = channel_bases(own.s, first.parts[shared], omega_n, zeta, reals, picked.scale)
+                stacked = _weighted_stack(bases[shared], picked.rows[lead].weights)
+                factored[lead] = (stacked, ScaledSolver.stacked(stacked))
+            stacked, solvers = factored[lead]
             y = None
             if c in first.delayed:
                 tau = points[:, n_pole + first.delayed.index(c), None]
                 y = _delayed_data(rows, tau)
                 targets = np.concatenate([y.real, y.imag], axis=1)
-            for k, solver in enumerate(ScaledSolver.stacked(stacked)):
-                b = self.distinct[owners[k]].fixed_targets[c] if y is None else targets[k]
-                x = solver.solve(b)  # _solved's x/α, with α = 1 for a channel of its own
-                solved[k].append((solver, None if y is None else y[k], x, stacked[k] @ x - b))
+            for k, solver in enumerate(solvers):
+                b = self.problems[owners[k]].fixed_targets[c] if y is None else targets[k]
+                x = solver.solve(b)  # c's basis is α times its lead's: the same residual, x/α its coefficients
+                solved[k].append((solver, None if y is None else y[k], x / alphas[k][c][1], stacked[k] @ x - b))
         return modes, solved
 
-    def _stacked_jacobians(
+    def jacobians(
         self,
         points: NDArray,
         owners: NDArray,
         modes: tuple[NDArray, NDArray, NDArray],
         solved: Sequence[list[Solved]],
     ) -> list[NDArray]:
-        """:meth:`GroupProblem.jacobian` at each point from its :meth:`_stacked_solved`, the same
-        numbers: the mode factors and the derivative columns of all the points at once
-        (:func:`_mode_factors`, :meth:`GroupProblem._own_derivatives`), the projections point by point."""
-        first = self.distinct[0]
-        count, size = points.shape
+        """:meth:`GroupProblem.jacobian` at each point from its :meth:`solved`, the same numbers: the
+        mode factors and the derivative columns of all the points at once (:func:`_mode_factors`,
+        :meth:`GroupProblem._own_derivatives`, :func:`_derivative_columns`), the projections point by point."""
+        first = self.first
+        size = points.shape[1]
         omega_n, zeta, reals = modes
         picked = self._picked_for(owners)
-        if first.pairs:
-            (slope,) = self._by_problem(picked, omega_n, lambda problem, omega: (problem._damping_slope(omega),))
-        else:
-            slope = np.zeros((count, 0))
-        wn, p = (omega_n / picked.scale)[:, None, :], (reals / picked.scale)[:, None, :]
-        zeta, slope = zeta[:, None, :], slope[:, None, :]
+        slope = self._slopes(picked, omega_n)
+        wn, p = omega_n / picked.scale, reals / picked.scale
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
+        projected: dict[int, list[NDArray]] = {}  # per shared factorisation: each point's P⊥ of its columns
         blocks: list[list[NDArray]] = []
         for c, (part, rows) in enumerate(zip(first.parts, picked.rows, strict=True)):
+            lead = first.solver_of[c][0]
+            if part.dynamic and lead in first.shared_leads:
+                if lead not in projected:
+                    own = picked.rows[lead]
+                    columns = _derivative_columns(own.s, own.pole_weights, wn, zeta, slope, p)
+                    projected[lead] = [point[c][0].project_out(columns[k]) for k, point in enumerate(solved)]
+                combine = self._combinations(c, owners, solved, size)
+                blocks.append(
+                    [
+                        self.problems[o]._combined_derivatives(
+                            c, projected[lead][k], combine[k], point[c][1], point[c][0]
+                        )
+                        for k, (point, o) in enumerate(zip(solved, owners.tolist(), strict=True))
+                    ]
+                )
+                continue
             if part.dynamic and first.basis_of[c] not in factors:
-                factors[first.basis_of[c]] = _mode_factors(rows.s[..., None], wn, zeta, slope, p)
+                factors[first.basis_of[c]] = _mode_factors(
+                    rows.s[..., None], wn[:, None, :], zeta[:, None, :], slope[:, None, :], p[:, None, :]
+                )
             x = np.array([point[c][2] for point in solved])[:, None, :]
             y = np.array([point[c][1] for point in solved]) if c in first.delayed else None
-            derivatives = first._own_derivatives(c, rows, x, y, factors, wn, p, size)
+            derivatives = first._own_derivatives(c, rows, x, y, factors, wn[:, None, :], p[:, None, :], size)
             stacked = np.concatenate([derivatives.real, derivatives.imag], axis=1)
             blocks.append([point[c][0].project_out(stacked[k]) for k, point in enumerate(solved)])
         return [
-            np.concatenate([*(block[k] for block in blocks), self.distinct[o].turn_rows]) for k, o in enumerate(owners)
+            np.concatenate([*(block[k] for block in blocks), self.problems[o].turn_rows])
+            for k, o in enumerate(owners.tolist())
         ]
+
+    def _combinations(self, c: int, owners: NDArray, solved: Sequence[list[Solved]], size: int) -> NDArray:
+        """:meth:`GroupProblem._combination` of channel c's coefficients times its α at each point, (K, ·, size)."""
+        alphas = np.array([self.problems[o].solver_of[c][1] for o in owners.tolist()])
+        x = alphas[:, None] * np.array([point[c][2] for point in solved])
+        return self.first._combination(x, 4 * self.first.pairs + self.first.reals, size)
+
+    def gradients(self, points: NDArray, owners: NDArray) -> NDArray:
+        """:meth:`GroupProblem.gradients` at each point: :meth:`GroupProblem.gradient`'s arithmetic
+        where the problems have it (:attr:`GroupProblem.has_gradient`), else ``jacobian(z).T @ residual(z)``."""
+        modes, solved = self.solved(points, owners)
+        if not self.first.has_gradient:
+            jacobians = self.jacobians(points, owners, modes, solved)
+            return np.array(
+                [
+                    j.T @ self.problems[o]._residual_of(s)
+                    for j, o, s in zip(jacobians, owners.tolist(), solved, strict=True)
+                ]
+            )
+        first = self.first
+        omega_n, zeta, reals = modes
+        picked = self._picked_for(owners)
+        slope = self._slopes(picked, omega_n)
+        wn, p = omega_n / picked.scale, reals / picked.scale
+        columns: dict[int, NDArray] = {}
+        gradients = np.zeros(points.shape)
+        for c in range(len(first.parts)):
+            lead = first.solver_of[c][0]
+            if lead not in columns:
+                own = picked.rows[lead]
+                columns[lead] = _derivative_columns(own.s, own.pole_weights, wn, zeta, slope, p)
+            combine = self._combinations(c, owners, solved, points.shape[1])
+            for k, (point, o) in enumerate(zip(solved, owners.tolist(), strict=True)):
+                problem, (_, y, _, r) = self.problems[o], point[c]
+                gradients[k] += combine[k].T @ (columns[lead][k].T @ r)
+                if c in first.delayed:
+                    gradients[k, first.n_pole_params + first.delayed.index(c)] += problem._delay_derivative(c, y) @ r
+        return gradients
