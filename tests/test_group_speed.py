@@ -67,19 +67,23 @@ def test_dependent_columns_take_the_minimum_norm_solution() -> None:
     assert np.allclose(a.T @ solver.project_out(b), 0.0, atol=1e-12)
 
 
-def test_the_batched_starts_have_the_cost_and_the_best_delay_of_each_start_alone() -> None:
+@pytest.mark.parametrize("dense", [False, True])
+def test_the_batched_starts_have_the_cost_and_the_best_delay_of_each_start_alone(dense: bool) -> None:
     """Every start scored at once: its cost is :meth:`GroupProblem.cost` at the returned point, and
-    its delay is the best of the grid, found here one τ at a time."""
-    omega = np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
-    channels = _group(np.repeat(omega, 3), seed=2)
+    its delay is the best of the grid, found here one τ at a time; on sparse data (3 amplitudes at
+    6 frequencies) and dense (200 frequencies, each cost from ‖b‖² − ‖Qᵀb‖²)."""
+    omega = np.geomspace(1.05, 3.14, 200) if dense else np.array([1.05, 1.26, 1.57, 2.09, 2.51, 3.14])
+    channels = _group(omega if dense else np.repeat(omega, 3), seed=2)
     parts = [ChannelPart(True, 0, delay=True), ChannelPart(True, 1), ChannelPart(True, 0, delay=True)]
     problem = GroupProblem(channels, 1, 1, parts, 2.0, False, omega)
+    assert bool(problem.shared_leads) == dense
     starts = problem.start_points()
     scored = problem.score_starts(starts)
     assert len(scored) == len(starts) == 84
     grid = delay_grid(2.0, omega.max())
     for cost, z in scored[::7]:
-        assert cost == pytest.approx(problem.cost(z), rel=1e-10)
+        # the cancellation of the dense form: an absolute error of round-off times ‖b‖², here ½ the channel count
+        assert cost == pytest.approx(problem.cost(z), rel=1e-10, abs=1e-13 if dense else 0.0)
         for k in range(len(problem.delayed)):
             index = problem.n_pole_params + k
             alone = [problem.cost(np.concatenate([z[:index], [tau], z[index + 1 :]])) for tau in grid]

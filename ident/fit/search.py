@@ -113,8 +113,10 @@ LAMBDA_MAX = 1e16
 #: A multi-start fit's converged searches reach the same optimum where their costs agree to this
 #: (relative): a search effort above 1 converges its screened starts until two do (:func:`found_twice`).
 REPEAT_RTOL = 1e-9
-#: A Jacobian with this many rows or more is reduced by QR before its SVD (:func:`_rotated_svd`).
-TALL_ROWS = 4096
+#: A Jacobian with this many rows or more is reduced by QR before its SVD (:func:`_rotated_svd`):
+#: from about 800 rows of a few columns that is the faster route (measured: 137 µs against 170 at
+#: 1 155 × 6, a dense choice's fold; 102 against 55 at 72 × 6, sparse data's largest).
+TALL_ROWS = 1024
 
 
 class SearchResult(NamedTuple):

@@ -461,11 +461,16 @@ class GroupProblem:
             q = orthonormal[k]
             taus = grid if c in self.delayed else np.zeros(1)
             targets = np.stack([self._target(c, tau) for tau in taus], axis=1)
-            if q.shape[2]:
-                left = targets[None] - q @ (np.swapaxes(q, 1, 2) @ targets)
+            if q.shape[2] and self.s[k].size >= SHARED_FACTOR_ROWS:
+                # dense rows: ‖b − QQᵀb‖² = ‖b‖² − ‖Qᵀb‖², one product where the residuals took two
+                # and a start × row × delay array (sparse data keep the arithmetic they were validated with)
+                sums = np.sum(targets**2, axis=0) - np.sum((np.swapaxes(q, 1, 2) @ targets) ** 2, axis=1)
             else:
-                left = np.broadcast_to(targets, (len(z), *targets.shape))
-            sums = np.sum(left**2, axis=1)
+                if q.shape[2]:
+                    left = targets[None] - q @ (np.swapaxes(q, 1, 2) @ targets)
+                else:
+                    left = np.broadcast_to(targets, (len(z), *targets.shape))
+                sums = np.sum(left**2, axis=1)
             best = np.argmin(sums, axis=1)
             squares += sums[np.arange(len(z)), best]
             if c in self.delayed:
