@@ -16,7 +16,7 @@ from ident.fit import memo
 from ident.fit.credible import minimum_damping
 from ident.fit.delay import delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
-from ident.fit.group.problem import GroupProblem, ProblemStack
+from ident.fit.group.problem import LARGE_STACK, GroupProblem, ProblemStack, _weighted_stack
 from ident.fit.group.selection import without_fold
 from ident.fit.least_squares import ScaledSolver, solve_scaled
 from ident.fit.search import REPEAT_RTOL, least_squares_in_box
@@ -558,3 +558,31 @@ def _part_solution_alone(*call: object) -> tuple[np.ndarray, float]:
 
         tau = float(least_squares_in_box(residual, jacobian, [fit.grid_start()], [0.0], [fit.max_delay_s]).x[0])
     return fit.solve(fit.delayed(tau))[0], tau
+
+
+def test_a_large_basis_weighted_part_by_part_is_the_complex_products_bytes() -> None:
+    """Past :data:`LARGE_STACK` numbers the real and imaginary parts are weighted on their own:
+    the bytes of w·B, signed zeros included (−0 + j·x with x of either sign, and the reverse)."""
+    rng = np.random.default_rng(8)
+    shape = (LARGE_STACK // 1000 + 1, 200, 5)
+    basis = rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+    basis[0, :6, 0] = [complex(-0.0, -1.0), complex(-0.0, 1.0), complex(1.0, -0.0), complex(-1.0, -0.0), -0.0, 0.0]
+    weights = rng.uniform(0.5, 2.0, shape[:2])
+    weights[0, 0] = 0.0
+    weighted = basis * weights[..., None]
+    assert basis.size >= LARGE_STACK
+    assert _weighted_stack(basis, weights).tobytes() == np.concatenate([weighted.real, weighted.imag], axis=1).tobytes()
+
+
+@pytest.mark.parametrize("merged", [False, True])
+def test_the_means_at_many_frequencies_are_each_frequencys_mean(merged: bool) -> None:
+    """A dense choice's fold means, found at once where each frequency has one row: the bytes of
+    :meth:`ChannelData.mean_at` at each; rows repeated at a frequency, and a frequency the channel
+    lacks (NaN), take the one-at-a-time route."""
+    channel = _group(np.repeat(np.geomspace(0.5, 8.0, 40), 3), channels=1, seed=9)[0]
+    channel = channel.merged if merged else channel
+    omegas = np.unique(channel.omega)[1::3]
+    expected = [channel.mean_at(w) for w in omegas]
+    assert np.array(channel.means_at(omegas)).tobytes() == np.array(expected).tobytes()
+    with pytest.warns(RuntimeWarning):
+        assert np.isnan(channel.means_at(np.array([omegas[0], 100.0]))[1])

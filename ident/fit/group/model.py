@@ -147,6 +147,17 @@ class ChannelData:
         at = self.omega == omega
         return complex(np.mean((self.response if self.row_mean is None else self.row_mean)[at]))
 
+    def means_at(self, omegas: NDArray) -> list[complex]:
+        """``[mean_at(w) for w in omegas]``: where every frequency has one row, its mean is that
+        row's value, taken for all of them at once (a dense choice's 254 means per channel and candidate)."""
+        distinct, inverse, counts = self.frequencies
+        if counts.size != self.omega.size or not np.all(np.isin(omegas, distinct)):
+            return [self.mean_at(w) for w in omegas]
+        row = np.empty(inverse.size, dtype=int)
+        row[inverse] = np.arange(inverse.size)  # each frequency's one row
+        values = self.response if self.row_mean is None else self.row_mean
+        return values[row[np.searchsorted(distinct, omegas)]].tolist()
+
     @cached_property
     def frequencies(self) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
         """The distinct frequencies (ascending), each row's index into them, and each one's rows

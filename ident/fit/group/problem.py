@@ -20,6 +20,11 @@ START_FREQUENCIES = 7
 START_DAMPINGS = (0.03, 0.15, 0.5)
 #: The most numbers of one channel's stacked bases that the scoring of starts holds at once.
 SCORING_CHUNK = 2_000_000
+#: A channel's bases of this many numbers or more are weighted part by part (:func:`_weighted_stack`):
+#: past about 3·10⁴ the complex temporary costs more than the arithmetic (measured: 1.6 ms against
+#: 0.28 ms for a 10⁴-frequency basis of 6 columns, 5.7 against 1.7 ms for a dense fold's 189 scored
+#: starts); below, the one complex product is the faster (21 against 69 µs for 6 points of a fold).
+LARGE_STACK = 1 << 15
 #: The most rows (over the channels, times the points) that a stack of points evaluates at once
 #: (:class:`ProblemStack`): a dense choice's folds stack every point, a sweep of 10⁵ frequencies
 #: evaluates one at a time, in the memory of one point.
@@ -495,8 +500,20 @@ def _weighted_stack(basis: NDArray, weights: NDArray) -> NDArray:
     """A channel's ``basis`` (:func:`channel_basis`, N × columns, or K × N × columns from
     :func:`~ident.fit.group.model.channel_bases`) times its row ``weights`` (N, or K × N), the real
     parts stacked over the imaginary ones."""
-    weighted = basis * weights[..., None]
-    return np.concatenate([weighted.real, weighted.imag], axis=-2)
+    if basis.size < LARGE_STACK:
+        weighted = basis * weights[..., None]
+        return np.concatenate([weighted.real, weighted.imag], axis=-2)
+    # each part weighted into its half of the result, without a complex temporary twice its size:
+    # the complex product's own arithmetic, (a + jb)(w + j0) = (aw − b·0) + j(a·0 + bw), whose
+    # zero terms keep its signs of zero
+    rows, w = basis.shape[-2], weights[..., None]
+    stacked = np.empty((*basis.shape[:-2], 2 * rows, basis.shape[-1]))
+    real, imag = stacked[..., :rows, :], stacked[..., rows:, :]
+    np.multiply(basis.real, w, out=real)
+    real -= basis.imag * 0.0
+    np.multiply(basis.imag, w, out=imag)
+    imag += basis.real * 0.0
+    return stacked
 
 
 def _delayed_data(rows: _Rows, tau: float | NDArray) -> NDArray:

@@ -207,7 +207,7 @@ def without_fold(channels: Sequence[ChannelData], fold: NDArray) -> list[Channel
 
 
 def _fold_means(channel: ChannelData, folds: Sequence[NDArray]) -> list[complex]:
-    return [channel.mean_at(w) for fold in folds for w in fold]
+    return channel.means_at(np.concatenate(folds)) if folds else []
 
 
 def _cv_error(channel: ChannelData, left_out: NDArray, predicted: NDArray) -> float:
