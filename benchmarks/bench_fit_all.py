@@ -5,11 +5,12 @@ Run from the repository root::
     python benchmarks/bench_fit_all.py                         # this checkout
     python benchmarks/bench_fit_all.py --tree ../old-checkout  # another checkout, same way
 
-Each case runs ``ident fit --all`` in a fresh interpreter (start-up included, as a user pays
-it, the package compiled to bytecode first as ``pip install`` compiles it; no cache)
-``--repeats`` times, alternating the cases so that a slow spell of the machine hits each alike,
-and prints the median and the range of its wall time and of its CPU time (the
-command and its worker processes: issue #25's target is CPU). Cases: the default (shared modes),
+Each case runs ``python -m ident fit --all`` in a fresh interpreter (the console script's
+entry, :func:`ident.cli.main.run`; start-up included, as a user pays it, the package compiled
+to bytecode first as ``pip install`` compiles it; no cache) ``--repeats`` times, alternating the
+cases so that a slow spell of the machine hits each alike, and prints the median and the range
+of its wall time and of its CPU time (the command and its worker processes: issue #25's target
+is CPU). Cases: the default (shared modes),
 ``--model independent`` (each channel alone, as before shared modes were the default; it now
 also refits every fold from scratch for its held-out error), and ``--model emm`` (the
 mechanical model of each tank under each motion). With ``--tree`` the same command
@@ -31,7 +32,6 @@ from pathlib import Path
 from _timing import compile_package, timed_process
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMAND = "from ident.cli.main import app; app(prog_name='ident')"
 AUTO = ["--num-order", "auto", "--den-order", "auto", "--delay", "auto"]
 
 
@@ -39,7 +39,7 @@ def run(tree: Path, options: list[str]) -> tuple[float, float]:
     """Wall seconds and CPU seconds (user + system, the command and its workers) of one run."""
     with tempfile.TemporaryDirectory() as out:
         _, wall, cpu = timed_process(
-            [sys.executable, "-c", COMMAND, "fit", "--all", "--out-dir", out, *options],
+            [sys.executable, "-m", "ident", "fit", "--all", "--out-dir", out, *options],  # as the console script runs
             cwd=tree,
             env={**os.environ, "PYTHONPATH": str(tree), "IDENT_CACHE_DIR": "off"},
             check=True,

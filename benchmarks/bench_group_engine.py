@@ -22,7 +22,9 @@ on 256 of the frequencies, 4 interleaved folds each refitted from scratch, then 
 structure fitted to every row) on the first three channels, as a harmonic CSV at 10⁴
 frequencies, run as a user runs it (a fresh process, CPU seconds of the process and its
 workers), against scikit-rf's fit of those three responses (a symmetric 2-port, s₁₂ = s₂₁,
-which gives scikit-rf a quarter more rows than the three channels hold).
+which gives scikit-rf a quarter more rows than the three channels hold). Its accuracy is that
+of the models the command wrote. scikit-rf is given the structure there; with ``--auto`` a last
+row times the like job, scikit-rf choosing its structure too (``VectorFitting.auto_fit``).
 """
 
 from __future__ import annotations
@@ -99,18 +101,28 @@ def skrf_fit(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
     return np.array(responses if len(data) == 4 else [responses[0], responses[1], responses[3]])
 
 
+#: The channels of the CSV of :func:`write_group_csv`, with their units, and the input amplitude of its rows.
+CSV_NAMES, CSV_UNITS, CSV_INPUT_DEG = ("Fsx", "Fsz", "Msy"), ("N", "N", "N*m"), 5.0
+
+
 def write_group_csv(path: Path, omega: np.ndarray, data: np.ndarray) -> None:
-    """The first three channels as LOX pitch Fsx, Fsz, Msy, one row per frequency at 5°."""
+    """The first three channels as LOX pitch Fsx, Fsz, Msy, one row per frequency at 5°: each
+    response the load of that attitude amplitude, so that the model fitted from them is the
+    response per radian of attitude."""
     frames = []
-    for name, unit, g in zip(("Fsx", "Fsz", "Msy"), ("N", "N", "N*m"), data[:3], strict=True):
-        frame = {"tank": "lox", "motion": "pitch", "input_amplitude_deg": 5.0, "omega_rad_s": omega, "channel": name}
+    for name, unit, g in zip(CSV_NAMES, CSV_UNITS, data[:3], strict=True):
+        frame = {"tank": "lox", "motion": "pitch", "input_amplitude_deg": CSV_INPUT_DEG, "omega_rad_s": omega}
+        frame["channel"] = name
         frame |= {"output_amplitude": np.abs(g), "output_phase_deg": np.degrees(np.angle(g)), "output_unit": unit}
         frames.append(pd.DataFrame(frame | {"source_table": "synthetic"}))
     path.write_text(harmonic_csv_text(pd.concat(frames, ignore_index=True)), encoding="utf-8")
 
 
-def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float]:
-    """Wall and CPU seconds (the process and its workers) of ``ident fit --all`` on the data."""
+def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Wall and CPU seconds (the process and its workers) of ``ident fit --all`` on the data, and
+    the responses of the models it wrote (Fsx, Fsz, Msy) at ``omega``, as loads of the CSV's
+    attitude amplitude (:func:`write_group_csv`), the data's scale."""
+    load_model = import_module("ident.models.document").load_model
     with tempfile.TemporaryDirectory() as folder:
         csv = Path(folder) / "dense.csv"
         write_group_csv(csv, omega, data)
@@ -118,14 +130,36 @@ def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float]:
             [sys.executable, "-m", "ident", "-q", "fit", "--all", "--data", str(csv), "--out-dir", folder],
             cwd=ROOT, env={**os.environ, "IDENT_CACHE_DIR": "off"}, check=True, capture_output=True,
         )  # fmt: skip
-    return wall, cpu
+        models = [load_model(Path(folder) / f"lox_{name}.json") for name in CSV_NAMES]
+    fitted = np.radians(CSV_INPUT_DEG) * np.array([model.freqresp(omega) for model in models])
+    return wall, cpu, fitted
+
+
+def skrf_auto_fit(omega: np.ndarray, data: np.ndarray) -> tuple[np.ndarray, int]:
+    """scikit-rf's own choice of structure, ``VectorFitting.auto_fit`` (poles added until its
+    error criterion holds), on the three responses as a symmetric 2-port: the responses and the
+    number of poles it chose."""
+    import skrf
+    from skrf.vectorFitting import VectorFitting
+
+    c = np.array([data[0], data[1], data[1], data[2]])
+    frequency = skrf.Frequency.from_f(omega / (2 * np.pi), unit="hz")
+    fitter = VectorFitting(skrf.Network(frequency=frequency, s=np.moveaxis(c.reshape(2, 2, -1), 2, 0)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitter.auto_fit()
+    f = omega / (2 * np.pi)
+    return np.array([fitter.get_model_response(i, j, f) for i, j in ((0, 0), (0, 1), (1, 1))]), len(fitter.poles)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="stop at 10⁴ frequencies")
-    parser.add_argument("--engine-only", action="store_true", help="leave out the default fit (its last row)")
+    parser.add_argument("--engine-only", action="store_true", help="leave out the default fit (its last rows)")
+    parser.add_argument(
+        "--auto", action="store_true", help="add scikit-rf's own choice of structure (auto_fit: about 40 s a run)"
+    )
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print("| case | N | ident s | scikit-rf s | ident / scikit-rf | ident error | scikit-rf error |")
@@ -146,12 +180,20 @@ def main() -> None:
     if args.engine_only:
         return
     omega = np.geomspace(0.5, 8.0, 10_000)
-    data = noisy(omega)
+    data, exact = noisy(omega), truth(omega)[:3]
     compile_package(ROOT)  # as pip install compiles it: the run pays a user's imports
-    wall, cpu = default_fit_cpu(omega, data)
-    theirs, _ = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)
-    print(f"| default `ident fit --all`, 3 channels | 10000 | {wall:.2f} wall, {cpu:.2f} CPU | {theirs:.3f} | "
-          f"{wall / theirs:.1f} (wall) | | |")  # fmt: skip
+    wall, cpu, fitted = default_fit_cpu(omega, data)
+    theirs, skrf_fitted = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)
+    ours_error, their_error = relative_error(fitted, exact), relative_error(skrf_fitted, exact)
+    print(f"| default `ident fit --all` (its structure chosen), 3 channels | 10000 | {wall:.2f} wall, {cpu:.2f} CPU | "
+          f"{theirs:.3f} (structure given) | {wall / theirs:.1f} (wall) | {ours_error:.4f} | "
+          f"{their_error:.4f} |")  # fmt: skip
+    if args.auto:
+        auto_time, (auto_fitted, poles) = median_time(lambda: skrf_auto_fit(omega, data), 1)
+        ours_error, their_error = relative_error(fitted, exact), relative_error(auto_fitted, exact)
+        print(f"| the same against scikit-rf's `auto_fit` (its structure chosen: {poles} poles) | 10000 | "
+              f"{wall:.2f} wall | {auto_time:.3f} | {wall / auto_time:.2f} (wall) | {ours_error:.4f} | "
+              f"{their_error:.4f} |")  # fmt: skip
 
 
 if __name__ == "__main__":

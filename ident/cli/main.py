@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 
+from ident._allocator import reuse_freed_memory
 from ident.cli.analysis import fsc, resultant
 from ident.cli.campaign import campaign
 from ident.cli.export import export, sample, schema
@@ -82,8 +83,10 @@ def run() -> None:
     """The console script: ``app``, with Ctrl-C and SIGTERM as one line and exit 128 + signal.
 
     The exception unwinds through every ``finally``, so temporary files are removed and no
-    output is left half-written (see :func:`ident._files.write_text_atomic`).
+    output is left half-written (see :func:`ident._files.write_text_atomic`). The C allocator
+    keeps the memory of freed arrays for the next ones (:func:`ident._allocator.reuse_freed_memory`).
     """
+    reuse_freed_memory()
     try:
         _run_app()
     finally:
