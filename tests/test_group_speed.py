@@ -16,7 +16,14 @@ from ident.fit import memo
 from ident.fit.credible import minimum_damping
 from ident.fit.delay import delay_grid
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
-from ident.fit.group.problem import LARGE_STACK, GroupProblem, ProblemStack, _weighted_stack
+from ident.fit.group.problem import (
+    LARGE_STACK,
+    SHARED_FACTOR_ROWS,
+    GroupProblem,
+    ProblemStack,
+    _orthonormal,
+    _weighted_stack,
+)
 from ident.fit.group.selection import without_fold
 from ident.fit.least_squares import ScaledSolver, solve_scaled
 from ident.fit.search import REPEAT_RTOL, least_squares_in_box
@@ -586,3 +593,11 @@ def test_the_means_at_many_frequencies_are_each_frequencys_mean(merged: bool) ->
     assert np.array(channel.means_at(omegas)).tobytes() == np.array(expected).tobytes()
     with pytest.warns(RuntimeWarning):
         assert np.isnan(channel.means_at(np.array([omegas[0], 100.0]))[1])
+
+
+@pytest.mark.parametrize("rows", [12, SHARED_FACTOR_ROWS, 384])
+def test_the_scored_starts_q_is_numpys_by_either_route(rows: int) -> None:
+    """The scoring of starts takes Q of each matrix from numpy's QR of the stack (short matrices)
+    or from LAPACK one matrix at a time (from SHARED_FACTOR_ROWS rows): the bytes of numpy's."""
+    a = np.random.default_rng(rows).standard_normal((20, rows, 5))
+    assert _orthonormal(a).tobytes() == np.linalg.qr(a)[0].tobytes()

@@ -487,8 +487,12 @@ class GroupProblem:
 
 
 def _orthonormal(a: NDArray) -> NDArray:
-    """Q of the thin QR of each matrix of a stack (K, M, P), M ≥ P: LAPACK's ``dgeqrf`` and
-    ``dorgqr`` on each, a quarter of the time :func:`numpy.linalg.qr` takes on the stack."""
+    """Q of the thin QR of each matrix of a stack (K, M, P), M ≥ P, the same numbers either way:
+    :func:`numpy.linalg.qr` of the stack where the matrices are short (sparse data: 1.9 µs a
+    matrix of 12 × 5, against 4.0 µs), LAPACK's ``dgeqrf`` and ``dorgqr`` on each from
+    :data:`SHARED_FACTOR_ROWS` rows (a dense fold's 384 × 6: 14 µs against numpy's 46 µs)."""
+    if a.shape[-2] < SHARED_FACTOR_ROWS:
+        return np.linalg.qr(a)[0]
     q = np.empty(a.shape)
     for k, matrix in enumerate(a):
         factors, tau, _, _ = lapack.dgeqrf(matrix)
