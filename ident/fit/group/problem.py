@@ -704,7 +704,7 @@ class _Stack:
         bases: dict[int, NDArray] = {}
         factored: dict[int, tuple[NDArray, list[ScaledSolver]]] = {}
         solved: list[list[Solved]] = [[] for _ in range(len(points))]
-        alphas = [self.problems[o].solver_of for o in owners.tolist()]
+        solver_of = [self.problems[o].solver_of for o in owners.tolist()]  # each point's (lead, α) per channel
         for c, rows in enumerate(picked.rows):
             lead = first.solver_of[c][0]
             if lead not in factored:
@@ -723,7 +723,7 @@ class _Stack:
             for k, solver in enumerate(solvers):
                 b = self.problems[owners[k]].fixed_targets[c] if y is None else targets[k]
                 x = solver.solve(b)  # c's basis is α times its lead's: the same residual, x/α its coefficients
-                solved[k].append((solver, None if y is None else y[k], x / alphas[k][c][1], stacked[k] @ x - b))
+                solved[k].append((solver, None if y is None else y[k], x / solver_of[k][c][1], stacked[k] @ x - b))
         return modes, solved
 
     def jacobians(
