@@ -37,6 +37,7 @@ import tempfile
 import warnings
 from importlib import import_module
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -44,6 +45,9 @@ from _timing import compile_package, median_time, relative_error, timed_process
 
 from ident.data.harmonic import harmonic_csv_text
 from ident.fit.group.model import ChannelData, ChannelPart, GroupStructure
+
+if TYPE_CHECKING:  # scikit-rf is imported where it is timed
+    from skrf.vectorFitting import VectorFitting
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = ((2.0, 0.08), (3.3, 0.15))
@@ -83,22 +87,31 @@ def ident_group(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
     return np.array([model.freqresp(omega) for model in fit.models])
 
 
-def skrf_fit(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
-    """scikit-rf's common-pole fit of the responses ``data`` (4 of them, or 3 as a symmetric 2-port)."""
+def _vector_fitting(omega: np.ndarray, data: np.ndarray) -> VectorFitting:
+    """scikit-rf's ``VectorFitting`` of the responses ``data``: 4 as a 2-port, or 3 as a symmetric one."""
     import skrf
     from skrf.vectorFitting import VectorFitting
 
     c = data if len(data) == 4 else np.array([data[0], data[1], data[1], data[2]])
     frequency = skrf.Frequency.from_f(omega / (2 * np.pi), unit="hz")
-    network = skrf.Network(frequency=frequency, s=np.moveaxis(c.reshape(2, 2, -1), 2, 0))
-    fitter = VectorFitting(network)
+    return VectorFitting(skrf.Network(frequency=frequency, s=np.moveaxis(c.reshape(2, 2, -1), 2, 0)))
+
+
+def _responses(fitter: VectorFitting, omega: np.ndarray, count: int) -> np.ndarray:
+    """The fitted model's responses at ω, in the order of the ``count`` responses fitted."""
+    f = omega / (2 * np.pi)
+    responses = [fitter.get_model_response(i, j, f) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))]
+    return np.array(responses if count == 4 else [responses[0], responses[1], responses[3]])
+
+
+def skrf_fit(omega: np.ndarray, data: np.ndarray) -> np.ndarray:
+    """scikit-rf's common-pole fit of the responses ``data`` (4 of them, or 3 as a symmetric 2-port)."""
+    fitter = _vector_fitting(omega, data)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fitter.vector_fit(n_poles_real=0, n_poles_cmplx=2, init_pole_spacing="log", fit_constant=True,
                           fit_proportional=False)  # fmt: skip
-    f = omega / (2 * np.pi)
-    responses = [fitter.get_model_response(i, j, f) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))]
-    return np.array(responses if len(data) == 4 else [responses[0], responses[1], responses[3]])
+    return _responses(fitter, omega, len(data))
 
 
 #: The channels of the CSV of :func:`write_group_csv`, with their units, and the input amplitude of its rows.
@@ -139,17 +152,11 @@ def skrf_auto_fit(omega: np.ndarray, data: np.ndarray) -> tuple[np.ndarray, int]
     """scikit-rf's own choice of structure, ``VectorFitting.auto_fit`` (poles added until its
     error criterion holds), on the three responses as a symmetric 2-port: the responses and the
     number of poles it chose."""
-    import skrf
-    from skrf.vectorFitting import VectorFitting
-
-    c = np.array([data[0], data[1], data[1], data[2]])
-    frequency = skrf.Frequency.from_f(omega / (2 * np.pi), unit="hz")
-    fitter = VectorFitting(skrf.Network(frequency=frequency, s=np.moveaxis(c.reshape(2, 2, -1), 2, 0)))
+    fitter = _vector_fitting(omega, data)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fitter.auto_fit()
-    f = omega / (2 * np.pi)
-    return np.array([fitter.get_model_response(i, j, f) for i, j in ((0, 0), (0, 1), (1, 1))]), len(fitter.poles)
+    return _responses(fitter, omega, len(data)), len(fitter.poles)
 
 
 def main() -> None:
@@ -190,7 +197,7 @@ def main() -> None:
           f"{their_error:.4f} |")  # fmt: skip
     if args.auto:
         auto_time, (auto_fitted, poles) = median_time(lambda: skrf_auto_fit(omega, data), 1)
-        ours_error, their_error = relative_error(fitted, exact), relative_error(auto_fitted, exact)
+        their_error = relative_error(auto_fitted, exact)
         print(f"| the same against scikit-rf's `auto_fit` (its structure chosen: {poles} poles) | 10000 | "
               f"{wall:.2f} wall | {auto_time:.3f} | {wall / auto_time:.2f} (wall) | {ours_error:.4f} | "
               f"{their_error:.4f} |")  # fmt: skip
