@@ -4,6 +4,7 @@ its Jacobian (variable projection, Golub & Pereyra 1973, doi:10.1137/0710036).""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -12,7 +13,7 @@ from scipy.linalg import lapack
 
 from ident.fit.credible import OUT_OF_BAND_ZETA_FLOOR, ZETA_EXCESS_MAX, minimum_damping, search_bands
 from ident.fit.delay import delay_grid
-from ident.fit.group.model import ChannelData, ChannelPart, channel_bases, channel_basis
+from ident.fit.group.model import ChannelData, ChannelPart, channel_bases
 from ident.fit.least_squares import ScaledSolver
 
 #: Starting grid of the global search: natural frequencies per mode, damping excesses.
@@ -168,7 +169,6 @@ class GroupProblem:
         self._combined = tuple(np.array([entry[i] for entry in entries], dtype=int) for i in range(3))
         # an undelayed channel's target does not move with z
         self.fixed_targets = {c: self._target(c, 0.0) for c in range(len(channels)) if c not in self.delayed}
-        self._cache: tuple[bytes, tuple[NDArray, NDArray, NDArray], list[Solved]] | None = None
 
     def _proportional(self, c: int) -> tuple[int, float]:
         """(k, α): the first channel k whose weighted basis is α times c's at every z (k = c, α = 1 if none)."""
@@ -221,40 +221,21 @@ class GroupProblem:
         up, down = floors[: omega_n.size], floors[omega_n.size :]
         return ((up - down) / (2 * h)).reshape(omega_n.shape)
 
-    def _solved(self, z: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[Solved]]:
-        """:meth:`modes` of z and, per channel, the weighted stacked basis A factored
-        (:class:`ScaledSolver`), the weighted data y (complex; None without a delay), x = A⁺b and
-        r = Ax − b; the last z's are kept, since the search asks for the Jacobian at the same z,
-        with the same factors."""
-        key = z.tobytes()
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1:]
-        modes = self.modes(z)
-        taus = self.delays(z)
-        solved = []
-        bases: dict[int, NDArray] = {}
-        factored: dict[int, tuple[NDArray, ScaledSolver]] = {}
-        for c in range(len(self.parts)):
-            k, alpha = self.solver_of[c]
-            if k not in factored:
-                shared = self.basis_of[k]
-                if shared not in bases:
-                    bases[shared] = channel_basis(self.s[k], self.parts[k], *modes, self.omega_scale)
-                a = _weighted_stack(bases[shared], self.row_weights[k])
-                factored[k] = (a, ScaledSolver(a))
-            a, solver = factored[k]
-            y = _delayed_data(self._rows(c), taus[c]) if c in self.delayed else None
-            b = self.fixed_targets[c] if c in self.fixed_targets else np.concatenate([y.real, y.imag])
-            x = solver.solve(b)  # c's basis is α times a: the same residual, x/α its coefficients
-            solved.append((solver, y, x / alpha, a @ x - b))
-        self._cache = (key, modes, solved)
-        return modes, solved
+    @cached_property
+    def _alone(self) -> ProblemStack:
+        """This problem's points evaluated one at a time, with the arithmetic of a stack's
+        (:class:`ProblemStack`): the searches' own, so a lone point is the same bytes as in a stack."""
+        return ProblemStack([self])
+
+    def _evaluated(self, z: NDArray) -> tuple[NDArray, Evaluated]:
+        """:meth:`residual` at z, with what :meth:`jacobian` needs there."""
+        return self._alone.residuals(z[None, :], [0])[0]
 
     def residual(self, z: NDArray) -> NDArray:
         """The projected residual: each channel's weighted Ax − b, stacked, then the scatter
         between amplitudes that the merge of a frequency's rows took out (a constant) and a zero
         for each delay's turn of it (:func:`per_frequency`)."""
-        return self._residual_of(self._solved(z)[1])
+        return self._evaluated(z)[0]
 
     def _residual_of(self, solved: list[Solved]) -> NDArray:
         """:meth:`residual` from the channels' solves at a z."""
@@ -289,32 +270,8 @@ class GroupProblem:
         :math:`-P^\\perp\\,\\partial b/\\partial\\tau` for the channel's delay (Kaufman 1975,
         doi:10.1007/BF01931232). The dropped term vanishes at a zero-residual fit.
         """
-        (omega_n, zeta, reals), solved = self._solved(z)
-        slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
-        wn, p = omega_n / self.omega_scale, reals / self.omega_scale
-        blocks = []
-        # per basis, shared by its channels: each mode's q = s̃² + 2ζω̃s̃ + ω̃², the factor of its
-        # derivative in log ω̃ (the damping floor's slope included), and (s̃ + p̃)² of each real pole
-        factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
-        projected: dict[int, NDArray] = {}  # per shared factorisation: P⊥ of its derivative columns
-        for c, (part, (solver, y, x, _)) in enumerate(zip(self.parts, solved, strict=True)):
-            lead, alpha = self.solver_of[c]
-            # a shared factorisation projects its derivative columns once for all its channels;
-            # a channel of its own keeps the arithmetic that sparse data were validated with
-            # (SHARED_FACTOR_ROWS says why its round-off must not move)
-            if part.dynamic and lead in self.shared_leads:
-                if lead not in projected:
-                    columns = _derivative_columns(self.s[lead], self.pole_weights[lead], wn, zeta, slope, p)
-                    projected[lead] = solver.project_out(columns)
-                combine = self._combination(alpha * x, projected[lead].shape[1], z.size)
-                blocks.append(self._combined_derivatives(c, projected[lead], combine, y, solver))
-                continue
-            rows = self._rows(c)
-            if part.dynamic and self.basis_of[c] not in factors:
-                factors[self.basis_of[c]] = _mode_factors(rows.s[..., None], wn, zeta, slope, p)
-            derivatives = self._own_derivatives(c, rows, x, y, factors, wn, p, z.size)
-            blocks.append(solver.project_out(np.concatenate([derivatives.real, derivatives.imag])))
-        return np.concatenate([*blocks, self.turn_rows])
+        _, state = self._evaluated(z)
+        return self._alone.jacobians(z[None, :], [state], [0])[0]
 
     def _own_derivatives(
         self,
@@ -328,10 +285,8 @@ class GroupProblem:
         size: int,
     ) -> NDArray:
         """Channel c's derivatives of its weighted model B x in the ``size`` parameters, complex,
-        before the projection (:meth:`jacobian`), from its basis's :func:`_mode_factors`: at one
-        point (its ``rows``, x of shape (P,): rows × parameters), or at each of K (rows of shape
-        (K, N), x (K, 1, P), y (K, N), ω̃ and p̃ (K, 1, ·): K × N × parameters, each element the
-        same expression)."""
+        before the projection (:meth:`jacobian`), from its basis's :func:`_mode_factors`, at each of
+        K points (rows of shape (K, N), x (K, 1, P), y (K, N), ω̃ and p̃ (K, 1, ·)): K × N × parameters."""
         part, pairs, n_pole = self.parts[c], self.pairs, self.n_pole_params
         s, w = rows.s[..., None], rows.pole_weights[..., None]
         derivatives = np.zeros((*x.shape[:-2], rows.s.shape[-1], size), dtype=complex)
@@ -356,7 +311,7 @@ class GroupProblem:
         """:math:`g = J^T r` at each row of ``points`` (K, P), the points of the Newton stage's
         Hessian: :meth:`gradient` at each where it applies (:attr:`has_gradient`), else
         ``jacobian(z).T @ residual(z)``, the same numbers, all at once (:meth:`ProblemStack.gradients`)."""
-        return ProblemStack([self]).gradients(points, [0] * len(points))
+        return self._alone.gradients(points, [0] * len(points))
 
     def gradient(self, z: NDArray) -> NDArray:
         r"""The exact gradient :math:`g = J^T r` of the cost, without the projection.
@@ -366,21 +321,10 @@ class GroupProblem:
         :math:`-(\partial b/\partial\tau)^T r` for a delay: the derivative columns of each shared
         factorisation (:func:`_derivative_columns`), unprojected, against each channel's residual.
         The Newton stage's Hessian takes 2P gradients; on a dense sweep this skips the projection of
-        80 000-row columns and the Jacobian's assembly in each. Only where :attr:`has_gradient`.
+        80 000-row columns and the Jacobian's assembly in each. Where not :attr:`has_gradient`,
+        ``jacobian(z).T @ residual(z)``, as :meth:`gradients`.
         """
-        (omega_n, zeta, reals), solved = self._solved(z)
-        slope = self._damping_slope(omega_n) if self.pairs else np.zeros(0)
-        wn, p = omega_n / self.omega_scale, reals / self.omega_scale
-        columns: dict[int, NDArray] = {}
-        g = np.zeros(z.size)
-        for c, (_, y, x, r) in enumerate(solved):
-            lead, alpha = self.solver_of[c]
-            if lead not in columns:
-                columns[lead] = _derivative_columns(self.s[lead], self.pole_weights[lead], wn, zeta, slope, p)
-            g += self._combination(alpha * x, columns[lead].shape[1], z.size).T @ (columns[lead].T @ r)
-            if c in self.delayed:
-                g[self.n_pole_params + self.delayed.index(c)] += self._delay_derivative(c, y) @ r
-        return g
+        return self.gradients(z[None, :])[0]
 
     def _combined_derivatives(
         self, c: int, projected: NDArray, combine: NDArray, y: NDArray | None, solver: ScaledSolver
@@ -574,10 +518,9 @@ class ProblemStack:
     cost more in dispatch than in arithmetic. The points of problems that share a
     :attr:`GroupProblem.layout` are evaluated as one :class:`_Stack`: the calls that work element
     by element (the modes, the bases, the weighting, the delayed data, the derivative columns)
-    are made once for all of them, each element the same expression as in
-    :meth:`GroupProblem._solved`, :meth:`GroupProblem.jacobian` and :meth:`GroupProblem.gradient`;
-    what reduces or factors (the QR, the solves, the projections) is done point by point with the
-    calls of those methods, so that every number is the same to the last bit.
+    are made once for all of them; what reduces or factors (the QR, the solves, the projections)
+    is done point by point, so that a point's numbers are the same to the last bit in a stack of
+    any size, one alone included (:meth:`GroupProblem.residual`, :meth:`GroupProblem.jacobian`).
     """
 
     def __init__(self, problems: Sequence[GroupProblem]) -> None:
@@ -696,7 +639,8 @@ class _Stack:
 
     def solved(self, points: NDArray, owners: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[list[Solved]]]:
         """The :meth:`GroupProblem.modes` of every point (each (K, ·)), and per point its channels'
-        solves of :meth:`GroupProblem._solved`, the same numbers; ``owners`` are the points' problems."""
+        solves: its weighted stacked basis factored (:class:`ScaledSolver`), its weighted data y (complex;
+        None without a delay), x = A⁺b and r = Ax − b; ``owners`` are the points' problems."""
         first = self.first
         n_pole = first.n_pole_params
         picked = self._picked_for(owners)
@@ -747,6 +691,9 @@ class _Stack:
         blocks: list[list[NDArray]] = []
         for c, (part, rows) in enumerate(zip(first.parts, picked.rows, strict=True)):
             lead = first.solver_of[c][0]
+            # a shared factorisation projects its derivative columns once for all its channels; a
+            # channel of its own keeps the arithmetic that sparse data were validated with
+            # (SHARED_FACTOR_ROWS says why its round-off must not move)
             if part.dynamic and lead in first.shared_leads:
                 if lead not in projected:
                     own = picked.rows[lead]
