@@ -18,13 +18,22 @@ Accuracy is ‖Ĝ − G‖/‖G‖ over all channels against the noise-free trut
 near 0.006 when they find the modes.
 
 Then the default ``ident fit --all`` (the structure chosen by cross-validation: 13 candidates
-on 256 of the frequencies, 4 interleaved folds each refitted from scratch, then the chosen
-structure fitted to every row) on the first three channels, as a harmonic CSV at 10⁴
-frequencies, run as a user runs it (a fresh process, CPU seconds of the process and its
-workers), against scikit-rf's fit of those three responses (a symmetric 2-port, s₁₂ = s₂₁,
-which gives scikit-rf a quarter more rows than the three channels hold). Its accuracy is that
-of the models the command wrote. scikit-rf is given the structure there; with ``--auto`` a last
-row times the like job, scikit-rf choosing its structure too (``VectorFitting.auto_fit``).
+on at most 256 of the frequencies, 4 interleaved folds each refitted from scratch, then the
+chosen structure fitted to every row) on the first three channels, as a harmonic CSV at 10² and
+10⁴ frequencies, run as a user runs it (a fresh process, CPU seconds of the process and its
+workers; the median of ``--repeats`` runs), against two measures of scikit-rf's fit of those
+three responses (a symmetric 2-port, s₁₂ = s₂₁, which gives scikit-rf a quarter more rows than
+the three channels hold), structure given:
+
+* its fit call in this process (the median of ``--repeats``), which leaves out what any user
+  pays first: starting Python, the imports (ident's alone take 3–7 times scikit-rf's fit call at
+  10⁴) and reading the file;
+* its job as a user runs it (``_skrf_job.py``): a fresh process that imports scikit-rf, reads
+  the same CSV, fits and writes the model, run in turn with ours. Issue #25's scikit-rf figure
+  at 10², "0.4–1.2 s for the same job", is this measure: the fit call alone takes milliseconds.
+
+Its accuracy is that of the models the command wrote. With ``--auto`` a last row times the like
+job at 10⁴ with scikit-rf choosing its structure too (``VectorFitting.auto_fit``).
 """
 
 from __future__ import annotations
@@ -131,14 +140,12 @@ def write_group_csv(path: Path, omega: np.ndarray, data: np.ndarray) -> None:
     path.write_text(harmonic_csv_text(pd.concat(frames, ignore_index=True)), encoding="utf-8")
 
 
-def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """Wall and CPU seconds (the process and its workers) of ``ident fit --all`` on the data, and
-    the responses of the models it wrote (Fsx, Fsz, Msy) at ``omega``, as loads of the CSV's
-    attitude amplitude (:func:`write_group_csv`), the data's scale."""
+def default_fit_cpu(csv: Path, omega: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Wall and CPU seconds (the process and its workers) of ``ident fit --all`` on the CSV of
+    :func:`write_group_csv`, and the responses of the models it wrote (Fsx, Fsz, Msy) at
+    ``omega``, as loads of the CSV's attitude amplitude, the data's scale."""
     load_model = import_module("ident.models.document").load_model
     with tempfile.TemporaryDirectory() as folder:
-        csv = Path(folder) / "dense.csv"
-        write_group_csv(csv, omega, data)
         _, wall, cpu = timed_process(
             [sys.executable, "-m", "ident", "-q", "fit", "--all", "--data", str(csv), "--out-dir", folder],
             cwd=ROOT, env={**os.environ, "IDENT_CACHE_DIR": "off"}, check=True, capture_output=True,
@@ -146,6 +153,15 @@ def default_fit_cpu(omega: np.ndarray, data: np.ndarray) -> tuple[float, float, 
         models = [load_model(Path(folder) / f"lox_{name}.json") for name in CSV_NAMES]
     fitted = np.radians(CSV_INPUT_DEG) * np.array([model.freqresp(omega) for model in models])
     return wall, cpu, fitted
+
+
+def skrf_job(csv: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of scikit-rf's like job as a user runs it (``_skrf_job.py``): a fresh
+    interpreter that reads the CSV, fits the given structure and writes the model."""
+    with tempfile.TemporaryDirectory() as folder:
+        job = [sys.executable, str(Path(__file__).with_name("_skrf_job.py")), str(csv), str(Path(folder) / "m.json")]
+        _, wall, cpu = timed_process(job, cwd=ROOT, check=True, capture_output=True)
+    return wall, cpu
 
 
 def skrf_auto_fit(omega: np.ndarray, data: np.ndarray) -> tuple[np.ndarray, int]:
@@ -186,16 +202,28 @@ def main() -> None:
         )
     if args.engine_only:
         return
-    omega = np.geomspace(0.5, 8.0, 10_000)
-    data, exact = noisy(omega), truth(omega)[:3]
     compile_package(ROOT)  # as pip install compiles it: the run pays a user's imports
-    wall, cpu, fitted = default_fit_cpu(omega, data)
-    theirs, skrf_fitted = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)
-    ours_error, their_error = relative_error(fitted, exact), relative_error(skrf_fitted, exact)
-    print(f"| default `ident fit --all` (its structure chosen), 3 channels | 10000 | {wall:.2f} wall, {cpu:.2f} CPU | "
-          f"{theirs:.3f} (structure given) | {wall / theirs:.1f} (wall) | {ours_error:.4f} | "
-          f"{their_error:.4f} |")  # fmt: skip
-    if args.auto:
+    for n in (100, 10_000):
+        omega = np.geomspace(0.5, 8.0, n)
+        data, exact = noisy(omega), truth(omega)[:3]
+        with tempfile.TemporaryDirectory() as folder:
+            csv = Path(folder) / "dense.csv"
+            write_group_csv(csv, omega, data)
+            runs = []  # in turn, so that a slow spell of the machine hits both alike
+            for _ in range(args.repeats):
+                wall, cpu, fitted = default_fit_cpu(csv, omega)
+                runs.append((wall, cpu, *skrf_job(csv)))
+            wall, cpu, their_wall, their_cpu = np.median(runs, axis=0).tolist()
+        theirs, skrf_fitted = median_time(lambda: skrf_fit(omega, data[:3]), args.repeats)  # noqa: B023
+        ours_error, their_error = relative_error(fitted, exact), relative_error(skrf_fitted, exact)
+        print(f"| default `ident fit --all` (its structure chosen), 3 channels, against scikit-rf's fit call "
+              f"(structure given) | {n} | {wall:.2f} wall, {cpu:.2f} CPU | {theirs:.3f} | {wall / theirs:.1f} (wall) | "
+              f"{ours_error:.4f} | {their_error:.4f} |")  # fmt: skip
+        print(f"| the same against scikit-rf's job as a user runs it (a fresh process: imports, the CSV, the fit of "
+              f"the structure given, the model written) | {n} | {wall:.2f} wall, {cpu:.2f} CPU | {their_wall:.2f} "
+              f"wall, {their_cpu:.2f} CPU | {wall / their_wall:.1f} (wall), {cpu / their_cpu:.1f} (CPU) | "
+              f"{ours_error:.4f} | {their_error:.4f} |")  # fmt: skip
+    if args.auto:  # on the 10⁴ frequencies
         auto_time, (auto_fitted, poles) = median_time(lambda: skrf_auto_fit(omega, data), 1)
         their_error = relative_error(auto_fitted, exact)
         print(f"| the same against scikit-rf's `auto_fit` (its structure chosen: {poles} poles) | 10000 | "
