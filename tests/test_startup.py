@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 
@@ -56,3 +58,33 @@ def test_the_report_process_loads_no_fitter() -> None:
     assert _loaded(render, fitters) == []  # the shipped models: figures in workers, fits read
     assert _loaded("from ident.fit.channel.structure import Structure, table2_preset", fitters) == []
     assert "ident.fit.channel.optimize" in _loaded("from ident.fit import fit_rational", fitters)
+
+
+BLAS_THREADS = (
+    "import json, os, numpy, scipy.linalg, threadpoolctl\n"
+    "print(json.dumps({'env': os.environ.get('OPENBLAS_NUM_THREADS'), "
+    "'threads': [i['num_threads'] for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas']}))"
+)
+
+
+def _blas_threads(first: str, **env: str) -> dict:
+    """The BLAS threads of a fresh interpreter that runs ``first``, then loads numpy and scipy."""
+    environment = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")} | env
+    script = f"{first}\n{BLAS_THREADS}"
+    result = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, check=True, env=environment
+    )
+    return json.loads(result.stdout.splitlines()[-1])
+
+
+def test_the_command_runs_blas_on_one_thread_and_keeps_a_users_choice() -> None:
+    """The command's process starts OpenBLAS on one thread (``ident/cli/__init__.py``), before
+    numpy loads it; ``import ident`` alone, a library use, changes nothing; a user's own
+    setting is kept."""
+    command = _blas_threads("import ident.cli.main")
+    assert command["env"] == "1" and command["threads"] and set(command["threads"]) == {1}
+    library = _blas_threads("import ident")
+    assert library["env"] is None
+    if (os.cpu_count() or 1) > 1:  # OpenBLAS's own default (a thread a core, at most), which the command's changes
+        assert max(library["threads"]) > 1
+        assert set(_blas_threads("import ident.cli.main", OPENBLAS_NUM_THREADS="2")["threads"]) == {2}
