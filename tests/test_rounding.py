@@ -58,9 +58,10 @@ def _covered(true: TransferFunction, model: TransferFunction, band) -> tuple[flo
 def test_the_band_covers_the_truth_on_quantised_data() -> None:
     """200 data sets with phases on the 11.25° grid: with the grid's σ the 95 % band holds the
     true |G| and ∠G at 93–98.5 % of the data frequencies; without it at about 73 % and 50 %.
-    Measured: 98.3 % and 97.6 %. The issue asks 93–97 %; the excess is the rounding's own shape,
-    not a wider band: a rounding error never exceeds ±Δ/2 = ±1.73σ, so a ±1.96σ normal interval
-    holds more than 95 % of the errors it dominates."""
+    Measured: 98.3 % and 97.6 %. The issue asks 93–97 %: the band is conservative here. It takes
+    the rows of a frequency that print one point to share one rounding error; their 0.5° of noise
+    dithers it, so the errors correlate by 0.72 and the mean of three has 0.82 of the grid's
+    variance (``benchmarks/diagnose_rounding_band.py``: the z-scores spread by 0.90)."""
     sigma = phase_sigma_rad(STEP_DEG)
     with_grid, without = [], []
     for seed in range(200):
