@@ -224,7 +224,7 @@ def main() -> None:
               f"wall, {their_cpu:.2f} CPU | {wall / their_wall:.1f} (wall), {cpu / their_cpu:.1f} (CPU) | "
               f"{ours_error:.4f} | {their_error:.4f} |")  # fmt: skip
     if args.auto:  # on the 10⁴ frequencies
-        auto_time, (auto_fitted, poles) = median_time(lambda: skrf_auto_fit(omega, data), 1)
+        auto_time, (auto_fitted, poles) = median_time(lambda: skrf_auto_fit(omega, data[:3]), 1)
         their_error = relative_error(auto_fitted, exact)
         print(f"| the same against scikit-rf's `auto_fit` (its structure chosen: {poles} poles) | 10000 | "
               f"{wall:.2f} wall | {auto_time:.3f} | {wall / auto_time:.2f} (wall) | {ours_error:.4f} | "
