@@ -630,12 +630,21 @@ class _Stack:
                 result[index] = array
         return results
 
-    def _slopes(self, picked: _Picked, omega_n: NDArray) -> NDArray:
-        """Each point's damping-floor slope (:meth:`GroupProblem._damping_slope`), (K, modes)."""
-        if not self.first.pairs:
-            return np.zeros((len(omega_n), 0))
-        (slope,) = self._by_problem(picked, omega_n, lambda problem, omega: (problem._damping_slope(omega),))
-        return slope
+    def _pole_terms(self, picked: _Picked, modes: tuple[NDArray, NDArray, NDArray]) -> tuple[NDArray, ...]:
+        """What the derivatives take of each point's modes: ω̃ = ωn/ω₀, ζ, the damping floor's slope
+        (:meth:`GroupProblem._damping_slope`, by the point's own problem) and p̃ = p/ω₀, each (K, ·)."""
+        omega_n, zeta, reals = modes
+        if self.first.pairs:
+            (slope,) = self._by_problem(picked, omega_n, lambda problem, omega: (problem._damping_slope(omega),))
+        else:
+            slope = np.zeros((len(omega_n), 0))
+        return omega_n / picked.scale, zeta, slope, reals / picked.scale
+
+    @staticmethod
+    def _lead_columns(picked: _Picked, lead: int, terms: tuple[NDArray, ...]) -> NDArray:
+        """:func:`_derivative_columns` of the factorisation ``lead`` at every point, (K, rows, columns)."""
+        own = picked.rows[lead]
+        return _derivative_columns(own.s, own.pole_weights, *terms)
 
     def solved(self, points: NDArray, owners: NDArray) -> tuple[tuple[NDArray, NDArray, NDArray], list[list[Solved]]]:
         """The :meth:`GroupProblem.modes` of every point (each (K, ·)), and per point its channels'
@@ -682,10 +691,8 @@ class _Stack:
         :meth:`GroupProblem._own_derivatives`, :func:`_derivative_columns`), the projections point by point."""
         first = self.first
         size = points.shape[1]
-        omega_n, zeta, reals = modes
         picked = self._picked_for(owners)
-        slope = self._slopes(picked, omega_n)
-        wn, p = omega_n / picked.scale, reals / picked.scale
+        terms = wn, zeta, slope, p = self._pole_terms(picked, modes)
         factors: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
         projected: dict[int, list[NDArray]] = {}  # per shared factorisation: each point's P⊥ of its columns
         blocks: list[list[NDArray]] = []
@@ -696,8 +703,7 @@ class _Stack:
             # (SHARED_FACTOR_ROWS says why its round-off must not move)
             if part.dynamic and lead in first.shared_leads:
                 if lead not in projected:
-                    own = picked.rows[lead]
-                    columns = _derivative_columns(own.s, own.pole_weights, wn, zeta, slope, p)
+                    columns = self._lead_columns(picked, lead, terms)
                     projected[lead] = [point[c][0].project_out(columns[k]) for k, point in enumerate(solved)]
                 combine = self._combinations(c, owners, solved, size)
                 blocks.append(
@@ -742,17 +748,14 @@ class _Stack:
                 ]
             )
         first = self.first
-        omega_n, zeta, reals = modes
         picked = self._picked_for(owners)
-        slope = self._slopes(picked, omega_n)
-        wn, p = omega_n / picked.scale, reals / picked.scale
+        terms = self._pole_terms(picked, modes)
         columns: dict[int, NDArray] = {}
         gradients = np.zeros(points.shape)
         for c in range(len(first.parts)):
             lead = first.solver_of[c][0]
             if lead not in columns:
-                own = picked.rows[lead]
-                columns[lead] = _derivative_columns(own.s, own.pole_weights, wn, zeta, slope, p)
+                columns[lead] = self._lead_columns(picked, lead, terms)
             combine = self._combinations(c, owners, solved, points.shape[1])
             for k, (point, o) in enumerate(zip(solved, owners.tolist(), strict=True)):
                 problem, (_, y, _, r) = self.problems[o], point[c]
