@@ -1,19 +1,21 @@
-"""Diagnosis: why the 95 % band of a fit to quantised phases covers more than 95 %.
+"""Diagnosis: the 95 % band of a fit to quantised phases, and what is left of its excess.
 
 Run ``python benchmarks/diagnose_rounding_band.py`` from the repository root. It prints one
 table (about 30 s on 2 cores). Not a speed benchmark: it measures the band of issue #25's
-acceptance point (93–97 % coverage on 200 quantised data sets) and the two candidate causes of
-its excess:
+acceptance point (93–97 % coverage on 200 quantised data sets):
 
 * the data sets of ``tests/test_rounding.py`` (a second-order load, 10 frequencies × 3
   amplitudes, 1 % gain and 0.5° phase noise, phases printed on 11.25°), each fitted with the
-  grid's σ; at the data frequencies, the share where ±1.96 standard errors hold the true |G| and
-  ∠G, and the spread of the z-scores (error / standard error: 1 where the standard errors are
-  right);
+  grid's σ; at the data frequencies, the share where the written band (± each standard error
+  times its multiplier, ``ident.fit.band.half_width_multipliers``) holds the true |G| and ∠G,
+  the share ± 1.96 standard errors would hold, and the spread of the z-scores (error / standard
+  error: 1 where the standard errors are right);
 * the rounding errors of the rows of one frequency, simulated: ``ident.fit.band`` takes the rows
   that print the same grid point to share one error, so the mean of n of them has the grid's
   whole variance Δ²/12. Their phases differ by the noise, which dithers the rounding: their
-  errors correlate by ρ < 1, and the mean's variance is (1 + (n − 1)ρ)/n of Δ²/12.
+  errors correlate by ρ < 1, and the mean's variance is (1 + (n − 1)ρ)/n of Δ²/12. This is what
+  keeps the z-scores' spread below 1; the spread of the true phases below the grid, which would
+  calibrate it, is not in printed data.
 """
 
 from __future__ import annotations
@@ -34,19 +36,24 @@ SETS = 200
 PHASE_NOISE_DEG, AMPLITUDES = 0.5, 3
 
 
-def band_z_scores() -> tuple[np.ndarray, np.ndarray]:
-    """The z-scores of |G| and ∠G at the data frequencies of every set."""
+def band_z_scores() -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The z-scores of |G| and ∠G at the data frequencies of every set, and the shares of them
+    that the written band holds."""
     sigma = phase_sigma_rad(STEP_DEG)
-    magnitude, phase = [], []
+    magnitude, phase, held_magnitude, held_phase = [], [], [], []
     for seed in range(SETS):
         true = _random_system(seed)
         omega, response = _quantised(true, seed)
         fit = fit_rational(omega, response, Structure(1, 2, "none"), phase_sigma_rad=sigma)
         band, grid, at = fit.band, np.log(fit.band.omega), np.log(FREQUENCIES)
         exact, fitted = true.freqresp(FREQUENCIES), fit.model.freqresp(FREQUENCIES)
-        magnitude += list((np.abs(fitted) - np.abs(exact)) / np.interp(at, grid, band.magnitude_stderr))
-        phase += list(np.degrees(np.angle(fitted / exact)) / np.interp(at, grid, band.phase_stderr_deg))
-    return np.array(magnitude), np.array(phase)
+        z_magnitude = (np.abs(fitted) - np.abs(exact)) / np.interp(at, grid, band.magnitude_stderr)
+        z_phase = np.degrees(np.angle(fitted / exact)) / np.interp(at, grid, band.phase_stderr_deg)
+        magnitude += list(z_magnitude)
+        phase += list(z_phase)
+        held_magnitude += list(np.abs(z_magnitude) <= np.interp(at, grid, band.magnitude_multiplier))
+        held_phase += list(np.abs(z_phase) <= np.interp(at, grid, band.phase_multiplier))
+    return np.array(magnitude), np.array(phase), float(np.mean(held_magnitude)), float(np.mean(held_phase))
 
 
 def rows_rounding_correlation(samples: int = 200_000) -> tuple[float, float]:
@@ -59,11 +66,12 @@ def rows_rounding_correlation(samples: int = 200_000) -> tuple[float, float]:
 
 
 def main() -> None:
-    magnitude, phase = band_z_scores()
+    magnitude, phase, held_magnitude, held_phase = band_z_scores()
     rho, mean_variance = rows_rounding_correlation()
     print(f"{SETS} quantised data sets ({STEP_DEG}° grid, {PHASE_NOISE_DEG}° phase noise, {AMPLITUDES} amplitudes)")
     print("| quantity | |G| | ∠G |")
     print("|---|---|---|")
+    print(f"| coverage of the written band | {held_magnitude:.4f} | {held_phase:.4f} |")
     print(f"| coverage of ±1.96 standard errors | {np.mean(np.abs(magnitude) <= 1.96):.4f} | "
           f"{np.mean(np.abs(phase) <= 1.96):.4f} |")  # fmt: skip
     print(f"| spread of the z-scores (1 if the standard errors are right) | {np.std(magnitude):.3f} | "

@@ -380,8 +380,12 @@ def test_the_covariance_from_per_frequency_sums_is_the_covariance_of_the_rows(st
     rows = uncertainty._row_joint_covariance(parameters, channels)
     dense = uncertainty._dense_joint_covariance(parameters, channels)
     assert uncertainty._joint_covariance(parameters, channels) is not None
-    assert np.allclose(np.sqrt(np.diag(dense)), np.sqrt(np.diag(rows)), rtol=1e-9, atol=0)
-    assert np.allclose(dense, rows, rtol=1e-8, atol=1e-12 * np.abs(rows).max())
+    assert np.allclose(np.sqrt(np.diag(dense.matrix)), np.sqrt(np.diag(rows.matrix)), rtol=1e-9, atol=0)
+    assert np.allclose(dense.matrix, rows.matrix, rtol=1e-8, atol=1e-12 * np.abs(rows.matrix).max())
+    if step_deg is None:
+        assert dense.rounding is None and rows.rounding is None
+    else:  # the rounding's moves of θ, which shape the band, agree too
+        assert np.allclose(dense.rounding, rows.rounding, rtol=1e-8, atol=1e-12 * np.abs(rows.rounding).max())
 
 
 def _spare(_: int) -> int:

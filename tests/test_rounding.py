@@ -47,21 +47,19 @@ def _covered(true: TransferFunction, model: TransferFunction, band) -> tuple[flo
     """The share of the data frequencies where the 95 % band of |G| and of ∠G holds the truth."""
     grid = np.log(band.omega)
     at = np.log(FREQUENCIES)
-    magnitude_se = np.interp(at, grid, band.magnitude_stderr)
-    phase_se = np.interp(at, grid, band.phase_stderr_deg)
+    magnitude_half = np.interp(at, grid, band.magnitude_multiplier * band.magnitude_stderr)
+    phase_half = np.interp(at, grid, band.phase_multiplier * band.phase_stderr_deg)
     exact, fitted = true.freqresp(FREQUENCIES), model.freqresp(FREQUENCIES)
-    magnitude = np.abs(np.abs(exact) - np.abs(fitted)) <= 1.96 * magnitude_se
-    phase = np.abs(np.degrees(np.angle(exact / fitted))) <= 1.96 * phase_se
+    magnitude = np.abs(np.abs(exact) - np.abs(fitted)) <= magnitude_half
+    phase = np.abs(np.degrees(np.angle(exact / fitted))) <= phase_half
     return float(np.mean(magnitude)), float(np.mean(phase))
 
 
 def test_the_band_covers_the_truth_on_quantised_data() -> None:
     """200 data sets with phases on the 11.25° grid: with the grid's σ the 95 % band holds the
-    true |G| and ∠G at 93–98.5 % of the data frequencies; without it at about 73 % and 50 %.
-    Measured: 98.3 % and 97.6 %. The issue asks 93–97 %: the band is conservative here. It takes
-    the rows of a frequency that print one point to share one rounding error; their 0.5° of noise
-    dithers it, so the errors correlate by 0.72 and the mean of three has 0.82 of the grid's
-    variance (``benchmarks/diagnose_rounding_band.py``: the z-scores spread by 0.90)."""
+    true |G| and ∠G at 93–97 % of the data frequencies (issue #25); without it at about 73 % and
+    50 %. Measured: 96.2 % and 96.9 %. Before the scatter beside the rounding was estimated by
+    restricted likelihood and the band took the uniform shape of the rounding, 98.3 % and 97.6 %."""
     sigma = phase_sigma_rad(STEP_DEG)
     with_grid, without = [], []
     for seed in range(200):
@@ -73,14 +71,15 @@ def test_the_band_covers_the_truth_on_quantised_data() -> None:
             blind = fit_rational(omega, response, Structure(1, 2, "none"))
             without.append(_covered(true, blind.model, blind.band))
     magnitude, phase = np.mean(with_grid, axis=0)
-    assert 0.93 <= magnitude <= 0.985 and 0.93 <= phase <= 0.985, (magnitude, phase)
+    assert 0.93 <= magnitude <= 0.97 and 0.93 <= phase <= 0.97, (magnitude, phase)
     assert max(np.mean(without, axis=0)) < 0.85
 
 
 def test_the_shared_engine_carries_the_grid_into_its_band() -> None:
     """The joint covariance of a shared-mode group (two loads of one mode) carries the same
-    rounding: over 40 quantised data sets its band of |G| and ∠G covers 93–98.5 % of the data
-    frequencies (over 200: 97.6 % and 97.1 %); without the grid its phase band covers about 58 %."""
+    rounding: over 40 quantised data sets its band of |G| and ∠G covers 93–97 % of the data
+    frequencies (measured 96.3 % and 96.8 %; over 200: 96.8 % and 96.4 %); without the grid its
+    phase band covers about 58 %."""
     sigma = phase_sigma_rad(STEP_DEG)
     structure = GroupStructure(1, 0, (ChannelPart(True, 0),) * 2, (ChannelPart(True, 0),) * 2)
     covered: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
@@ -98,7 +97,7 @@ def test_the_shared_engine_carries_the_grid_into_its_band() -> None:
             band = group_uncertainty(fit, channels).bands[0]
             covered[known].append(_covered(true, fit.models[0], band))
     magnitude, phase = np.mean(covered[True], axis=0)
-    assert 0.93 <= magnitude <= 0.985 and 0.93 <= phase <= 0.985, (magnitude, phase)
+    assert 0.93 <= magnitude <= 0.97 and 0.93 <= phase <= 0.97, (magnitude, phase)
     assert np.mean(covered[False], axis=0)[1] < 0.8
 
 
@@ -133,3 +132,57 @@ def test_inverse_variance_weights_carry_the_grid() -> None:
     assert np.allclose(rounded, 1 / np.repeat(np.maximum(expected, 0.1 * np.median(expected)), 3), rtol=1e-12)
     assert rounded[3] == pytest.approx(1 / (2 * sigma_phi))  # ω = 2: all the rounding, none of the spread
     assert np.array_equal(row_weights(omega, response, "unweighted", phase_sigma_rad=sigma_phi), np.ones(12))
+
+
+def test_the_half_width_of_a_uniform_rounding_plus_a_normal_rest() -> None:
+    """The 95 % half-width (in standard deviations) of c·U + N(0, v − c²), U uniform of unit
+    variance, against the coverage integrated numerically: 1.96 with no rounding, 0.95·√3 =
+    1.645 with nothing else, and in between otherwise."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+    from scipy.stats import norm
+
+    from ident.fit.band import Z_95, half_width_multipliers
+
+    def integrated(c: float) -> float:
+        a, s = np.sqrt(3.0) * c, np.sqrt(1.0 - c**2)
+
+        def coverage(q: float) -> float:
+            inside = quad(lambda u: norm.cdf((q - u) / s) - norm.cdf((-q - u) / s), -a, a, epsabs=1e-13)[0]
+            return inside / (2 * a) - 0.95
+
+        return brentq(coverage, 0.5, 3.0, xtol=1e-12)
+
+    shares = np.array([0.2, 0.5, 0.8, 0.95])
+    terms = np.column_stack([shares, 0.1 * shares])  # the largest term is kept uniform
+    got = half_width_multipliers(np.ones(4), terms)
+    assert got == pytest.approx([integrated(c) for c in shares], abs=1e-7)
+    assert np.all(np.diff(got) < 0) and got[0] < Z_95
+    assert half_width_multipliers(np.ones(2), np.array([[1.0], [1.0 + 1e-9]])) == pytest.approx(0.95 * np.sqrt(3.0))
+    assert np.array_equal(half_width_multipliers(np.ones(3), None), np.full(3, Z_95))
+    assert np.array_equal(half_width_multipliers(np.ones(2), np.array([[0.0], [1e-14]])), np.full(2, Z_95))
+
+
+def test_the_scatter_beside_a_known_rounding_is_not_inflated() -> None:
+    """s² of a residual of known scatter plus a known rounding (``scatter_beside_rounding``):
+    without rounding it is ‖r‖²/dof; with a rounding 30 times the scatter it averages the
+    true s² within 4 % (measured 1.001), where subtracting the rounding's mean share and
+    clipping at 0 (the estimate before) averages 31 times it, clipped in 57 % of the draws."""
+    from ident.fit.band import scatter_beside_rounding
+
+    assert scatter_beside_rounding(12.0, 8, np.zeros(0), np.zeros(0)) == pytest.approx(1.5, rel=1e-14)
+    rng = np.random.default_rng(7)
+    dof, spread, s2 = 50, np.full(10, 900.0), 1.0
+    restricted, clipped = [], []
+    for _ in range(2000):
+        along = rng.normal(0.0, np.sqrt(s2 + spread))
+        squares = float(along @ along) + s2 * rng.chisquare(dof - spread.size)
+        restricted.append(scatter_beside_rounding(squares, dof, along, spread))
+        clipped.append(max(squares - spread.sum(), 0.0) / dof)
+    assert np.mean(restricted) == pytest.approx(s2, rel=0.04)
+    assert np.mean(clipped) > 10 * s2
+    # the same residual to its last bits gives the same s² to round-off
+    along = rng.normal(0.0, np.sqrt(s2 + spread))
+    squares = float(along @ along) + 40.0
+    nudged = scatter_beside_rounding(squares * (1 + 4e-16), dof, along * (1 - 2e-16), spread)
+    assert nudged == pytest.approx(scatter_beside_rounding(squares, dof, along, spread), rel=1e-12)

@@ -365,14 +365,15 @@ def fit_rational(
         cost = problem.cost(x)
     order = problem.section_order(x)
     x = x[order]
-    covariance = None if covariance is None else covariance[np.ix_(order, order)]
+    covariance = None if covariance is None else covariance.reordered(order)
+    matrix = None if covariance is None else covariance.matrix
     num, den, tau = problem.physical(x)
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise FitError(f"the fit of {structure.describe()} produced non-finite coefficients")
     model = TransferFunction(num, den, tau, problem.parallel_form(x))
     if structure.den_order and not options.allow_unstable and not model.is_stable():
         raise FitError(f"the fit of {structure.describe()} produced an unstable denominator")
-    parameters, correlation = standard_errors(problem, x, covariance)
+    parameters, correlation = standard_errors(problem, x, matrix)
     return FitResult(
         model=model,
         structure=structure,
@@ -386,5 +387,5 @@ def fit_rational(
         starts=len(starts),
         delay_grid_s=delays if structure.delay_is_free else None,
         cost=cost * problem.gain_scale**2,
-        warnings=tuple(delay_warnings(problem, covariance, tau) + pole_warnings(w, model)),
+        warnings=tuple(delay_warnings(problem, matrix, tau) + pole_warnings(w, model)),
     )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ident.fit.band import ResponseBand, band_from_derivatives, band_grid
+from ident.fit.band import ParameterCovariance, ResponseBand, band_from_derivatives, band_grid
 from ident.fit.channel.problem import FitProblem
 from ident.fit.channel.stable import product
 
@@ -123,7 +123,7 @@ def standard_errors(
     return parameters, np.clip(correlation, -1.0, 1.0)
 
 
-def response_band(problem: FitProblem, x: NDArray, covariance: NDArray) -> ResponseBand:
+def response_band(problem: FitProblem, x: NDArray, covariance: ParameterCovariance) -> ResponseBand:
     """|G| and ∠G on :func:`band_grid` with their delta-method standard errors.
 
     With :math:`\\partial H/\\partial x` from the model, :math:`\\partial|H| = \\mathrm{Re}(\\bar H\\,\\partial H)/|H|`

@@ -281,7 +281,7 @@ def fit_emm(
         model=model,
         names=tuple(problem.nonlinear_names + problem.linear_names),
         values=values,
-        covariance=covariance,
+        covariance=None if covariance is None else covariance.matrix,
         rel_errors=rel_errors,
         bands=bands,
         converged=converged,

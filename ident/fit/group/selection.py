@@ -66,6 +66,7 @@ from numpy.typing import NDArray
 
 from ident._parallel import fan_out
 from ident.errors import ModelSpecError
+from ident.fit.band import ParameterCovariance
 from ident.fit.credible import modes_on_damping_floor, poles_on_bounds
 from ident.fit.delay import default_max_delay
 from ident.fit.group.model import ChannelData, ChannelPart, GroupFit, GroupStructure, PoleFit, data_frequencies
@@ -153,7 +154,7 @@ class GroupSelection:
     dc_decision: str | None = None  # whether the loads with no static part were grounded, and why
     #: cov(θ) at ``fit`` (:func:`ident.fit.group.uncertainty.joint_covariance`), where the choice
     #: worked it out: the documents' standard errors then need not work it out again
-    covariance: NDArray | None = None
+    covariance: ParameterCovariance | None = None
     #: dense data: how many of their frequencies the choice was made on (:func:`choice_frequencies`);
     #: None where it saw every one
     chosen_on: int | None = None
@@ -351,7 +352,7 @@ def _grounded_twin(
     folds: Sequence[NDArray],
     chosen: GroupScore,
     fit: GroupFit,
-    covariance: NDArray | None,
+    covariance: ParameterCovariance | None,
     zeros: Sequence[int],
     options: Sequence[ChannelPart],
     max_delay_s: float,

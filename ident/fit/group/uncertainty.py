@@ -16,8 +16,9 @@ weighted by :math:`w/\\lVert wG_c\\rVert`:
 with J analytic, n the real residuals and k the parameters. Every parameter moves
 together, so a channel's standard errors include what the other channels leave uncertain in
 the shared poles. The pooled :math:`s^2` assumes the channels scatter alike relative to their
-size. The band of :math:`|\\hat G_c|` and :math:`\\angle\\hat G_c` follows by the delta method,
-as for the independent fits (:mod:`ident.fit.band`).
+size; on a phase grid, s² is the scatter beside the rounding, whose
+:math:`J^+MM^TJ^{+T}` is added (:mod:`ident.fit.band`). The band of :math:`|\\hat G_c|` and
+:math:`\\angle\\hat G_c` follows by the delta method, as for the independent fits.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ident.fit.band import (
+    ParameterCovariance,
     ResponseBand,
     band_from_derivatives,
     band_grid,
@@ -121,21 +123,21 @@ class _Parameters:
         return response, derivatives
 
 
-def joint_covariance(fit: GroupFit, channels: Sequence[ChannelData]) -> NDArray | None:
+def joint_covariance(fit: GroupFit, channels: Sequence[ChannelData]) -> ParameterCovariance | None:
     """cov(θ) of the module docstring at ``fit``, over θ in :class:`_Parameters`' order (None
     where the rows leave no degree of freedom): worked out once by the choice of a group's
     structure (:func:`dc_gains`), handed to its documents (:func:`group_uncertainty`)."""
     return _joint_covariance(_Parameters(fit), channels)
 
 
-def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+def _joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> ParameterCovariance | None:
     """cov(θ) of the module docstring, at the fitted θ."""
     if all(c.repeats_frequencies for c in channels):
         return _dense_joint_covariance(parameters, channels)
     return _row_joint_covariance(parameters, channels)
 
 
-def _row_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+def _row_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> ParameterCovariance | None:
     """:func:`_joint_covariance` from J and r of every row (:func:`ident.fit.band.parameter_covariance`)."""
     theta = parameters.values
     residuals, blocks, weighted = [], [], []
@@ -152,24 +154,26 @@ def _row_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelDat
     return parameter_covariance(np.vstack(blocks), np.concatenate(residuals), rounding)
 
 
-def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> NDArray | None:
+def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelData]) -> ParameterCovariance | None:
     r""":func:`_joint_covariance` for rows that repeat their frequencies
     (:attr:`ident.fit.group.model.ChannelData.repeats_frequencies`), from sums over the rows of each
     frequency (:func:`ident.fit.band.covariance_from_moments`): the rows of frequency f share
     their derivative row :math:`D_f`, so JᵀJ is that of the rows :math:`\sqrt{\sum_i s_i^2}\,D_f`.
     A column of the phase grid (rows i of one frequency and printed point, y = s G) has
-    :math:`J^TM = \sigma\,\mathrm{Re}(\bar D_f \cdot j\sum_i s_i y_i)`, a sum per column. 4·10⁶
+    :math:`J^TM = \sigma\,\mathrm{Re}(\bar D_f \cdot j\sum_i s_i y_i)`, a sum per column, as are
+    :math:`\lVert m\rVert^2 = \sigma^2\sum_i |y_i|^2` and :math:`m^Tr = \sigma\sum_i \mathrm{Im}(\bar y_i r_i)`. 4·10⁶
     rows: 0.3 s, where the rows' SVD took 3 s (and their M, a column per printed point, would
     not fit in memory)."""
     theta = parameters.values
     sigma = channels[0].phase_sigma_rad if channels else None
-    blocks, moved = [], []
-    squares, rounding_sq, rows = 0.0, 0.0, 0
+    blocks, moved, column_sq, column_residual = [], [], [], []
+    squares, rows = 0.0, 0
     for k, c in enumerate(channels):
         scale = c.weights / (np.linalg.norm(c.weights * c.response) or 1.0)
         omega, row, _ = c.frequencies
         response, derivatives = parameters.response(theta, k, omega)
-        squares += float(np.sum(np.abs(scale * (response[row] - c.response)) ** 2))
+        residual = scale * (response[row] - c.response)
+        squares += float(np.sum(np.abs(residual) ** 2))
         merged = np.sqrt(np.bincount(row, scale**2, minlength=omega.size))[:, None] * derivatives
         blocks += [merged.real, merged.imag]
         rows += c.omega.size
@@ -181,19 +185,30 @@ def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelD
             d = derivatives[cells // points]
             # M moves y by j y σ: its Re rows by −σ Im y, its Im rows by σ Re y
             moved.append((sigma * (d.imag * total.real[:, None] - d.real * total.imag[:, None])).T)
-            rounding_sq += float(sigma**2 * np.sum(np.abs(y) ** 2))
-    rounding = np.hstack(moved) if moved else None
-    return covariance_from_moments(np.vstack(blocks), squares, 2 * rows - theta.size, rounding, rounding_sq)
+            column_sq.append(sigma**2 * np.bincount(cell, np.abs(y) ** 2))
+            column_residual.append(sigma * np.bincount(cell, (np.conj(y) * residual).imag))
+    if not moved:
+        return covariance_from_moments(np.vstack(blocks), squares, 2 * rows - theta.size)
+    return covariance_from_moments(
+        np.vstack(blocks),
+        squares,
+        2 * rows - theta.size,
+        np.hstack(moved),
+        np.concatenate(column_sq),
+        np.concatenate(column_residual),
+    )
 
 
-def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData], joint: NDArray | None = None) -> GroupUncertainty:
+def group_uncertainty(
+    fit: GroupFit, channels: Sequence[ChannelData], joint: ParameterCovariance | None = None
+) -> GroupUncertainty:
     """The covariance of the joint parameters at ``fit`` (see the module docstring), as standard
     errors, and each channel's delta-method band on :func:`ident.fit.channel.uncertainty.band_grid`.
     ``joint``: that covariance (:func:`joint_covariance`), where the caller has it."""
     parameters = _Parameters(fit)
     theta = parameters.values
     joint = _joint_covariance(parameters, channels) if joint is None else joint
-    stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint), 0.0))
+    stderr = None if joint is None else np.sqrt(np.maximum(np.diag(joint.matrix), 0.0))
 
     def named(names: list[str], indices: range) -> tuple[tuple[str, float, float | None], ...]:
         return tuple(
@@ -209,14 +224,16 @@ def group_uncertainty(fit: GroupFit, channels: Sequence[ChannelData], joint: NDA
     return GroupUncertainty(shared, tuple(own), tuple(bands))
 
 
-def _band(parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, joint: NDArray) -> ResponseBand:
+def _band(
+    parameters: _Parameters, theta: NDArray, channel: int, data: ChannelData, joint: ParameterCovariance
+) -> ResponseBand:
     omega = band_grid(data.omega)
     response, derivatives = parameters.response(theta, channel, omega)
     return band_from_derivatives(omega, response, derivatives, joint)
 
 
 def dc_gains(
-    fit: GroupFit, channels: Sequence[ChannelData], joint: NDArray | None = None
+    fit: GroupFit, channels: Sequence[ChannelData], joint: ParameterCovariance | None = None
 ) -> list[tuple[float, float | None]]:
     """Each channel's DC gain :math:`\\hat G_c(0)` and its standard error from the joint
     covariance (delta method; None where the covariance is unavailable): whether the data
@@ -228,6 +245,6 @@ def dc_gains(
     for k in range(len(channels)):
         response, derivatives = parameters.response(theta, k, np.zeros(1))
         gradient = derivatives[0].real
-        stderr = None if joint is None else float(np.sqrt(max(gradient @ joint @ gradient, 0.0)))
+        stderr = None if joint is None else float(np.sqrt(max(gradient @ joint.matrix @ gradient, 0.0)))
         gains.append((float(response[0].real), stderr))
     return gains
