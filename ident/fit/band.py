@@ -45,7 +45,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import ndtr
 
 from ident.models.document import ConfidenceBand
 
@@ -70,6 +69,8 @@ RCOND = float(np.sqrt(1e-15))
 #: The confidence of the written band, and its two-sided normal quantile.
 CONFIDENCE = 0.95
 Z_95 = 1.959963984540054
+#: Newton steps for the 95 % half-width of a rounding plus a normal rest (:func:`half_width_multipliers`).
+NEWTON_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -312,7 +313,11 @@ def half_width_multipliers(variance: NDArray, rounding_terms: NDArray | None) ->
     .. math:: P(|e| \le q) = \frac{s}{a}\left[\Psi\!\left(\frac{q + a}{s}\right)
               - \Psi\!\left(\frac{q - a}{s}\right)\right] - 1, \qquad \Psi(u) = u\,\Phi(u) + \varphi(u),
 
-    and q solves P = 0.95 (bisection, 60 halvings: deterministic). It is 1.96√v with no rounding
+    and q solves P = 0.95 by Newton's method from the larger of 0.95a and 1.96s, the quantiles
+    of each part alone, both below q (a sum of independent symmetric unimodal errors is less
+    peaked than either). P is concave in q (the density falls away from 0), so from below the
+    steps rise to q without passing it; :data:`NEWTON_STEPS` of them, a fixed number, reach it
+    to 10⁻¹² (5 do on the tests' cases). It is 1.96√v with no rounding
     term (exactly :data:`Z_95`) and 0.95a = 1.65√v with no normal rest. Treating the smaller
     terms as normal keeps the interval a little wide: a sum of uniforms has lighter tails.
     """
@@ -324,27 +329,32 @@ def half_width_multipliers(variance: NDArray, rounding_terms: NDArray | None) ->
     # the formula would take the difference of two nearly equal Ψ, and the machine's last bits
     shaped = (variance > 0.0) & (np.sqrt(3.0) * c > 1e-4 * np.sqrt(np.maximum(variance - c**2, 0.0)))
     v, c = variance[shaped], np.minimum(c[shaped], np.sqrt(variance[shaped]))
-    half, rest = np.sqrt(3.0) * c, np.sqrt(v - c**2)
+    half, rest = np.sqrt(3.0) * c, np.sqrt(np.maximum(v - c**2, 0.0))
     normal = rest > 1e-12 * half  # else the error is the uniform term alone, and q = 0.95a
-    low, high = np.zeros_like(v), half + 6.0 * rest
-    ratio = np.where(normal, rest, 1.0) / half
-
-    def coverage(q: NDArray) -> NDArray:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mixed = ratio * (_psi((q + half) / rest) - _psi((q - half) / rest)) - 1.0
-        return np.where(normal, mixed, np.minimum(q / half, 1.0))
-
-    for _ in range(60):
-        q = 0.5 * (low + high)
-        short = coverage(q) < CONFIDENCE
-        low, high = np.where(short, q, low), np.where(short, high, q)
-    multipliers[shaped] = 0.5 * (low + high) / np.sqrt(v)
+    half_n, rest_n = half[normal], rest[normal]
+    # each part alone is more peaked than the sum (Birnbaum 1948): both quantiles are below q
+    q = np.maximum(CONFIDENCE * half_n, Z_95 * rest_n)
+    for _ in range(NEWTON_STEPS):
+        upper, lower = (q + half_n) / rest_n, (q - half_n) / rest_n
+        coverage = rest_n / half_n * (_psi(upper) - _psi(lower)) - 1.0
+        density = (_phi(upper) - _phi(lower)) / half_n  # d coverage / dq
+        q = q - (coverage - CONFIDENCE) / density
+    quantile = CONFIDENCE * half
+    quantile[normal] = q
+    multipliers[shaped] = quantile / np.sqrt(v)
     return multipliers
 
 
 def _psi(u: NDArray) -> NDArray:
     """:math:`\\int_{-\\infty}^u \\Phi(t)\\,dt = u\\Phi(u) + \\varphi(u)`."""
-    return u * ndtr(u) + np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
+    return u * _phi(u) + np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
+
+
+def _phi(u: NDArray) -> NDArray:
+    """The standard normal's distribution function Φ(u)."""
+    from scipy.special import ndtr  # here: importing scipy.special costs `ident table` 0.2 s
+
+    return ndtr(u)
 
 
 def confidence_band_block(band: ResponseBand | None) -> ConfidenceBand | None:
