@@ -40,6 +40,7 @@ standard deviations).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -351,10 +352,14 @@ def _psi(u: NDArray) -> NDArray:
 
 
 def _phi(u: NDArray) -> NDArray:
-    """The standard normal's distribution function Φ(u)."""
-    from scipy.special import ndtr  # here: importing scipy.special costs `ident table` 0.2 s
+    """The standard normal's distribution function, :math:`\\Phi(u) = \\mathrm{erfc}(-u/\\sqrt 2)/2`.
 
-    return ndtr(u)
+    From :func:`math.erfc`, not scipy.special, whose import costs 0.1 s of CPU in each worker
+    process of ``ident fit --all`` (the parent does not load it) and 0.2 s in ``ident table``."""
+    return 0.5 * _erfc(-np.asarray(u) / np.sqrt(2.0)).astype(float)
+
+
+_erfc = np.frompyfunc(math.erfc, 1, 1)
 
 
 def confidence_band_block(band: ResponseBand | None) -> ConfidenceBand | None:
