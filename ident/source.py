@@ -23,7 +23,7 @@ from ident.data.harmonic import (
     rows_by_code,
     select_channel,
 )
-from ident.data.resolution import phase_step_deg
+from ident.data.resolution import amplitude_step, phase_step_deg
 from ident.errors import DataError, ModelSpecError
 from ident.models.document import Provenance
 from ident.shipped import input_or_shipped, recorded_path
@@ -130,6 +130,13 @@ class DataSource:
         if "phase_step" not in self._found:
             self._found["phase_step"] = phase_step_deg(self.table["output_phase_deg"])
         return self._found["phase_step"]
+
+    def amplitude_step(self) -> float | None:
+        """The grid the file's output amplitudes lie on (:func:`ident.data.resolution.amplitude_step`),
+        in their units, found over the whole file as :meth:`phase_step_deg` is."""
+        if "amplitude_step" not in self._found:
+            self._found["amplitude_step"] = amplitude_step(self.table["output_amplitude"])
+        return self._found["amplitude_step"]
 
     def rows(self, tank: str, channel: str) -> pd.DataFrame:
         """The rows of ``tank``/``channel``, sorted by input amplitude then ω (as

@@ -102,14 +102,17 @@ def test_the_shared_engine_carries_the_grid_into_its_band() -> None:
 
 
 def test_the_shipped_data_say_their_grid(shipped_source: DataSource, tmp_path) -> None:
-    """Appendix B's phases lie on 11.25° (192 of 198 rows); every shipped model records it, and
-    ident fit says it."""
+    """Appendix B's phases lie on 11.25° (192 of 198 rows) and its output amplitudes on whole
+    newtons (N·m); every shipped model records both, and ident fit says them."""
     assert shipped_source.phase_step_deg() == STEP_DEG
+    assert shipped_source.amplitude_step() == 1.0
     for path in sorted((ROOT / "fitted_models").glob("**/*.json")):
         if path.parent.name != "paper":
-            assert json.loads(path.read_text())["fit"]["phase_step_deg"] == STEP_DEG, path
+            fit = json.loads(path.read_text())["fit"]
+            assert fit["phase_step_deg"] == STEP_DEG and fit["output_amplitude_step"] == 1.0, path
     result = runner.invoke(app, ["fit", "--tank", "lox", "--channel", "Fsz", "--out-dir", str(tmp_path)])
     assert result.exit_code == 0 and "phases on a 11.25° grid, a rounding of σ = 3.25°" in result.output
+    assert "output amplitudes on a grid of 1 (N, N*m as printed), a rounding of σ = 0.289, 1.9 % of" in result.output
     assert phase_sigma_rad(None) is None
     assert np.degrees(phase_sigma_rad(STEP_DEG)) == pytest.approx(STEP_DEG / np.sqrt(12))
 
@@ -186,3 +189,19 @@ def test_the_scatter_beside_a_known_rounding_is_not_inflated() -> None:
     squares = float(along @ along) + 40.0
     nudged = scatter_beside_rounding(squares * (1 + 4e-16), dof, along * (1 - 2e-16), spread)
     assert nudged == pytest.approx(scatter_beside_rounding(squares, dof, along, spread), rel=1e-12)
+
+
+def test_the_amplitude_grid_is_the_coarsest_most_rows_share(shipped_source: DataSource) -> None:
+    """Appendix B's amplitudes are whole units, 84 % of them multiples of 5 (under the 90 % a
+    grid needs, so the grid is 1); printed to two decimals they lie on 0.01; as a sine fit
+    returns them, on none. Zeros, signs and NaN do not count."""
+    from ident.data.resolution import amplitude_step
+
+    amplitudes = shipped_source.table["output_amplitude"].to_numpy(float)
+    assert np.mean(amplitudes % 5 == 0) == pytest.approx(0.843, abs=1e-3)
+    assert amplitude_step(amplitudes) == 1.0
+    assert amplitude_step(amplitudes * 10) == 10.0 and amplitude_step(np.append(amplitudes, [0.0, np.nan])) == 1.0
+    exact = amplitudes * np.random.default_rng(1).uniform(0.9, 1.1, amplitudes.size)
+    assert amplitude_step(exact) is None
+    assert amplitude_step(np.round(exact, 2)) == 0.01 and amplitude_step(-np.round(exact, 2)) == 0.01
+    assert amplitude_step([]) is None and amplitude_step([0.0]) is None

@@ -326,7 +326,7 @@ JobsOption = Annotated[
 
 
 def _echo_resolution(source: DataSource) -> None:
-    """Say the grid the data's phases lie on, which every standard error and band carries."""
+    """Say the grids the data's phases and amplitudes lie on, which every standard error and band carries."""
     from ident.data.resolution import phase_sigma_rad
 
     step = source.phase_step_deg()
@@ -334,6 +334,16 @@ def _echo_resolution(source: DataSource) -> None:
         typer.echo(
             f"{source.path}: phases on a {step:g}° grid, a rounding of σ = {math.degrees(phase_sigma_rad(step)):.3g}° "
             "(uniform, ±half a step): in every standard error and band"
+        )
+    amplitude = source.amplitude_step()
+    if amplitude is not None:
+        values = source.table["output_amplitude"].abs()
+        smallest = float(values[values > 0].min())
+        units = ", ".join(sorted(set(source.table["output_unit"].astype(str))))
+        typer.echo(
+            f"{source.path}: output amplitudes on a grid of {amplitude:g} ({units} as printed), a rounding of σ = "
+            f"{amplitude / math.sqrt(12):.3g}, {100 * amplitude / math.sqrt(12) / smallest:.2g} % of the smallest: "
+            "each row's own, so inside the scatter that the standard errors measure"
         )
 
 

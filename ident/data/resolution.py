@@ -1,10 +1,15 @@
-r"""The resolution of harmonic data: the grid their phases were printed on.
+r"""The resolution of harmonic data: the grids their phases and amplitudes were printed on.
 
 CFD post-processing often reports phases on a grid: Appendix B's lie on multiples of 11.25°
 (1/32 of a period; 192 of its 198 rows) or of 5.625°. A phase on a grid of step Δ is only
 known to within ±Δ/2, a uniform error of standard deviation :math:`\Delta/\sqrt{12}`. That is
 part of what the data say, and of what they cannot: a sign that flips within ±Δ/2 is not
 resolved by them (:func:`imaginary_part_interval`).
+
+Output amplitudes are printed on a grid too: Appendix B's are whole newtons (N·m), 84 % of them
+multiples of 5 (:func:`amplitude_step`). Their rounding is not shared the way the phases' is:
+the amplitudes of one frequency print different values (the load grows with the input), so
+each row has its own error, which the scatter between amplitudes contains.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["PHASE_STEPS_DEG", "imaginary_part_interval", "phase_sigma_rad", "phase_step_deg"]
+__all__ = ["PHASE_STEPS_DEG", "amplitude_step", "imaginary_part_interval", "phase_sigma_rad", "phase_step_deg"]
 
 #: Grid steps tried, coarsest first: a period divided by 8, 16, … 256.
 PHASE_STEPS_DEG = tuple(360.0 / 2**k for k in range(3, 9))
@@ -22,6 +27,9 @@ PHASE_STEPS_DEG = tuple(360.0 / 2**k for k in range(3, 9))
 SHARE = 0.9
 #: A phase printed to two decimals lies within this of its grid point (39.375° prints as 39.38).
 PRINTED = 0.0051
+#: An amplitude grid finer than this share of the amplitudes' median is no grid: the file then
+#: carries the amplitudes to 7 significant figures or more, as a CFD post-processor writes them.
+FINEST_AMPLITUDE_STEP = 1e-6
 
 
 def phase_step_deg(phases_deg: ArrayLike) -> float | None:
@@ -48,6 +56,36 @@ def phase_step_deg(phases_deg: ArrayLike) -> float | None:
     if not on_grid(PHASE_STEPS_DEG[-1]):
         return None
     return next(step for step in PHASE_STEPS_DEG if on_grid(step))
+
+
+def amplitude_step(amplitudes: ArrayLike) -> float | None:
+    """The coarsest step of the form 1, 2 or 5 × 10ᵏ that at least :data:`SHARE` of the nonzero
+    amplitudes are multiples of (to 10⁻⁶ of a step), or None: none coarser than
+    :data:`FINEST_AMPLITUDE_STEP` of their median.
+
+    Examples
+    --------
+    >>> amplitude_step([230.0, 320.0, 625.0, 15.0, 3075.0, 1850.0])
+    5.0
+    >>> amplitude_step([0.12, 3.45, 10.07])
+    0.01
+    >>> amplitude_step([1234.5678901, 17.36528193]) is None
+    True
+    """
+    values = np.abs(np.asarray(amplitudes, dtype=float))
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size == 0:
+        return None
+    finest = FINEST_AMPLITUDE_STEP * float(np.median(values))
+    for power in range(int(np.ceil(np.log10(values.max()))), int(np.floor(np.log10(finest))) - 1, -1):
+        for mantissa in (5, 2, 1):
+            step = mantissa * 10.0**power
+            if step < finest:
+                return None
+            multiples = values / step
+            if np.mean(np.abs(multiples - np.round(multiples)) <= 1e-6) >= SHARE:
+                return float(f"{step:.0e}")  # 0.01, not 0.010000000000000002
+    return None
 
 
 def phase_sigma_rad(step_deg: float | None) -> float | None:

@@ -264,6 +264,12 @@ class FitInfo(_Strict):
         description="the grid the data's phases lie on (None: none found); its rounding, uniform with σ = step/√12 "
         "and shared by the rows of one frequency that print the same phase, is in the standard errors and the band",
     )
+    output_amplitude_step: float | None = Field(
+        default=None,
+        description="the grid the data's output amplitudes lie on, in their unit (N or N·m; None: none found); its "
+        "rounding, uniform with σ = step/√12, is each row's own (the amplitudes of one frequency print different "
+        "values), so it is part of the scatter that the standard errors and the band measure, not added to it",
+    )
     delay_search: DelaySearch | None = None
     warnings: list[str] = Field(default_factory=list)
     order_selection: OrderSelection | None = None

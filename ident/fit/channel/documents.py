@@ -126,7 +126,7 @@ def fit_channel_document(source: DataSource, tank: str, channel: str, settings: 
         structure = resolve_structure(tank, channel, settings.num_order, settings.den_order, settings.delay)
         result = fit_rational(omega, response, structure, settings.options, weights, phase_sigma_rad=sigma)
         info = fit_info(result, settings, preset_used=table2_preset().get((tank, channel)) == structure)
-    info = info.model_copy(update={"phase_step_deg": step})
+    info = info.model_copy(update={"phase_step_deg": step, "output_amplitude_step": source.amplitude_step()})
     forbidden = forbidden_pole_warnings(result.model.poles, omega)
     if forbidden:
         info = info.model_copy(update={"warnings": [*info.warnings, *forbidden]})

@@ -245,6 +245,7 @@ def fit_emm_documents(
         info = FitInfo(
             kind=ModelKind.EMM.value,
             phase_step_deg=step,
+            output_amplitude_step=source.amplitude_step(),
             method="emm",
             refined=True,
             weighting=settings.weighting,

@@ -190,7 +190,7 @@ def fit_group_documents(
             selection=selection_block,
         )
         info = _group_fit_info(fit, index, settings, max_delay, data_omega, uncertainty)
-        info = info.model_copy(update={"phase_step_deg": step})
+        info = info.model_copy(update={"phase_step_deg": step, "output_amplitude_step": source.amplitude_step()})
         documents.append(
             source_document(fit.models[index], source, tank, name, fit=info, cv_rel_err=cv_errors[index], group=group)
         )
