@@ -26,7 +26,7 @@ and s² across them. Subtracting the rounding's mean share :math:`\\mathrm{tr}((
 from ‖r‖², as this module did before, is unbiased until it is clipped at 0, and it was clipped
 in 88 of the 200 fits of ``tests/test_rounding.py``: the rounding's share of ‖r‖² varies more
 than the scatter. The clipped estimate averaged 6.0 times the restricted-likelihood one, and
-widened the band of |G| to cover 98 %.
+widened the band of |G| to cover 98 % (``python benchmarks/diagnose_rounding_band.py``).
 
 The band of :math:`|\\hat G|` and :math:`\\angle\\hat G` follows by the delta method: with
 :math:`\\partial\\hat G/\\partial x` from the model,
