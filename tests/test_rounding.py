@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from ident.cli.main import app
@@ -205,3 +207,21 @@ def test_the_amplitude_grid_is_the_coarsest_most_rows_share(shipped_source: Data
     assert amplitude_step(exact) is None
     assert amplitude_step(np.round(exact, 2)) == 0.01 and amplitude_step(-np.round(exact, 2)) == 0.01
     assert amplitude_step([]) is None and amplitude_step([0.0]) is None
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)  # the same examples on every run
+@given(
+    st.floats(1e-6, 1e6),
+    st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=6),
+)
+def test_a_half_width_lies_between_the_uniform_and_the_normal(variance: float, shares: list[float]) -> None:
+    """Whatever the rounding terms, the 95 % half-width of an error of variance v is at least
+    that of a lone uniform error (0.95·√3 = 1.645 standard deviations) and at most the normal's
+    (1.96), and it does not change when the terms and the variance scale together."""
+    from ident.fit.band import Z_95, half_width_multipliers
+
+    terms = np.sqrt(variance) * np.array(shares)[None, :] / max(1.0, float(np.sqrt(np.sum(np.square(shares)))))
+    multiplier = half_width_multipliers(np.array([variance]), terms)[0]
+    assert 0.95 * np.sqrt(3.0) - 1e-9 <= multiplier <= Z_95 + 1e-9
+    rescaled = half_width_multipliers(np.array([4.0 * variance]), 2.0 * terms)[0]
+    assert rescaled == pytest.approx(multiplier, rel=1e-9)
