@@ -214,14 +214,18 @@ def test_the_amplitude_grid_is_the_coarsest_most_rows_share(shipped_source: Data
     st.floats(1e-6, 1e6),
     st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=6),
 )
-def test_a_half_width_lies_between_the_uniform_and_the_normal(variance: float, shares: list[float]) -> None:
-    """Whatever the rounding terms, the 95 % half-width of an error of variance v is at least
-    that of a lone uniform error (0.95·√3 = 1.645 standard deviations) and at most the normal's
-    (1.96), and it does not change when the terms and the variance scale together."""
+def test_a_half_width_lies_between_its_parts_and_the_normal(variance: float, shares: list[float]) -> None:
+    """Whatever the rounding terms, the 95 % half-width q of an error of variance v, its largest
+    rounding term c uniform and the rest normal (s² = v − c²), is at least each part's own,
+    0.95·√3·c and 1.96·s (a sum of independent symmetric unimodal errors is less peaked than
+    either part), and at most the normal's 1.96·√v; it does not change when the terms and the
+    variance scale together."""
     from ident.fit.band import Z_95, half_width_multipliers
 
     terms = np.sqrt(variance) * np.array(shares)[None, :] / max(1.0, float(np.sqrt(np.sum(np.square(shares)))))
-    multiplier = half_width_multipliers(np.array([variance]), terms)[0]
-    assert 0.95 * np.sqrt(3.0) - 1e-9 <= multiplier <= Z_95 + 1e-9
+    q = half_width_multipliers(np.array([variance]), terms)[0] * np.sqrt(variance)
+    c = float(np.max(np.abs(terms)))
+    parts = max(0.95 * np.sqrt(3.0) * c, Z_95 * np.sqrt(max(variance - c**2, 0.0)))
+    assert parts * (1 - 1e-9) <= q <= Z_95 * np.sqrt(variance) * (1 + 1e-9)
     rescaled = half_width_multipliers(np.array([4.0 * variance]), 2.0 * terms)[0]
-    assert rescaled == pytest.approx(multiplier, rel=1e-9)
+    assert rescaled * np.sqrt(variance) == pytest.approx(q, rel=1e-9)
