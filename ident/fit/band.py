@@ -337,8 +337,9 @@ def half_width_multipliers(variance: NDArray, rounding_terms: NDArray | None) ->
     q = np.maximum(CONFIDENCE * half_n, Z_95 * rest_n)
     for _ in range(NEWTON_STEPS):
         upper, lower = (q + half_n) / rest_n, (q - half_n) / rest_n
-        coverage = rest_n / half_n * (_psi(upper) - _psi(lower)) - 1.0
-        density = (_phi(upper) - _phi(lower)) / half_n  # d coverage / dq
+        cdf_upper, cdf_lower = _phi(upper), _phi(lower)  # Φ once: Ψ and the density both take it
+        coverage = rest_n / half_n * (_psi(upper, cdf_upper) - _psi(lower, cdf_lower)) - 1.0
+        density = (cdf_upper - cdf_lower) / half_n  # d coverage / dq
         q = q - (coverage - CONFIDENCE) / density
     quantile = CONFIDENCE * half
     quantile[normal] = q
@@ -346,9 +347,12 @@ def half_width_multipliers(variance: NDArray, rounding_terms: NDArray | None) ->
     return multipliers
 
 
-def _psi(u: NDArray) -> NDArray:
-    """:math:`\\int_{-\\infty}^u \\Phi(t)\\,dt = u\\Phi(u) + \\varphi(u)`."""
-    return u * _phi(u) + np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
+def _psi(u: NDArray, cdf: NDArray) -> NDArray:
+    """:math:`\\int_{-\\infty}^u \\Phi(t)\\,dt = u\\Phi(u) + \\varphi(u)`, with ``cdf`` = Φ(u) (:func:`_phi`)."""
+    return u * cdf + np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
+
+
+_erfc = np.frompyfunc(math.erfc, 1, 1)
 
 
 def _phi(u: NDArray) -> NDArray:
@@ -357,9 +361,6 @@ def _phi(u: NDArray) -> NDArray:
     From :func:`math.erfc`, not scipy.special, whose import costs 0.1 s of CPU in each worker
     process of ``ident fit --all`` (the parent does not load it) and 0.2 s in ``ident table``."""
     return 0.5 * _erfc(-np.asarray(u) / np.sqrt(2.0)).astype(float)
-
-
-_erfc = np.frompyfunc(math.erfc, 1, 1)
 
 
 def confidence_band_block(band: ResponseBand | None) -> ConfidenceBand | None:

@@ -187,16 +187,8 @@ def _dense_joint_covariance(parameters: _Parameters, channels: Sequence[ChannelD
             moved.append((sigma * (d.imag * total.real[:, None] - d.real * total.imag[:, None])).T)
             column_sq.append(sigma**2 * np.bincount(cell, np.abs(y) ** 2))
             column_residual.append(sigma * np.bincount(cell, (np.conj(y) * residual).imag))
-    if not moved:
-        return covariance_from_moments(np.vstack(blocks), squares, 2 * rows - theta.size)
-    return covariance_from_moments(
-        np.vstack(blocks),
-        squares,
-        2 * rows - theta.size,
-        np.hstack(moved),
-        np.concatenate(column_sq),
-        np.concatenate(column_residual),
-    )
+    rounding = (np.hstack(moved), np.concatenate(column_sq), np.concatenate(column_residual)) if moved else ()
+    return covariance_from_moments(np.vstack(blocks), squares, 2 * rows - theta.size, *rounding)
 
 
 def group_uncertainty(
